@@ -1,0 +1,40 @@
+cmake_minimum_required(VERSION 3.22)
+project(yk6d VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(YK6D_BUILD_TESTS "Build the test suite" ON)
+option(YK6D_WERROR "Treat warnings as errors" OFF)
+
+include(cmake/Warnings.cmake)
+
+# All dependencies are Debian packages (scripts/setup.sh installs them).
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(nanoflann REQUIRED)
+find_package(assimp REQUIRED)
+find_package(TinyGLTF REQUIRED)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs calib3d)
+find_package(nlohmann_json REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(yaml-cpp REQUIRED)
+find_package(Vulkan REQUIRED)
+find_package(Threads REQUIRED)
+find_program(GLSLANG_VALIDATOR glslangValidator REQUIRED)
+
+add_subdirectory(core)
+add_subdirectory(geometry)
+add_subdirectory(model)
+#add_subdirectory(shaders)
+#add_subdirectory(renderer)
+add_subdirectory(app)
+
+if(YK6D_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,2 @@
+add_library(yk6d_core INTERFACE)
+target_include_directories(yk6d_core INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/include)

@@ -1,0 +1,24 @@
+// Axis-aligned 3D box of a model in its own frame (metres).
+#pragma once
+
+#include <Eigen/Core>
+#include <array>
+#include <vector>
+
+#include "yk6d/geometry/conventions.hpp"
+
+namespace yk6d::geometry {
+
+struct Box3 {
+  Eigen::Vector3d min = Eigen::Vector3d::Zero();
+  Eigen::Vector3d max = Eigen::Vector3d::Zero();
+
+  static Box3 fromPoints(const std::vector<Eigen::Vector3d>& pts);
+  Eigen::Vector3d size() const { return max - min; }
+  Eigen::Vector3d centre() const { return 0.5 * (min + max); }
+  // Corner i: x = max if (i & 1), y = max if (i & 2), z = max if (i & 4); else min (conventions.hpp).
+  Eigen::Vector3d corner(int i) const;
+  std::array<Eigen::Vector3d, kNumCorners> corners() const;
+};
+
+}  // namespace yk6d::geometry

@@ -1,0 +1,48 @@
+// Asset registry: a folder with models/models.json (the bundled pack in assets/, or one made by
+// scripts/fetch-assets). Lets configs and the CLI name objects by name and carries their unit and symmetry.
+#pragma once
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "yk6d/core/result.hpp"
+#include "yk6d/geometry/symmetry.hpp"
+#include "yk6d/model/model.hpp"
+
+namespace yk6d::model {
+
+struct AssetEntry {
+  std::string name;
+  std::string path;  // absolute path of the mesh
+  std::optional<Unit> unit;
+  std::string symmetry_type;  // "none" | "continuous" | "discrete"
+  std::string symmetry_axis;  // "X" | "Y" | "Z" (model frame) when continuous
+};
+
+class AssetRegistry {
+ public:
+  // Reads ROOT/models/models.json. Paths in it are relative to ROOT (or to the json's folder).
+  static Result<AssetRegistry> open(const std::string& root);
+  // Default root: $YK6D_ASSETS, else the source tree's assets/ (compiled in), else <exe>/../share/yk6d/assets.
+  static std::string defaultRoot();
+
+  const std::vector<AssetEntry>& entries() const { return entries_; }
+  const AssetEntry* find(const std::string& name) const;
+  // Entry whose mesh is this file (canonical path match), if any.
+  const AssetEntry* findByPath(const std::string& path) const;
+  const std::string& root() const { return root_; }
+
+ private:
+  std::string root_;
+  std::vector<AssetEntry> entries_;
+};
+
+// Symmetries declared by an asset entry, in the re-centred model frame.
+geometry::Symmetries symmetriesOf(const AssetEntry& e);
+
+// Resolves NAME_OR_PATH: an existing file is loaded directly (metadata looked up beside it); otherwise a
+// name in the default registry.
+Result<Model> loadModelByNameOrPath(const std::string& name_or_path, const LoadOptions& opts = {});
+
+}  // namespace yk6d::model

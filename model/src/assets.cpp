@@ -1,0 +1,198 @@
+#include "yk6d/model/assets.hpp"
+
+#include <nlohmann/json.hpp>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <regex>
+#include <unistd.h>
+
+#include "loaders.hpp"
+
+namespace yk6d::model {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+Result<json> readJson(const fs::path& p) {
+  std::ifstream in(p);
+  if (!in) return makeError(p.string(), "cannot open");
+  try {
+    return json::parse(in);
+  } catch (const std::exception& e) {
+    return makeError(p.string(), std::string("invalid JSON: ") + e.what());
+  }
+}
+
+std::string canonicalPath(const fs::path& p) {
+  std::error_code ec;
+  fs::path c = fs::weakly_canonical(p, ec);
+  return ec ? p.lexically_normal().string() : c.string();
+}
+
+Result<std::vector<AssetEntry>> parseModelsJson(const fs::path& json_path) {
+  auto j = readJson(json_path);
+  if (!j) return Error{j.error()};
+  if (!j->is_array()) return makeError(json_path.string(), "expected a JSON list of model entries");
+  const fs::path root = json_path.parent_path().parent_path();
+  std::vector<AssetEntry> out;
+  for (const auto& e : *j) {
+    if (!e.is_object() || !e.contains("name") || !e.contains("path"))
+      return makeError(json_path.string(), "entry without 'name' and 'path'");
+    AssetEntry a;
+    a.name = e["name"].get<std::string>();
+    const std::string rel = e["path"].get<std::string>();
+    fs::path p = root / rel;
+    if (!fs::exists(p)) p = json_path.parent_path() / rel;
+    a.path = canonicalPath(p);
+    if (e.contains("native_unit") && e["native_unit"].is_string()) {
+      a.unit = parseUnit(e["native_unit"].get<std::string>());
+      if (!a.unit)
+        return makeError(json_path.string(), "model '" + a.name + "' has unknown unit '" +
+                                                 e["native_unit"].get<std::string>() + "' (use mm, cm or m)");
+    }
+    if (e.contains("symmetry_type") && e["symmetry_type"].is_string()) a.symmetry_type = e["symmetry_type"];
+    if (e.contains("symmetry_axis") && e["symmetry_axis"].is_string()) a.symmetry_axis = e["symmetry_axis"];
+    out.push_back(std::move(a));
+  }
+  return out;
+}
+
+// BOP models_info.json entry -> symmetries in the file's frame (mm).
+geometry::Symmetries bopSymmetries(const json& info) {
+  geometry::Symmetries s;
+  if (info.contains("symmetries_discrete")) {
+    for (const auto& m : info["symmetries_discrete"]) {
+      if (!m.is_array() || m.size() != 16) continue;
+      geometry::Pose p;
+      for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) p.R_m2c(r, c) = m[r * 4 + c].get<double>();
+      p.t_m2c = Eigen::Vector3d(m[3].get<double>(), m[7].get<double>(), m[11].get<double>());
+      s.discrete.push_back(p);
+    }
+  }
+  if (info.contains("symmetries_continuous")) {
+    for (const auto& c : info["symmetries_continuous"]) {
+      geometry::ContinuousSymmetry cs;
+      if (c.contains("axis") && c["axis"].size() == 3)
+        cs.axis = Eigen::Vector3d(c["axis"][0], c["axis"][1], c["axis"][2]).normalized();
+      if (c.contains("offset") && c["offset"].size() == 3)
+        cs.offset = Eigen::Vector3d(c["offset"][0], c["offset"][1], c["offset"][2]);
+      s.continuous.push_back(cs);
+    }
+  }
+  return s;
+}
+
+}  // namespace
+
+geometry::Symmetries symmetriesOf(const AssetEntry& e) {
+  geometry::Symmetries s;
+  if (e.symmetry_type == "continuous" && !e.symmetry_axis.empty()) {
+    geometry::ContinuousSymmetry c;
+    const char ax = static_cast<char>(std::toupper(e.symmetry_axis[0]));
+    c.axis = ax == 'X' ? Eigen::Vector3d::UnitX() : ax == 'Y' ? Eigen::Vector3d::UnitY() : Eigen::Vector3d::UnitZ();
+    s.continuous.push_back(c);  // axis through the box centre (the re-centred origin)
+  }
+  return s;
+}
+
+namespace detail {
+
+FileMetadata metadataBeside(const std::string& path) {
+  FileMetadata meta;
+  const fs::path file(path);
+  const fs::path dir = file.parent_path().empty() ? fs::path(".") : file.parent_path();
+  // BOP model folder: obj_000001.ply next to models_info.json (millimetres).
+  static const std::regex bop_re("obj_0*([0-9]+)");
+  std::smatch match;
+  const std::string stem = file.stem().string();
+  if (std::regex_match(stem, match, bop_re) && fs::exists(dir / "models_info.json")) {
+    meta.unit = Unit::Millimetre;
+    auto j = readJson(dir / "models_info.json");
+    const std::string key = match[1].str();
+    if (j && j->is_object() && j->contains(key)) meta.symmetries = bopSymmetries((*j)[key]);
+    return meta;
+  }
+  // Asset pack: a models.json listing this file.
+  const std::string me = canonicalPath(file);
+  for (const fs::path& cand : {dir / "models.json", dir.parent_path() / "models.json",
+                               dir.parent_path().parent_path() / "models" / "models.json"}) {
+    std::error_code ec;
+    if (!fs::exists(cand, ec)) continue;
+    auto entries = parseModelsJson(cand);
+    if (!entries) continue;
+    for (const auto& e : *entries) {
+      if (e.path == me) {
+        meta.name = e.name;
+        meta.unit = e.unit;
+        meta.symmetries = symmetriesOf(e);
+        meta.symmetries_in_box_frame = true;
+        return meta;
+      }
+    }
+  }
+  return meta;
+}
+
+}  // namespace detail
+
+Result<AssetRegistry> AssetRegistry::open(const std::string& root) {
+  const fs::path json_path = fs::path(root) / "models" / "models.json";
+  std::error_code ec;
+  if (!fs::exists(json_path, ec)) return makeError(root, "not an asset folder (no models/models.json)");
+  auto entries = parseModelsJson(json_path);
+  if (!entries) return Error{entries.error()};
+  AssetRegistry reg;
+  reg.root_ = root;
+  reg.entries_ = std::move(entries).value();
+  return reg;
+}
+
+std::string AssetRegistry::defaultRoot() {
+  if (const char* env = std::getenv("YK6D_ASSETS"); env && *env) return env;
+#ifdef YK6D_SOURCE_ASSETS_DIR
+  if (fs::exists(fs::path(YK6D_SOURCE_ASSETS_DIR) / "models" / "models.json")) return YK6D_SOURCE_ASSETS_DIR;
+#endif
+  std::error_code ec;
+  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+  if (!ec) {
+    const fs::path share = exe.parent_path().parent_path() / "share" / "yk6d" / "assets";
+    if (fs::exists(share / "models" / "models.json")) return share.string();
+  }
+  return "assets";
+}
+
+const AssetEntry* AssetRegistry::find(const std::string& name) const {
+  for (const auto& e : entries_)
+    if (e.name == name) return &e;
+  return nullptr;
+}
+
+const AssetEntry* AssetRegistry::findByPath(const std::string& path) const {
+  const std::string c = canonicalPath(path);
+  for (const auto& e : entries_)
+    if (e.path == c) return &e;
+  return nullptr;
+}
+
+Result<Model> loadModelByNameOrPath(const std::string& name_or_path, const LoadOptions& opts) {
+  std::error_code ec;
+  if (fs::exists(name_or_path, ec)) return loadModel(name_or_path, opts);
+  const bool looks_like_path = name_or_path.find('/') != std::string::npos || fs::path(name_or_path).has_extension();
+  if (looks_like_path) return makeError(name_or_path, "no such file");
+  auto reg = AssetRegistry::open(AssetRegistry::defaultRoot());
+  if (!reg) return makeError(name_or_path, "not a file, and no asset registry to look it up in (" + reg.error() + ")");
+  const AssetEntry* e = reg->find(name_or_path);
+  if (!e) {
+    std::string names;
+    for (const auto& x : reg->entries()) names += (names.empty() ? "" : ", ") + x.name;
+    return makeError(name_or_path, "unknown object (not a file; known names: " + names + ")");
+  }
+  return loadModel(e->path, opts);
+}
+
+}  // namespace yk6d::model

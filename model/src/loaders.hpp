@@ -1,0 +1,33 @@
+// Internal: per-format loaders fill a Model's mesh in the file's own units and frame; model.cpp finalises.
+#pragma once
+
+#include <optional>
+#include <string>
+
+#include "yk6d/core/result.hpp"
+#include "yk6d/model/model.hpp"
+
+namespace yk6d::model::detail {
+
+// What we know about a file from metadata stored beside it (models.json of an asset pack, or a BOP
+// models_info.json) or from its format.
+struct FileMetadata {
+  std::string name;
+  std::optional<Unit> unit;
+  geometry::Symmetries symmetries;  // in the file's frame and unit, unless symmetries_in_box_frame
+  bool symmetries_in_box_frame = false;  // already about the re-centred origin, in metres
+};
+
+FileMetadata metadataBeside(const std::string& path);
+
+Result<Model> loadAssimp(const std::string& path, const LoadOptions& opts);
+Result<Model> loadGltf(const std::string& path, const LoadOptions& opts, FileMetadata& meta);
+
+// Decodes an image file (or memory) into RGBA8 with OpenCV.
+Result<Texture> loadTextureFile(const std::string& path);
+Result<Texture> decodeTexture(const unsigned char* data, size_t size, const std::string& what);
+
+void computeNormals(Mesh& mesh);
+Result<Model> finalise(Model m, const LoadOptions& opts, const FileMetadata& meta);
+
+}  // namespace yk6d::model::detail
