@@ -7,5 +7,7 @@
 namespace yk6d::app {
 
 void registerInfo(CLI::App& app);
+void registerRender(CLI::App& app);
+void registerBench(CLI::App& app);
 
 }  // namespace yk6d::app

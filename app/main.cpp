@@ -11,6 +11,8 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   app.set_version_flag("--version", "yk6d 0.1.0");
   yk6d::app::registerInfo(app);
+  yk6d::app::registerRender(app);
+  yk6d::app::registerBench(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

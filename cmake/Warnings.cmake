@@ -2,5 +2,5 @@
 add_library(yk6d_warnings INTERFACE)
 target_compile_options(yk6d_warnings INTERFACE
   $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra -Wpedantic -Wshadow=local -Wnon-virtual-dtor
-    -Wcast-align -Woverloaded-virtual -Wno-unused-parameter>
+    -Wcast-align -Woverloaded-virtual -Wno-unused-parameter -Wno-missing-field-initializers>
   $<$<BOOL:${YK6D_WERROR}>:-Werror>)

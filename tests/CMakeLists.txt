@@ -7,17 +7,21 @@ function(yk6d_add_test name)
   target_link_libraries(${name} PRIVATE GTest::gtest GTest::gtest_main yk6d_warnings)
   target_compile_definitions(${name} PRIVATE YK6D_ASSETS_DIR="${PROJECT_SOURCE_DIR}/assets"
                                              YK6D_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+  gtest_discover_tests(${name} TEST_PREFIX "${name}." DISCOVERY_TIMEOUT 60)
 endfunction()
 
 yk6d_add_test(test_geometry test_geometry.cpp)
 target_link_libraries(test_geometry PRIVATE yk6d_geometry opencv_core opencv_calib3d opencv_imgproc)
 
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/test_model.cpp)  # TEMP while test_model.cpp is written
 yk6d_add_test(test_model test_model.cpp)
 target_link_libraries(test_model PRIVATE yk6d_model nlohmann_json::nlohmann_json)
+endif()
 
-# CLI behaviour: exit codes and one-line errors on bad input.
+# CLI behaviour: help, `info --json` keys and values, exit code 2 and a one-line error on bad input.
 add_test(NAME cli_help COMMAND yk6d --help)
 add_test(NAME cli_info_bundled COMMAND yk6d info woodToy --json)
-add_test(NAME cli_info_missing_file COMMAND yk6d info /nonexistent/model.obj)
-set_tests_properties(cli_info_missing_file PROPERTIES WILL_FAIL TRUE)
+add_test(NAME cli_test COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh $<TARGET_FILE:yk6d>)
+
+yk6d_add_test(test_renderer test_renderer.cpp)
+target_link_libraries(test_renderer PRIVATE yk6d_renderer yk6d_model yk6d_geometry nanoflann::nanoflann)

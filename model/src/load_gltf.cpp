@@ -2,6 +2,8 @@
 #include <tiny_gltf.h>
 
 #include <Eigen/Geometry>
+#include <algorithm>
+#include <cctype>
 #include <functional>
 
 #include "loaders.hpp"
@@ -65,7 +67,9 @@ Result<Model> loadGltf(const std::string& path, const LoadOptions& opts, FileMet
   tinygltf::TinyGLTF loader;
   tinygltf::Model g;
   std::string err, warn;
-  const bool binary = path.size() >= 4 && (path.substr(path.size() - 4) == ".glb" || path.substr(path.size() - 4) == ".GLB");
+  std::string ext = path.size() >= 4 ? path.substr(path.size() - 4) : std::string();
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char ch) { return std::tolower(ch); });
+  const bool binary = ext == ".glb";  // loadModel() dispatches here on the extension in any case
   const bool ok = binary ? loader.LoadBinaryFromFile(&g, &err, &warn, path) : loader.LoadASCIIFromFile(&g, &err, &warn, path);
   if (!ok) {
     std::string why = err.empty() ? "corrupt glTF" : err;
@@ -184,9 +188,18 @@ Result<Model> loadGltf(const std::string& path, const LoadOptions& opts, FileMet
   };
   std::vector<int> roots;
   if (!g.scenes.empty()) {
-    roots = g.scenes[g.defaultScene >= 0 ? g.defaultScene : 0].nodes;
+    const int scene = g.defaultScene >= 0 ? g.defaultScene : 0;
+    if (scene >= static_cast<int>(g.scenes.size()))
+      return makeError(path, "default scene " + std::to_string(scene) + " does not exist");
+    roots = g.scenes[scene].nodes;
   } else {
-    for (int i = 0; i < static_cast<int>(g.nodes.size()); ++i) roots.push_back(i);
+    // No scene: every node that is no other node's child is a root (children are reached through it).
+    std::vector<char> is_child(g.nodes.size(), 0);
+    for (const auto& n : g.nodes)
+      for (int c : n.children)
+        if (c >= 0 && c < static_cast<int>(g.nodes.size())) is_child[c] = 1;
+    for (int i = 0; i < static_cast<int>(g.nodes.size()); ++i)
+      if (!is_child[i]) roots.push_back(i);
   }
   for (int r : roots) {
     auto res = visit(r, Eigen::Matrix4d::Identity(), 0);

@@ -1,0 +1,113 @@
+// yk6d bench render: frames/s and per-stage ms of the renderer on a fixed, representative scene.
+#include <nlohmann/json.hpp>
+
+#include <chrono>
+#include <cstdlib>
+#include <iostream>
+#include <random>
+#include <thread>
+
+#include "commands.hpp"
+#include "scene_util.hpp"
+#include "yk6d/model/assets.hpp"
+
+namespace yk6d::app {
+
+namespace {
+
+struct BenchRenderOpts {
+  std::string model = "woodToy";
+  int width = 640, height = 480;
+  int frames = 400;
+  int batch = 8;
+  int lights = 3;
+  bool json = false;
+};
+
+nlohmann::json benchRender(const BenchRenderOpts& o) {
+  // lavapipe sizes its rasteriser thread pool from LP_NUM_THREADS when the device is created.
+  const unsigned cores = std::max(1u, std::thread::hardware_concurrency());
+  setenv("LP_NUM_THREADS", std::to_string(cores).c_str(), /*overwrite=*/0);
+  const model::Model m = model::loadModelByNameOrPath(o.model).take();
+  renderer::Renderer r = renderer::RendererBuilder().maxFramesInFlight(o.batch).build().take();
+  const renderer::MeshHandle mh = r.addMesh(m.mesh).take();
+  const renderer::TextureHandle bg = uploadBackgroundFile(r, defaultBackgroundPath());
+  // A fixed stream of random poses: the object fills 10-40% of the image height.
+  std::mt19937 rng(0);
+  std::normal_distribution<double> n(0, 1);
+  std::uniform_real_distribution<double> u(0.3, 0.7), dist(2.0, 5.0);
+  std::vector<renderer::Frame> frames(static_cast<size_t>(o.batch));
+  const geometry::PinholeCamera cam = defaultCamera(o.width, o.height);
+  auto fill = [&](renderer::Frame& f) {
+    f.camera = cam;
+    f.background = bg;
+    f.lights = defaultLights(o.lights);
+    f.instances.resize(1);
+    f.instances[0].mesh = mh;
+    f.instances[0].pose.R_m2c = Eigen::Quaterniond(n(rng), n(rng), n(rng), n(rng)).normalized().toRotationMatrix();
+    f.instances[0].pose.t_m2c = cam.backProject({u(rng) * o.width, u(rng) * o.height}, dist(rng) * m.diameter);
+  };
+  std::vector<renderer::FrameResult> out;
+  for (auto& f : frames) fill(f);
+  r.render(frames, out).take();  // warm-up: allocates targets, JITs shaders
+  double record = 0, gpu = 0, readback = 0;
+  int done = 0;
+  const auto t0 = std::chrono::steady_clock::now();
+  while (done < o.frames) {
+    for (auto& f : frames) fill(f);
+    r.render(frames, out).take();
+    const auto& t = r.lastTimings();
+    record += t.record_ms * t.frames;
+    gpu += t.gpu_ms * t.frames;
+    readback += t.readback_ms * t.frames;
+    done += t.frames;
+  }
+  const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  nlohmann::json j;
+  j["bench"] = "render";
+  j["device"] = r.device().name;
+  j["device_type"] = r.device().type;
+  j["cores"] = cores;
+  j["lp_num_threads"] = std::getenv("LP_NUM_THREADS");
+  j["width"] = o.width;
+  j["height"] = o.height;
+  j["model"] = m.name;
+  j["triangles"] = m.mesh.triangleCount();
+  j["textured"] = m.textured;
+  j["lights"] = o.lights;
+  j["frames_per_submit"] = o.batch;
+  j["frames"] = done;
+  j["fps"] = done / secs;
+  j["ms_per_frame"] = {{"record", record / done}, {"gpu", gpu / done}, {"readback", readback / done}, {"total", 1e3 * secs / done}};
+  j["readback"] = "rgba8 + depth f32 + ids u16";
+  return j;
+}
+
+}  // namespace
+
+void registerBench(CLI::App& app) {
+  auto* bench = app.add_subcommand("bench", "Benchmarks (JSON with --json)");
+  bench->require_subcommand(1);
+  auto* render = bench->add_subcommand("render", "Renderer frames/s and per-stage ms: one textured model over a background");
+  auto o = std::make_shared<BenchRenderOpts>();
+  render->add_option("--model", o->model, "Model file or bundled name")->capture_default_str();
+  render->add_option("--width", o->width, "Image width")->capture_default_str()->check(CLI::PositiveNumber);
+  render->add_option("--height", o->height, "Image height")->capture_default_str()->check(CLI::PositiveNumber);
+  render->add_option("--frames", o->frames, "Frames to time (after a warm-up batch)")->capture_default_str()->check(CLI::PositiveNumber);
+  render->add_option("--batch", o->batch, "Frames per submission")->capture_default_str()->check(CLI::Range(1, 64));
+  render->add_option("--lights", o->lights, "Point lights (1-4)")->capture_default_str()->check(CLI::Range(1, 4));
+  render->add_flag("--json", o->json, "Print JSON only");
+  render->callback([o]() {
+    const nlohmann::json j = benchRender(*o);
+    if (o->json) {
+      std::cout << j.dump(2) << "\n";
+      return;
+    }
+    std::printf("render %dx%d on %s (%u cores): %.1f frames/s  [record %.2f ms, gpu %.2f ms, readback %.2f ms per frame]\n",
+                o->width, o->height, j["device"].get<std::string>().c_str(), j["cores"].get<unsigned>(), j["fps"].get<double>(),
+                j["ms_per_frame"]["record"].get<double>(), j["ms_per_frame"]["gpu"].get<double>(),
+                j["ms_per_frame"]["readback"].get<double>());
+  });
+}
+
+}  // namespace yk6d::app

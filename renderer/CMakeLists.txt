@@ -1,0 +1,6 @@
+# renderer: off-screen Vulkan (lavapipe on CPU, any GPU driver). Knows meshes and cameras, no datasets.
+add_library(yk6d_renderer STATIC src/renderer.cpp src/projection.cpp)
+target_include_directories(yk6d_renderer PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(yk6d_renderer
+  PUBLIC yk6d_core yk6d_geometry yk6d_model
+  PRIVATE Vulkan::Vulkan yk6d_shaders opencv_core opencv_imgproc yk6d_warnings)

@@ -1,0 +1,773 @@
+// Model loading: the bundled assets against the hand-checked facts in assets/models/models.json, small
+// files written here in each supported format, and bad input (every failure is a one-line error naming the file).
+#include <gtest/gtest.h>
+
+#include <nlohmann/json.hpp>
+
+#include <Eigen/Dense>
+#include <array>
+#include <atomic>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <random>
+#include <sstream>
+#include <string>
+#include <unistd.h>
+#include <vector>
+
+#include "yk6d/geometry/metrics.hpp"
+#include "yk6d/geometry/so3.hpp"
+#include "yk6d/model/assets.hpp"
+#include "yk6d/model/model.hpp"
+
+namespace fs = std::filesystem;
+namespace m = yk6d::model;
+namespace g = yk6d::geometry;
+using nlohmann::json;
+
+namespace {
+
+const std::string kAssets = YK6D_ASSETS_DIR;
+
+const json& modelsJson() {
+  static const json j = [] {
+    std::ifstream in(kAssets + "/models/models.json");
+    return json::parse(in);
+  }();
+  return j;
+}
+
+const json& entryOf(const std::string& name) {
+  for (const auto& e : modelsJson())
+    if (e["name"] == name) return e;
+  throw std::runtime_error("no models.json entry " + name);
+}
+
+Eigen::Vector3d vec3(const json& a) { return {a[0].get<double>(), a[1].get<double>(), a[2].get<double>()}; }
+
+// A fresh directory under the system temp dir, removed at the end of the test.
+class TempDir {
+ public:
+  TempDir() {
+    static std::atomic<int> counter{0};
+    path_ = fs::temp_directory_path() /
+            ("yk6d_test_model_" + std::to_string(::getpid()) + "_" + std::to_string(counter++));
+    fs::remove_all(path_);
+    fs::create_directories(path_);
+  }
+  ~TempDir() {
+    std::error_code ec;
+    fs::remove_all(path_, ec);
+  }
+  std::string file(const std::string& name) const { return (path_ / name).string(); }
+  std::string write(const std::string& name, const std::string& content) const {
+    const std::string p = file(name);
+    std::ofstream out(p, std::ios::binary);
+    out << content;
+    return p;
+  }
+  const fs::path& path() const { return path_; }
+
+ private:
+  fs::path path_;
+};
+
+// A failed load: not ok, a single line, naming the file.
+void expectCleanError(const yk6d::Result<m::Model>& r, const std::string& path) {
+  ASSERT_FALSE(r.ok()) << path << " loaded although it should not";
+  const std::string& e = r.error();
+  EXPECT_NE(e.find(path), std::string::npos) << "error does not name " << path << ": " << e;
+  EXPECT_EQ(e.find('\n'), std::string::npos) << "error is not one line: " << e;
+  EXPECT_EQ(e.find('\r'), std::string::npos) << "error is not one line: " << e;
+  EXPECT_FALSE(e.empty());
+}
+
+// loadModel that turns an escaping exception into a test failure, so the remaining cases still run.
+yk6d::Result<m::Model> loadNoThrow(const std::string& path, const m::LoadOptions& o = {}) {
+  try {
+    return m::loadModel(path, o);
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << "loadModel(" << path << ") threw " << e.what();
+    return yk6d::Error{"exception"};
+  } catch (...) {
+    ADD_FAILURE() << "loadModel(" << path << ") threw";
+    return yk6d::Error{"exception"};
+  }
+}
+
+std::string base64(const std::string& bytes) {
+  static const char* tbl = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::string out;
+  size_t i = 0;
+  for (; i + 2 < bytes.size(); i += 3) {
+    const unsigned v = (static_cast<unsigned char>(bytes[i]) << 16) | (static_cast<unsigned char>(bytes[i + 1]) << 8) |
+                       static_cast<unsigned char>(bytes[i + 2]);
+    out += {tbl[(v >> 18) & 63], tbl[(v >> 12) & 63], tbl[(v >> 6) & 63], tbl[v & 63]};
+  }
+  if (i + 1 == bytes.size()) {
+    const unsigned v = static_cast<unsigned char>(bytes[i]) << 16;
+    out += {tbl[(v >> 18) & 63], tbl[(v >> 12) & 63], '=', '='};
+  } else if (i + 2 == bytes.size()) {
+    const unsigned v = (static_cast<unsigned char>(bytes[i]) << 16) | (static_cast<unsigned char>(bytes[i + 1]) << 8);
+    out += {tbl[(v >> 18) & 63], tbl[(v >> 12) & 63], tbl[(v >> 6) & 63], '='};
+  }
+  return out;
+}
+
+template <typename T>
+void append(std::string& buf, T v) {
+  char b[sizeof(T)];
+  std::memcpy(b, &v, sizeof(T));
+  buf.append(b, sizeof(T));
+}
+
+// Corner i of the box [lo, hi] with the keypoint bit rule, and the 12 triangles of its 6 faces.
+Eigen::Vector3d corner(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi, int i) {
+  return {(i & 1) ? hi.x() : lo.x(), (i & 2) ? hi.y() : lo.y(), (i & 4) ? hi.z() : lo.z()};
+}
+const int kQuads[6][4] = {{0, 2, 6, 4}, {1, 5, 7, 3}, {0, 4, 5, 1}, {2, 3, 7, 6}, {0, 1, 3, 2}, {4, 6, 7, 5}};
+
+// Cube (0,0,0)-(0.1,0.2,0.3): 8 float positions then 36 uint16 indices (168 bytes).
+std::string cubeBuffer() {
+  std::string buf;
+  for (int i = 0; i < 8; ++i) {
+    const Eigen::Vector3d p = corner({0, 0, 0}, {0.1, 0.2, 0.3}, i);
+    for (int k = 0; k < 3; ++k) append<float>(buf, static_cast<float>(p[k]));
+  }
+  for (const auto& q : kQuads)
+    for (int idx : {q[0], q[1], q[2], q[0], q[2], q[3]}) append<std::uint16_t>(buf, static_cast<std::uint16_t>(idx));
+  return buf;
+}
+
+// glTF document for the cube under a parent node translated by (1, 2, 3) and a child scaled by (2, 1, 1).
+json cubeGltf(const std::string& buffer_uri, bool with_scene) {
+  json j;
+  j["asset"] = {{"version", "2.0"}};
+  if (with_scene) {
+    j["scene"] = 0;
+    j["scenes"] = json::array({{{"nodes", {0}}}});
+  }
+  j["nodes"] = json::array({{{"translation", {1.0, 2.0, 3.0}}, {"children", {1}}},
+                            {{"scale", {2.0, 1.0, 1.0}}, {"mesh", 0}}});
+  j["meshes"] = json::array({{{"primitives", json::array({{{"attributes", {{"POSITION", 0}}}, {"indices", 1}}})}}});
+  json buffer = {{"byteLength", 168}};
+  if (!buffer_uri.empty()) buffer["uri"] = buffer_uri;
+  j["buffers"] = json::array({buffer});
+  j["bufferViews"] = json::array({{{"buffer", 0}, {"byteOffset", 0}, {"byteLength", 96}, {"target", 34962}},
+                                  {{"buffer", 0}, {"byteOffset", 96}, {"byteLength", 72}, {"target", 34963}}});
+  j["accessors"] = json::array(
+      {{{"bufferView", 0}, {"componentType", 5126}, {"count", 8}, {"type", "VEC3"}, {"min", {0.0, 0.0, 0.0}}, {"max", {0.1, 0.2, 0.3}}},
+       {{"bufferView", 1}, {"componentType", 5123}, {"count", 36}, {"type", "SCALAR"}}});
+  return j;
+}
+
+std::string glb(const json& doc, const std::string& bin) {
+  std::string js = doc.dump();
+  while (js.size() % 4) js += ' ';
+  std::string b = bin;
+  while (b.size() % 4) b += '\0';
+  std::string out = "glTF";
+  append<std::uint32_t>(out, 2);
+  append<std::uint32_t>(out, static_cast<std::uint32_t>(12 + 8 + js.size() + 8 + b.size()));
+  append<std::uint32_t>(out, static_cast<std::uint32_t>(js.size()));
+  append<std::uint32_t>(out, 0x4E4F534Au);  // JSON
+  out += js;
+  append<std::uint32_t>(out, static_cast<std::uint32_t>(b.size()));
+  append<std::uint32_t>(out, 0x004E4942u);  // BIN
+  out += b;
+  return out;
+}
+
+// What the cube of cubeGltf() must load as: world box (1, 2, 3)-(1.2, 2.2, 3.3) in metres, re-centred.
+void expectLoadedGltfCube(const m::Model& mod) {
+  EXPECT_EQ(mod.unit, m::Unit::Metre);
+  EXPECT_FALSE(mod.unit_guessed);
+  EXPECT_EQ(mod.mesh.triangleCount(), 12u);
+  EXPECT_EQ(mod.unique_vertices, 8u);
+  EXPECT_LT((mod.recentre_offset - Eigen::Vector3d(1.1, 2.1, 3.15)).cwiseAbs().maxCoeff(), 1e-6);
+  EXPECT_LT((mod.box.size() - Eigen::Vector3d(0.2, 0.2, 0.3)).cwiseAbs().maxCoeff(), 1e-6);
+  EXPECT_LT(mod.box.centre().cwiseAbs().maxCoeff(), 1e-6);
+  EXPECT_NEAR(mod.diameter, std::sqrt(0.17), 1e-6);
+  EXPECT_FALSE(mod.textured);
+}
+
+std::string objCube(const std::string& mtllib = "", const std::string& usemtl = "") {
+  std::ostringstream o;
+  if (!mtllib.empty()) o << "mtllib " << mtllib << "\n";
+  for (int i = 0; i < 8; ++i) {
+    const Eigen::Vector3d p = corner({-1, -1, -1}, {1, 1, 1}, i);
+    o << "v " << p.x() << " " << p.y() << " " << p.z() << "\n";
+  }
+  o << "vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\n";
+  if (!usemtl.empty()) o << "usemtl " << usemtl << "\n";
+  for (const auto& q : kQuads) o << "f " << q[0] + 1 << "/1 " << q[1] + 1 << "/2 " << q[2] + 1 << "/3 " << q[3] + 1 << "/4\n";
+  return o.str();
+}
+
+std::string plyCube(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi) {
+  std::ostringstream o;
+  o << "ply\nformat ascii 1.0\nelement vertex 8\nproperty float x\nproperty float y\nproperty float z\n"
+       "element face 6\nproperty list uchar int vertex_indices\nend_header\n";
+  for (int i = 0; i < 8; ++i) {
+    const Eigen::Vector3d p = corner(lo, hi, i);
+    o << p.x() << " " << p.y() << " " << p.z() << "\n";
+  }
+  for (const auto& q : kQuads) o << "4 " << q[0] << " " << q[1] << " " << q[2] << " " << q[3] << "\n";
+  return o.str();
+}
+
+// Triangles of the box, each as 3 corners, for STL.
+std::vector<std::array<Eigen::Vector3d, 3>> boxTriangles(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi) {
+  std::vector<std::array<Eigen::Vector3d, 3>> t;
+  for (const auto& q : kQuads) {
+    t.push_back({corner(lo, hi, q[0]), corner(lo, hi, q[1]), corner(lo, hi, q[2])});
+    t.push_back({corner(lo, hi, q[0]), corner(lo, hi, q[2]), corner(lo, hi, q[3])});
+  }
+  return t;
+}
+
+bool containsPoint(const std::vector<Eigen::Vector3d>& pts, const Eigen::Vector3d& q, double tol) {
+  for (const auto& p : pts)
+    if ((p - q).norm() < tol) return true;
+  return false;
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------------------
+// The bundled models vs models.json
+// ---------------------------------------------------------------------------------------------------------
+
+const char* const kBundled[] = {"tetrapak", "iphone", "kalender", "teddyBear", "woodToy", "kitchenaid", "mamadeira", "desklamp"};
+
+TEST(BundledAssets, RegistryListsTheEightModels) {
+  auto reg = m::AssetRegistry::open(kAssets);
+  ASSERT_TRUE(reg.ok()) << reg.error();
+  ASSERT_EQ(reg->entries().size(), 8u);
+  ASSERT_EQ(modelsJson().size(), 8u);
+  for (const char* name : kBundled) {
+    const m::AssetEntry* e = reg->find(name);
+    ASSERT_NE(e, nullptr) << name;
+    EXPECT_TRUE(fs::exists(e->path)) << e->path;
+    ASSERT_TRUE(e->unit.has_value());
+    EXPECT_EQ(*e->unit, m::Unit::Centimetre);
+    EXPECT_EQ(reg->findByPath(kAssets + "/" + entryOf(name)["path"].get<std::string>()), e);
+  }
+  EXPECT_EQ(reg->find("noSuchModel"), nullptr);
+}
+
+class BundledModel : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(BundledModel, MatchesModelsJson) {
+  const std::string name = GetParam();
+  const json& e = entryOf(name);
+  const std::string path = kAssets + "/" + e["path"].get<std::string>();
+  const auto r = m::loadModel(path);
+  ASSERT_TRUE(r.ok()) << r.error();
+  const m::Model& mod = r.value();
+  const double s = e["scale_to_m"].get<double>();
+  ASSERT_EQ(s, 0.01);
+  ASSERT_EQ(e["native_unit"], "cm");
+
+  EXPECT_EQ(mod.name, name);
+  EXPECT_EQ(mod.unit, m::Unit::Centimetre);
+  EXPECT_FALSE(mod.unit_guessed);
+  EXPECT_EQ(mod.mesh.triangleCount(), e["triangles_after_fan"].get<size_t>());
+  const Eigen::Vector3d extent = vec3(e["extent_native"]) * s;
+  EXPECT_LT((mod.box.size() - extent).cwiseAbs().maxCoeff(), 1e-6) << mod.box.size().transpose() << " vs " << extent.transpose();
+  EXPECT_NEAR(mod.diameter, e["diameter_native"].get<double>() * s, 1e-6);
+  EXPECT_LT(mod.box.centre().cwiseAbs().maxCoeff(), 1e-6);
+  EXPECT_LT((mod.recentre_offset - vec3(e["bbox_center_native"]) * s).cwiseAbs().maxCoeff(), 1e-6);
+  EXPECT_EQ(mod.textured, e["textured"].get<bool>());
+  EXPECT_EQ(mod.mesh.textures.empty(), !e["textured"].get<bool>());
+
+  // Mesh invariants the renderer relies on.
+  const Eigen::Index n = static_cast<Eigen::Index>(mod.mesh.positions.size());
+  EXPECT_EQ(mod.mesh.normals.size(), mod.mesh.positions.size());
+  EXPECT_EQ(mod.mesh.uvs.size(), mod.mesh.positions.size());
+  EXPECT_EQ(mod.mesh.colors.size(), mod.mesh.positions.size());
+  for (auto i : mod.mesh.indices) ASSERT_LT(static_cast<Eigen::Index>(i), n);
+  size_t sub_total = 0;
+  for (const auto& sm : mod.mesh.submeshes) {
+    sub_total += sm.index_count;
+    EXPECT_GE(sm.material, 0);
+    EXPECT_LT(sm.material, static_cast<int>(mod.mesh.materials.size()));
+  }
+  EXPECT_EQ(sub_total, mod.mesh.indices.size());
+  for (const auto& nn : mod.mesh.normals) ASSERT_NEAR(nn.norm(), 1.0f, 1e-4f);
+
+  // Symmetries: continuous about Y through the re-centred origin where models.json says so, else none.
+  if (e["symmetry_type"] == "continuous") {
+    ASSERT_EQ(e["symmetry_axis"], "Y");
+    ASSERT_EQ(mod.symmetries.continuous.size(), 1u);
+    EXPECT_TRUE(mod.symmetries.discrete.empty());
+    EXPECT_LT((mod.symmetries.continuous[0].axis - Eigen::Vector3d::UnitY()).norm(), 1e-12);
+    EXPECT_LT(mod.symmetries.continuous[0].offset.norm(), 1e-12);
+  } else {
+    EXPECT_EQ(e["symmetry_type"], "none");
+    EXPECT_TRUE(mod.symmetries.empty());
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Assets, BundledModel, ::testing::ValuesIn(kBundled),
+                         [](const ::testing::TestParamInfo<const char*>& i) { return std::string(i.param); });
+
+TEST(BundledAssets, ExpectedSymmetricModels) {
+  // The brief: mamadeira and desklamp, continuous about Y.
+  for (const char* name : {"mamadeira", "desklamp"}) {
+    const auto r = m::loadModel(kAssets + "/models/" + name + "/" + name + ".obj");
+    ASSERT_TRUE(r.ok()) << r.error();
+    ASSERT_EQ(r->symmetries.continuous.size(), 1u) << name;
+    EXPECT_NEAR(r->symmetries.continuous[0].axis.y(), 1.0, 1e-12) << name;
+  }
+}
+
+TEST(BundledAssets, DeclaredSymmetryHoldsOnTheGeometry) {
+  // The declared axis (Y through the re-centred origin) really is an axis of revolution of the vertex set:
+  // rotating about it moves the surface far less than rotating about X. For mamadeira the axis is off the
+  // OBJ origin (x = -2.79 cm), so this also checks the re-centring moved it.
+  for (const char* name : {"mamadeira", "desklamp"}) {
+    const auto r = m::loadModel(kAssets + "/models/" + name + "/" + name + ".obj");
+    ASSERT_TRUE(r.ok()) << r.error();
+    const std::vector<Eigen::Vector3d> pts = r->points();
+    g::AddSScorer scorer(pts);
+    const auto& sym = r->symmetries.continuous.at(0);
+    for (double deg : {90.0, 180.0}) {
+      g::Pose about_axis;
+      about_axis.R_m2c = g::rotationFromAxisAngle<double>(sym.axis, g::degToRad(deg));
+      about_axis.t_m2c = sym.offset - about_axis.R_m2c * sym.offset;
+      g::Pose about_x;
+      about_x.R_m2c = g::rotationFromAxisAngle<double>(Eigen::Vector3d::UnitX(), g::degToRad(deg));
+      const double e_axis = scorer.error(about_axis, g::Pose{}) / r->diameter;
+      const double e_x = scorer.error(about_x, g::Pose{}) / r->diameter;
+      EXPECT_LT(e_axis, 0.01) << name << " " << deg;
+      EXPECT_GT(e_x, 0.03) << name << " " << deg;
+      // The same rotation about a parallel axis through the OBJ origin (not re-centred) is clearly worse
+      // for mamadeira, whose box centre is 2.8 cm off it.
+      if (std::string(name) == "mamadeira") {
+        g::Pose off = about_axis;
+        off.t_m2c = -r->recentre_offset - off.R_m2c * -r->recentre_offset;
+        EXPECT_GT(scorer.error(off, g::Pose{}) / r->diameter, 0.1) << deg;
+      }
+    }
+  }
+}
+
+TEST(BundledAssets, UndeclaredModelsAreNotSymmetricAboutY) {
+  // The same check tells the non-symmetric models apart: models.json's "none" is not an oversight.
+  for (const char* name : {"tetrapak", "woodToy", "kalender"}) {
+    const auto r = m::loadModel(kAssets + "/models/" + name + "/" + name + ".obj");
+    ASSERT_TRUE(r.ok()) << r.error();
+    g::Pose about_y;
+    about_y.R_m2c = g::rotationFromAxisAngle<double>(Eigen::Vector3d::UnitY(), g::degToRad(90.0));
+    EXPECT_GT(g::addsError(r->points(), about_y, g::Pose{}) / r->diameter, 0.02) << name;
+  }
+}
+
+TEST(BundledAssets, UnitOverrideScales) {
+  const std::string path = kAssets + "/models/woodToy/woodToy.obj";
+  const auto cm = m::loadModel(path);
+  m::LoadOptions o;
+  o.unit = m::Unit::Millimetre;
+  const auto mm = m::loadModel(path, o);
+  ASSERT_TRUE(cm.ok()) << cm.error();
+  ASSERT_TRUE(mm.ok()) << mm.error();
+  EXPECT_EQ(mm->unit, m::Unit::Millimetre);
+  EXPECT_FALSE(mm->unit_guessed);
+  EXPECT_LT((mm->box.size() - 0.1 * cm->box.size()).cwiseAbs().maxCoeff(), 1e-8);
+  EXPECT_NEAR(mm->diameter, 0.1 * cm->diameter, 1e-8);
+  EXPECT_LT((mm->recentre_offset - 0.1 * cm->recentre_offset).cwiseAbs().maxCoeff(), 1e-8);
+  EXPECT_EQ(mm->mesh.triangleCount(), cm->mesh.triangleCount());
+  ASSERT_EQ(mm->mesh.positions.size(), cm->mesh.positions.size());
+  for (size_t i = 0; i < mm->mesh.positions.size(); ++i)
+    ASSERT_LT((mm->mesh.positions[i] - 0.1f * cm->mesh.positions[i]).norm(), 1e-6f);
+  // Metres: x100 relative to cm.
+  o.unit = m::Unit::Metre;
+  const auto metre = m::loadModel(path, o);
+  ASSERT_TRUE(metre.ok());
+  EXPECT_NEAR(metre->diameter, 100.0 * cm->diameter, 1e-5);
+}
+
+TEST(BundledAssets, NoRecentreKeepsTheFileFrame) {
+  const json& e = entryOf("kalender");
+  m::LoadOptions o;
+  o.recentre = false;
+  const auto r = m::loadModel(kAssets + "/" + e["path"].get<std::string>(), o);
+  ASSERT_TRUE(r.ok()) << r.error();
+  EXPECT_EQ(r->recentre_offset, Eigen::Vector3d::Zero());
+  EXPECT_LT((r->box.min - vec3(e["bbox_native"]["min"]) * 0.01).cwiseAbs().maxCoeff(), 1e-6);
+  EXPECT_LT((r->box.max - vec3(e["bbox_native"]["max"]) * 0.01).cwiseAbs().maxCoeff(), 1e-6);
+}
+
+TEST(BundledAssets, WithoutTexturesNotTextured) {
+  m::LoadOptions o;
+  o.load_textures = false;
+  const auto r = m::loadModel(kAssets + "/models/iphone/iphone.obj", o);
+  ASSERT_TRUE(r.ok()) << r.error();
+  EXPECT_FALSE(r->textured);
+  EXPECT_TRUE(r->mesh.textures.empty());
+}
+
+TEST(BundledAssets, LoadByNameOrPath) {
+  const auto byname = m::loadModelByNameOrPath("desklamp");
+  ASSERT_TRUE(byname.ok()) << byname.error();
+  EXPECT_EQ(byname->name, "desklamp");
+  EXPECT_EQ(byname->mesh.triangleCount(), entryOf("desklamp")["triangles_after_fan"].get<size_t>());
+  const auto unknown = m::loadModelByNameOrPath("noSuchObject");
+  ASSERT_FALSE(unknown.ok());
+  EXPECT_NE(unknown.error().find("noSuchObject"), std::string::npos);
+  EXPECT_NE(unknown.error().find("woodToy"), std::string::npos);  // lists the known names
+  expectCleanError(m::loadModelByNameOrPath("/no/such/dir/model.obj"), "/no/such/dir/model.obj");
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// exactDiameter vs brute force
+// ---------------------------------------------------------------------------------------------------------
+
+namespace {
+double bruteDiameter(const std::vector<Eigen::Vector3d>& pts) {
+  double best = 0.0;
+  for (size_t i = 0; i < pts.size(); ++i)
+    for (size_t j = i + 1; j < pts.size(); ++j) best = std::max(best, (pts[i] - pts[j]).norm());
+  return best;
+}
+}  // namespace
+
+TEST(Diameter, ExactMatchesBruteForce) {
+  std::mt19937 gen(7);
+  std::uniform_real_distribution<double> U(-1.0, 1.0);
+  std::normal_distribution<double> N(0.0, 1.0);
+  for (int trial = 0; trial < 40; ++trial) {
+    const int n = 2 + trial * 37;
+    std::vector<Eigen::Vector3d> pts(n);
+    const int kind = trial % 5;
+    for (auto& p : pts) {
+      switch (kind) {
+        case 0: p = Eigen::Vector3d(U(gen), U(gen), U(gen)); break;                       // cube
+        case 1: p = Eigen::Vector3d(N(gen), N(gen), N(gen)); break;                       // gaussian
+        case 2: p = Eigen::Vector3d(N(gen), N(gen), N(gen)).normalized(); break;          // sphere shell
+        case 3: p = Eigen::Vector3d(10 * U(gen), 0.5 * U(gen), 0.1 * U(gen)); break;      // elongated
+        default: p = Eigen::Vector3d(U(gen), U(gen), 0.0) + Eigen::Vector3d(5, -3, 2); break;  // flat, off-origin
+      }
+    }
+    if (trial % 3 == 0) pts.insert(pts.end(), pts.begin(), pts.begin() + n / 2);  // duplicates
+    EXPECT_DOUBLE_EQ(m::exactDiameter(pts), bruteDiameter(pts)) << "trial " << trial << " kind " << kind;
+  }
+  EXPECT_EQ(m::exactDiameter({}), 0.0);
+  EXPECT_EQ(m::exactDiameter({Eigen::Vector3d(1, 2, 3)}), 0.0);
+  EXPECT_DOUBLE_EQ(m::exactDiameter({Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(3, 4, 0)}), 5.0);
+  EXPECT_DOUBLE_EQ(m::exactDiameter({Eigen::Vector3d(1, 1, 1), Eigen::Vector3d(1, 1, 1)}), 0.0);
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Formats written here: glTF, GLB, PLY + BOP models_info.json, STL, OBJ
+// ---------------------------------------------------------------------------------------------------------
+
+TEST(Formats, GltfEmbeddedBufferWithNodeTransforms) {
+  TempDir dir;
+  const std::string p = dir.write(
+      "cube.gltf", cubeGltf("data:application/octet-stream;base64," + base64(cubeBuffer()), true).dump(1));
+  const auto r = m::loadModel(p);
+  ASSERT_TRUE(r.ok()) << r.error();
+  expectLoadedGltfCube(r.value());
+  EXPECT_EQ(r->name, "cube");
+  EXPECT_EQ(r->path, p);
+}
+
+TEST(Formats, GltfWithoutSceneVisitsEachNodeOnce) {
+  // No "scenes": every root node is drawn once; the child must not also be drawn as a root of its own.
+  TempDir dir;
+  const std::string p = dir.write(
+      "cube.gltf", cubeGltf("data:application/octet-stream;base64," + base64(cubeBuffer()), false).dump(1));
+  const auto r = m::loadModel(p);
+  ASSERT_TRUE(r.ok()) << r.error();
+  expectLoadedGltfCube(r.value());
+}
+
+TEST(Formats, Glb) {
+  TempDir dir;
+  const std::string p = dir.write("cube.glb", glb(cubeGltf("", true), cubeBuffer()));
+  const auto r = m::loadModel(p);
+  ASSERT_TRUE(r.ok()) << r.error();
+  expectLoadedGltfCube(r.value());
+}
+
+TEST(Formats, GlbUpperCaseExtension) {
+  TempDir dir;
+  const std::string p = dir.write("cube.Glb", glb(cubeGltf("", true), cubeBuffer()));
+  const auto r = m::loadModel(p);
+  ASSERT_TRUE(r.ok()) << r.error();
+  expectLoadedGltfCube(r.value());
+}
+
+TEST(Formats, GltfUnitOverride) {
+  TempDir dir;
+  const std::string p = dir.write(
+      "cube.gltf", cubeGltf("data:application/octet-stream;base64," + base64(cubeBuffer()), true).dump());
+  m::LoadOptions o;
+  o.unit = m::Unit::Centimetre;
+  const auto r = m::loadModel(p, o);
+  ASSERT_TRUE(r.ok()) << r.error();
+  EXPECT_EQ(r->unit, m::Unit::Centimetre);
+  EXPECT_NEAR(r->diameter, 0.01 * std::sqrt(0.17), 1e-8);
+}
+
+TEST(Formats, PlyInBopFolderWithSymmetries) {
+  TempDir dir;
+  // 40 mm cube from (10, 20, 30) to (50, 60, 70) mm, centre (30, 40, 50).
+  dir.write("obj_000001.ply", plyCube({10, 20, 30}, {50, 60, 70}));
+  dir.write("obj_000002.ply", plyCube({10, 20, 30}, {50, 60, 70}));
+  // Object 1: 90 deg about z through (30, 40): t = c - R c = (70, 10, 0);
+  //           180 deg about x through (y, z) = (40, 50): t = (0, 80, 100).
+  // Object 2: continuous about z through (30, 40, 0).
+  const json info = {
+      {"1", {{"diameter", 69.282},
+             {"symmetries_discrete", {{0, -1, 0, 70, 1, 0, 0, 10, 0, 0, 1, 0, 0, 0, 0, 1},
+                                      {1, 0, 0, 0, 0, -1, 0, 80, 0, 0, -1, 100, 0, 0, 0, 1}}}}},
+      {"2", {{"diameter", 69.282}, {"symmetries_continuous", {{{"axis", {0, 0, 1}}, {"offset", {30, 40, 0}}}}}}}};
+  dir.write("models_info.json", info.dump(1));
+
+  const auto r = m::loadModel(dir.file("obj_000001.ply"));
+  ASSERT_TRUE(r.ok()) << r.error();
+  EXPECT_EQ(r->unit, m::Unit::Millimetre);
+  EXPECT_FALSE(r->unit_guessed);
+  EXPECT_EQ(r->mesh.triangleCount(), 12u);
+  EXPECT_EQ(r->unique_vertices, 8u);
+  EXPECT_LT((r->recentre_offset - Eigen::Vector3d(0.03, 0.04, 0.05)).cwiseAbs().maxCoeff(), 1e-7);
+  EXPECT_LT((r->box.size() - Eigen::Vector3d::Constant(0.04)).cwiseAbs().maxCoeff(), 1e-7);
+  EXPECT_NEAR(r->diameter, 0.04 * std::sqrt(3.0), 1e-7);
+  ASSERT_EQ(r->symmetries.discrete.size(), 2u);
+  EXPECT_TRUE(r->symmetries.continuous.empty());
+  Eigen::Matrix3d Rz90;
+  Rz90 << 0, -1, 0, 1, 0, 0, 0, 0, 1;
+  EXPECT_EQ(r->symmetries.discrete[0].R_m2c, Rz90);
+  EXPECT_EQ(r->symmetries.discrete[1].R_m2c, Eigen::Matrix3d(Eigen::Vector3d(1, -1, -1).asDiagonal()));
+  // Both axes pass through the box centre, which is the re-centred origin: no translation left.
+  for (const auto& S : r->symmetries.discrete) EXPECT_LT(S.t_m2c.norm(), 1e-7) << S.t_m2c.transpose();
+  // And each maps the loaded cube onto itself.
+  const std::vector<Eigen::Vector3d> pts = r->points();
+  for (const auto& S : r->symmetries.discrete)
+    for (const auto& p : pts) EXPECT_TRUE(containsPoint(pts, S.apply(p), 1e-7)) << p.transpose();
+
+  const auto r2 = m::loadModel(dir.file("obj_000002.ply"));
+  ASSERT_TRUE(r2.ok()) << r2.error();
+  ASSERT_EQ(r2->symmetries.continuous.size(), 1u);
+  const auto& c = r2->symmetries.continuous[0];
+  EXPECT_LT((c.axis - Eigen::Vector3d::UnitZ()).norm(), 1e-12);
+  // (30, 40, 0) mm is (0, 0, -0.05) m in the re-centred frame: on the z axis through the origin.
+  EXPECT_LT((c.offset - Eigen::Vector3d(0, 0, -0.05)).norm(), 1e-7);
+}
+
+TEST(Formats, PlyWithoutMetadataGuessesUnit) {
+  TempDir dir;
+  const auto r = m::loadModel(dir.write("cube.ply", plyCube({10, 20, 30}, {50, 60, 70})));
+  ASSERT_TRUE(r.ok()) << r.error();
+  EXPECT_TRUE(r->unit_guessed);
+  EXPECT_EQ(r->unit, m::Unit::Millimetre);  // 40 units across: read as mm
+  EXPECT_TRUE(r->symmetries.empty());
+}
+
+TEST(Formats, AsciiStl) {
+  TempDir dir;
+  std::ostringstream o;
+  o << "solid box\n";
+  for (const auto& t : boxTriangles({0, 0, 0}, {4, 6, 3})) {
+    o << "facet normal 0 0 0\nouter loop\n";
+    for (const auto& v : t) o << "vertex " << v.x() << " " << v.y() << " " << v.z() << "\n";
+    o << "endloop\nendfacet\n";
+  }
+  o << "endsolid box\n";
+  const auto r = m::loadModel(dir.write("box.stl", o.str()));
+  ASSERT_TRUE(r.ok()) << r.error();
+  EXPECT_TRUE(r->unit_guessed);
+  EXPECT_EQ(r->unit, m::Unit::Centimetre);  // 6 units across: read as cm
+  EXPECT_EQ(r->mesh.triangleCount(), 12u);
+  EXPECT_EQ(r->unique_vertices, 8u);  // STL repeats corners per facet; points() keeps each position once
+  EXPECT_LT((r->box.size() - Eigen::Vector3d(0.04, 0.06, 0.03)).cwiseAbs().maxCoeff(), 1e-7);
+  EXPECT_LT((r->recentre_offset - Eigen::Vector3d(0.02, 0.03, 0.015)).cwiseAbs().maxCoeff(), 1e-7);
+  EXPECT_NEAR(r->diameter, std::sqrt(0.04 * 0.04 + 0.06 * 0.06 + 0.03 * 0.03), 1e-7);
+}
+
+TEST(Formats, BinaryStl) {
+  TempDir dir;
+  std::string b(80, ' ');
+  b.replace(0, 10, "binary stl");
+  const auto tris = boxTriangles({-0.1, 0.0, 0.2}, {0.2, 0.5, 0.3});
+  append<std::uint32_t>(b, static_cast<std::uint32_t>(tris.size()));
+  for (const auto& t : tris) {
+    for (int k = 0; k < 3; ++k) append<float>(b, 0.0f);
+    for (const auto& v : t)
+      for (int k = 0; k < 3; ++k) append<float>(b, static_cast<float>(v[k]));
+    append<std::uint16_t>(b, 0);
+  }
+  const auto r = m::loadModel(dir.write("box.stl", b));
+  ASSERT_TRUE(r.ok()) << r.error();
+  EXPECT_EQ(r->unit, m::Unit::Metre);  // 0.5 across: read as m
+  EXPECT_EQ(r->mesh.triangleCount(), 12u);
+  EXPECT_EQ(r->unique_vertices, 8u);
+  EXPECT_LT((r->box.size() - Eigen::Vector3d(0.3, 0.5, 0.1)).cwiseAbs().maxCoeff(), 1e-6);
+  EXPECT_LT((r->recentre_offset - Eigen::Vector3d(0.05, 0.25, 0.25)).cwiseAbs().maxCoeff(), 1e-6);
+}
+
+TEST(Formats, ObjWithTexture) {
+  TempDir dir;
+  // A 2x1 BMP (written by hand: 24-bit, bottom-up rows padded to 4 bytes).
+  std::string bmp = "BM";
+  append<std::uint32_t>(bmp, 54 + 8);
+  append<std::uint32_t>(bmp, 0);
+  append<std::uint32_t>(bmp, 54);
+  append<std::uint32_t>(bmp, 40);
+  append<std::int32_t>(bmp, 2);
+  append<std::int32_t>(bmp, 1);
+  append<std::uint16_t>(bmp, 1);
+  append<std::uint16_t>(bmp, 24);
+  for (int i = 0; i < 6; ++i) append<std::uint32_t>(bmp, 0);
+  bmp += std::string("\x00\x00\xff\x00\xff\x00\x00\x00", 8);  // red, green (BGR), 2 pad bytes
+  dir.write("tex.bmp", bmp);
+  dir.write("cube.mtl", "newmtl m\nKd 1 1 1\nmap_Kd tex.bmp\n");
+  const auto r = m::loadModel(dir.write("cube.obj", objCube("cube.mtl", "m")), m::LoadOptions{m::Unit::Metre});
+  ASSERT_TRUE(r.ok()) << r.error();
+  EXPECT_TRUE(r->textured);
+  ASSERT_EQ(r->mesh.textures.size(), 1u);
+  const m::Texture& t = r->mesh.textures[0];
+  ASSERT_EQ(t.width, 2);
+  ASSERT_EQ(t.height, 1);
+  EXPECT_EQ(t.rgba, (std::vector<std::uint8_t>{255, 0, 0, 255, 0, 255, 0, 255}));
+  EXPECT_EQ(r->mesh.triangleCount(), 12u);
+  EXPECT_NEAR(r->diameter, 2.0 * std::sqrt(3.0), 1e-6);
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Bad input: a one-line error naming the file, never a crash
+// ---------------------------------------------------------------------------------------------------------
+
+TEST(BadFiles, MissingFile) {
+  TempDir dir;
+  expectCleanError(loadNoThrow(dir.file("nope.obj")), dir.file("nope.obj"));
+  expectCleanError(loadNoThrow("/nonexistent/model.obj"), "/nonexistent/model.obj");
+}
+
+TEST(BadFiles, Directory) {
+  TempDir dir;
+  fs::create_directories(dir.file("adir.obj"));
+  expectCleanError(loadNoThrow(dir.file("adir.obj")), dir.file("adir.obj"));
+  expectCleanError(loadNoThrow(dir.path().string()), dir.path().string());
+}
+
+TEST(BadFiles, EmptyFiles) {
+  TempDir dir;
+  for (const char* name : {"empty.obj", "empty.ply", "empty.stl", "empty.gltf", "empty.glb", "empty.fbx"}) {
+    const std::string p = dir.write(name, "");
+    expectCleanError(loadNoThrow(p), p);
+  }
+}
+
+TEST(BadFiles, GarbageBytes) {
+  TempDir dir;
+  std::mt19937 gen(99);
+  std::string junk;
+  for (int i = 0; i < 4096; ++i) junk += static_cast<char>(gen() & 0xff);
+  for (const char* name : {"junk.obj", "junk.ply", "junk.stl", "junk.gltf", "junk.glb", "junk.xyz", "junk"}) {
+    const std::string p = dir.write(name, junk);
+    expectCleanError(loadNoThrow(p), p);
+  }
+  // Plausible headers followed by garbage.
+  const std::string ply = dir.write("hdr.ply", "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nend_header\n" + junk);
+  expectCleanError(loadNoThrow(ply), ply);
+  const std::string glbf = dir.write("hdr.glb", std::string("glTF\x02\0\0\0", 8) + junk);
+  expectCleanError(loadNoThrow(glbf), glbf);
+  const std::string gl = dir.write("trunc.gltf", "{\"asset\": {\"version\": \"2.0\"}, \"nodes\": [");
+  expectCleanError(loadNoThrow(gl), gl);
+}
+
+TEST(BadFiles, ObjWithoutFaces) {
+  TempDir dir;
+  const std::string p = dir.write("nofaces.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\n");
+  expectCleanError(loadNoThrow(p), p);
+  // Only lines and points: no triangles either.
+  const std::string q = dir.write("lines.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nl 1 2\nl 2 3\np 1\n");
+  expectCleanError(loadNoThrow(q), q);
+}
+
+TEST(BadFiles, NonFiniteVertices) {
+  TempDir dir;
+  const std::string p = dir.write("nan.obj", "v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n");
+  expectCleanError(loadNoThrow(p), p);
+  const std::string q = dir.write("inf.obj", "v 0 0 0\nv 1 0 0\nv 0 inf 0\nf 1 2 3\n");
+  expectCleanError(loadNoThrow(q), q);
+}
+
+TEST(BadFiles, DegenerateMesh) {
+  TempDir dir;
+  const std::string p = dir.write("point.obj", "v 1 1 1\nv 1 1 1\nv 1 1 1\nf 1 2 3\n");
+  expectCleanError(loadNoThrow(p), p);
+}
+
+TEST(BadFiles, ObjTextureMissingOrCorrupt) {
+  TempDir dir;
+  dir.write("missing.mtl", "newmtl m\nKd 1 1 1\nmap_Kd not_there.png\n");
+  const std::string p = dir.write("missing_tex.obj", objCube("missing.mtl", "m"));
+  const auto r = loadNoThrow(p);
+  expectCleanError(r, p);
+  if (!r.ok()) {
+    EXPECT_NE(r.error().find("not_there.png"), std::string::npos) << r.error();
+  }
+  // Without textures the same file loads.
+  m::LoadOptions no_tex;
+  no_tex.load_textures = false;
+  const auto r_ok = m::loadModel(p, no_tex);
+  ASSERT_TRUE(r_ok.ok()) << r_ok.error();
+  EXPECT_FALSE(r_ok->textured);
+
+  dir.write("bad.png", "\x89PNG\r\n\x1a\nthis is not really a png image at all, just bytes");
+  dir.write("corrupt.mtl", "newmtl m\nKd 1 1 1\nmap_Kd bad.png\n");
+  const std::string q = dir.write("corrupt_tex.obj", objCube("corrupt.mtl", "m"));
+  const auto rq = loadNoThrow(q);
+  expectCleanError(rq, q);
+  if (!rq.ok()) {
+    EXPECT_NE(rq.error().find("bad.png"), std::string::npos) << rq.error();
+  }
+}
+
+TEST(BadFiles, GltfStructuralErrors) {
+  TempDir dir;
+  const std::string uri = "data:application/octet-stream;base64," + base64(cubeBuffer());
+  {  // index beyond the vertex count
+    SCOPED_TRACE("index beyond the vertex count");
+    std::string buf = cubeBuffer();
+    const std::uint16_t bad = 99;
+    std::memcpy(&buf[96], &bad, 2);
+    const std::string p = dir.write("badindex.gltf", cubeGltf("data:application/octet-stream;base64," + base64(buf), true).dump());
+    expectCleanError(loadNoThrow(p), p);
+  }
+  {  // accessor reaching past the end of its buffer
+    SCOPED_TRACE("accessor reaching past the end of its buffer");
+    json j = cubeGltf(uri, true);
+    j["accessors"][0]["count"] = 800;
+    const std::string p = dir.write("overrun.gltf", j.dump());
+    expectCleanError(loadNoThrow(p), p);
+  }
+  {  // default scene that does not exist
+    SCOPED_TRACE("default scene that does not exist");
+    json j = cubeGltf(uri, true);
+    j["scene"] = 7;
+    const std::string p = dir.write("badscene.gltf", j.dump());
+    expectCleanError(loadNoThrow(p), p);
+  }
+  {  // node referencing itself
+    SCOPED_TRACE("node referencing itself");
+    json j = cubeGltf(uri, true);
+    j["nodes"][1]["children"] = {1};
+    const std::string p = dir.write("cycle.gltf", j.dump());
+    expectCleanError(loadNoThrow(p), p);
+  }
+  {  // buffer file that is not there
+    SCOPED_TRACE("buffer file that is not there");
+    const std::string p = dir.write("nobuf.gltf", cubeGltf("cube.bin", true).dump());
+    expectCleanError(loadNoThrow(p), p);
+  }
+}
