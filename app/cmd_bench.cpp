@@ -7,6 +7,9 @@
 #include <random>
 #include <thread>
 
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
 #include "commands.hpp"
 #include "scene_util.hpp"
 #include "yk6d/model/assets.hpp"
@@ -21,6 +24,9 @@ struct BenchRenderOpts {
   int frames = 400;
   int batch = 8;
   int lights = 3;
+  bool background = true;
+  std::string bg_mode = "copy";
+  bool draw_model = true;
   bool json = false;
 };
 
@@ -32,6 +38,10 @@ nlohmann::json benchRender(const BenchRenderOpts& o) {
   renderer::Renderer r = renderer::RendererBuilder().maxFramesInFlight(o.batch).build().take();
   const renderer::MeshHandle mh = r.addMesh(m.mesh).take();
   const renderer::TextureHandle bg = uploadBackgroundFile(r, defaultBackgroundPath());
+  // The generator's way: the photo is cropped and resized to the frame on CPU threads, then copied in.
+  cv::Mat bg_bgr = cv::imread(defaultBackgroundPath(), cv::IMREAD_COLOR), bg_rgba;
+  cv::resize(bg_bgr, bg_bgr, cv::Size(o.width, o.height), 0, 0, cv::INTER_AREA);
+  cv::cvtColor(bg_bgr, bg_rgba, cv::COLOR_BGR2RGBA);
   // A fixed stream of random poses: the object fills 10-40% of the image height.
   std::mt19937 rng(0);
   std::normal_distribution<double> n(0, 1);
@@ -40,9 +50,11 @@ nlohmann::json benchRender(const BenchRenderOpts& o) {
   const geometry::PinholeCamera cam = defaultCamera(o.width, o.height);
   auto fill = [&](renderer::Frame& f) {
     f.camera = cam;
-    f.background = bg;
+    f.background = o.background && o.bg_mode == "texture" ? bg : renderer::kNoBackground;
+    f.background_pixels = o.background && o.bg_mode == "copy" ? bg_rgba.data : nullptr;
     f.lights = defaultLights(o.lights);
-    f.instances.resize(1);
+    f.instances.resize(o.draw_model ? 1 : 0);
+    if (!o.draw_model) return;
     f.instances[0].mesh = mh;
     f.instances[0].pose.R_m2c = Eigen::Quaterniond(n(rng), n(rng), n(rng), n(rng)).normalized().toRotationMatrix();
     f.instances[0].pose.t_m2c = cam.backProject({u(rng) * o.width, u(rng) * o.height}, dist(rng) * m.diameter);
@@ -75,6 +87,7 @@ nlohmann::json benchRender(const BenchRenderOpts& o) {
   j["triangles"] = m.mesh.triangleCount();
   j["textured"] = m.textured;
   j["lights"] = o.lights;
+  j["background"] = o.background ? o.bg_mode : "none";
   j["frames_per_submit"] = o.batch;
   j["frames"] = done;
   j["fps"] = done / secs;
@@ -96,6 +109,10 @@ void registerBench(CLI::App& app) {
   render->add_option("--frames", o->frames, "Frames to time (after a warm-up batch)")->capture_default_str()->check(CLI::PositiveNumber);
   render->add_option("--batch", o->batch, "Frames per submission")->capture_default_str()->check(CLI::Range(1, 64));
   render->add_option("--lights", o->lights, "Point lights (1-4)")->capture_default_str()->check(CLI::Range(1, 4));
+  render->add_flag("!--no-model", o->draw_model, "Draw no model (measures clears, background and readback alone)");
+  render->add_flag("!--no-background", o->background, "Clear colour instead of a background photo");
+  render->add_option("--background-mode", o->bg_mode, "copy: frame-sized pixels copied in; texture: photo sampled by a shader")
+      ->capture_default_str()->check(CLI::IsMember({"copy", "texture"}));
   render->add_flag("--json", o->json, "Print JSON only");
   render->callback([o]() {
     const nlohmann::json j = benchRender(*o);

@@ -4,12 +4,9 @@
 
 layout(set = 1, binding = 0) uniform sampler2D background_tex;
 layout(location = 0) in vec2 v_ndc01;   // 0..1 across the image
-layout(location = 0) out vec4 out_color;
-layout(location = 1) out float out_depth;
-layout(location = 2) out uint out_id;
+layout(location = 0) out vec4 out_color;  // depth and id attachments keep their clear values (0 = none)
 
 void main() {
-  out_color = vec4(texture(background_tex, pc.uv_rect.xy + v_ndc01 * pc.uv_rect.zw).rgb, 1.0);
-  out_depth = 0.0;  // 0 = no surface
-  out_id = 0u;
+  // Level 0 with bilinear filtering: mip selection per quad costs more than the whole mesh pass on lavapipe.
+  out_color = vec4(textureLod(background_tex, pc.uv_rect.xy + v_ndc01 * pc.uv_rect.zw, 0.0).rgb, 1.0);
 }

@@ -474,3 +474,36 @@ TEST_F(RendererTest, BadInputIsAnErrorNotACrash) {
   ASSERT_FALSE(none.ok());
   EXPECT_NE(none.error().find("no device matches"), std::string::npos) << none.error();
 }
+
+TEST_F(RendererTest, BackgroundsLandPixelExact) {
+  Shared& sh = shared();
+  const int W = 333, H = 257;
+  std::mt19937 rng(3);
+  std::uniform_int_distribution<int> byte(0, 255);
+  std::vector<std::uint8_t> img(static_cast<size_t>(W) * H * 4);
+  for (size_t i = 0; i < img.size(); ++i) img[i] = (i % 4 == 3) ? 255 : static_cast<std::uint8_t>(byte(rng));
+  const renderer::TextureHandle tex = sh.r.addBackground(W, H, img.data()).take();
+  renderer::Frame f = makeFrame(PinholeCamera::fromIntrinsics(300, 300, 166, 128, W, H));
+  renderer::Instance inst;
+  inst.mesh = sh.handles[4];
+  inst.pose.t_m2c = {0, 0, 0.5};
+  f.instances.push_back(inst);
+  renderer::Frame f_copy = f, f_tex = f;
+  f_copy.background_pixels = img.data();
+  f_tex.background = tex;  // same size, full window: bilinear at texel centres returns the texels themselves
+  auto out = sh.r.render({f_copy, f_tex}).take();
+  for (int which = 0; which < 2; ++which) {
+    size_t bg_pixels = 0, mismatches = 0, fg = 0;
+    for (size_t p = 0; p < static_cast<size_t>(W) * H; ++p) {
+      if (out[which].ids[p] != 0) { ++fg; continue; }
+      ++bg_pixels;
+      for (int c = 0; c < 3; ++c) mismatches += std::abs(out[which].rgba[p * 4 + c] - img[p * 4 + c]) > 1;
+      EXPECT_EQ(out[which].depth[p], 0.0f);
+    }
+    EXPECT_GT(fg, 500u) << "the model must be drawn over the background";
+    EXPECT_GT(bg_pixels, 50000u);
+    EXPECT_EQ(mismatches, 0u) << (which == 0 ? "copied" : "sampled") << " background differs from its source";
+  }
+  // Both paths give the same frame.
+  EXPECT_EQ(out[0].ids, out[1].ids);
+}

@@ -128,6 +128,7 @@ struct Slot {
   Image color, depth_metric, ids, zbuffer;
   VkFramebuffer framebuffer = VK_NULL_HANDLE;
   Buffer readback;  // color | depth | ids, tightly packed
+  Buffer upload;    // Frame::background_pixels staged for the copy into the colour target
   Buffer uniforms;  // FrameUniforms + DrawData[max_draws]
   VkDescriptorSet set0 = VK_NULL_HANDLE;
 };
@@ -161,8 +162,14 @@ struct Renderer::Impl {
 
   VkDescriptorSetLayout set0_layout = VK_NULL_HANDLE, set1_layout = VK_NULL_HANDLE;
   VkPipelineLayout pipeline_layout = VK_NULL_HANDLE;
-  VkRenderPass render_pass = VK_NULL_HANDLE;
-  VkPipeline pipe_opaque = VK_NULL_HANDLE, pipe_blend = VK_NULL_HANDLE, pipe_background = VK_NULL_HANDLE;
+  VkRenderPass render_pass = VK_NULL_HANDLE;       // clears every attachment
+  VkRenderPass render_pass_load = VK_NULL_HANDLE;  // keeps the colour target (background copied in first)
+  VkPipeline pipe_background = VK_NULL_HANDLE;
+  struct MeshPipelines {
+    VkPipeline opaque = VK_NULL_HANDLE, blend = VK_NULL_HANDLE;
+  };
+  MeshPipelines mesh_pipes[kMaxLights + 1];  // by light count (specialisation constant), built on first use
+  VkShaderModule mesh_vs = VK_NULL_HANDLE, mesh_gs = VK_NULL_HANDLE, mesh_fs = VK_NULL_HANDLE;
   VkSampler sampler_repeat = VK_NULL_HANDLE, sampler_clamp = VK_NULL_HANDLE;
   VkDescriptorPool slot_pool = VK_NULL_HANDLE;
   std::vector<VkDescriptorPool> texture_pools;
@@ -499,7 +506,12 @@ struct Renderer::Impl {
     }
   }
 
-  void createRenderPass() {
+  void createRenderPasses() {
+    render_pass = createRenderPass(/*load_color=*/false);
+    render_pass_load = createRenderPass(/*load_color=*/true);
+  }
+
+  VkRenderPass createRenderPass(bool load_color) {
     VkAttachmentDescription att[4]{};
     const VkFormat formats[4] = {kColorFormat, kDepthMetricFormat, kIdFormat, kZBufferFormat};
     for (int i = 0; i < 4; ++i) {
@@ -512,6 +524,10 @@ struct Renderer::Impl {
       att[i].initialLayout = VK_IMAGE_LAYOUT_UNDEFINED;
       att[i].finalLayout = i < 3 ? VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL : VK_IMAGE_LAYOUT_DEPTH_STENCIL_ATTACHMENT_OPTIMAL;
     }
+    if (load_color) {
+      att[0].loadOp = VK_ATTACHMENT_LOAD_OP_LOAD;
+      att[0].initialLayout = VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL;
+    }
     VkAttachmentReference color_refs[3] = {{0, VK_IMAGE_LAYOUT_COLOR_ATTACHMENT_OPTIMAL},
                                            {1, VK_IMAGE_LAYOUT_COLOR_ATTACHMENT_OPTIMAL},
                                            {2, VK_IMAGE_LAYOUT_COLOR_ATTACHMENT_OPTIMAL}};
@@ -522,14 +538,14 @@ struct Renderer::Impl {
     sub.pColorAttachments = color_refs;
     sub.pDepthStencilAttachment = &depth_ref;
     VkSubpassDependency deps[2]{};
-    // Previous copies out of these images finish before the next frame in the slot writes them.
+    // Previous copies out of these images (and the background copy in) finish before the pass writes them.
     deps[0].srcSubpass = VK_SUBPASS_EXTERNAL;
     deps[0].dstSubpass = 0;
     deps[0].srcStageMask = VK_PIPELINE_STAGE_TRANSFER_BIT | VK_PIPELINE_STAGE_LATE_FRAGMENT_TESTS_BIT;
     deps[0].dstStageMask = VK_PIPELINE_STAGE_COLOR_ATTACHMENT_OUTPUT_BIT | VK_PIPELINE_STAGE_EARLY_FRAGMENT_TESTS_BIT;
-    deps[0].srcAccessMask = VK_ACCESS_TRANSFER_READ_BIT | VK_ACCESS_DEPTH_STENCIL_ATTACHMENT_WRITE_BIT;
-    deps[0].dstAccessMask = VK_ACCESS_COLOR_ATTACHMENT_WRITE_BIT | VK_ACCESS_DEPTH_STENCIL_ATTACHMENT_READ_BIT |
-                            VK_ACCESS_DEPTH_STENCIL_ATTACHMENT_WRITE_BIT;
+    deps[0].srcAccessMask = VK_ACCESS_TRANSFER_READ_BIT | VK_ACCESS_TRANSFER_WRITE_BIT | VK_ACCESS_DEPTH_STENCIL_ATTACHMENT_WRITE_BIT;
+    deps[0].dstAccessMask = VK_ACCESS_COLOR_ATTACHMENT_READ_BIT | VK_ACCESS_COLOR_ATTACHMENT_WRITE_BIT |
+                            VK_ACCESS_DEPTH_STENCIL_ATTACHMENT_READ_BIT | VK_ACCESS_DEPTH_STENCIL_ATTACHMENT_WRITE_BIT;
     // Attachment writes finish before the copy to the readback buffer.
     deps[1].srcSubpass = 0;
     deps[1].dstSubpass = VK_SUBPASS_EXTERNAL;
@@ -544,16 +560,21 @@ struct Renderer::Impl {
     ci.pSubpasses = &sub;
     ci.dependencyCount = 2;
     ci.pDependencies = deps;
-    check(vkCreateRenderPass(device, &ci, nullptr, &render_pass), "vkCreateRenderPass");
+    VkRenderPass rp;
+    check(vkCreateRenderPass(device, &ci, nullptr, &rp), "vkCreateRenderPass");
     VkDevice dev = device;
-    VkRenderPass rp = render_pass;
     deletion.push([dev, rp]() { vkDestroyRenderPass(dev, rp, nullptr); });
+    return rp;
   }
 
-  VkPipeline createPipeline(VkShaderModule vs, VkShaderModule gs, VkShaderModule fs, bool mesh, bool blend) {
+  VkPipeline createPipeline(VkShaderModule vs, VkShaderModule gs, VkShaderModule fs, bool mesh, bool blend, int num_lights = 0) {
     VkPipelineShaderStageCreateInfo stages[3] = {vkinit::shaderStage(VK_SHADER_STAGE_VERTEX_BIT, vs),
                                                  vkinit::shaderStage(VK_SHADER_STAGE_FRAGMENT_BIT, fs),
                                                  vkinit::shaderStage(VK_SHADER_STAGE_GEOMETRY_BIT, gs)};
+    const std::int32_t lights_const = num_lights;
+    VkSpecializationMapEntry spec_entry{0, 0, sizeof(std::int32_t)};
+    VkSpecializationInfo spec{1, &spec_entry, sizeof(std::int32_t), &lights_const};
+    if (mesh) stages[1].pSpecializationInfo = &spec;
     VkVertexInputBindingDescription binding{0, sizeof(gpu::Vertex), VK_VERTEX_INPUT_RATE_VERTEX};
     VkVertexInputAttributeDescription attrs[4] = {
         {0, 0, VK_FORMAT_R32G32B32_SFLOAT, offsetof(gpu::Vertex, pos)},
@@ -585,6 +606,7 @@ struct Renderer::Impl {
     ds.depthCompareOp = VK_COMPARE_OP_LESS;
     VkPipelineColorBlendAttachmentState cb[3]{};
     for (auto& c : cb) c.colorWriteMask = 0xf;
+    if (!mesh) cb[1].colorWriteMask = cb[2].colorWriteMask = 0;  // background: depth and id stay cleared
     if (blend) {
       cb[0].blendEnable = VK_TRUE;
       cb[0].srcColorBlendFactor = VK_BLEND_FACTOR_SRC_ALPHA;
@@ -622,21 +644,29 @@ struct Renderer::Impl {
   }
 
   void createPipelines() {
-    DeletionQueue modules;  // shader modules are only needed while pipelines are created
-    VkShaderModule mv = shaderModule(spv_mesh_vert, sizeof(spv_mesh_vert), "mesh.vert", modules);
-    VkShaderModule mg = VK_NULL_HANDLE, mf;
+    // Mesh shader modules stay alive: mesh pipelines are built per light count on first use.
+    mesh_vs = shaderModule(spv_mesh_vert, sizeof(spv_mesh_vert), "mesh.vert", deletion);
     if (geometry_stage) {
-      mg = shaderModule(spv_mesh_geom, sizeof(spv_mesh_geom), "mesh.geom", modules);
-      mf = shaderModule(spv_mesh_frag, sizeof(spv_mesh_frag), "mesh.frag", modules);
+      mesh_gs = shaderModule(spv_mesh_geom, sizeof(spv_mesh_geom), "mesh.geom", deletion);
+      mesh_fs = shaderModule(spv_mesh_frag, sizeof(spv_mesh_frag), "mesh.frag", deletion);
     } else {
-      mf = shaderModule(spv_mesh_frag_nogeom, sizeof(spv_mesh_frag_nogeom), "mesh.frag (no geometry stage)", modules);
+      mesh_fs = shaderModule(spv_mesh_frag_nogeom, sizeof(spv_mesh_frag_nogeom), "mesh.frag (no geometry stage)", deletion);
     }
+    DeletionQueue modules;
     VkShaderModule bv = shaderModule(spv_background_vert, sizeof(spv_background_vert), "background.vert", modules);
     VkShaderModule bf = shaderModule(spv_background_frag, sizeof(spv_background_frag), "background.frag", modules);
-    pipe_opaque = createPipeline(mv, mg, mf, /*mesh=*/true, /*blend=*/false);
-    pipe_blend = independent_blend ? createPipeline(mv, mg, mf, /*mesh=*/true, /*blend=*/true) : pipe_opaque;
     pipe_background = createPipeline(bv, VK_NULL_HANDLE, bf, /*mesh=*/false, /*blend=*/false);
     modules.flush();
+    meshPipelines(1);  // the common case, so the first frame does not pay for it
+  }
+
+  const MeshPipelines& meshPipelines(int num_lights) {
+    MeshPipelines& p = mesh_pipes[num_lights];
+    if (!p.opaque) {
+      p.opaque = createPipeline(mesh_vs, mesh_gs, mesh_fs, /*mesh=*/true, /*blend=*/false, num_lights);
+      p.blend = independent_blend ? createPipeline(mesh_vs, mesh_gs, mesh_fs, /*mesh=*/true, /*blend=*/true, num_lights) : p.opaque;
+    }
+    return p;
   }
 
   void createSlotResources() {
@@ -846,7 +876,7 @@ struct Renderer::Impl {
     const VkDeviceSize pixels = static_cast<VkDeviceSize>(ext.width) * ext.height;
     for (Slot& s : slots) {
       const VkImageUsageFlags att = VK_IMAGE_USAGE_COLOR_ATTACHMENT_BIT | VK_IMAGE_USAGE_TRANSFER_SRC_BIT;
-      s.color = createImage(kColorFormat, att, ext, VK_IMAGE_ASPECT_COLOR_BIT, 1, targets_deletion);
+      s.color = createImage(kColorFormat, att | VK_IMAGE_USAGE_TRANSFER_DST_BIT, ext, VK_IMAGE_ASPECT_COLOR_BIT, 1, targets_deletion);
       s.depth_metric = createImage(kDepthMetricFormat, att, ext, VK_IMAGE_ASPECT_COLOR_BIT, 1, targets_deletion);
       s.ids = createImage(kIdFormat, att, ext, VK_IMAGE_ASPECT_COLOR_BIT, 1, targets_deletion);
       s.zbuffer = createImage(kZBufferFormat, VK_IMAGE_USAGE_DEPTH_STENCIL_ATTACHMENT_BIT, ext, VK_IMAGE_ASPECT_DEPTH_BIT, 1, targets_deletion);
@@ -863,6 +893,7 @@ struct Renderer::Impl {
       VkFramebuffer fb = s.framebuffer;
       targets_deletion.push([dev, fb]() { vkDestroyFramebuffer(dev, fb, nullptr); });
       s.readback = createBuffer(pixels * (4 + 4 + 2), VK_BUFFER_USAGE_TRANSFER_DST_BIT, true, targets_deletion);
+      s.upload = createBuffer(pixels * 4, VK_BUFFER_USAGE_TRANSFER_SRC_BIT, true, targets_deletion);
     }
   }
 
@@ -952,8 +983,21 @@ struct Renderer::Impl {
     clears[1].color = {{0.0f, 0.0f, 0.0f, 0.0f}};
     clears[2].color.uint32[0] = 0;
     clears[3].depthStencil = {1.0f, 0};
+    const bool copy_background = f.background_pixels != nullptr;
+    if (copy_background) {
+      const VkDeviceSize bytes = static_cast<VkDeviceSize>(extent.width) * extent.height * 4;
+      std::memcpy(s.upload.mapped, f.background_pixels, bytes);
+      flushBuffer(s.upload);
+      auto to_dst = vkinit::imageBarrier(s.color.image, VK_IMAGE_LAYOUT_UNDEFINED, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL,
+                                         VK_ACCESS_TRANSFER_READ_BIT, VK_ACCESS_TRANSFER_WRITE_BIT);
+      vkCmdPipelineBarrier(cmd, VK_PIPELINE_STAGE_TRANSFER_BIT, VK_PIPELINE_STAGE_TRANSFER_BIT, 0, 0, nullptr, 0, nullptr, 1, &to_dst);
+      VkBufferImageCopy bc{};
+      bc.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1};
+      bc.imageExtent = {extent.width, extent.height, 1};
+      vkCmdCopyBufferToImage(cmd, s.upload.buffer, s.color.image, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 1, &bc);
+    }
     VkRenderPassBeginInfo rb{VK_STRUCTURE_TYPE_RENDER_PASS_BEGIN_INFO};
-    rb.renderPass = render_pass;
+    rb.renderPass = copy_background ? render_pass_load : render_pass;
     rb.framebuffer = s.framebuffer;
     rb.renderArea = {{0, 0}, extent};
     rb.clearValueCount = 4;
@@ -964,7 +1008,7 @@ struct Renderer::Impl {
     vkCmdSetViewport(cmd, 0, 1, &vp);
     vkCmdSetScissor(cmd, 0, 1, &sc);
     gpu::PushConstants pc{};
-    if (f.background != kNoBackground) {
+    if (!copy_background && f.background != kNoBackground) {
       vkCmdBindPipeline(cmd, VK_PIPELINE_BIND_POINT_GRAPHICS, pipe_background);
       VkDescriptorSet sets[2] = {s.set0, textures[backgrounds[f.background]].set};
       vkCmdBindDescriptorSets(cmd, VK_PIPELINE_BIND_POINT_GRAPHICS, pipeline_layout, 0, 2, sets, 0, nullptr);
@@ -972,10 +1016,11 @@ struct Renderer::Impl {
       vkCmdPushConstants(cmd, pipeline_layout, VK_SHADER_STAGE_VERTEX_BIT | VK_SHADER_STAGE_FRAGMENT_BIT, 0, sizeof pc, &pc);
       vkCmdDraw(cmd, 3, 1, 0, 0);
     }
+    const MeshPipelines& pipes = meshPipelines(static_cast<int>(f.lights.size()));
     for (int pass = 0; pass < 2; ++pass) {
       const auto& list = pass == 0 ? opaque : blended;
       if (list.empty()) continue;
-      vkCmdBindPipeline(cmd, VK_PIPELINE_BIND_POINT_GRAPHICS, pass == 0 ? pipe_opaque : pipe_blend);
+      vkCmdBindPipeline(cmd, VK_PIPELINE_BIND_POINT_GRAPHICS, pass == 0 ? pipes.opaque : pipes.blend);
       vkCmdBindDescriptorSets(cmd, VK_PIPELINE_BIND_POINT_GRAPHICS, pipeline_layout, 0, 1, &s.set0, 0, nullptr);
       std::uint32_t bound_mesh = UINT32_MAX;
       int bound_tex = -2;
@@ -1122,7 +1167,7 @@ Result<Renderer> RendererBuilder::build() const {
     impl->pickDevice(pref);
     impl->createDevice();
     impl->createLayouts();
-    impl->createRenderPass();
+    impl->createRenderPasses();
     impl->createPipelines();
     impl->createSlotResources();
     const std::uint8_t white[4] = {255, 255, 255, 255};

@@ -46,6 +46,10 @@ struct Frame {
   TextureHandle background = kNoBackground;
   // Window of the background texture stretched over the image, in texture uv (0..1): x0, y0, width, height.
   Eigen::Vector4f background_uv = Eigen::Vector4f(0, 0, 1, 1);
+  // Alternative to a texture: an image of exactly the frame's size (RGBA8, row-major, top row first), copied
+  // into the colour target instead of drawn; several times cheaper on lavapipe than sampling a texture. Must
+  // stay valid during render(). Takes precedence over `background`.
+  const std::uint8_t* background_pixels = nullptr;
   Eigen::Vector3f clear_color = Eigen::Vector3f::Zero();  // used without a background
   Eigen::Vector3f ambient = Eigen::Vector3f::Constant(0.25f);
   std::vector<Light> lights;       // at most kMaxLights
