@@ -9,5 +9,6 @@ namespace yk6d::app {
 void registerInfo(CLI::App& app);
 void registerRender(CLI::App& app);
 void registerBench(CLI::App& app);
+void registerGenerate(CLI::App& app);
 
 }  // namespace yk6d::app

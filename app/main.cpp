@@ -1,7 +1,9 @@
 #include <CLI/CLI.hpp>
 
+#include <algorithm>
 #include <cstdio>
 #include <exception>
+#include <string>
 
 #include "commands.hpp"
 #include "yk6d/core/result.hpp"
@@ -12,11 +14,17 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", "yk6d 0.1.0");
   yk6d::app::registerInfo(app);
   yk6d::app::registerRender(app);
+  yk6d::app::registerGenerate(app);
   yk6d::app::registerBench(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e) == 0 ? 0 : 2;
+    if (e.get_exit_code() == 0) return app.exit(e);  // --help, --version
+    // One line, like every other error (app.exit() would add "Run with --help for more information.").
+    std::string msg = e.what();
+    std::replace(msg.begin(), msg.end(), '\n', ' ');
+    std::fprintf(stderr, "error: %s\n", msg.c_str());
+    return 2;
   } catch (const yk6d::Failure& e) {
     std::fprintf(stderr, "error: %s\n", e.what());
     return 2;

@@ -22,7 +22,7 @@ packages=(
   libeigen3-dev libnanoflann-dev            # geometry
   libassimp-dev libtinygltf-dev             # model loading
   libopencv-dev                             # images, reference projections in tests
-  nlohmann-json3-dev libcli11-dev           # JSON, CLI
+  nlohmann-json3-dev libcli11-dev libyaml-cpp-dev  # JSON, CLI, configs
   libvulkan-dev mesa-vulkan-drivers glslang-tools vulkan-validationlayers  # renderer (lavapipe on CPU)
   libgtest-dev                              # tests
 )

@@ -13,10 +13,8 @@ endfunction()
 yk6d_add_test(test_geometry test_geometry.cpp)
 target_link_libraries(test_geometry PRIVATE yk6d_geometry opencv_core opencv_calib3d opencv_imgproc)
 
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/test_model.cpp)  # TEMP while test_model.cpp is written
 yk6d_add_test(test_model test_model.cpp)
 target_link_libraries(test_model PRIVATE yk6d_model nlohmann_json::nlohmann_json)
-endif()
 
 # CLI behaviour: help, `info --json` keys and values, exit code 2 and a one-line error on bad input.
 add_test(NAME cli_help COMMAND yk6d --help)

@@ -76,6 +76,29 @@ sym=$("$YK6D" info desklamp --json 2>/dev/null | tr -d ' \n\t')
 grep -q '"continuous":\[{"axis":\[0\(\.0\)\?,1\(\.0\)\?,0\(\.0\)\?\]' <<<"$sym" && pass ||
   fail "desklamp should be continuous about Y: $(grep -o '"symmetries":.*' <<<"$sym")"
 
+# ---- a glTF file (catches tinygltf being shadowed by libdraco's copy at link time) ------------------------
+# Box (0,0,0)-(0.1,0.2,0.3) m, 8 float positions + 36 uint16 indices, under a node scaled by (2, 1, 1):
+# 0.2 x 0.2 x 0.3 m, diameter sqrt(0.17) = 0.412311 m.
+cat >"$TMP/box.gltf" <<'GLTF'
+{"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}],
+ "nodes": [{"translation": [1, 2, 3], "scale": [2, 1, 1], "mesh": 0}],
+ "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]}],
+ "buffers": [{"byteLength": 168, "uri": "data:application/octet-stream;base64,AAAAAAAAAAAAAAAAzczMPQAAAAAAAAAAAAAAAM3MTD4AAAAAzczMPc3MTD4AAAAAAAAAAAAAAACamZk+zczMPQAAAACamZk+AAAAAM3MTD6amZk+zczMPc3MTD6amZk+AAACAAYAAAAGAAQAAQAFAAcAAQAHAAMAAAAEAAUAAAAFAAEAAgADAAcAAgAHAAYAAAABAAMAAAADAAIABAAGAAcABAAHAAUA"}],
+ "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 96}, {"buffer": 0, "byteOffset": 96, "byteLength": 72}],
+ "accessors": [{"bufferView": 0, "componentType": 5126, "count": 8, "type": "VEC3", "min": [0, 0, 0], "max": [0.1, 0.2, 0.3]},
+               {"bufferView": 1, "componentType": 5123, "count": 36, "type": "SCALAR"}]}
+GLTF
+gjson=$("$YK6D" info "$TMP/box.gltf" --json 2>"$TMP/err")
+rc=$?
+[[ $rc -eq 0 ]] && pass || fail "info box.gltf exited with $rc: $(cat "$TMP/err")"
+flat=$(tr -d ' \n\t' <<<"$gjson")
+[[ "$(scalar faces)" == 12 && "$(scalar vertices)" == 8 && "$(scalar unit)" == '"m"' ]] && pass ||
+  fail "box.gltf: faces '$(scalar faces)' vertices '$(scalar vertices)' unit '$(scalar unit)', expected 12, 8, \"m\""
+read -r sx sy sz <<<"$(array3 size)"
+in_range "${sx:-x}" 0.199999 0.200001 && in_range "${sy:-x}" 0.199999 0.200001 && in_range "${sz:-x}" 0.299999 0.300001 &&
+  in_range "$(scalar diameter)" 0.412310 0.412312 && pass ||
+  fail "box.gltf: size '$sx $sy $sz' diameter '$(scalar diameter)', expected 0.2 0.2 0.3 and 0.412311"
+
 # ---- bad input: exit code 2, exactly one line on stderr naming the file -----------------------------------
 # expect_error NAME_IN_MESSAGE ARGS...
 expect_error() {

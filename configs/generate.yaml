@@ -1,0 +1,67 @@
+# yk6d generate: synthetic BOP dataset / training stream. Every key can be overridden on the command line as
+# key=value (lists as a,b,c). Lengths in metres, angles in degrees, image sizes in pixels.
+
+# --- objects
+assets: ""                     # asset folder with models/models.json ("" = the bundled assets/)
+objects: [woodToy]             # target objects: asset names or mesh paths (a path may end in :mm, :cm or :m)
+obj_ids: []                    # BOP obj_id of each target object (default 1, 2, ... in the order above)
+distractors: [tetrapak, iphone, kalender, teddyBear, kitchenaid, mamadeira, desklamp]  # pool drawn from; [] for none
+targets_per_image: 1           # target instances per image (drawn from objects, uniformly)
+distractors_per_image: 2       # distractor instances per image
+
+# --- camera (defaults: LINEMOD's Kinect)
+width: 640                     # image width
+height: 480                    # image height
+fx: 572.4114                   # focal length x (pixels)
+fy: 573.57043                  # focal length y (pixels)
+cx: 325.2611                   # principal point x (pixels, pixel centres at integers)
+cy: 242.04899                  # principal point y
+k_jitter: 0.0                  # per image: fx, fy scaled by 1 +- k_jitter; cx, cy moved by +- k_jitter x size
+
+# --- poses
+d_min: 0.4                     # nearest target depth t_z (also sigma = 0)
+d_max: 1.2                     # farthest target depth t_z (sigma = 1)
+rotation: uniform              # uniform: Haar-uniform on SO(3); view_sphere: camera on a sphere + in-plane angle
+elevation_min: -90             # view_sphere: lowest camera elevation above the model's x-z plane
+elevation_max: 90              # view_sphere: highest camera elevation
+inplane_max: 180               # view_sphere: in-plane angle drawn from +- this
+margin: 0.05                   # target centres stay inside the image by this fraction of its width/height
+distractor_d_min: 0.3          # distractor depth range (may be nearer than targets: occluders)
+distractor_d_max: 1.5
+distractor_margin: -0.1        # negative: distractors may sit partly outside the image
+
+# --- lights and materials
+lights_min: 1                  # point lights per image, at least
+lights_max: 4                  # at most (<= 8)
+light_distance_min: 0.5        # light distance from the camera
+light_distance_max: 2.0
+light_intensity_min: 0.3
+light_intensity_max: 1.0
+light_color_jitter: 0.15       # rgb of each light: 1 +- this
+ambient_min: 0.1               # ambient light level
+ambient_max: 0.4
+material_jitter: 0.15          # per instance: diffuse gain 1 +- this (per channel)
+specular_min: 0.3              # per instance: specular gain range
+specular_max: 1.5
+
+# --- background
+backgrounds: ""                # folder of images, searched recursively ("" = the bundled assets/backgrounds)
+background_cache: 256          # decoded background images kept in memory
+background_crop_min: 0.5       # random crop: side at least this fraction of the largest crop of the image's aspect
+
+# --- augmentations (the paper's, on the composited image)
+hsv_h: 0.015                   # hue gain (fraction of the hue circle), as Ultralytics
+hsv_s: 0.7                     # saturation gain
+hsv_v: 0.4                     # value gain
+inplane_rotation: 0.0          # image rotated by theta in +- this about the principal axis (H = K Rz K^-1)
+blur_prob: 0.1                 # probability of a Gaussian blur
+blur_sigma_max: 1.2            # blur sigma (pixels) drawn from (0, this]
+noise_std: 2.0                 # Gaussian pixel noise (0..255 scale); 0 = off
+
+# --- labels and output
+visib_tolerance: 0.01          # keypoint occluded when the surface at its pixel is nearer by more than this
+split: train_synt              # BOP split folder name
+images_per_scene: 1000         # images per scene folder (BOP: at most 1000); shards split by scene
+jpeg_quality: 95               # rgb/ JPEG quality; 0 = PNG
+depth_scale: 0.1               # depth PNG unit in mm (0.1 mm steps, up to 6.5 m)
+threads: 0                     # CPU worker threads (0 = number of cores)

@@ -1,0 +1,22 @@
+// The paper's augmentations, applied to a labelled sample so that its labels stay exact.
+#pragma once
+
+#include <cstdint>
+
+#include <opencv2/core.hpp>
+
+#include "yk6d/generator/labels.hpp"
+
+namespace yk6d::generator {
+
+// Ultralytics-style HSV jitter: hue shifted by dh (fraction of the circle), saturation and value scaled.
+void applyHsv(cv::Mat& bgr, double dh, double s_gain, double v_gain);
+void applyBlur(cv::Mat& bgr, double sigma_px);
+void applyNoise(cv::Mat& bgr, double std_0_255, std::uint64_t seed);
+
+// In-plane rotation by theta about the optical axis (paper, eq. homo): the image, depth and masks move by
+// H = K R_z(theta) K^-1 (depth values are unchanged, since R_z keeps every z), poses become (R_z R, R_z t),
+// keypoints move by H, and their visibility and the mask statistics are recomputed. K is unchanged.
+void rotateInPlane(Sample& s, double theta_rad, double visib_tolerance_m);
+
+}  // namespace yk6d::generator

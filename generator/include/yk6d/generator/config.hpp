@@ -1,0 +1,67 @@
+// Generator configuration: configs/generate.yaml documents every key (its defaults are compiled in), a user
+// YAML file overrides some, and key=value arguments override those.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "yk6d/core/result.hpp"
+
+namespace yk6d::generator {
+
+struct GeneratorConfig {
+  // objects
+  std::string assets;
+  std::vector<std::string> objects{"woodToy"};
+  std::vector<int> obj_ids;
+  std::vector<std::string> distractors;
+  int targets_per_image = 1;
+  int distractors_per_image = 2;
+  // camera
+  int width = 640, height = 480;
+  double fx = 572.4114, fy = 573.57043, cx = 325.2611, cy = 242.04899;
+  double k_jitter = 0.0;
+  // poses
+  double d_min = 0.4, d_max = 1.2;
+  std::string rotation = "uniform";
+  double elevation_min = -90, elevation_max = 90, inplane_max = 180;
+  double margin = 0.05;
+  double distractor_d_min = 0.3, distractor_d_max = 1.5, distractor_margin = -0.1;
+  // lights and materials
+  int lights_min = 1, lights_max = 4;
+  double light_distance_min = 0.5, light_distance_max = 2.0;
+  double light_intensity_min = 0.3, light_intensity_max = 1.0, light_color_jitter = 0.15;
+  double ambient_min = 0.1, ambient_max = 0.4;
+  double material_jitter = 0.15, specular_min = 0.3, specular_max = 1.5;
+  // background
+  std::string backgrounds;
+  int background_cache = 256;
+  double background_crop_min = 0.5;
+  // augmentations
+  double hsv_h = 0.015, hsv_s = 0.7, hsv_v = 0.4;
+  double inplane_rotation = 0.0;
+  double blur_prob = 0.1, blur_sigma_max = 1.2;
+  double noise_std = 2.0;
+  // labels and output
+  double visib_tolerance = 0.01;
+  std::string split = "train_synt";
+  int images_per_scene = 1000;
+  int jpeg_quality = 95;
+  double depth_scale = 0.1;
+  int threads = 0;
+
+  // Range and consistency checks; errors name the key.
+  Result<bool> validate() const;
+};
+
+// The compiled-in configs/generate.yaml.
+const char* defaultConfigYaml();
+
+// defaults <- file (if not empty) <- overrides ("key=value"). Unknown keys and bad values are errors that
+// name the file (or "command line") and the key.
+Result<GeneratorConfig> loadConfig(const std::string& file, const std::vector<std::string>& overrides = {});
+
+// The effective configuration as YAML (written next to datasets and runs).
+std::string toYaml(const GeneratorConfig& c);
+
+}  // namespace yk6d::generator

@@ -1,0 +1,72 @@
+// The synthetic-data factory: samples scenes, renders them, labels and augments them.
+//
+//   Generator g = Generator::create(cfg, /*seed=*/0).take();
+//   auto rendered = g.render({0, 1, 2, 3});          // render thread (owns the Vulkan renderer)
+//   Sample s = g.finish(std::move(rendered[0]));     // any thread: labels, augmentation
+//
+// Image i depends only on (config, seed, i): the same whatever the batch, thread count, shard or resume point.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "yk6d/core/result.hpp"
+#include "yk6d/generator/config.hpp"
+#include "yk6d/generator/labels.hpp"
+#include "yk6d/generator/scene.hpp"
+#include "yk6d/model/model.hpp"
+
+namespace yk6d::generator {
+
+// Output of the render stage for one image; finish() turns it into a Sample.
+struct RenderedImage {
+  std::int64_t index = 0;
+  SceneSpec spec;
+  cv::Mat rgb;                  // CV_8UC3 BGR
+  cv::Mat depth;                // CV_32F metres
+  cv::Mat ids;                  // CV_16U instance ids: targets 1..n, distractors after
+  std::vector<cv::Mat> amodal;  // per target: CV_8U 0/255 amodal mask (rendered alone, or = visible if unoccluded)
+};
+
+struct GeneratorStats {
+  std::atomic<std::int64_t> images{0};
+  std::atomic<std::int64_t> amodal_renders{0};
+  std::atomic<std::int64_t> unreadable_backgrounds{0};
+  std::atomic<std::int64_t> invisible_targets{0};
+};
+
+class Generator {
+ public:
+  static Result<Generator> create(const GeneratorConfig& cfg, std::uint64_t seed);
+  Generator(Generator&&) noexcept;
+  Generator& operator=(Generator&&) noexcept;
+  ~Generator();
+
+  // Render stage: one thread at a time (the renderer is not thread-safe). Batches of up to 8 pay best.
+  Result<std::vector<RenderedImage>> render(const std::vector<std::int64_t>& indices);
+  // Labels and augmentation; thread-safe.
+  Sample finish(RenderedImage&& r) const;
+  // render + finish for a few images (tests, tools).
+  Result<std::vector<Sample>> generate(const std::vector<std::int64_t>& indices);
+
+  const GeneratorConfig& config() const;
+  // Target models and their BOP obj_ids, in config order.
+  const std::vector<model::Model>& targets() const;
+  const std::vector<int>& objIds() const;
+  const std::vector<std::string>& backgroundFiles() const;
+  const GeneratorStats& stats() const;
+  std::string deviceName() const;
+
+ private:
+  struct Impl;
+  explicit Generator(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+// Lists image files (jpg, jpeg, png, bmp, tif, tiff, webp) under a folder, recursively, sorted.
+Result<std::vector<std::string>> listImages(const std::string& folder);
+
+}  // namespace yk6d::generator

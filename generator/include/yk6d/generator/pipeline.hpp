@@ -1,0 +1,53 @@
+// Running the generator at speed: one render thread feeds CPU workers through a bounded queue.
+//   runPipeline: every index once, samples handed to a sink on the workers (the BOP writer uses this).
+//   Stream: the same samples, in index order, pulled one by one from a bounded buffer (the trainer uses this).
+#pragma once
+
+#include <atomic>
+#include <condition_variable>
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <thread>
+#include <vector>
+
+#include "yk6d/generator/generator.hpp"
+
+namespace yk6d::generator {
+
+// Renders `indices` in batches on the calling thread and finishes them on `workers` threads, calling `sink`
+// (from a worker; samples arrive out of order). Stops at the first error (from rendering or the sink) or when
+// `cancelled` returns true, and returns that error.
+Result<bool> runPipeline(Generator& g, const std::vector<std::int64_t>& indices, int workers,
+                         const std::function<Result<bool>(Sample&&)>& sink, const std::function<bool()>& cancelled = {});
+
+// In-memory stream of samples [first, first + count) (count < 0: endless), in index order, exactly those the
+// BOP writer would write for the same config and seed. Producer threads run ahead by at most `capacity`.
+class Stream {
+ public:
+  Stream(std::shared_ptr<Generator> g, std::int64_t first, std::int64_t count, int workers = 0, int capacity = 32);
+  ~Stream();
+  Stream(const Stream&) = delete;
+  Stream& operator=(const Stream&) = delete;
+
+  // Next sample; nullopt once `count` samples were taken. Throws Failure if generation failed.
+  std::optional<Sample> next();
+
+ private:
+  std::shared_ptr<Generator> g_;
+  std::int64_t first_, count_, next_;
+  int capacity_;
+  std::mutex mu_;
+  std::condition_variable cv_;
+  std::map<std::int64_t, Sample> ready_;
+  std::optional<std::string> error_;
+  std::atomic<bool> stop_{false};
+  std::thread producer_;
+};
+
+int defaultWorkers();
+
+}  // namespace yk6d::generator

@@ -1,0 +1,186 @@
+#include "yk6d/generator/config.hpp"
+
+#include <yaml-cpp/yaml.h>
+
+#include <fstream>
+#include <functional>
+#include <map>
+#include <sstream>
+
+#include "generate_yaml.hpp"  // generated from configs/generate.yaml
+
+namespace yk6d::generator {
+
+namespace {
+
+// One table maps each key to its field, so parsing, overrides and printing never disagree.
+struct FieldRef {
+  std::function<void(const YAML::Node&)> set;
+  std::function<void(YAML::Emitter&)> emit;
+};
+
+template <typename T>
+FieldRef field(T& v) {
+  return {[&v](const YAML::Node& n) {
+            if constexpr (std::is_same_v<T, std::vector<std::string>> || std::is_same_v<T, std::vector<int>>) {
+              if (n.IsNull()) {
+                v.clear();
+                return;
+              }
+              if (n.IsScalar()) {  // "a,b,c" from the command line
+                v.clear();
+                std::stringstream ss(n.as<std::string>());
+                std::string item;
+                while (std::getline(ss, item, ','))
+                  if (!item.empty()) v.push_back(YAML::Node(item).as<typename T::value_type>());
+                return;
+              }
+            }
+            if constexpr (std::is_same_v<T, std::string>) {
+              v = n.IsNull() ? std::string() : n.as<std::string>();
+            } else {
+              v = n.as<T>();
+            }
+          },
+          [&v](YAML::Emitter& e) {
+            if constexpr (std::is_same_v<T, std::vector<std::string>> || std::is_same_v<T, std::vector<int>>) {
+              e << YAML::Flow << v;
+            } else {
+              e << v;
+            }
+          }};
+}
+
+std::map<std::string, FieldRef> fields(GeneratorConfig& c) {
+  return {
+      {"assets", field(c.assets)}, {"objects", field(c.objects)}, {"obj_ids", field(c.obj_ids)},
+      {"distractors", field(c.distractors)}, {"targets_per_image", field(c.targets_per_image)},
+      {"distractors_per_image", field(c.distractors_per_image)}, {"width", field(c.width)}, {"height", field(c.height)},
+      {"fx", field(c.fx)}, {"fy", field(c.fy)}, {"cx", field(c.cx)}, {"cy", field(c.cy)}, {"k_jitter", field(c.k_jitter)},
+      {"d_min", field(c.d_min)}, {"d_max", field(c.d_max)}, {"rotation", field(c.rotation)},
+      {"elevation_min", field(c.elevation_min)}, {"elevation_max", field(c.elevation_max)},
+      {"inplane_max", field(c.inplane_max)}, {"margin", field(c.margin)}, {"distractor_d_min", field(c.distractor_d_min)},
+      {"distractor_d_max", field(c.distractor_d_max)}, {"distractor_margin", field(c.distractor_margin)},
+      {"lights_min", field(c.lights_min)}, {"lights_max", field(c.lights_max)},
+      {"light_distance_min", field(c.light_distance_min)}, {"light_distance_max", field(c.light_distance_max)},
+      {"light_intensity_min", field(c.light_intensity_min)}, {"light_intensity_max", field(c.light_intensity_max)},
+      {"light_color_jitter", field(c.light_color_jitter)}, {"ambient_min", field(c.ambient_min)},
+      {"ambient_max", field(c.ambient_max)}, {"material_jitter", field(c.material_jitter)},
+      {"specular_min", field(c.specular_min)}, {"specular_max", field(c.specular_max)}, {"backgrounds", field(c.backgrounds)},
+      {"background_cache", field(c.background_cache)}, {"background_crop_min", field(c.background_crop_min)},
+      {"hsv_h", field(c.hsv_h)}, {"hsv_s", field(c.hsv_s)}, {"hsv_v", field(c.hsv_v)},
+      {"inplane_rotation", field(c.inplane_rotation)}, {"blur_prob", field(c.blur_prob)},
+      {"blur_sigma_max", field(c.blur_sigma_max)}, {"noise_std", field(c.noise_std)},
+      {"visib_tolerance", field(c.visib_tolerance)}, {"split", field(c.split)},
+      {"images_per_scene", field(c.images_per_scene)}, {"jpeg_quality", field(c.jpeg_quality)},
+      {"depth_scale", field(c.depth_scale)}, {"threads", field(c.threads)},
+  };
+}
+
+Result<bool> apply(GeneratorConfig& c, const YAML::Node& root, const std::string& where) {
+  if (root.IsNull()) return true;
+  if (!root.IsMap()) return makeError(where, "expected a mapping of key: value");
+  auto table = fields(c);
+  for (const auto& kv : root) {
+    const std::string key = kv.first.as<std::string>();
+    auto it = table.find(key);
+    if (it == table.end()) return makeError(where, "unknown key '" + key + "'");
+    try {
+      it->second.set(kv.second);
+    } catch (const YAML::Exception& e) {
+      return makeError(where, "bad value for '" + key + "' (" + e.msg + ")");
+    }
+  }
+  return true;
+}
+
+}  // namespace
+
+const char* defaultConfigYaml() { return kGenerateYaml; }
+
+Result<bool> GeneratorConfig::validate() const {
+  auto bad = [](const std::string& key, const std::string& why) -> Result<bool> { return makeError("config", key + ": " + why); };
+  if (objects.empty()) return bad("objects", "at least one target object is needed");
+  if (!obj_ids.empty() && obj_ids.size() != objects.size()) return bad("obj_ids", "needs one id per object");
+  for (int id : obj_ids)
+    if (id <= 0) return bad("obj_ids", "BOP object ids are positive");
+  if (targets_per_image < 1) return bad("targets_per_image", "must be >= 1");
+  if (distractors_per_image < 0) return bad("distractors_per_image", "must be >= 0");
+  if (distractors_per_image > 0 && distractors.empty()) return bad("distractors", "empty but distractors_per_image > 0");
+  if (width <= 0 || height <= 0 || width > 8192 || height > 8192) return bad("width/height", "must be in 1..8192");
+  if (!(fx > 0 && fy > 0)) return bad("fx/fy", "must be positive");
+  if (!(k_jitter >= 0 && k_jitter < 0.5)) return bad("k_jitter", "must be in [0, 0.5)");
+  if (!(d_min > 0.02)) return bad("d_min", "must be > 0.02 m (the near plane is 0.01 m)");
+  if (!(d_min < d_max)) return bad("d_min", "must be < d_max");
+  if (!(distractor_d_min > 0.02 && distractor_d_min < distractor_d_max)) return bad("distractor_d_min", "need 0.02 < distractor_d_min < distractor_d_max");
+  if (rotation != "uniform" && rotation != "view_sphere") return bad("rotation", "must be uniform or view_sphere");
+  if (!(elevation_min >= -90 && elevation_max <= 90 && elevation_min <= elevation_max)) return bad("elevation_min", "need -90 <= elevation_min <= elevation_max <= 90");
+  if (!(margin >= 0 && margin < 0.5)) return bad("margin", "must be in [0, 0.5)");
+  if (!(distractor_margin > -0.5 && distractor_margin < 0.5)) return bad("distractor_margin", "must be in (-0.5, 0.5)");
+  if (lights_min < 0 || lights_max > 8 || lights_min > lights_max) return bad("lights_min", "need 0 <= lights_min <= lights_max <= 8");
+  if (!(light_distance_min > 0 && light_distance_min <= light_distance_max)) return bad("light_distance_min", "need 0 < min <= max");
+  if (!(light_intensity_min >= 0 && light_intensity_min <= light_intensity_max)) return bad("light_intensity_min", "need 0 <= min <= max");
+  if (!(ambient_min >= 0 && ambient_min <= ambient_max)) return bad("ambient_min", "need 0 <= min <= max");
+  if (!(specular_min >= 0 && specular_min <= specular_max)) return bad("specular_min", "need 0 <= min <= max");
+  if (background_cache < 1) return bad("background_cache", "must be >= 1");
+  if (!(background_crop_min > 0 && background_crop_min <= 1)) return bad("background_crop_min", "must be in (0, 1]");
+  if (!(hsv_h >= 0 && hsv_s >= 0 && hsv_v >= 0 && hsv_h <= 1 && hsv_s <= 1 && hsv_v <= 1)) return bad("hsv_h/hsv_s/hsv_v", "must be in [0, 1]");
+  if (!(inplane_rotation >= 0 && inplane_rotation <= 180)) return bad("inplane_rotation", "must be in [0, 180]");
+  if (!(blur_prob >= 0 && blur_prob <= 1)) return bad("blur_prob", "must be in [0, 1]");
+  if (!(noise_std >= 0)) return bad("noise_std", "must be >= 0");
+  if (!(visib_tolerance >= 0)) return bad("visib_tolerance", "must be >= 0");
+  if (images_per_scene < 1 || images_per_scene > 1000) return bad("images_per_scene", "must be in 1..1000 (BOP)");
+  if (jpeg_quality < 0 || jpeg_quality > 100) return bad("jpeg_quality", "must be in 0..100 (0 = PNG)");
+  if (!(depth_scale > 0)) return bad("depth_scale", "must be positive");
+  if (split.empty() || split.find('/') != std::string::npos) return bad("split", "must be a plain folder name");
+  return true;
+}
+
+Result<GeneratorConfig> loadConfig(const std::string& file, const std::vector<std::string>& overrides) {
+  GeneratorConfig c;
+  try {
+    auto r = apply(c, YAML::Load(defaultConfigYaml()), "configs/generate.yaml (built in)");
+    if (!r) return Error{r.error()};
+  } catch (const YAML::Exception& e) {
+    return makeError("configs/generate.yaml (built in)", e.msg);
+  }
+  if (!file.empty()) {
+    std::ifstream in(file);
+    if (!in) return makeError(file, "cannot open config file");
+    try {
+      auto r = apply(c, YAML::Load(in), file);
+      if (!r) return Error{r.error()};
+    } catch (const YAML::Exception& e) {
+      return makeError(file, "invalid YAML (" + e.msg + ")");
+    }
+  }
+  for (const auto& kv : overrides) {
+    const auto eq = kv.find('=');
+    if (eq == std::string::npos || eq == 0) return makeError("command line", "expected key=value, got '" + kv + "'");
+    YAML::Node n;
+    try {
+      n[kv.substr(0, eq)] = YAML::Load(kv.substr(eq + 1));
+    } catch (const YAML::Exception& e) {
+      return makeError("command line", "bad value in '" + kv + "' (" + e.msg + ")");
+    }
+    auto r = apply(c, n, "command line");
+    if (!r) return Error{r.error()};
+  }
+  auto v = c.validate();
+  if (!v) return makeError(file.empty() ? "config" : file, v.error());
+  return c;
+}
+
+std::string toYaml(const GeneratorConfig& c0) {
+  GeneratorConfig c = c0;
+  YAML::Emitter e;
+  e << YAML::BeginMap;
+  for (const auto& [key, f] : fields(c)) {
+    e << YAML::Key << key << YAML::Value;
+    f.emit(e);
+  }
+  e << YAML::EndMap;
+  return std::string(e.c_str()) + "\n";
+}
+
+}  // namespace yk6d::generator

@@ -1,0 +1,339 @@
+#include "yk6d/generator/generator.hpp"
+
+#include <algorithm>
+#include <cstdio>
+#include <filesystem>
+#include <list>
+#include <map>
+#include <mutex>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <set>
+
+#include "yk6d/generator/augment.hpp"
+#include "yk6d/geometry/depth.hpp"
+#include "yk6d/geometry/keypoints.hpp"
+#include "yk6d/model/assets.hpp"
+#include "yk6d/renderer/renderer.hpp"
+
+namespace yk6d::generator {
+
+namespace fs = std::filesystem;
+
+Result<std::vector<std::string>> listImages(const std::string& folder) {
+  std::error_code ec;
+  if (!fs::is_directory(folder, ec)) return makeError(folder, "background folder does not exist");
+  static const std::set<std::string> exts = {".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp"};
+  std::vector<std::string> files;
+  for (auto it = fs::recursive_directory_iterator(folder, fs::directory_options::skip_permission_denied, ec);
+       it != fs::recursive_directory_iterator(); it.increment(ec)) {
+    if (ec) break;
+    if (!it->is_regular_file(ec)) continue;
+    std::string ext = it->path().extension().string();
+    std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+    if (exts.count(ext)) files.push_back(it->path().string());
+  }
+  if (files.empty()) return makeError(folder, "background folder has no images (jpg, png, bmp, tif, webp)");
+  std::sort(files.begin(), files.end());
+  return files;
+}
+
+namespace {
+
+// "name", "path/to/mesh.ply" or "path/to/mesh.obj:cm".
+Result<model::Model> resolveModel(const std::string& spec, const model::AssetRegistry* registry) {
+  std::string name = spec;
+  model::LoadOptions opts;
+  const auto colon = spec.rfind(':');
+  if (colon != std::string::npos) {
+    if (auto u = model::parseUnit(spec.substr(colon + 1))) {
+      opts.unit = u;
+      name = spec.substr(0, colon);
+    }
+  }
+  if (registry) {
+    if (const model::AssetEntry* e = registry->find(name)) return model::loadModel(e->path, opts);
+  }
+  return model::loadModelByNameOrPath(name, opts);
+}
+
+// Decoded background photos, least recently used dropped first.
+class BackgroundCache {
+ public:
+  BackgroundCache(std::vector<std::string> files, size_t capacity) : files_(std::move(files)), capacity_(capacity) {}
+  // Photo `index`, or the next readable one; unreadable files are reported once and skipped.
+  cv::Mat get(int index, GeneratorStats& stats) {
+    std::lock_guard<std::mutex> lock(mu_);
+    for (size_t tries = 0; tries < files_.size(); ++tries) {
+      const int i = static_cast<int>((index + tries) % files_.size());
+      if (bad_.count(i)) continue;
+      auto it = cache_.find(i);
+      if (it != cache_.end()) {
+        lru_.splice(lru_.begin(), lru_, it->second.second);
+        return it->second.first;
+      }
+      cv::Mat img = cv::imread(files_[i], cv::IMREAD_COLOR);
+      if (img.empty()) {
+        std::fprintf(stderr, "warning: %s: cannot decode background image, skipped\n", files_[i].c_str());
+        bad_.insert(i);
+        ++stats.unreadable_backgrounds;
+        continue;
+      }
+      lru_.push_front(i);
+      cache_[i] = {img, lru_.begin()};
+      if (cache_.size() > capacity_) {
+        cache_.erase(lru_.back());
+        lru_.pop_back();
+      }
+      return img;
+    }
+    throw Failure("backgrounds: none of the " + std::to_string(files_.size()) + " images can be decoded");
+  }
+
+ private:
+  std::vector<std::string> files_;
+  size_t capacity_;
+  std::mutex mu_;
+  std::map<int, std::pair<cv::Mat, std::list<int>::iterator>> cache_;
+  std::list<int> lru_;
+  std::set<int> bad_;
+};
+
+// Pixel bounds of the projected 3D box (a superset of the silhouette); empty if any corner is behind the camera.
+cv::Rect2d projectedBounds(const geometry::Box3& box, const geometry::Pose& pose, double scale, const geometry::PinholeCamera& cam) {
+  double u0 = 1e30, v0 = 1e30, u1 = -1e30, v1 = -1e30;
+  for (int i = 0; i < geometry::kNumCorners; ++i) {
+    const Eigen::Vector3d p = pose.apply(box.corner(i) * scale);
+    if (p.z() <= 1e-3) return {-1e6, -1e6, 2e6, 2e6};  // straddles the camera plane: assume it covers everything
+    const Eigen::Vector2d uv = cam.project(p);
+    u0 = std::min(u0, uv.x()), v0 = std::min(v0, uv.y()), u1 = std::max(u1, uv.x()), v1 = std::max(v1, uv.y());
+  }
+  return {u0 - 1, v0 - 1, u1 - u0 + 2, v1 - v0 + 2};
+}
+
+}  // namespace
+
+struct Generator::Impl {
+  GeneratorConfig cfg;
+  std::uint64_t seed = 0;
+  std::vector<model::Model> targets, distractors;
+  std::vector<int> obj_ids;
+  std::vector<std::string> background_files;
+  std::unique_ptr<BackgroundCache> backgrounds;
+  std::unique_ptr<renderer::Renderer> renderer;
+  std::vector<renderer::MeshHandle> target_meshes, distractor_meshes;
+  std::unique_ptr<SceneSampler> sampler;
+  std::vector<geometry::Keypoints3> target_kps;  // model frame
+  geometry::DepthRange depth_range;
+  GeneratorStats stats;
+
+  cv::Mat backgroundRgba(const SceneSpec& s) {
+    const cv::Mat photo = backgrounds->get(s.background, stats);
+    const double aspect = static_cast<double>(cfg.width) / cfg.height;
+    double cw = photo.cols, ch = photo.rows;
+    if (cw / ch > aspect) cw = ch * aspect; else ch = cw / aspect;
+    cw *= s.background_crop[2];
+    ch *= s.background_crop[3];
+    cv::Rect roi(static_cast<int>(s.background_crop[0] * photo.cols), static_cast<int>(s.background_crop[1] * photo.rows),
+                 std::max(1, static_cast<int>(cw)), std::max(1, static_cast<int>(ch)));
+    roi &= cv::Rect(0, 0, photo.cols, photo.rows);
+    cv::Mat resized, rgba;
+    const bool shrink = roi.width > cfg.width;
+    cv::resize(photo(roi), resized, cv::Size(cfg.width, cfg.height), 0, 0, shrink ? cv::INTER_AREA : cv::INTER_LINEAR);
+    cv::cvtColor(resized, rgba, cv::COLOR_BGR2RGBA);
+    return rgba;
+  }
+};
+
+Generator::Generator(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+Generator::Generator(Generator&&) noexcept = default;
+Generator& Generator::operator=(Generator&&) noexcept = default;
+Generator::~Generator() = default;
+
+Result<Generator> Generator::create(const GeneratorConfig& cfg, std::uint64_t seed) {
+  auto valid = cfg.validate();
+  if (!valid) return Error{valid.error()};
+  auto impl = std::make_unique<Impl>();
+  impl->cfg = cfg;
+  impl->seed = seed;
+  const std::string root = cfg.assets.empty() ? model::AssetRegistry::defaultRoot() : cfg.assets;
+  std::optional<model::AssetRegistry> registry;
+  if (auto r = model::AssetRegistry::open(root)) registry = std::move(r).value();
+  else if (!cfg.assets.empty()) return Error{r.error()};
+  for (const auto& name : cfg.objects) {
+    auto m = resolveModel(name, registry ? &*registry : nullptr);
+    if (!m) return makeError("objects", m.error());
+    impl->targets.push_back(std::move(m).value());
+  }
+  for (const auto& name : cfg.distractors) {
+    auto m = resolveModel(name, registry ? &*registry : nullptr);
+    if (!m) return makeError("distractors", m.error());
+    impl->distractors.push_back(std::move(m).value());
+  }
+  impl->obj_ids = cfg.obj_ids;
+  if (impl->obj_ids.empty())
+    for (size_t i = 0; i < cfg.objects.size(); ++i) impl->obj_ids.push_back(static_cast<int>(i) + 1);
+  const std::string bg_dir = cfg.backgrounds.empty() ? (fs::path(root) / "backgrounds").string() : cfg.backgrounds;
+  auto files = listImages(bg_dir);
+  if (!files) return Error{files.error()};
+  impl->background_files = std::move(files).value();
+  impl->backgrounds = std::make_unique<BackgroundCache>(impl->background_files, static_cast<size_t>(cfg.background_cache));
+
+  auto r = renderer::RendererBuilder().maxFramesInFlight(8).build();
+  if (!r) return Error{r.error()};
+  impl->renderer = std::make_unique<renderer::Renderer>(std::move(r).value());
+  for (const auto& m : impl->targets) {
+    auto h = impl->renderer->addMesh(m.mesh);
+    if (!h) return makeError(m.path, h.error());
+    impl->target_meshes.push_back(h.value());
+    impl->target_kps.push_back(geometry::modelKeypoints(m.box));
+  }
+  for (const auto& m : impl->distractors) {
+    auto h = impl->renderer->addMesh(m.mesh);
+    if (!h) return makeError(m.path, h.error());
+    impl->distractor_meshes.push_back(h.value());
+  }
+  std::vector<double> diameters;
+  for (const auto& m : impl->targets) diameters.push_back(m.diameter);
+  impl->sampler = std::make_unique<SceneSampler>(cfg, static_cast<int>(impl->targets.size()),
+                                                 static_cast<int>(impl->distractors.size()),
+                                                 static_cast<int>(impl->background_files.size()), diameters);
+  impl->depth_range = {cfg.d_min, cfg.d_max};
+  return Generator(std::move(impl));
+}
+
+Result<std::vector<RenderedImage>> Generator::render(const std::vector<std::int64_t>& indices) {
+  Impl& g = *impl_;
+  std::vector<RenderedImage> out(indices.size());
+  std::vector<cv::Mat> backgrounds(indices.size());
+  std::vector<renderer::Frame> frames;
+  struct AmodalJob {
+    size_t image, target, frame;
+  };
+  std::vector<AmodalJob> amodal_jobs;
+  try {
+    for (size_t i = 0; i < indices.size(); ++i) {
+      out[i].index = indices[i];
+      out[i].spec = g.sampler->sample(imageSeed(g.seed, indices[i]));
+      backgrounds[i] = g.backgroundRgba(out[i].spec);
+    }
+  } catch (const Failure& e) {
+    return Error{e.what()};
+  }
+  for (size_t i = 0; i < indices.size(); ++i) {
+    const SceneSpec& s = out[i].spec;
+    renderer::Frame f;
+    f.camera = s.camera;
+    f.lights = s.lights;
+    f.ambient = s.ambient;
+    f.background_pixels = backgrounds[i].data;
+    std::vector<cv::Rect2d> bounds;
+    std::vector<double> depths;
+    std::uint16_t id = 1;
+    auto add = [&](const PlacedObject& o, renderer::MeshHandle mesh, const model::Model& m) {
+      renderer::Instance inst;
+      inst.mesh = mesh;
+      inst.pose = o.pose;
+      inst.scale = o.scale;
+      inst.id = id++;
+      inst.material = o.material;
+      f.instances.push_back(inst);
+      bounds.push_back(projectedBounds(m.box, o.pose, o.scale, s.camera));
+      depths.push_back(o.pose.t_m2c.z());
+    };
+    for (const auto& t : s.targets) add(t, g.target_meshes[t.object], g.targets[t.object]);
+    for (const auto& d : s.distractors) add(d, g.distractor_meshes[d.object], g.distractors[d.object]);
+    frames.push_back(f);
+    // A target needs its own (amodal) render only if another instance's projected box overlaps its own.
+    for (size_t t = 0; t < s.targets.size(); ++t) {
+      bool overlap = false;
+      for (size_t o = 0; o < bounds.size() && !overlap; ++o)
+        overlap = o != t && (bounds[o] & bounds[t]).area() > 0;
+      if (overlap) amodal_jobs.push_back({i, t, 0});
+    }
+  }
+  // Amodal frames go after the visible ones so that frames of one size batch together.
+  for (auto& job : amodal_jobs) {
+    job.frame = frames.size();
+    renderer::Frame alone;
+    alone.camera = frames[job.image].camera;
+    alone.instances = {frames[job.image].instances[job.target]};
+    frames.push_back(alone);
+  }
+  std::vector<renderer::FrameResult> results;
+  auto ok = g.renderer->render(frames, results);
+  if (!ok) return Error{ok.error()};
+  const int W = g.cfg.width, H = g.cfg.height;
+  for (size_t i = 0; i < indices.size(); ++i) {
+    renderer::FrameResult& res = results[i];
+    RenderedImage& ri = out[i];
+    cv::Mat rgba(H, W, CV_8UC4, res.rgba.data());
+    cv::cvtColor(rgba, ri.rgb, cv::COLOR_RGBA2BGR);
+    ri.depth = cv::Mat(H, W, CV_32F, res.depth.data()).clone();
+    ri.ids = cv::Mat(H, W, CV_16U, res.ids.data()).clone();
+    ri.amodal.resize(ri.spec.targets.size());
+    for (size_t t = 0; t < ri.spec.targets.size(); ++t) ri.amodal[t] = (ri.ids == static_cast<int>(t + 1));
+  }
+  for (const auto& job : amodal_jobs) {
+    const renderer::FrameResult& res = results[job.frame];
+    const cv::Mat ids(H, W, CV_16U, const_cast<std::uint16_t*>(res.ids.data()));
+    out[job.image].amodal[job.target] = (ids != 0);
+  }
+  g.stats.amodal_renders += static_cast<std::int64_t>(amodal_jobs.size());
+  return out;
+}
+
+Sample Generator::finish(RenderedImage&& r) const {
+  const Impl& g = *impl_;
+  Sample s;
+  s.index = r.index;
+  s.scene_id = static_cast<int>(r.index / g.cfg.images_per_scene);
+  s.im_id = static_cast<int>(r.index % g.cfg.images_per_scene);
+  s.camera = r.spec.camera;
+  s.rgb = std::move(r.rgb);
+  s.depth = std::move(r.depth);
+  for (size_t t = 0; t < r.spec.targets.size(); ++t) {
+    const PlacedObject& o = r.spec.targets[t];
+    InstanceLabel l;
+    l.obj_id = g.obj_ids[o.object];
+    l.pose = o.pose;
+    l.sigma = g.depth_range.sigma(o.pose.t_m2c.z());
+    l.mask = std::move(r.amodal[t]);
+    l.mask_visib = (r.ids == static_cast<int>(t + 1));
+    const auto kps_cam = geometry::keypointsInCamera(g.target_kps[o.object], o.pose);
+    for (int k = 0; k < geometry::kNumKeypoints; ++k) {
+      l.keypoints[k].z = kps_cam[k].z();
+      l.keypoints[k].uv = s.camera.project(kps_cam[k]);
+      l.keypoints[k].visibility = keypointVisibility(l.keypoints[k].uv, kps_cam[k].z(), s.depth, g.cfg.visib_tolerance);
+    }
+    updateMaskStatistics(l);
+    s.instances.push_back(std::move(l));
+  }
+  // Augmentations: geometry first (labels follow), then photometric (labels unaffected).
+  rotateInPlane(s, r.spec.inplane_theta, g.cfg.visib_tolerance);
+  applyHsv(s.rgb, r.spec.hsv_gain[0], r.spec.hsv_gain[1], r.spec.hsv_gain[2]);
+  applyBlur(s.rgb, r.spec.blur_sigma);
+  applyNoise(s.rgb, g.cfg.noise_std, r.spec.noise_seed);
+  auto& stats = const_cast<GeneratorStats&>(g.stats);
+  ++stats.images;
+  for (const auto& l : s.instances)
+    if (l.px_count_visib == 0) ++stats.invisible_targets;
+  return s;
+}
+
+Result<std::vector<Sample>> Generator::generate(const std::vector<std::int64_t>& indices) {
+  auto rendered = render(indices);
+  if (!rendered) return Error{rendered.error()};
+  std::vector<Sample> out;
+  for (auto& r : rendered.value()) out.push_back(finish(std::move(r)));
+  return out;
+}
+
+const GeneratorConfig& Generator::config() const { return impl_->cfg; }
+const std::vector<model::Model>& Generator::targets() const { return impl_->targets; }
+const std::vector<int>& Generator::objIds() const { return impl_->obj_ids; }
+const std::vector<std::string>& Generator::backgroundFiles() const { return impl_->background_files; }
+const GeneratorStats& Generator::stats() const { return impl_->stats; }
+std::string Generator::deviceName() const { return impl_->renderer->device().name; }
+
+}  // namespace yk6d::generator

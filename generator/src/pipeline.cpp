@@ -1,0 +1,133 @@
+#include "yk6d/generator/pipeline.hpp"
+
+#include <deque>
+
+namespace yk6d::generator {
+
+int defaultWorkers() { return static_cast<int>(std::max(1u, std::thread::hardware_concurrency())); }
+
+Result<bool> runPipeline(Generator& g, const std::vector<std::int64_t>& indices, int workers,
+                         const std::function<Result<bool>(Sample&&)>& sink, const std::function<bool()>& cancelled) {
+  constexpr size_t kBatch = 8;                // frames per renderer submission
+  const size_t queue_cap = 2 * kBatch;        // rendered images waiting for a worker
+  if (workers <= 0) workers = defaultWorkers();
+  std::mutex mu;
+  std::condition_variable cv_work, cv_space;
+  std::deque<RenderedImage> queue;
+  bool done_rendering = false;
+  std::optional<std::string> error;
+  auto fail = [&](const std::string& e) {
+    std::lock_guard<std::mutex> lock(mu);
+    if (!error) error = e;
+    cv_work.notify_all();
+    cv_space.notify_all();
+  };
+  std::vector<std::thread> pool;
+  for (int w = 0; w < workers; ++w) {
+    pool.emplace_back([&]() {
+      for (;;) {
+        RenderedImage item;
+        {
+          std::unique_lock<std::mutex> lock(mu);
+          cv_work.wait(lock, [&] { return !queue.empty() || done_rendering || error; });
+          if (error || queue.empty()) return;
+          item = std::move(queue.front());
+          queue.pop_front();
+          cv_space.notify_one();
+        }
+        try {
+          auto r = sink(g.finish(std::move(item)));
+          if (!r) fail(r.error());
+        } catch (const std::exception& e) {
+          fail(e.what());
+        }
+      }
+    });
+  }
+  for (size_t b = 0; b < indices.size(); b += kBatch) {
+    {
+      std::unique_lock<std::mutex> lock(mu);
+      cv_space.wait(lock, [&] { return queue.size() < queue_cap || error; });
+      if (error) break;
+    }
+    if (cancelled && cancelled()) {
+      fail("cancelled");
+      break;
+    }
+    const std::vector<std::int64_t> batch(indices.begin() + static_cast<std::ptrdiff_t>(b),
+                                          indices.begin() + static_cast<std::ptrdiff_t>(std::min(indices.size(), b + kBatch)));
+    auto rendered = g.render(batch);
+    if (!rendered) {
+      fail(rendered.error());
+      break;
+    }
+    std::lock_guard<std::mutex> lock(mu);
+    for (auto& r : rendered.value()) queue.push_back(std::move(r));
+    cv_work.notify_all();
+  }
+  {
+    std::lock_guard<std::mutex> lock(mu);
+    done_rendering = true;
+    cv_work.notify_all();
+  }
+  for (auto& t : pool) t.join();
+  if (error) return Error{*error};
+  return true;
+}
+
+Stream::Stream(std::shared_ptr<Generator> g, std::int64_t first, std::int64_t count, int workers, int capacity)
+    : g_(std::move(g)), first_(first), count_(count), next_(first), capacity_(std::max(1, capacity)) {
+  producer_ = std::thread([this, workers]() {
+    // Endless streams are produced in long chunks of consecutive indices.
+    constexpr std::int64_t kChunk = 1 << 16;
+    std::int64_t start = first_;
+    while (!stop_) {
+      const std::int64_t n = count_ < 0 ? kChunk : std::min<std::int64_t>(kChunk, first_ + count_ - start);
+      if (n <= 0) break;
+      std::vector<std::int64_t> idx(static_cast<size_t>(n));
+      for (std::int64_t i = 0; i < n; ++i) idx[static_cast<size_t>(i)] = start + i;
+      auto r = runPipeline(*g_, idx, workers,
+                           [this](Sample&& s) -> Result<bool> {
+                             std::unique_lock<std::mutex> lock(mu_);
+                             // The sample the consumer waits for always fits, so this cannot deadlock.
+                             cv_.wait(lock, [&] { return stop_ || s.index < next_ + capacity_; });
+                             if (stop_) return makeError("stream", "stopped");
+                             const std::int64_t idx = s.index;
+                             ready_.emplace(idx, std::move(s));
+                             cv_.notify_all();
+                             return true;
+                           },
+                           [this] { return stop_.load(); });
+      if (!r) {
+        std::lock_guard<std::mutex> lock(mu_);
+        if (!stop_) error_ = r.error();
+        cv_.notify_all();
+        return;
+      }
+      start += n;
+    }
+  });
+}
+
+Stream::~Stream() {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    stop_ = true;
+    cv_.notify_all();
+  }
+  if (producer_.joinable()) producer_.join();
+}
+
+std::optional<Sample> Stream::next() {
+  std::unique_lock<std::mutex> lock(mu_);
+  if (count_ >= 0 && next_ >= first_ + count_) return std::nullopt;
+  cv_.wait(lock, [&] { return ready_.count(next_) || error_; });
+  if (!ready_.count(next_)) throw Failure(*error_);
+  Sample s = std::move(ready_.at(next_));
+  ready_.erase(next_);
+  ++next_;
+  cv_.notify_all();
+  return s;
+}
+
+}  // namespace yk6d::generator

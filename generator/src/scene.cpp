@@ -1,0 +1,110 @@
+#include "yk6d/generator/scene.hpp"
+
+#include <Eigen/Geometry>
+
+#include "yk6d/geometry/so3.hpp"
+
+namespace yk6d::generator {
+
+std::uint64_t imageSeed(std::uint64_t seed, std::int64_t index) {
+  // splitmix64 over (seed, index): consecutive images get unrelated streams.
+  std::uint64_t z = seed * 0x9E3779B97F4A7C15ull + static_cast<std::uint64_t>(index) + 0x632BE59BD9B4E019ull;
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  return z ^ (z >> 31);
+}
+
+SceneSampler::SceneSampler(const GeneratorConfig& cfg, int n_targets, int n_distractors, int n_backgrounds,
+                           std::vector<double> target_diameters)
+    : cfg_(cfg), n_targets_(n_targets), n_distractors_(n_distractors), n_backgrounds_(n_backgrounds),
+      target_diameters_(std::move(target_diameters)) {}
+
+namespace {
+// Draws from [a, b); a == b gives a (still consuming one draw, so later draws do not shift).
+double uniform(std::mt19937_64& rng, double a, double b) {
+  const double x = std::uniform_real_distribution<double>(0.0, 1.0)(rng);
+  return a + (b - a) * x;
+}
+int uniformInt(std::mt19937_64& rng, int a, int b) { return std::uniform_int_distribution<int>(a, b)(rng); }
+}  // namespace
+
+Eigen::Matrix3d SceneSampler::sampleRotation(std::mt19937_64& rng) const {
+  if (cfg_.rotation == "view_sphere") {
+    // Camera on a sphere around the object: azimuth uniform, elevation uniform in sin (area-uniform band),
+    // looking at the origin, then rolled by the in-plane angle.
+    const double az = uniform(rng, -geometry::kPi, geometry::kPi);
+    const double s0 = std::sin(geometry::degToRad(cfg_.elevation_min)), s1 = std::sin(geometry::degToRad(cfg_.elevation_max));
+    const double el = std::asin(uniform(rng, s0, s1));
+    // Direction from the object to the camera, in the model frame (y up as in most CAD files).
+    const Eigen::Vector3d cam_dir(std::cos(el) * std::sin(az), std::sin(el), std::cos(el) * std::cos(az));
+    const Eigen::Vector3d z_cam = -cam_dir;  // camera looks at the origin
+    const Eigen::Vector3d up = std::abs(z_cam.y()) > 0.999 ? Eigen::Vector3d::UnitZ() : Eigen::Vector3d::UnitY();
+    const Eigen::Vector3d x_cam = z_cam.cross(up).normalized();  // x = y x z with y ~ -up (OpenCV: y down)
+    const Eigen::Vector3d y_cam = z_cam.cross(x_cam);
+    Eigen::Matrix3d R_c2m;
+    R_c2m << x_cam, y_cam, z_cam;
+    const double roll = geometry::degToRad(uniform(rng, -cfg_.inplane_max, cfg_.inplane_max));
+    return geometry::rotZ(roll) * R_c2m.transpose();
+  }
+  std::normal_distribution<double> n(0.0, 1.0);  // normalised Gaussian quaternion: Haar-uniform rotation
+  return Eigen::Quaterniond(n(rng), n(rng), n(rng), n(rng)).normalized().toRotationMatrix();
+}
+
+SceneSpec SceneSampler::sample(std::uint64_t image_seed) const {
+  std::mt19937_64 rng(image_seed);
+  SceneSpec s;
+  const int W = cfg_.width, H = cfg_.height;
+  const double j = cfg_.k_jitter;
+  s.camera = geometry::PinholeCamera::fromIntrinsics(cfg_.fx * uniform(rng, 1 - j, 1 + j),
+                                                     cfg_.fy * uniform(rng, 1 - j, 1 + j),
+                                                     cfg_.cx + uniform(rng, -j, j) * W,
+                                                     cfg_.cy + uniform(rng, -j, j) * H, W, H);
+  auto place = [&](int object, double d_min, double d_max, double margin) {
+    PlacedObject o;
+    o.object = object;
+    o.pose.R_m2c = sampleRotation(rng);
+    const double z = uniform(rng, d_min, d_max);
+    const double u = uniform(rng, margin * W - 0.5, (1 - margin) * W - 0.5);
+    const double v = uniform(rng, margin * H - 0.5, (1 - margin) * H - 0.5);
+    o.pose.t_m2c = s.camera.backProject({u, v}, z);  // centre (keypoint 8) projects to (u, v)
+    const double mj = cfg_.material_jitter;
+    o.material.diffuse_gain = Eigen::Vector3f(static_cast<float>(uniform(rng, 1 - mj, 1 + mj)),
+                                              static_cast<float>(uniform(rng, 1 - mj, 1 + mj)),
+                                              static_cast<float>(uniform(rng, 1 - mj, 1 + mj)));
+    o.material.specular_gain = static_cast<float>(uniform(rng, cfg_.specular_min, cfg_.specular_max));
+    return o;
+  };
+  for (int i = 0; i < cfg_.targets_per_image; ++i)
+    s.targets.push_back(place(uniformInt(rng, 0, n_targets_ - 1), cfg_.d_min, cfg_.d_max, cfg_.margin));
+  for (int i = 0; i < cfg_.distractors_per_image && n_distractors_ > 0; ++i)
+    s.distractors.push_back(place(uniformInt(rng, 0, n_distractors_ - 1), cfg_.distractor_d_min, cfg_.distractor_d_max,
+                                  cfg_.distractor_margin));
+  const int n_lights = uniformInt(rng, cfg_.lights_min, cfg_.lights_max);
+  for (int i = 0; i < n_lights; ++i) {
+    renderer::Light l;
+    // Around and in front of the camera (z > -0.3 d): lights behind the scene would only light back faces.
+    Eigen::Vector3d dir(uniform(rng, -1, 1), uniform(rng, -1, 1), uniform(rng, -0.3, 1));
+    if (dir.norm() < 1e-6) dir = Eigen::Vector3d::UnitZ();
+    l.position_cam = dir.normalized() * uniform(rng, cfg_.light_distance_min, cfg_.light_distance_max);
+    const double cj = cfg_.light_color_jitter;
+    l.color = Eigen::Vector3f(static_cast<float>(uniform(rng, 1 - cj, 1 + cj)), static_cast<float>(uniform(rng, 1 - cj, 1 + cj)),
+                              static_cast<float>(uniform(rng, 1 - cj, 1 + cj)));
+    l.intensity = static_cast<float>(uniform(rng, cfg_.light_intensity_min, cfg_.light_intensity_max));
+    s.lights.push_back(l);
+  }
+  s.ambient = Eigen::Vector3f::Constant(static_cast<float>(uniform(rng, cfg_.ambient_min, cfg_.ambient_max)));
+  if (n_backgrounds_ > 0) {
+    s.background = uniformInt(rng, 0, n_backgrounds_ - 1);
+    const double side = uniform(rng, cfg_.background_crop_min, 1.0);
+    s.background_crop = {uniform(rng, 0, 1 - side), uniform(rng, 0, 1 - side), side, side};
+  }
+  s.hsv_gain[0] = uniform(rng, -cfg_.hsv_h, cfg_.hsv_h);
+  s.hsv_gain[1] = uniform(rng, 1 - cfg_.hsv_s, 1 + cfg_.hsv_s);
+  s.hsv_gain[2] = uniform(rng, 1 - cfg_.hsv_v, 1 + cfg_.hsv_v);
+  s.inplane_theta = geometry::degToRad(uniform(rng, -cfg_.inplane_rotation, cfg_.inplane_rotation));
+  s.blur_sigma = uniform(rng, 0, 1) < cfg_.blur_prob ? uniform(rng, 0.3, std::max(0.3, cfg_.blur_sigma_max)) : 0.0;
+  s.noise_seed = rng();
+  return s;
+}
+
+}  // namespace yk6d::generator
