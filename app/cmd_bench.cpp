@@ -2,6 +2,7 @@
 #include <nlohmann/json.hpp>
 
 #include <chrono>
+#include <filesystem>
 #include <cstdlib>
 #include <iostream>
 #include <random>
@@ -12,6 +13,8 @@
 
 #include "commands.hpp"
 #include "scene_util.hpp"
+#include "yk6d/generator/bop.hpp"
+#include "yk6d/generator/pipeline.hpp"
 #include "yk6d/model/assets.hpp"
 
 namespace yk6d::app {
@@ -96,6 +99,66 @@ nlohmann::json benchRender(const BenchRenderOpts& o) {
   return j;
 }
 
+struct BenchGenerateOpts {
+  std::int64_t count = 400;
+  std::string config;
+  std::vector<std::string> overrides;
+  bool json = false;
+};
+
+nlohmann::json benchGenerate(const BenchGenerateOpts& o) {
+  const unsigned cores = std::max(1u, std::thread::hardware_concurrency());
+  setenv("LP_NUM_THREADS", std::to_string(cores).c_str(), /*overwrite=*/0);
+  const generator::GeneratorConfig cfg = generator::loadConfig(o.config, o.overrides).take();
+  auto gen = std::make_shared<generator::Generator>(generator::Generator::create(cfg, /*seed=*/0).take());
+  using Clock = std::chrono::steady_clock;
+  auto secs = [](Clock::time_point a) { return std::chrono::duration<double>(Clock::now() - a).count(); };
+  gen->generate({0}).take();  // warm-up: shader JIT, background decode
+  // 1. In-memory stream, as the trainer consumes it.
+  auto t0 = Clock::now();
+  {
+    generator::Stream stream(gen, 0, o.count, cfg.threads);
+    while (stream.next()) {
+    }
+  }
+  const double stream_s = secs(t0);
+  // 2. BOP files into a temporary folder (removed afterwards).
+  char tmpl[] = "/tmp/yk6d-bench-XXXXXX";
+  if (!mkdtemp(tmpl)) throw Failure("bench generate: cannot create a temporary folder in /tmp");
+  const std::string dir = tmpl;
+  std::vector<std::pair<int, const model::Model*>> models;
+  for (size_t i = 0; i < gen->targets().size(); ++i) models.emplace_back(gen->objIds()[i], &gen->targets()[i]);
+  generator::bop::WriterOptions wo;
+  wo.split = cfg.split;
+  wo.images_per_scene = cfg.images_per_scene;
+  wo.jpeg_quality = cfg.jpeg_quality;
+  wo.depth_scale = cfg.depth_scale;
+  const auto cam = geometry::PinholeCamera::fromIntrinsics(cfg.fx, cfg.fy, cfg.cx, cfg.cy, cfg.width, cfg.height);
+  const auto writer = generator::bop::Writer::create(dir, wo, models, cam).take();
+  std::vector<std::int64_t> idx(static_cast<size_t>(o.count));
+  for (std::int64_t i = 0; i < o.count; ++i) idx[static_cast<size_t>(i)] = i;
+  t0 = Clock::now();
+  auto r = generator::runPipeline(*gen, idx, cfg.threads, [&](generator::Sample&& s) { return writer.write(s); });
+  const double bop_s = secs(t0);
+  std::error_code ec;
+  std::filesystem::remove_all(dir, ec);
+  std::move(r).take();
+  nlohmann::json j;
+  j["bench"] = "generate";
+  j["device"] = gen->deviceName();
+  j["cores"] = cores;
+  j["width"] = cfg.width;
+  j["height"] = cfg.height;
+  j["targets_per_image"] = cfg.targets_per_image;
+  j["distractors_per_image"] = cfg.distractors_per_image;
+  j["objects"] = cfg.objects;
+  j["images"] = o.count;
+  j["stream_fps"] = o.count / stream_s;
+  j["bop_fps"] = o.count / bop_s;
+  j["bop_format"] = cfg.jpeg_quality > 0 ? "rgb jpg q" + std::to_string(cfg.jpeg_quality) + ", depth/mask png" : "rgb/depth/mask png";
+  return j;
+}
+
 }  // namespace
 
 void registerBench(CLI::App& app) {
@@ -114,6 +177,22 @@ void registerBench(CLI::App& app) {
   render->add_option("--background-mode", o->bg_mode, "copy: frame-sized pixels copied in; texture: photo sampled by a shader")
       ->capture_default_str()->check(CLI::IsMember({"copy", "texture"}));
   render->add_flag("--json", o->json, "Print JSON only");
+  auto* gen = bench->add_subcommand("generate", "Generator images/s: in-memory stream and BOP writing (temporary folder)");
+  auto og = std::make_shared<BenchGenerateOpts>();
+  gen->add_option("--count", og->count, "Images per measurement")->capture_default_str()->check(CLI::PositiveNumber);
+  gen->add_option("--config", og->config, "Generator YAML (default: configs/generate.yaml)");
+  gen->add_option("overrides", og->overrides, "key=value config overrides");
+  gen->add_flag("--json", og->json, "Print JSON only");
+  gen->callback([og]() {
+    const nlohmann::json j = benchGenerate(*og);
+    if (og->json) {
+      std::cout << j.dump(2) << "\n";
+      return;
+    }
+    std::printf("generate %dx%d, %d target + %d distractors, on %s (%u cores): stream %.1f img/s, BOP writing %.1f img/s\n",
+                j["width"].get<int>(), j["height"].get<int>(), j["targets_per_image"].get<int>(), j["distractors_per_image"].get<int>(),
+                j["device"].get<std::string>().c_str(), j["cores"].get<unsigned>(), j["stream_fps"].get<double>(), j["bop_fps"].get<double>());
+  });
   render->callback([o]() {
     const nlohmann::json j = benchRender(*o);
     if (o->json) {

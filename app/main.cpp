@@ -3,12 +3,17 @@
 #include <algorithm>
 #include <cstdio>
 #include <exception>
+#include <malloc.h>
 #include <string>
 
 #include "commands.hpp"
 #include "yk6d/core/result.hpp"
 
 int main(int argc, char** argv) {
+  // Frames are a few MB each; without this glibc maps and unmaps every one, and the page faults cost ~20%
+  // of the generator's throughput.
+  mallopt(M_MMAP_THRESHOLD, 64 << 20);
+  mallopt(M_TRIM_THRESHOLD, 256 << 20);
   CLI::App app{"yk6d: synthetic data and single-stage 6D pose estimation (Yolo-Key-6D)"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "yk6d 0.1.0");

@@ -23,3 +23,8 @@ add_test(NAME cli_test COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh $<TA
 
 yk6d_add_test(test_renderer test_renderer.cpp)
 target_link_libraries(test_renderer PRIVATE yk6d_renderer yk6d_model yk6d_geometry nanoflann::nanoflann)
+
+# BOP reader and check-labels on small datasets the test writes itself (renders on lavapipe).
+yk6d_add_test(test_bop test_bop.cpp)
+target_link_libraries(test_bop PRIVATE yk6d_generator yk6d_renderer yk6d_model yk6d_geometry opencv_core opencv_imgproc
+                                       opencv_imgcodecs nlohmann_json::nlohmann_json)

@@ -1,0 +1,716 @@
+// BOP reader and check-labels on a small dataset built here, by hand, the way bop_toolkit lays one out:
+// the reader gives back the numbers written (mm -> m), bad files give one-line errors naming the file, and
+// check-labels passes on the clean set and fails when the poses move by 5 mm, turn by 2 degrees, or are
+// written in metres.
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <Eigen/Geometry>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <unistd.h>
+
+#include "yk6d/generator/bop.hpp"
+#include "yk6d/generator/check_labels.hpp"
+#include "yk6d/geometry/keypoints.hpp"
+#include "yk6d/geometry/so3.hpp"
+#include "yk6d/model/model.hpp"
+#include "yk6d/renderer/renderer.hpp"
+
+using namespace yk6d;
+using generator::bop::ImageGt;
+using geometry::PinholeCamera;
+using geometry::Pose;
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+namespace {
+
+constexpr int kWidth = 320, kHeight = 240;
+constexpr double kDepthScale = 0.1;            // mm per depth PNG unit, as our writer
+constexpr double kKeypointOcclusionTol = 0.010;  // metres, the writer's default
+
+// ---------------------------------------------------------------------------------------------- models
+
+// Union of axis-aligned boxes (mm), re-centred on its 3D box as BOP models are.
+struct Shape {
+  std::vector<Eigen::Vector3d> vertices;  // mm
+  std::vector<std::array<int, 3>> faces;
+};
+
+Shape boxes(const std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>>& parts) {
+  Shape s;
+  for (const auto& [lo, hi] : parts) {
+    const int base = static_cast<int>(s.vertices.size());
+    for (int i = 0; i < 8; ++i)
+      s.vertices.emplace_back(i & 1 ? hi.x() : lo.x(), i & 2 ? hi.y() : lo.y(), i & 4 ? hi.z() : lo.z());
+    const int quads[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4}, {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
+    for (const auto& q : quads) {
+      s.faces.push_back({base + q[0], base + q[1], base + q[2]});
+      s.faces.push_back({base + q[0], base + q[2], base + q[3]});
+    }
+  }
+  Eigen::Vector3d mn = s.vertices[0], mx = s.vertices[0];
+  for (const auto& v : s.vertices) {
+    mn = mn.cwiseMin(v);
+    mx = mx.cwiseMax(v);
+  }
+  for (auto& v : s.vertices) v -= 0.5 * (mn + mx);
+  return s;
+}
+
+// Object 1: a bar with a block on one end (no symmetry; its length makes small turns show in the mask).
+Shape barShape() { return boxes({{{0, 0, 0}, {120, 16, 24}}, {{90, 16, 0}, {120, 40, 24}}}); }
+// Object 2: a square plate with a centred post (4-fold symmetric about z).
+Shape plateShape() { return boxes({{{0, 0, 0}, {50, 50, 10}}, {{20, 20, 10}, {30, 30, 50}}}); }
+
+void writePly(const fs::path& p, const Shape& s) {
+  std::ofstream out(p);
+  out << "ply\nformat ascii 1.0\nelement vertex " << s.vertices.size()
+      << "\nproperty float x\nproperty float y\nproperty float z\nelement face " << s.faces.size()
+      << "\nproperty list uchar int vertex_indices\nend_header\n";
+  for (const auto& v : s.vertices) out << v.x() << " " << v.y() << " " << v.z() << "\n";
+  for (const auto& f : s.faces) out << "3 " << f[0] << " " << f[1] << " " << f[2] << "\n";
+}
+
+json modelInfo(const Shape& s) {
+  Eigen::Vector3d mn = s.vertices[0], mx = s.vertices[0];
+  double diameter = 0;
+  for (const auto& a : s.vertices) {
+    mn = mn.cwiseMin(a);
+    mx = mx.cwiseMax(a);
+    for (const auto& b : s.vertices) diameter = std::max(diameter, (a - b).norm());
+  }
+  return {{"diameter", diameter}, {"min_x", mn.x()}, {"min_y", mn.y()}, {"min_z", mn.z()},
+          {"size_x", mx.x() - mn.x()}, {"size_y", mx.y() - mn.y()}, {"size_z", mx.z() - mn.z()}};
+}
+
+// ---------------------------------------------------------------------------------------------- scenes
+
+struct Inst {
+  int obj_id;
+  Pose pose;  // metres
+};
+
+struct Image {
+  int im_id;
+  PinholeCamera cam;
+  std::vector<Inst> gt;
+  std::vector<Inst> distractors;  // rendered, not labelled
+};
+
+Pose pose(double angle, Eigen::Vector3d axis, Eigen::Vector3d t_m) {
+  Pose p;
+  p.R_m2c = Eigen::AngleAxisd(angle, axis.normalized()).toRotationMatrix();
+  p.t_m2c = t_m;
+  return p;
+}
+
+PinholeCamera camera(int i) {
+  return PinholeCamera::fromIntrinsics(380.0 + 10 * i, 382.0 + 10 * i, 159.5 + 2 * i, 119.5 - i, kWidth, kHeight);
+}
+
+// Scene 0: our full layout (rgb PNG, depth, scene_gt_info, scene_gt_kp), with mutual occlusion, an unlabelled
+// occluder and an object crossing the image border. Scene 1: LINEMOD-like (gray JPEG, no depth, neither
+// scene_gt_info.json nor scene_gt_kp.json, im_ids 3 and 10).
+std::vector<Image> scene0() {
+  return {
+      {0, camera(0),
+       {{1, pose(0.4, {0.2, 1, 0.3}, {-0.02, 0.01, 0.40})}, {2, pose(0.9, {1, 0.3, 0.1}, {0.04, -0.01, 0.47})}},
+       {}},
+      {1, camera(1),
+       {{1, pose(-0.6, {0.5, 0.2, 1}, {0.0, 0.0, 0.42})}, {2, pose(0.3, {0, 1, 1}, {-0.06, 0.05, 0.50})}},
+       {{2, pose(1.1, {1, 0, 0.2}, {0.025, -0.005, 0.30})}}},
+      {2, camera(2),
+       {{1, pose(1.2, {0.1, 0.2, 1}, {-0.17, 0.02, 0.40})}, {2, pose(-0.4, {1, -1, 0}, {0.05, 0.03, 0.38})}},
+       {}},
+  };
+}
+
+std::vector<Image> scene1() {
+  return {
+      {3, camera(3), {{1, pose(0.7, {0.3, 0.4, 1}, {0.01, -0.02, 0.45})}}, {}},
+      {10, camera(4),
+       {{2, pose(0.5, {1, 1, 0}, {-0.04, 0.02, 0.40})}, {1, pose(-1.0, {0.2, 0.1, 1}, {0.04, 0.04, 0.50})}},
+       {}},
+  };
+}
+
+json matJson(const Eigen::Matrix3d& M) {
+  json j = json::array();
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) j.push_back(M(r, c));
+  return j;
+}
+
+json tJson(const Eigen::Vector3d& t_m) { return {t_m.x() * 1e3, t_m.y() * 1e3, t_m.z() * 1e3}; }
+
+void writeJson(const fs::path& p, const json& j) {
+  std::ofstream out(p);
+  out << j.dump(1);
+}
+
+json readJson(const fs::path& p) {
+  std::ifstream in(p);
+  return json::parse(in);
+}
+
+json boxJson(const cv::Mat& mask) {
+  const cv::Rect r = cv::boundingRect(mask);
+  return r.width > 0 ? json{r.x, r.y, r.width, r.height} : json{-1, -1, -1, -1};
+}
+
+struct Built {
+  fs::path root;
+  std::map<int, model::Model> models;  // as check-labels and bop_toolkit read them: the PLY's frame, mm -> m
+  std::map<int, std::vector<Image>> scenes;  // scene_id -> images
+};
+
+// Renders one scene and writes its BOP files. Masks come from the renderer directly: each instance alone
+// (amodal) and everything together, distractors included, by instance id (visible).
+void writeScene(renderer::Renderer& r, const std::map<int, renderer::MeshHandle>& meshes,
+                const std::map<int, model::Model>& models, const fs::path& dir, const std::vector<Image>& images,
+                bool full) {
+  fs::create_directories(dir / "mask");
+  fs::create_directories(dir / "mask_visib");
+  fs::create_directories(dir / (full ? "rgb" : "gray"));
+  if (full) fs::create_directories(dir / "depth");
+  json gt = json::object(), cam = json::object(), info = json::object(), kp = json::object();
+  for (const Image& im : images) {
+    std::vector<renderer::Frame> frames;
+    renderer::Frame all;
+    all.camera = im.cam;
+    all.lights.push_back(renderer::Light{});
+    std::uint16_t id = 1;
+    for (const Inst& g : im.gt) {
+      renderer::Instance inst;
+      inst.mesh = meshes.at(g.obj_id);
+      inst.pose = g.pose;
+      inst.id = id++;
+      all.instances.push_back(inst);
+      renderer::Frame alone = all;
+      alone.instances = {inst};
+      frames.push_back(alone);
+    }
+    for (const Inst& d : im.distractors) {
+      renderer::Instance inst;
+      inst.mesh = meshes.at(d.obj_id);
+      inst.pose = d.pose;
+      inst.id = 100;
+      all.instances.push_back(inst);
+    }
+    frames.push_back(all);
+    const std::vector<renderer::FrameResult> res = r.render(frames).take();
+    const renderer::FrameResult& full_res = res.back();
+    const cv::Mat ids_all(kHeight, kWidth, CV_16U, const_cast<std::uint16_t*>(full_res.ids.data()));
+    const cv::Mat depth_all(kHeight, kWidth, CV_32F, const_cast<float*>(full_res.depth.data()));
+    const cv::Mat rgba(kHeight, kWidth, CV_8UC4, const_cast<std::uint8_t*>(full_res.rgba.data()));
+    const std::string stem = generator::bop::imageStem(im.im_id);
+    cv::Mat bgr, grey;
+    cv::cvtColor(rgba, bgr, cv::COLOR_RGBA2BGR);
+    if (full) {
+      ASSERT_TRUE(cv::imwrite((dir / "rgb" / (stem + ".png")).string(), bgr));
+      cv::Mat depth_png;
+      depth_all.convertTo(depth_png, CV_16U, 1e3 / kDepthScale);  // metres -> 0.1 mm units
+      ASSERT_TRUE(cv::imwrite((dir / "depth" / (stem + ".png")).string(), depth_png));
+    } else {
+      cv::cvtColor(bgr, grey, cv::COLOR_BGR2GRAY);
+      ASSERT_TRUE(cv::imwrite((dir / "gray" / (stem + ".jpg")).string(), grey));
+    }
+
+    const std::string key = std::to_string(im.im_id);
+    cam[key] = {{"cam_K", matJson(im.cam.K)}, {"depth_scale", kDepthScale}};
+    gt[key] = json::array();
+    info[key] = json::array();
+    kp[key] = json::array();
+    for (std::size_t k = 0; k < im.gt.size(); ++k) {
+      const Inst& g = im.gt[k];
+      gt[key].push_back({{"cam_R_m2c", matJson(g.pose.R_m2c)}, {"cam_t_m2c", tJson(g.pose.t_m2c)}, {"obj_id", g.obj_id}});
+      const cv::Mat ids_alone(kHeight, kWidth, CV_16U, const_cast<std::uint16_t*>(res[k].ids.data()));
+      const cv::Mat mask = ids_alone != 0;
+      const cv::Mat visib = ids_all == static_cast<int>(k + 1);
+      ASSERT_TRUE(cv::imwrite((dir / "mask" / generator::bop::maskName(im.im_id, static_cast<int>(k))).string(), mask));
+      ASSERT_TRUE(cv::imwrite((dir / "mask_visib" / generator::bop::maskName(im.im_id, static_cast<int>(k))).string(), visib));
+      const int n_all = cv::countNonZero(mask), n_vis = cv::countNonZero(visib);
+      info[key].push_back({{"bbox_obj", boxJson(mask)},
+                           {"bbox_visib", boxJson(visib)},
+                           {"px_count_all", n_all},
+                           {"px_count_valid", n_all},
+                           {"px_count_visib", n_vis},
+                           {"visib_fract", n_all > 0 ? static_cast<double>(n_vis) / n_all : 0.0}});
+      // Keypoints as the writer defines them (labels.hpp): outside, occluded (depth nearer by > 10 mm), visible.
+      const model::Model& m = models.at(g.obj_id);
+      const geometry::Keypoints3 kps = geometry::modelKeypoints(m.box);
+      json list = json::array();
+      for (const auto& p_model : kps) {
+        const Eigen::Vector3d p_cam = g.pose.apply(p_model);
+        const Eigen::Vector2d uv = im.cam.project(p_cam);
+        int vis = 0;
+        if (p_cam.z() > 0 && im.cam.inImage(uv)) {
+          const int u = static_cast<int>(std::floor(uv.x() + 0.5)), v = static_cast<int>(std::floor(uv.y() + 0.5));
+          const float d = depth_all.at<float>(v, u);
+          vis = (d > 0 && d < p_cam.z() - kKeypointOcclusionTol) ? 1 : 2;
+        }
+        list.push_back({uv.x(), uv.y(), vis});
+      }
+      kp[key].push_back({{"obj_id", g.obj_id}, {"kp", list}});
+    }
+  }
+  writeJson(dir / "scene_gt.json", gt);
+  writeJson(dir / "scene_camera.json", cam);
+  if (full) {
+    writeJson(dir / "scene_gt_info.json", info);
+    writeJson(dir / "scene_gt_kp.json", kp);
+  }
+}
+
+Built* built = nullptr;  // made on first use, removed by BopEnvironment
+
+Built& dataset() {
+  static Built* b = [] {
+    auto* out = new Built;
+    out->root = fs::temp_directory_path() / ("yk6d_test_bop_" + std::to_string(::getpid()));
+    fs::remove_all(out->root);
+    fs::create_directories(out->root / "models");
+    const Shape shapes[2] = {barShape(), plateShape()};
+    json info = json::object();
+    for (int obj_id = 1; obj_id <= 2; ++obj_id) {
+      char name[32];
+      std::snprintf(name, sizeof name, "obj_%06d.ply", obj_id);
+      writePly(out->root / "models" / name, shapes[obj_id - 1]);
+      info[std::to_string(obj_id)] = modelInfo(shapes[obj_id - 1]);
+    }
+    // The plate is 4-fold symmetric about z (its axis passes through the box centre).
+    info["2"]["symmetries_discrete"] = json::array();
+    for (int q = 1; q < 4; ++q) {
+      const Eigen::Matrix3d R = geometry::rotZ(q * geometry::kPi / 2);
+      info["2"]["symmetries_discrete"].push_back(
+          {R(0, 0), R(0, 1), R(0, 2), 0, R(1, 0), R(1, 1), R(1, 2), 0, R(2, 0), R(2, 1), R(2, 2), 0, 0, 0, 0, 1});
+    }
+    writeJson(out->root / "models" / "models_info.json", info);
+    writeJson(out->root / "camera.json", {{"cx", 159.5}, {"cy", 119.5}, {"fx", 380.0}, {"fy", 382.0},
+                                          {"width", kWidth}, {"height", kHeight}, {"depth_scale", kDepthScale}});
+
+    model::LoadOptions lo;
+    lo.recentre = false;
+    renderer::Renderer r = renderer::RendererBuilder().build().take();
+    std::map<int, renderer::MeshHandle> meshes;
+    for (int obj_id = 1; obj_id <= 2; ++obj_id) {
+      char name[32];
+      std::snprintf(name, sizeof name, "obj_%06d.ply", obj_id);
+      out->models.emplace(obj_id, model::loadModel((out->root / "models" / name).string(), lo).take());
+      meshes[obj_id] = r.addMesh(out->models.at(obj_id).mesh).take();
+    }
+    out->scenes[0] = scene0();
+    out->scenes[1] = scene1();
+    writeScene(r, meshes, out->models, out->root / "test" / "000000", out->scenes[0], true);
+    writeScene(r, meshes, out->models, out->root / "test" / "000001", out->scenes[1], false);
+    return out;
+  }();
+  built = b;
+  return *b;
+}
+
+// A copy of the dataset whose scene_gt.json poses went through `change` (R_m2c, t_m2c in metres).
+fs::path perturbedCopy(const std::string& name, const std::function<void(Pose&)>& change) {
+  const Built& b = dataset();
+  const fs::path dst = b.root.string() + "_" + name;
+  fs::remove_all(dst);
+  fs::copy(b.root, dst, fs::copy_options::recursive);
+  for (const char* scene : {"000000", "000001"}) {
+    const fs::path p = dst / "test" / scene / "scene_gt.json";
+    json j = readJson(p);
+    for (auto& [key, list] : j.items())
+      for (auto& e : list) {
+        Pose pose;
+        for (int r = 0; r < 3; ++r)
+          for (int c = 0; c < 3; ++c) pose.R_m2c(r, c) = e["cam_R_m2c"][r * 3 + c].get<double>();
+        for (int a = 0; a < 3; ++a) pose.t_m2c[a] = e["cam_t_m2c"][a].get<double>() * 1e-3;
+        change(pose);
+        e["cam_R_m2c"] = matJson(pose.R_m2c);
+        e["cam_t_m2c"] = tJson(pose.t_m2c);
+      }
+    writeJson(p, j);
+  }
+  return dst;
+}
+
+class BopEnvironment : public ::testing::Environment {
+ public:
+  void TearDown() override {
+    if (!built) return;
+    const fs::path root = built->root;
+    for (const char* suffix : {"", "_shift", "_turn", "_metres", "_bad"}) fs::remove_all(root.string() + suffix);
+  }
+};
+const auto* const kEnv = ::testing::AddGlobalTestEnvironment(new BopEnvironment);
+
+std::string oneLine(const std::string& s) { return s.find('\n') == std::string::npos ? "one line" : "several lines: " + s; }
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------- reader
+
+TEST(BopNames, SixDigits) {
+  EXPECT_EQ(generator::bop::sceneDirName(42), "000042");
+  EXPECT_EQ(generator::bop::imageStem(7), "000007");
+  EXPECT_EQ(generator::bop::maskName(7, 1), "000007_000001.png");
+  EXPECT_EQ(generator::bop::maskName(123456, 12), "123456_000012.png");
+}
+
+TEST(BopReader, ModelsInfoInMetres) {
+  const Built& b = dataset();
+  const auto infos = generator::bop::readModelsInfo((b.root / "models" / "models_info.json").string()).take();
+  ASSERT_EQ(infos.size(), 2u);
+  for (const auto& [obj_id, info] : infos) {
+    const model::Model& m = b.models.at(obj_id);
+    EXPECT_EQ(info.obj_id, obj_id);
+    EXPECT_NEAR(info.diameter, m.diameter, 1e-9);
+    EXPECT_NEAR((info.box.min - m.box.min).norm(), 0.0, 1e-9);
+    EXPECT_NEAR((info.box.max - m.box.max).norm(), 0.0, 1e-9);
+  }
+  EXPECT_NEAR(infos.at(1).box.size().x(), 0.120, 1e-12);  // the bar is 120 mm long
+  EXPECT_TRUE(infos.at(1).symmetries.empty());
+  ASSERT_EQ(infos.at(2).symmetries.discrete.size(), 3u);
+  EXPECT_NEAR((infos.at(2).symmetries.discrete[0].R_m2c - geometry::rotZ(geometry::kPi / 2)).norm(), 0.0, 1e-12);
+}
+
+TEST(BopReader, ModelsInfoSymmetryUnits) {
+  // Offsets and translations are mm in the file, metres in memory.
+  const fs::path p = fs::temp_directory_path() / ("yk6d_test_bop_info_" + std::to_string(::getpid()) + ".json");
+  writeJson(p, {{"5", {{"diameter", 250.0}, {"min_x", -10}, {"min_y", -20}, {"min_z", -30}, {"size_x", 20},
+                       {"size_y", 40}, {"size_z", 60},
+                       {"symmetries_discrete", {{-1, 0, 0, 4, 0, -1, 0, 6, 0, 0, 1, 0, 0, 0, 0, 1}}},
+                       {"symmetries_continuous", {{{"axis", {0, 0, 2}}, {"offset", {1, 2, 3}}}}}}}});
+  const auto infos = generator::bop::readModelsInfo(p.string()).take();
+  fs::remove(p);
+  const auto& m = infos.at(5);
+  EXPECT_DOUBLE_EQ(m.diameter, 0.25);
+  EXPECT_NEAR((m.box.min - Eigen::Vector3d(-0.01, -0.02, -0.03)).norm(), 0.0, 1e-15);
+  EXPECT_NEAR((m.box.max - Eigen::Vector3d(0.01, 0.02, 0.03)).norm(), 0.0, 1e-15);
+  ASSERT_EQ(m.symmetries.discrete.size(), 1u);
+  EXPECT_NEAR((m.symmetries.discrete[0].t_m2c - Eigen::Vector3d(0.004, 0.006, 0)).norm(), 0.0, 1e-15);
+  EXPECT_DOUBLE_EQ(m.symmetries.discrete[0].R_m2c(0, 0), -1.0);
+  ASSERT_EQ(m.symmetries.continuous.size(), 1u);
+  EXPECT_NEAR((m.symmetries.continuous[0].axis - Eigen::Vector3d::UnitZ()).norm(), 0.0, 1e-15);
+  EXPECT_NEAR((m.symmetries.continuous[0].offset - Eigen::Vector3d(0.001, 0.002, 0.003)).norm(), 0.0, 1e-15);
+}
+
+TEST(BopReader, RoundTripsWhatWasWritten) {
+  const Built& b = dataset();
+  auto reader = generator::bop::Reader::open((b.root / "test").string() + "/");  // trailing slash allowed
+  ASSERT_TRUE(reader) << reader.error();
+  EXPECT_EQ(reader->sceneIds(), (std::vector<int>{0, 1}));
+  EXPECT_EQ(reader->splitDir(), (b.root / "test").string());
+  EXPECT_EQ(reader->modelsDir(), (b.root / "models").string());
+  EXPECT_EQ(reader->sceneDir(1), (b.root / "test" / "000001").string());
+
+  for (int scene_id : {0, 1}) {
+    const std::vector<ImageGt> images = reader->scene(scene_id).take();
+    const std::vector<Image>& written = b.scenes.at(scene_id);
+    ASSERT_EQ(images.size(), written.size());
+    for (std::size_t i = 0; i < images.size(); ++i) {
+      const ImageGt& im = images[i];
+      const Image& w = written[i];
+      SCOPED_TRACE("scene " + std::to_string(scene_id) + " image " + std::to_string(w.im_id));
+      EXPECT_EQ(im.scene_id, scene_id);
+      EXPECT_EQ(im.im_id, w.im_id);  // im_id order, including 3 before 10 (not text order)
+      EXPECT_EQ(im.camera.width, kWidth);
+      EXPECT_EQ(im.camera.height, kHeight);
+      EXPECT_NEAR((im.camera.K - w.cam.K).norm(), 0.0, 1e-12);
+      EXPECT_DOUBLE_EQ(im.depth_scale, kDepthScale);
+      const std::string stem = generator::bop::imageStem(w.im_id);
+      const fs::path dir = b.root / "test" / generator::bop::sceneDirName(scene_id);
+      EXPECT_EQ(im.rgb_path, scene_id == 0 ? (dir / "rgb" / (stem + ".png")).string() : (dir / "gray" / (stem + ".jpg")).string());
+      EXPECT_EQ(im.depth_path, scene_id == 0 ? (dir / "depth" / (stem + ".png")).string() : "");
+      ASSERT_EQ(im.instances.size(), w.gt.size());
+      for (std::size_t k = 0; k < w.gt.size(); ++k) {
+        const auto& g = im.instances[k];
+        EXPECT_EQ(g.obj_id, w.gt[k].obj_id);
+        EXPECT_NEAR((g.pose.R_m2c - w.gt[k].pose.R_m2c).norm(), 0.0, 1e-15);
+        EXPECT_NEAR((g.pose.t_m2c - w.gt[k].pose.t_m2c).norm(), 0.0, 1e-15);  // metres again
+        EXPECT_GT(g.pose.t_m2c.z(), 0.3);
+        EXPECT_LT(g.pose.t_m2c.z(), 0.6);
+        EXPECT_EQ(g.keypoints.has_value(), scene_id == 0);
+        EXPECT_EQ(g.visib_fract.has_value(), scene_id == 0);
+        if (scene_id != 0) continue;
+        // scene_gt_info.json against the masks on disk.
+        const cv::Mat mask = cv::imread((dir / "mask" / generator::bop::maskName(w.im_id, static_cast<int>(k))).string(), cv::IMREAD_GRAYSCALE);
+        const cv::Mat visib = cv::imread((dir / "mask_visib" / generator::bop::maskName(w.im_id, static_cast<int>(k))).string(), cv::IMREAD_GRAYSCALE);
+        ASSERT_FALSE(mask.empty());
+        EXPECT_EQ(*g.px_count_all, cv::countNonZero(mask));
+        EXPECT_EQ(*g.px_count_valid, cv::countNonZero(mask));
+        EXPECT_EQ(*g.px_count_visib, cv::countNonZero(visib));
+        EXPECT_GT(*g.px_count_all, 200);
+        EXPECT_NEAR(*g.visib_fract, static_cast<double>(*g.px_count_visib) / *g.px_count_all, 1e-15);
+        const cv::Rect r = cv::boundingRect(mask);
+        EXPECT_EQ(g.bbox_obj->x, r.x);
+        EXPECT_EQ(g.bbox_obj->y, r.y);
+        EXPECT_EQ(g.bbox_obj->w, r.width);
+        EXPECT_EQ(g.bbox_obj->h, r.height);
+        const geometry::Keypoints2 uv =
+            geometry::projectKeypoints(geometry::modelKeypoints(b.models.at(g.obj_id).box), w.gt[k].pose, w.cam);
+        for (int j = 0; j < geometry::kNumKeypoints; ++j) EXPECT_NEAR(((*g.keypoints)[j].uv - uv[j]).norm(), 0.0, 1e-9);
+      }
+    }
+  }
+  // The scenes exercise what they should: occlusion, an unlabelled occluder, an object across the border.
+  const auto s0 = reader->scene(0).take();
+  EXPECT_LT(*s0[0].instances[1].visib_fract, 0.95);  // the plate behind the bar
+  EXPECT_LT(*s0[1].instances[0].visib_fract, 0.95);  // the bar behind the unlabelled plate
+  EXPECT_EQ(s0[2].instances[0].bbox_obj->x, 0);      // the bar crosses the left border
+  int outside = 0, occluded = 0;
+  for (const auto& im : s0)
+    for (const auto& g : im.instances)
+      for (const auto& kp : *g.keypoints) {
+        outside += kp.visibility == generator::KeypointVisibility::Outside;
+        occluded += kp.visibility == generator::KeypointVisibility::Occluded;
+      }
+  EXPECT_GT(outside, 0);
+  EXPECT_GT(occluded, 0);
+}
+
+namespace {
+
+// A scene folder holding only scene_camera.json (copied) and the given scene_gt.json text.
+struct BadScene {
+  fs::path split, scene;
+  explicit BadScene(const std::string& gt_text, const std::string& extra_name = "", const std::string& extra_text = "") {
+    const Built& b = dataset();
+    split = b.root.string() + "_bad/test";
+    fs::remove_all(split);
+    scene = split / "000000";
+    fs::create_directories(scene);
+    fs::copy(b.root / "test" / "000000" / "scene_camera.json", scene / "scene_camera.json");
+    fs::copy(b.root / "camera.json", split.parent_path() / "camera.json", fs::copy_options::overwrite_existing);
+    if (!gt_text.empty()) std::ofstream(scene / "scene_gt.json") << gt_text;
+    if (!extra_name.empty()) std::ofstream(scene / extra_name) << extra_text;
+  }
+  std::string error() const {
+    auto r = generator::bop::Reader::open(split.string());
+    if (!r) return r.error();
+    auto s = r->scene(0);
+    return s ? std::string() : s.error();
+  }
+};
+
+const char* kGoodInstance =
+    R"({"cam_R_m2c": [1, 0, 0, 0, 1, 0, 0, 0, 1], "cam_t_m2c": [10, 20, 400], "obj_id": 1})";
+
+std::string gtWith(const std::string& instance) { return std::string(R"({"0": [)") + instance + "]}"; }
+
+}  // namespace
+
+TEST(BopReader, BadInputNamesTheFileAndTheProblem) {
+  const Built& b = dataset();
+  struct Case {
+    std::string what, gt, extra_name, extra, file, needle;
+  };
+  const std::string gt_ok = gtWith(kGoodInstance);
+  const std::vector<Case> cases = {
+      {"missing scene_gt.json", "", "", "", "scene_gt.json", "missing"},
+      {"truncated JSON", R"({"0": [{"cam_R_m2c": [1, 0)", "", "", "scene_gt.json", "invalid JSON"},
+      {"t with 2 numbers", gtWith(R"({"cam_R_m2c": [1, 0, 0, 0, 1, 0, 0, 0, 1], "cam_t_m2c": [10, 20], "obj_id": 1})"),
+       "", "", "scene_gt.json", "cam_t_m2c must be a list of 3 numbers (has 2)"},
+      {"R with 8 numbers", gtWith(R"({"cam_R_m2c": [1, 0, 0, 0, 1, 0, 0, 0], "cam_t_m2c": [10, 20, 400], "obj_id": 1})"),
+       "", "", "scene_gt.json", "cam_R_m2c must be a list of 9 numbers"},
+      {"overflowing number", gtWith(R"({"cam_R_m2c": [1, 0, 0, 0, 1, 0, 0, 0, 1], "cam_t_m2c": [10, 1e999, 400], "obj_id": 1})"),
+       "", "", "scene_gt.json", ""},
+      {"NaN as text", gtWith(R"({"cam_R_m2c": [1, 0, 0, 0, 1, 0, 0, 0, 1], "cam_t_m2c": [10, "NaN", 400], "obj_id": 1})"),
+       "", "", "scene_gt.json", "cam_t_m2c[1] is not a number"},
+      {"no obj_id", gtWith(R"({"cam_R_m2c": [1, 0, 0, 0, 1, 0, 0, 0, 1], "cam_t_m2c": [10, 20, 400]})"), "", "",
+       "scene_gt.json", "image 0, instance 0: no 'obj_id'"},
+      {"not a rotation", gtWith(R"({"cam_R_m2c": [2, 0, 0, 0, 1, 0, 0, 0, 1], "cam_t_m2c": [10, 20, 400], "obj_id": 1})"),
+       "", "", "scene_gt.json", "not a rotation"},
+      {"bad image key", R"({"x7": []})", "", "", "scene_gt.json", "key 'x7' is not an image id"},
+      {"gt_info too short", gt_ok, "scene_gt_info.json", R"({"0": []})", "scene_gt_info.json",
+       "image 0: 0 entries, scene_gt.json has 1"},
+      {"gt_info fractional px count", gt_ok, "scene_gt_info.json", R"({"0": [{"px_count_all": 10.5}]})",
+       "scene_gt_info.json", "px_count_all is not an integer"},
+      {"kp wrong object", gt_ok, "scene_gt_kp.json", R"({"0": [{"obj_id": 2, "kp": []}]})", "scene_gt_kp.json",
+       "obj_id 2 but scene_gt.json has 1"},
+      {"kp 8 keypoints", gt_ok, "scene_gt_kp.json",
+       R"({"0": [{"obj_id": 1, "kp": [[1,2,2],[1,2,2],[1,2,2],[1,2,2],[1,2,2],[1,2,2],[1,2,2],[1,2,2]]}]})",
+       "scene_gt_kp.json", "kp must list 9 keypoints"},
+      {"kp visibility 3", gt_ok, "scene_gt_kp.json",
+       R"({"0": [{"obj_id": 1, "kp": [[1,2,3],[1,2,2],[1,2,2],[1,2,2],[1,2,2],[1,2,2],[1,2,2],[1,2,2],[1,2,2]]}]})",
+       "scene_gt_kp.json", "visibility must be 0, 1 or 2"},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.what);
+    const BadScene bad(c.gt, c.extra_name, c.extra);
+    const std::string err = bad.error();
+    ASSERT_FALSE(err.empty()) << "no error";
+    EXPECT_NE(err.find((bad.scene / c.file).string()), std::string::npos) << err;
+    EXPECT_NE(err.find(c.needle), std::string::npos) << err;
+    EXPECT_EQ(oneLine(err), "one line");
+  }
+  // The good instance itself reads (so each case above fails for its own reason), in metres.
+  const BadScene good(gt_ok);
+  EXPECT_EQ(good.error(), "");
+  const auto images = generator::bop::Reader::open(good.split.string()).take().scene(0).take();
+  EXPECT_NEAR((images[0].instances[0].pose.t_m2c - Eigen::Vector3d(0.01, 0.02, 0.4)).norm(), 0.0, 1e-15);
+
+  // Folders.
+  const std::string nowhere = (b.root / "no_such_split").string();
+  auto r = generator::bop::Reader::open(nowhere);
+  ASSERT_FALSE(r);
+  EXPECT_EQ(r.error(), nowhere + ": no such folder");
+  r = generator::bop::Reader::open((b.root / "camera.json").string());
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.error().find("not a folder"), std::string::npos);
+  r = generator::bop::Reader::open((b.root / "models").string());
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.error().find("no scene folders"), std::string::npos) << r.error();
+
+  // models_info.json.
+  const fs::path info = b.root.string() + "_bad/models_info.json";
+  fs::create_directories(info.parent_path());
+  std::ofstream(info) << R"({"1": {"min_x": 0, "min_y": 0, "min_z": 0, "size_x": 1, "size_y": 1, "size_z": 1}})";
+  auto mi = generator::bop::readModelsInfo(info.string());
+  ASSERT_FALSE(mi);
+  EXPECT_EQ(mi.error(), info.string() + ": object 1: no 'diameter'");
+  std::ofstream(info) << R"({"1": {"diameter": 5, "min_x": 0, "min_y": 0, "min_z": 0, "size_x": 1, "size_y": 1,
+                              "size_z": 1, "symmetries_discrete": [[1, 0, 0, 0]]}})";
+  mi = generator::bop::readModelsInfo(info.string());
+  ASSERT_FALSE(mi);
+  EXPECT_NE(mi.error().find("symmetries_discrete[0] must be a list of 16 numbers"), std::string::npos) << mi.error();
+}
+
+// ---------------------------------------------------------------------------------------------- check-labels
+
+namespace {
+
+generator::CheckLabelsReport check(const fs::path& dir, generator::CheckLabelsOptions opts = {}) {
+  auto r = generator::checkLabels(dir.string(), opts);
+  if (!r) ADD_FAILURE() << r.error();
+  return std::move(r).take();
+}
+
+const generator::ObjectCheck& object(const generator::CheckLabelsReport& rep, int obj_id) {
+  for (const auto& o : rep.objects)
+    if (o.obj_id == obj_id) return o;
+  throw std::runtime_error("no object " + std::to_string(obj_id) + " in the report");
+}
+
+std::string text(const generator::CheckLabelsReport& rep) { return generator::formatReport(rep, {}); }
+
+}  // namespace
+
+TEST(CheckLabels, PassesOnCleanData) {
+  const generator::CheckLabelsReport rep = check(dataset().root);
+  EXPECT_TRUE(rep.passed) << text(rep);
+  EXPECT_EQ(rep.splits, std::vector<std::string>{"test"});
+  EXPECT_EQ(rep.images, 5);
+  EXPECT_EQ(rep.instances, 8);
+  EXPECT_EQ(rep.failed_instances, 0) << text(rep);
+  EXPECT_TRUE(rep.problems.empty()) << text(rep);
+  EXPECT_NEAR(rep.depth_ratio, 1.0, 1e-3);
+  EXPECT_GT(rep.median_translation_mm, 300);
+  ASSERT_EQ(rep.objects.size(), 2u);
+  for (const auto& o : rep.objects) {
+    SCOPED_TRACE("object " + std::to_string(o.obj_id));
+    EXPECT_EQ(o.mask_scored, o.instances);
+    EXPECT_GT(o.iou_mask_min, 0.999);
+    EXPECT_GT(o.visib_scored, 0);
+    EXPECT_GT(o.iou_visib_min, 0.99);  // with an unlabelled occluder in front, seen through the depth image
+    EXPECT_EQ(o.px_count_max_error, 0);
+    EXPECT_LT(o.visib_fract_max_error, 1e-9);
+    EXPECT_GE(o.keypoint_max_error_px, 0.0);
+    EXPECT_LT(o.keypoint_max_error_px, 1e-6);
+  }
+  // Scene 1 has no depth and no scene_gt_kp.json: said, not failed.
+  const std::string t = text(rep);
+  EXPECT_NE(t.find("no scene_gt_kp.json in 1 scene(s)"), std::string::npos) << t;
+  EXPECT_NE(t.find("PASS"), std::string::npos);
+
+  const json j = json::parse(generator::reportJson(rep, {}));
+  EXPECT_EQ(j["passed"], true);
+  EXPECT_EQ(j["instances"], 8);
+  EXPECT_EQ(j["objects"].size(), 2u);
+  EXPECT_GT(j["objects"][0]["iou_mask_min"].get<double>(), 0.999);
+  EXPECT_DOUBLE_EQ(j["thresholds"]["min_iou"].get<double>(), 0.95);
+}
+
+TEST(CheckLabels, WithoutTheDepthTestTheUnlabelledOccluderFails) {
+  // Shows the depth path is what accounts for clutter: an enormous tolerance turns it off.
+  generator::CheckLabelsOptions opts;
+  opts.visib_depth_tolerance_m = 10.0;
+  const generator::CheckLabelsReport rep = check(dataset().root, opts);
+  EXPECT_FALSE(rep.passed);
+  EXPECT_LT(object(rep, 1).iou_visib_min, 0.95) << text(rep);
+}
+
+TEST(CheckLabels, MaxImagesSpreadsOverScenes) {
+  generator::CheckLabelsOptions opts;
+  opts.max_images = 3;
+  int calls = 0;
+  opts.progress = [&](int done, int total) {
+    ++calls;
+    EXPECT_EQ(total, 3);
+    EXPECT_EQ(done, calls);
+  };
+  const generator::CheckLabelsReport rep = check(dataset().root, opts);
+  EXPECT_EQ(calls, 3);
+  EXPECT_EQ(rep.images, 3);
+  EXPECT_EQ(rep.images_total, 5);
+  EXPECT_TRUE(rep.passed) << text(rep);
+  // Images 0, 1 and 3 of the five: two of scene 0 (4 instances) and the first of scene 1 (1 instance).
+  EXPECT_EQ(rep.instances, 5);
+}
+
+TEST(CheckLabels, FailsWhenPosesMoveBy5mm) {
+  const Eigen::Vector3d shift = Eigen::Vector3d(1, 1, 1).normalized() * 0.005;  // 5 mm
+  const fs::path dir = perturbedCopy("shift", [&](Pose& p) { p.t_m2c += shift; });
+  const generator::CheckLabelsReport rep = check(dir);
+  EXPECT_FALSE(rep.passed) << text(rep);
+  EXPECT_EQ(rep.failed_instances, rep.instances) << text(rep);
+  for (const auto& o : rep.objects) {
+    SCOPED_TRACE("object " + std::to_string(o.obj_id));
+    EXPECT_LT(o.iou_mask_min, 0.95);        // the masks alone show it (scene 1 has no keypoints)
+    EXPECT_GT(o.keypoint_max_error_px, 1);  // and the keypoints
+  }
+}
+
+TEST(CheckLabels, FailsWhenPosesTurnBy2Degrees) {
+  const Eigen::Matrix3d Rz = geometry::rotZ(geometry::degToRad(2.0));  // about the optical axis, through the origin
+  const fs::path dir = perturbedCopy("turn", [&](Pose& p) { p.R_m2c = Rz * p.R_m2c; });
+  const generator::CheckLabelsReport rep = check(dir);
+  EXPECT_FALSE(rep.passed) << text(rep);
+  EXPECT_LT(object(rep, 1).iou_mask_min, 0.95) << text(rep);  // the 12 cm bar shows a 2 degree turn in its mask
+  for (const auto& o : rep.objects) EXPECT_GT(o.keypoint_max_error_px, 0.5) << "object " << o.obj_id;
+}
+
+TEST(CheckLabels, FailsWhenTranslationsAreInMetres) {
+  const fs::path dir = perturbedCopy("metres", [](Pose& p) { p.t_m2c *= 1e-3; });  // file now holds 0.4, not 400
+  const generator::CheckLabelsReport rep = check(dir);
+  EXPECT_FALSE(rep.passed);
+  ASSERT_FALSE(rep.problems.empty());
+  EXPECT_NE(rep.problems[0].find("look like metres"), std::string::npos) << text(rep);
+  EXPECT_EQ(rep.failed_instances, rep.instances);
+}
+
+TEST(CheckLabels, BadInputIsAnError) {
+  const Built& b = dataset();
+  auto r = generator::checkLabels((b.root / "nowhere").string());
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.error().find("no such folder"), std::string::npos);
+  // A split that does not exist, and an object without a model file.
+  generator::CheckLabelsOptions opts;
+  opts.splits = {"val"};
+  r = generator::checkLabels(b.root.string(), opts);
+  ASSERT_FALSE(r);
+  EXPECT_EQ(r.error(), (b.root / "val").string() + ": no such folder");
+  const fs::path dir = perturbedCopy("bad", [](Pose&) {});
+  fs::remove(dir / "models" / "obj_000002.ply");
+  r = generator::checkLabels(dir.string());
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.error().find("obj_000002.ply"), std::string::npos) << r.error();
+  EXPECT_EQ(oneLine(r.error()), "one line");
+}
