@@ -371,9 +371,10 @@ TEST(BopReader, ModelsInfoInMetres) {
   for (const auto& [obj_id, info] : infos) {
     const model::Model& m = b.models.at(obj_id);
     EXPECT_EQ(info.obj_id, obj_id);
-    EXPECT_NEAR(info.diameter, m.diameter, 1e-9);
-    EXPECT_NEAR((info.box.min - m.box.min).norm(), 0.0, 1e-9);
-    EXPECT_NEAR((info.box.max - m.box.max).norm(), 0.0, 1e-9);
+    // The mesh holds float32 positions: ~1e-8 m apart from the double-precision values written.
+    EXPECT_NEAR(info.diameter, m.diameter, 1e-7);
+    EXPECT_NEAR((info.box.min - m.box.min).norm(), 0.0, 1e-7);
+    EXPECT_NEAR((info.box.max - m.box.max).norm(), 0.0, 1e-7);
   }
   EXPECT_NEAR(infos.at(1).box.size().x(), 0.120, 1e-12);  // the bar is 120 mm long
   EXPECT_TRUE(infos.at(1).symmetries.empty());
@@ -599,16 +600,20 @@ const generator::ObjectCheck& object(const generator::CheckLabelsReport& rep, in
   throw std::runtime_error("no object " + std::to_string(obj_id) + " in the report");
 }
 
-std::string text(const generator::CheckLabelsReport& rep) { return generator::formatReport(rep, {}); }
+std::string text(const generator::CheckLabelsReport& rep) {
+  if (std::getenv("YK6D_TEST_PRINT")) std::fputs(generator::formatReport(rep, {}).c_str(), stdout);
+  return generator::formatReport(rep, {});
+}
 
 }  // namespace
 
 TEST(CheckLabels, PassesOnCleanData) {
   const generator::CheckLabelsReport rep = check(dataset().root);
+  text(rep);
   EXPECT_TRUE(rep.passed) << text(rep);
   EXPECT_EQ(rep.splits, std::vector<std::string>{"test"});
   EXPECT_EQ(rep.images, 5);
-  EXPECT_EQ(rep.instances, 8);
+  EXPECT_EQ(rep.instances, 9);
   EXPECT_EQ(rep.failed_instances, 0) << text(rep);
   EXPECT_TRUE(rep.problems.empty()) << text(rep);
   EXPECT_NEAR(rep.depth_ratio, 1.0, 1e-3);
@@ -623,7 +628,7 @@ TEST(CheckLabels, PassesOnCleanData) {
     EXPECT_EQ(o.px_count_max_error, 0);
     EXPECT_LT(o.visib_fract_max_error, 1e-9);
     EXPECT_GE(o.keypoint_max_error_px, 0.0);
-    EXPECT_LT(o.keypoint_max_error_px, 1e-6);
+    EXPECT_LT(o.keypoint_max_error_px, 1e-4);  // float32 mesh box (keypoints written) vs models_info.json
   }
   // Scene 1 has no depth and no scene_gt_kp.json: said, not failed.
   const std::string t = text(rep);
@@ -632,7 +637,7 @@ TEST(CheckLabels, PassesOnCleanData) {
 
   const json j = json::parse(generator::reportJson(rep, {}));
   EXPECT_EQ(j["passed"], true);
-  EXPECT_EQ(j["instances"], 8);
+  EXPECT_EQ(j["instances"], 9);
   EXPECT_EQ(j["objects"].size(), 2u);
   EXPECT_GT(j["objects"][0]["iou_mask_min"].get<double>(), 0.999);
   EXPECT_DOUBLE_EQ(j["thresholds"]["min_iou"].get<double>(), 0.95);
@@ -670,6 +675,7 @@ TEST(CheckLabels, FailsWhenPosesMoveBy5mm) {
   const fs::path dir = perturbedCopy("shift", [&](Pose& p) { p.t_m2c += shift; });
   const generator::CheckLabelsReport rep = check(dir);
   EXPECT_FALSE(rep.passed) << text(rep);
+  text(rep);
   EXPECT_EQ(rep.failed_instances, rep.instances) << text(rep);
   for (const auto& o : rep.objects) {
     SCOPED_TRACE("object " + std::to_string(o.obj_id));
@@ -683,6 +689,7 @@ TEST(CheckLabels, FailsWhenPosesTurnBy2Degrees) {
   const fs::path dir = perturbedCopy("turn", [&](Pose& p) { p.R_m2c = Rz * p.R_m2c; });
   const generator::CheckLabelsReport rep = check(dir);
   EXPECT_FALSE(rep.passed) << text(rep);
+  text(rep);
   EXPECT_LT(object(rep, 1).iou_mask_min, 0.95) << text(rep);  // the 12 cm bar shows a 2 degree turn in its mask
   for (const auto& o : rep.objects) EXPECT_GT(o.keypoint_max_error_px, 0.5) << "object " << o.obj_id;
 }
@@ -690,6 +697,7 @@ TEST(CheckLabels, FailsWhenPosesTurnBy2Degrees) {
 TEST(CheckLabels, FailsWhenTranslationsAreInMetres) {
   const fs::path dir = perturbedCopy("metres", [](Pose& p) { p.t_m2c *= 1e-3; });  // file now holds 0.4, not 400
   const generator::CheckLabelsReport rep = check(dir);
+  text(rep);
   EXPECT_FALSE(rep.passed);
   ASSERT_FALSE(rep.problems.empty());
   EXPECT_NE(rep.problems[0].find("look like metres"), std::string::npos) << text(rep);

@@ -1,0 +1,286 @@
+// Generator: determinism, shards, resume after SIGKILL, and labels checked against the files on disk.
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <set>
+#include <thread>
+
+#include "yk6d/generator/bop.hpp"
+#include "yk6d/generator/config.hpp"
+#include "yk6d/generator/generator.hpp"
+#include "yk6d/generator/pipeline.hpp"
+#include "yk6d/geometry/keypoints.hpp"
+
+using namespace yk6d;
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+// Small, fast settings: 3 scenes of 5 images at 320x240.
+const std::vector<std::string> kArgs = {"width=320", "height=240", "fx=286.2", "fy=286.8", "cx=162.6", "cy=121.0",
+                                        "images_per_scene=5", "distractors=[tetrapak,iphone]", "inplane_rotation=20"};
+constexpr int kCount = 13;
+
+fs::path tempDir(const std::string& name) {
+  fs::path p = fs::temp_directory_path() / ("yk6d_test_gen_" + std::to_string(::getpid()) + "_" + name);
+  fs::remove_all(p);
+  return p;
+}
+
+// Runs the CLI; returns its exit status.
+int runCli(const std::vector<std::string>& args) {
+  std::string cmd = std::string(YK6D_BINARY);
+  for (const auto& a : args) cmd += " '" + a + "'";
+  cmd += " > /dev/null 2>&1";
+  return WEXITSTATUS(std::system(cmd.c_str()));
+}
+
+std::vector<std::string> generateArgs(const fs::path& out, const std::vector<std::string>& extra = {}) {
+  std::vector<std::string> a = {"generate", "--out", out.string(), "--count", std::to_string(kCount), "--seed", "7"};
+  a.insert(a.end(), kArgs.begin(), kArgs.end());
+  a.insert(a.end(), extra.begin(), extra.end());
+  return a;
+}
+
+std::string readFile(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+// Relative path -> contents of every file under root except the settings file.
+std::map<std::string, std::string> tree(const fs::path& root) {
+  std::map<std::string, std::string> out;
+  for (const auto& e : fs::recursive_directory_iterator(root))
+    if (e.is_regular_file()) out[fs::relative(e.path(), root).string()] = readFile(e.path());
+  return out;
+}
+
+// The reference dataset, generated once per test process and removed at exit.
+const fs::path& reference() {
+  struct Ref {
+    fs::path dir = tempDir("ref");
+    Ref() { EXPECT_EQ(runCli(generateArgs(dir, {"threads=1"})), 0); }
+    ~Ref() { fs::remove_all(dir); }
+  };
+  static Ref ref;
+  return ref.dir;
+}
+
+}  // namespace
+
+TEST(Generator, IdenticalWhateverTheThreadCount) {
+  const fs::path d = tempDir("threads2");
+  ASSERT_EQ(runCli(generateArgs(d, {"threads=2"})), 0);
+  auto a = tree(reference()), b = tree(d);
+  a.erase("yk6d_generate.yaml");  // records threads=1 vs threads=2
+  b.erase("yk6d_generate.yaml");
+  ASSERT_EQ(a.size(), b.size());
+  ASSERT_GT(a.size(), static_cast<size_t>(kCount * 4));
+  for (const auto& [path, bytes] : a) {
+    ASSERT_TRUE(b.count(path)) << path;
+    EXPECT_TRUE(b[path] == bytes) << path << " differs";
+  }
+  fs::remove_all(d);
+}
+
+TEST(Generator, ShardsAreDisjointAndComplete) {
+  const fs::path s0 = tempDir("shard0"), s1 = tempDir("shard1");
+  ASSERT_EQ(runCli(generateArgs(s0, {"threads=1", "--shard", "0/2"})), 0);
+  ASSERT_EQ(runCli(generateArgs(s1, {"threads=1", "--shard", "1/2"})), 0);
+  const fs::path split = "train_synt";
+  std::set<std::string> scenes0, scenes1;
+  for (const auto& e : fs::directory_iterator(s0 / split)) scenes0.insert(e.path().filename());
+  for (const auto& e : fs::directory_iterator(s1 / split)) scenes1.insert(e.path().filename());
+  EXPECT_EQ(scenes0, (std::set<std::string>{"000000", "000002"}));
+  EXPECT_EQ(scenes1, (std::set<std::string>{"000001"}));
+  // Merging by copying scene folders gives the unsharded dataset.
+  auto ref = tree(reference() / split);
+  auto t0 = tree(s0 / split), t1 = tree(s1 / split);
+  size_t n = 0;
+  for (auto* t : {&t0, &t1})
+    for (const auto& [path, bytes] : *t) {
+      ASSERT_TRUE(ref.count(path)) << path;
+      EXPECT_TRUE(ref[path] == bytes) << path;
+      ++n;
+    }
+  EXPECT_EQ(n, ref.size());
+  fs::remove_all(s0);
+  fs::remove_all(s1);
+}
+
+TEST(Generator, ResumesAfterSigkillToTheIdenticalDataset) {
+  const fs::path d = tempDir("killed");
+  std::vector<std::string> args = generateArgs(d, {"threads=1"});
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    std::vector<char*> argv;
+    std::string bin = YK6D_BINARY;
+    argv.push_back(bin.data());
+    for (auto& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    freopen("/dev/null", "w", stderr);
+    freopen("/dev/null", "w", stdout);
+    execv(bin.c_str(), argv.data());
+    _exit(127);
+  }
+  // Kill it once a few images are complete (their label records exist), mid-dataset.
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  bool killed = false;
+  while (std::chrono::steady_clock::now() < deadline) {
+    int records = 0;
+    std::error_code ec;
+    for (auto it = fs::recursive_directory_iterator(d, ec); it != fs::recursive_directory_iterator(); it.increment(ec))
+      records += it->path().parent_path().filename() == ".yk6d_records";
+    if (records >= 4) {
+      kill(pid, SIGKILL);
+      killed = true;
+      break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+  int status = 0;
+  waitpid(pid, &status, 0);
+  ASSERT_TRUE(killed && WIFSIGNALED(status)) << "the run finished before it could be killed";
+  EXPECT_FALSE(fs::exists(d / "train_synt" / "000002" / "scene_gt.json"));
+  ASSERT_EQ(runCli(args), 0);  // same arguments: resume
+  auto a = tree(reference()), b = tree(d);
+  ASSERT_EQ(a.size(), b.size());
+  for (const auto& [path, bytes] : a) {
+    ASSERT_TRUE(b.count(path)) << path;
+    EXPECT_TRUE(b[path] == bytes) << path << " differs after resume";
+  }
+  // Other settings on the same folder are refused rather than mixed in.
+  EXPECT_EQ(runCli(generateArgs(d, {"threads=1", "d_max=1.5"})), 2);
+  fs::remove_all(d);
+}
+
+TEST(Generator, LabelsAgreeWithTheFilesOnDisk) {
+  const fs::path root = reference();
+  const json models = json::parse(readFile(root / "models" / "models_info.json"));
+  const json& m = models["1"];
+  geometry::Box3 box;
+  box.min = Eigen::Vector3d(m["min_x"], m["min_y"], m["min_z"]) * 1e-3;
+  box.max = box.min + Eigen::Vector3d(m["size_x"], m["size_y"], m["size_z"]) * 1e-3;
+  const auto kps_model = geometry::modelKeypoints(box);
+  const json camera = json::parse(readFile(root / "camera.json"));
+  int checked_kps = 0, occluded = 0, instances = 0;
+  for (const char* scene_name : {"000000", "000001", "000002"}) {
+    const fs::path scene = root / "train_synt" / scene_name;
+    const json gt = json::parse(readFile(scene / "scene_gt.json"));
+    const json info = json::parse(readFile(scene / "scene_gt_info.json"));
+    const json kp = json::parse(readFile(scene / "scene_gt_kp.json"));
+    const json cams = json::parse(readFile(scene / "scene_camera.json"));
+    ASSERT_EQ(gt.size(), info.size());
+    ASSERT_EQ(gt.size(), kp.size());
+    for (const auto& [im, gts] : gt.items()) {
+      const int im_id = std::stoi(im);
+      char stem[16];
+      std::snprintf(stem, sizeof stem, "%06d", im_id);
+      const double depth_scale = cams[im]["depth_scale"];
+      const cv::Mat depth = cv::imread((scene / "depth" / (std::string(stem) + ".png")).string(), cv::IMREAD_UNCHANGED);
+      ASSERT_EQ(depth.type(), CV_16U);
+      Eigen::Matrix3d K;
+      for (int i = 0; i < 9; ++i) K(i / 3, i % 3) = cams[im]["cam_K"][i];
+      const auto cam = geometry::PinholeCamera::fromIntrinsics(K(0, 0), K(1, 1), K(0, 2), K(1, 2), camera["width"], camera["height"]);
+      for (size_t g = 0; g < gts.size(); ++g) {
+        ++instances;
+        geometry::Pose pose;
+        for (int i = 0; i < 9; ++i) pose.R_m2c(i / 3, i % 3) = gts[g]["cam_R_m2c"][i];
+        for (int i = 0; i < 3; ++i) pose.t_m2c[i] = gts[g]["cam_t_m2c"][i].get<double>() * 1e-3;
+        char mname[32];
+        std::snprintf(mname, sizeof mname, "%06d_%06zu.png", im_id, g);
+        const cv::Mat mask = cv::imread((scene / "mask" / mname).string(), cv::IMREAD_GRAYSCALE);
+        const cv::Mat visib = cv::imread((scene / "mask_visib" / mname).string(), cv::IMREAD_GRAYSCALE);
+        ASSERT_FALSE(mask.empty());
+        const json& in = info[im][g];
+        EXPECT_EQ(in["px_count_all"].get<int>(), cv::countNonZero(mask));
+        EXPECT_EQ(in["px_count_visib"].get<int>(), cv::countNonZero(visib));
+        EXPECT_EQ(cv::countNonZero(visib & ~mask), 0) << "visible pixels outside the amodal mask";
+        const cv::Rect bv = cv::boundingRect(visib);
+        if (bv.area() > 0) EXPECT_EQ(in["bbox_visib"], json::array({bv.x, bv.y, bv.width, bv.height}));
+        if (cv::countNonZero(mask) > 0)
+          EXPECT_NEAR(in["visib_fract"].get<double>(), static_cast<double>(cv::countNonZero(visib)) / cv::countNonZero(mask), 1e-9);
+        // Keypoints: the GT pose projected through K (a second code path: JSON numbers, not generator state).
+        const auto expect = geometry::projectKeypoints(kps_model, pose, cam);
+        const auto kps_cam = geometry::keypointsInCamera(kps_model, pose);
+        const json& pts = kp[im][g]["kp"];
+        ASSERT_EQ(pts.size(), 9u);
+        for (int k = 0; k < 9; ++k) {
+          const Eigen::Vector2d uv(pts[k][0], pts[k][1]);
+          EXPECT_LT((uv - expect[k]).norm(), 1e-6) << "keypoint " << k;
+          const int vis = pts[k][2];
+          const int u = static_cast<int>(std::floor(uv.x() + 0.5)), v = static_cast<int>(std::floor(uv.y() + 0.5));
+          if (u < 0 || v < 0 || u >= depth.cols || v >= depth.rows) {
+            EXPECT_EQ(vis, 0);
+            continue;
+          }
+          // Visibility from the written depth PNG (0.1 mm steps, so keep away from the 10 mm boundary).
+          const double d = depth.at<std::uint16_t>(v, u) * depth_scale * 1e-3;
+          const double z = kps_cam[k].z();
+          if (std::abs(d - (z - 0.01)) < 1e-3) continue;
+          EXPECT_EQ(vis, (d > 0 && d < z - 0.01) ? 1 : 2) << "keypoint " << k << " depth " << d << " z " << z;
+          occluded += vis == 1;
+          ++checked_kps;
+        }
+      }
+    }
+  }
+  EXPECT_EQ(instances, kCount);
+  EXPECT_GT(checked_kps, 60);
+  EXPECT_GT(occluded, 0) << "no occluded keypoint at all: the check would not catch a wrong flag";
+}
+
+TEST(Generator, StreamYieldsExactlyTheWrittenSamples) {
+  auto cfg = generator::loadConfig("", kArgs).take();
+  cfg.threads = 2;
+  auto g = std::make_shared<generator::Generator>(generator::Generator::create(cfg, /*seed=*/7).take());
+  generator::Stream stream(g, 0, kCount, /*workers=*/2, /*capacity=*/4);
+  const json gt = json::parse(readFile(reference() / "train_synt" / "000001" / "scene_gt.json"));
+  int n = 0;
+  while (auto s = stream.next()) {
+    EXPECT_EQ(s->index, n);
+    ASSERT_EQ(s->instances.size(), 1u);
+    if (s->scene_id == 1) {
+      const json& e = gt[std::to_string(s->im_id)][0];
+      for (int i = 0; i < 3; ++i) EXPECT_NEAR(s->instances[0].pose.t_m2c[i] * 1e3, e["cam_t_m2c"][i].get<double>(), 1e-9);
+    }
+    ++n;
+  }
+  EXPECT_EQ(n, kCount);
+}
+
+TEST(Generator, BadConfigIsAClearError) {
+  EXPECT_FALSE(generator::loadConfig("", {"d_min=1.0", "d_max=0.5"}).ok());
+  EXPECT_FALSE(generator::loadConfig("", {"no_such_key=1"}).ok());
+  EXPECT_FALSE(generator::loadConfig("/nonexistent/config.yaml").ok());
+  auto cfg = generator::loadConfig("", {"objects=[no_such_object]"}).take();
+  auto g = generator::Generator::create(cfg, 0);
+  ASSERT_FALSE(g.ok());
+  EXPECT_NE(g.error().find("no_such_object"), std::string::npos) << g.error();
+  const fs::path empty = tempDir("empty_bg");
+  fs::create_directories(empty);
+  cfg = generator::loadConfig("", {"backgrounds=" + empty.string()}).take();
+  auto g2 = generator::Generator::create(cfg, 0);
+  ASSERT_FALSE(g2.ok());
+  EXPECT_NE(g2.error().find("no images"), std::string::npos) << g2.error();
+  // An unreadable image among good ones is skipped with a warning and counted.
+  std::ofstream(empty / "broken.jpg") << "not a jpeg";
+  fs::copy_file(fs::path(YK6D_ASSETS_DIR) / "backgrounds" / "opencv_fruits.jpg", empty / "good.jpg");
+  cfg = generator::loadConfig("", {"backgrounds=" + empty.string(), "width=160", "height=120", "distractors_per_image=0"}).take();
+  auto g3 = generator::Generator::create(cfg, 0).take();
+  auto samples = g3.generate({0, 1, 2, 3, 4, 5, 6, 7}).take();
+  EXPECT_EQ(samples.size(), 8u);
+  EXPECT_EQ(g3.stats().unreadable_backgrounds.load(), 1);
+  fs::remove_all(empty);
+}
