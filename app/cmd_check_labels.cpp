@@ -24,7 +24,9 @@ void registerCheckLabels(CLI::App& app) {
   auto o = std::make_shared<Opts>();
   cmd->add_option("DIR", o->dir, "Dataset root (with models/ and the split folders)")->required();
   cmd->add_option("--json", o->json, "Also write the summary as JSON to this file");
-  cmd->add_option("--split", o->c.splits, "Split folder to check (repeatable; default: every folder with scenes)");
+  cmd->add_option("--split", o->c.splits, "Split folder to check (repeatable; default: every folder with scenes)")
+      ->type_size(1)
+      ->allow_extra_args(false);
   cmd->add_option("--max-images", o->c.max_images, "Check at most N images, spread evenly (0 = all)")
       ->capture_default_str()->check(CLI::NonNegativeNumber);
   cmd->add_option("--min-iou", o->c.min_iou, "Least IoU of a stored mask with the rendered one")
@@ -52,8 +54,8 @@ void registerCheckLabels(CLI::App& app) {
     std::unique_ptr<ProgressBar> bar;
     if (!o->quiet)
       c.progress = [&bar](int done, int total) {
-        if (!bar) bar = std::make_unique<ProgressBar>("check-labels", total, "img");
-        bar->tick();
+        if (done == 0) bar = std::make_unique<ProgressBar>("check-labels", total, "img");
+        else bar->tick();
         if (done == total) bar->finish();
       };
     const generator::CheckLabelsReport rep = generator::checkLabels(o->dir, c).take();

@@ -28,8 +28,12 @@ target_link_libraries(test_renderer PRIVATE yk6d_renderer yk6d_model yk6d_geomet
 yk6d_add_test(test_bop test_bop.cpp)
 target_link_libraries(test_bop PRIVATE yk6d_generator yk6d_renderer yk6d_model yk6d_geometry opencv_core opencv_imgproc
                                        opencv_imgcodecs nlohmann_json::nlohmann_json)
+# CheckLabelsCli runs this binary (exit codes 0 / 1 / 2); it skips itself while check-labels is not wired in.
+target_compile_definitions(test_bop PRIVATE YK6D_CLI="$<TARGET_FILE:yk6d>")
+add_dependencies(test_bop yk6d)
 
 yk6d_add_test(test_generator test_generator.cpp)
 target_link_libraries(test_generator PRIVATE yk6d_generator nlohmann_json::nlohmann_json opencv_imgcodecs opencv_imgproc)
 target_compile_definitions(test_generator PRIVATE YK6D_BINARY="$<TARGET_FILE:yk6d>")
 add_dependencies(test_generator yk6d)
+add_test(NAME cli_generate_test COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_generate_test.sh $<TARGET_FILE:yk6d>)

@@ -14,6 +14,8 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <iterator>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include "yk6d/generator/bop.hpp"
@@ -317,12 +319,18 @@ Built& dataset() {
   return *b;
 }
 
-// A copy of the dataset whose scene_gt.json poses went through `change` (R_m2c, t_m2c in metres).
-fs::path perturbedCopy(const std::string& name, const std::function<void(Pose&)>& change) {
+// A copy of the dataset, next to it.
+fs::path copyOf(const std::string& name) {
   const Built& b = dataset();
   const fs::path dst = b.root.string() + "_" + name;
   fs::remove_all(dst);
   fs::copy(b.root, dst, fs::copy_options::recursive);
+  return dst;
+}
+
+// A copy of the dataset whose scene_gt.json poses went through `change` (R_m2c, t_m2c in metres).
+fs::path perturbedCopy(const std::string& name, const std::function<void(Pose&)>& change) {
+  const fs::path dst = copyOf(name);
   for (const char* scene : {"000000", "000001"}) {
     const fs::path p = dst / "test" / scene / "scene_gt.json";
     json j = readJson(p);
@@ -344,9 +352,10 @@ fs::path perturbedCopy(const std::string& name, const std::function<void(Pose&)>
 class BopEnvironment : public ::testing::Environment {
  public:
   void TearDown() override {
-    if (!built) return;
+    if (!built || std::getenv("YK6D_KEEP_TEST_DATA")) return;  // kept for looking at (or running the CLI on)
     const fs::path root = built->root;
-    for (const char* suffix : {"", "_shift", "_turn", "_metres", "_bad"}) fs::remove_all(root.string() + suffix);
+    for (const char* suffix : {"", "_shift", "_turn", "_metres", "_bad", "_info_metres", "_depth_scale", "_edited"})
+      fs::remove_all(root.string() + suffix);
   }
 };
 const auto* const kEnv = ::testing::AddGlobalTestEnvironment(new BopEnvironment);
@@ -522,7 +531,7 @@ TEST(BopReader, BadInputNamesTheFileAndTheProblem) {
       {"R with 8 numbers", gtWith(R"({"cam_R_m2c": [1, 0, 0, 0, 1, 0, 0, 0], "cam_t_m2c": [10, 20, 400], "obj_id": 1})"),
        "", "", "scene_gt.json", "cam_R_m2c must be a list of 9 numbers"},
       {"overflowing number", gtWith(R"({"cam_R_m2c": [1, 0, 0, 0, 1, 0, 0, 0, 1], "cam_t_m2c": [10, 1e999, 400], "obj_id": 1})"),
-       "", "", "scene_gt.json", ""},
+       "", "", "scene_gt.json", "invalid JSON: [json.exception.out_of_range.406] number overflow"},
       {"NaN as text", gtWith(R"({"cam_R_m2c": [1, 0, 0, 0, 1, 0, 0, 0, 1], "cam_t_m2c": [10, "NaN", 400], "obj_id": 1})"),
        "", "", "scene_gt.json", "cam_t_m2c[1] is not a number"},
       {"no obj_id", gtWith(R"({"cam_R_m2c": [1, 0, 0, 0, 1, 0, 0, 0, 1], "cam_t_m2c": [10, 20, 400]})"), "", "",
@@ -600,16 +609,18 @@ const generator::ObjectCheck& object(const generator::CheckLabelsReport& rep, in
   throw std::runtime_error("no object " + std::to_string(obj_id) + " in the report");
 }
 
-std::string text(const generator::CheckLabelsReport& rep) {
-  if (std::getenv("YK6D_TEST_PRINT")) std::fputs(generator::formatReport(rep, {}).c_str(), stdout);
-  return generator::formatReport(rep, {});
+std::string text(const generator::CheckLabelsReport& rep) { return generator::formatReport(rep, {}); }
+
+bool anyExampleHas(const generator::CheckLabelsReport& rep, const std::string& needle) {
+  for (const auto& e : rep.examples)
+    if (e.find(needle) != std::string::npos) return true;
+  return false;
 }
 
 }  // namespace
 
 TEST(CheckLabels, PassesOnCleanData) {
   const generator::CheckLabelsReport rep = check(dataset().root);
-  text(rep);
   EXPECT_TRUE(rep.passed) << text(rep);
   EXPECT_EQ(rep.splits, std::vector<std::string>{"test"});
   EXPECT_EQ(rep.images, 5);
@@ -657,12 +668,12 @@ TEST(CheckLabels, MaxImagesSpreadsOverScenes) {
   opts.max_images = 3;
   int calls = 0;
   opts.progress = [&](int done, int total) {
-    ++calls;
     EXPECT_EQ(total, 3);
-    EXPECT_EQ(done, calls);
+    EXPECT_EQ(done, calls);  // 0 before the first image, then 1, 2, 3
+    ++calls;
   };
   const generator::CheckLabelsReport rep = check(dataset().root, opts);
-  EXPECT_EQ(calls, 3);
+  EXPECT_EQ(calls, 4);
   EXPECT_EQ(rep.images, 3);
   EXPECT_EQ(rep.images_total, 5);
   EXPECT_TRUE(rep.passed) << text(rep);
@@ -675,7 +686,6 @@ TEST(CheckLabels, FailsWhenPosesMoveBy5mm) {
   const fs::path dir = perturbedCopy("shift", [&](Pose& p) { p.t_m2c += shift; });
   const generator::CheckLabelsReport rep = check(dir);
   EXPECT_FALSE(rep.passed) << text(rep);
-  text(rep);
   EXPECT_EQ(rep.failed_instances, rep.instances) << text(rep);
   for (const auto& o : rep.objects) {
     SCOPED_TRACE("object " + std::to_string(o.obj_id));
@@ -689,7 +699,6 @@ TEST(CheckLabels, FailsWhenPosesTurnBy2Degrees) {
   const fs::path dir = perturbedCopy("turn", [&](Pose& p) { p.R_m2c = Rz * p.R_m2c; });
   const generator::CheckLabelsReport rep = check(dir);
   EXPECT_FALSE(rep.passed) << text(rep);
-  text(rep);
   EXPECT_LT(object(rep, 1).iou_mask_min, 0.95) << text(rep);  // the 12 cm bar shows a 2 degree turn in its mask
   for (const auto& o : rep.objects) EXPECT_GT(o.keypoint_max_error_px, 0.5) << "object " << o.obj_id;
 }
@@ -697,11 +706,68 @@ TEST(CheckLabels, FailsWhenPosesTurnBy2Degrees) {
 TEST(CheckLabels, FailsWhenTranslationsAreInMetres) {
   const fs::path dir = perturbedCopy("metres", [](Pose& p) { p.t_m2c *= 1e-3; });  // file now holds 0.4, not 400
   const generator::CheckLabelsReport rep = check(dir);
-  text(rep);
   EXPECT_FALSE(rep.passed);
   ASSERT_FALSE(rep.problems.empty());
   EXPECT_NE(rep.problems[0].find("look like metres"), std::string::npos) << text(rep);
   EXPECT_EQ(rep.failed_instances, rep.instances);
+}
+
+TEST(CheckLabels, FailsWhenModelsInfoIsInMetres) {
+  const fs::path dir = copyOf("info_metres");
+  const fs::path p = dir / "models" / "models_info.json";
+  json info = readJson(p);
+  for (auto& [key, e] : info.items())
+    for (const char* f : {"diameter", "min_x", "min_y", "min_z", "size_x", "size_y", "size_z"})
+      e[f] = e[f].get<double>() * 1e-3;
+  writeJson(p, info);
+  const generator::CheckLabelsReport rep = check(dir);
+  EXPECT_FALSE(rep.passed);
+  ASSERT_EQ(rep.problems.size(), 4u) << text(rep);  // per object: looks like metres, differs from the PLY
+  EXPECT_NE(rep.problems[0].find("looks like metres"), std::string::npos) << text(rep);
+  EXPECT_NE(rep.problems[1].find("ratio 0.001"), std::string::npos) << text(rep);
+}
+
+TEST(CheckLabels, FailsWhenDepthScaleIsWrong) {
+  const fs::path dir = copyOf("depth_scale");
+  const fs::path p = dir / "test" / "000000" / "scene_camera.json";
+  json cam = readJson(p);
+  for (auto& [key, e] : cam.items()) e["depth_scale"] = 1.0;  // says mm per unit; the PNGs hold 0.1 mm units
+  writeJson(p, cam);
+  const generator::CheckLabelsReport rep = check(dir);
+  EXPECT_FALSE(rep.passed);
+  EXPECT_NEAR(rep.depth_ratio, 10.0, 0.01);
+  ASSERT_EQ(rep.problems.size(), 1u) << text(rep);
+  EXPECT_NE(rep.problems[0].find("depth_scale"), std::string::npos);
+}
+
+TEST(CheckLabels, FailsWhenInfoOrKeypointsDisagree) {
+  const fs::path dir = copyOf("edited");
+  const fs::path scene = dir / "test" / "000000";
+  json info = readJson(scene / "scene_gt_info.json");
+  info["0"][1]["px_count_visib"] = info["0"][1]["px_count_visib"].get<int>() + 3;
+  info["1"][0]["visib_fract"] = info["1"][0]["visib_fract"].get<double>() + 0.05;
+  writeJson(scene / "scene_gt_info.json", info);
+  json kp = readJson(scene / "scene_gt_kp.json");
+  kp["1"][1]["kp"][3][0] = kp["1"][1]["kp"][3][0].get<double>() + 0.05;  // 0.05 px
+  // A keypoint flagged outside although it lies on the image.
+  json& flags = kp["2"][1]["kp"];
+  int flipped = -1;
+  for (int j = 0; j < geometry::kNumKeypoints && flipped < 0; ++j)
+    if (flags[j][2].get<int>() == 2) {
+      flags[j][2] = 0;
+      flipped = j;
+    }
+  ASSERT_GE(flipped, 0);
+  writeJson(scene / "scene_gt_kp.json", kp);
+  const generator::CheckLabelsReport rep = check(dir);
+  EXPECT_FALSE(rep.passed);
+  EXPECT_TRUE(rep.problems.empty()) << text(rep);
+  EXPECT_EQ(rep.failed_instances, 4) << text(rep);
+  EXPECT_TRUE(anyExampleHas(rep, "image 0 gt 1 (obj 2): px_count_visib")) << text(rep);
+  EXPECT_TRUE(anyExampleHas(rep, "image 1 gt 0 (obj 1): visib_fract off by 0.050")) << text(rep);
+  EXPECT_TRUE(anyExampleHas(rep, "image 1 gt 1 (obj 2): keypoints off by 0.05 px")) << text(rep);
+  EXPECT_TRUE(anyExampleHas(rep, "image 2 gt 1 (obj 2): 1 keypoint visibility flags wrong")) << text(rep);
+  EXPECT_GT(object(rep, 1).iou_mask_min, 0.999);  // the masks still agree
 }
 
 TEST(CheckLabels, BadInputIsAnError) {
@@ -721,4 +787,70 @@ TEST(CheckLabels, BadInputIsAnError) {
   ASSERT_FALSE(r);
   EXPECT_NE(r.error().find("obj_000002.ply"), std::string::npos) << r.error();
   EXPECT_EQ(oneLine(r.error()), "one line");
+}
+
+// ---------------------------------------------------------------------------------------------- CLI
+
+namespace {
+
+struct CliRun {
+  int code;
+  std::string out, err;
+};
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+// The yk6d binary: $YK6D_CLI, else the one this build makes.
+std::string cli() {
+  if (const char* env = std::getenv("YK6D_CLI"); env && *env) return env;
+#ifdef YK6D_CLI
+  return YK6D_CLI;
+#else
+  return "";
+#endif
+}
+
+CliRun runCli(const std::string& args) {
+  const fs::path out = dataset().root.string() + "_cli.out", err = dataset().root.string() + "_cli.err";
+  const int status = std::system((cli() + " " + args + " >" + out.string() + " 2>" + err.string()).c_str());
+  CliRun r{WIFEXITED(status) ? WEXITSTATUS(status) : -1, slurp(out), slurp(err)};
+  fs::remove(out);
+  fs::remove(err);
+  return r;
+}
+
+}  // namespace
+
+TEST(CheckLabelsCli, ExitCodes) {
+  if (cli().empty() || !fs::exists(cli())) GTEST_SKIP() << "no yk6d binary at '" << cli() << "'";
+  if (runCli("--help").out.find("check-labels") == std::string::npos)
+    GTEST_SKIP() << cli() << " has no check-labels subcommand (app/ not wired yet)";
+  const fs::path root = dataset().root;
+  const fs::path json_path = root.string() + "_cli.json";
+
+  CliRun r = runCli("check-labels " + root.string() + " --json " + json_path.string());
+  EXPECT_EQ(r.code, 0) << r.out << r.err;
+  EXPECT_NE(r.out.find("PASS: 0 of 9 instances failed"), std::string::npos) << r.out;
+  const json j = readJson(json_path);
+  fs::remove(json_path);
+  EXPECT_EQ(j["passed"], true);
+  EXPECT_EQ(j["objects"].size(), 2u);
+
+  const fs::path shifted = perturbedCopy("shift", [](Pose& p) { p.t_m2c.x() += 0.005; });
+  r = runCli("check-labels " + shifted.string() + " --quiet");
+  EXPECT_EQ(r.code, 1) << r.out << r.err;
+  EXPECT_NE(r.out.find("FAIL: 9 of 9 instances failed"), std::string::npos) << r.out;
+  EXPECT_EQ(r.err, "");
+
+  // Bad input: exit code 2 and one line naming the folder.
+  const std::string nowhere = root.string() + "_nowhere";
+  r = runCli("check-labels " + nowhere);
+  EXPECT_EQ(r.code, 2);
+  EXPECT_EQ(r.err, "error: " + nowhere + ": no such folder (expected a BOP dataset root)\n");
+  r = runCli("check-labels " + root.string() + " --split val");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_EQ(r.err, "error: " + (root / "val").string() + ": no such folder\n");
 }

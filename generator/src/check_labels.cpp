@@ -176,7 +176,7 @@ Result<CheckLabelsReport> checkLabels(const std::string& dataset_dir, const Chec
 
   // Renderer and the models the chosen images use. Models are read as the poses refer to them: the PLY's own
   // frame in mm (no re-centring), like bop_toolkit.
-  auto builder = renderer::RendererBuilder().maxFramesInFlight(8);
+  renderer::RendererBuilder builder;
   if (!opts.device.empty()) builder.device(opts.device);
   std::optional<renderer::Renderer> ren;
   std::map<int, LoadedModel> models;
@@ -222,6 +222,7 @@ Result<CheckLabelsReport> checkLabels(const std::string& dataset_dir, const Chec
       models[g.obj_id] = lm;
     }
 
+  if (opts.progress) opts.progress(0, static_cast<int>(todo.size()));
   std::map<int, ObjectAcc> acc;
   std::map<std::string, int> missing;  // "what is missing" -> scenes
   std::vector<double> depth_ratios;
@@ -241,6 +242,9 @@ Result<CheckLabelsReport> checkLabels(const std::string& dataset_dir, const Chec
       if (!has_mask) ++missing["mask/"];
       if (!has_visib) ++missing["mask_visib/"];
       if (!im.instances.empty() && !im.instances[0].keypoints) ++missing["scene_gt_kp.json"];
+      if (!im.instances.empty() && !im.instances[0].px_count_all && !im.instances[0].visib_fract)
+        ++missing["scene_gt_info.json"];
+      if (im.depth_path.empty()) ++missing["depth/"];
     }
     const int n = static_cast<int>(im.instances.size());
     const geometry::PinholeCamera& cam = im.camera;
@@ -411,17 +415,20 @@ Result<CheckLabelsReport> checkLabels(const std::string& dataset_dir, const Chec
     if (opts.progress) opts.progress(++done, static_cast<int>(todo.size()));
   }
 
+  // What a scene lacks -> what was therefore not checked.
+  const std::map<std::string, std::string> consequence = {
+      {"mask/", "amodal masks not checked"},
+      {"mask_visib/", "visible masks not checked"},
+      {"scene_gt_info.json", "px_count_*, visib_fract and bboxes not checked"},
+      {"scene_gt_kp.json", "keypoints not checked"},
+      {"depth/", "occluders without labels not allowed for, depth scale not checked"}};
   for (const auto& [what, count] : missing)
-    rep.notes.push_back("no " + what + " in " + std::to_string(count) + " scene(s): " +
-                        (what == "scene_gt_kp.json" ? "keypoints" : what == "mask/" ? "amodal masks" : "visible masks") +
-                        " not checked");
+    rep.notes.push_back("no " + what + " in " + std::to_string(count) + " scene(s): " + consequence.at(what));
   if (!depth_ratios.empty()) {
     rep.depth_ratio = median(depth_ratios);
     if (std::abs(rep.depth_ratio - 1.0) > opts.max_depth_scale_error)
       rep.problems.push_back("depth: depth image x depth_scale is " + fmt("%.4g", rep.depth_ratio) +
                              " x the rendered depth (median over visible pixels): depth_scale or units wrong");
-  } else {
-    rep.notes.push_back("no depth images: depth scale and clutter occlusion not checked");
   }
   if (rep.instances == 0) rep.problems.push_back("no GT instances to check");
   else if (!any_geometry_check) rep.problems.push_back("no mask/, mask_visib/ or scene_gt_kp.json: poses cannot be checked");
@@ -452,14 +459,14 @@ std::string formatReport(const CheckLabelsReport& rep, const CheckLabelsOptions&
   std::snprintf(line, sizeof line, "check-labels %s (%s): %d of %d images, %d instances\n", rep.dataset_dir.c_str(),
                 splits.c_str(), rep.images, rep.images_total, rep.instances);
   out += line;
-  std::snprintf(line, sizeof line, "%6s %9s %17s %17s %11s %10s %9s\n", "obj_id", "instances", "IoU mask mean/min",
+  std::snprintf(line, sizeof line, "%6s %9s %18s %18s %11s %10s %9s\n", "obj_id", "instances", "IoU mask mean/min",
                 "IoU visib mean/min", "visib_fract", "kp err px", "failures");
   out += line;
   for (const auto& o : rep.objects) {
     const std::string m = cell(o.iou_mask_mean, o.mask_scored > 0, "%.4f") + "/" + cell(o.iou_mask_min, o.mask_scored > 0, "%.4f");
     const std::string v =
         cell(o.iou_visib_mean, o.visib_scored > 0, "%.4f") + "/" + cell(o.iou_visib_min, o.visib_scored > 0, "%.4f");
-    std::snprintf(line, sizeof line, "%6d %9d %17s %17s %11s %10s %9d\n", o.obj_id, o.instances, m.c_str(), v.c_str(),
+    std::snprintf(line, sizeof line, "%6d %9d %18s %18s %11s %10s %9d\n", o.obj_id, o.instances, m.c_str(), v.c_str(),
                   cell(o.visib_fract_max_error, o.visib_fract_max_error >= 0, "%.4f").c_str(),
                   cell(o.keypoint_max_error_px, o.keypoint_max_error_px >= 0, "%.4f").c_str(), o.failures);
     out += line;

@@ -39,7 +39,7 @@ struct CheckLabelsOptions {
   double max_depth_scale_error = 0.05;    // median depth image / rendered depth must be within 1 +- this
 
   std::string device;  // renderer device preference; "" = the renderer's default ($YK6D_VK_DEVICE, else auto)
-  std::function<void(int done, int total)> progress;  // called after each image
+  std::function<void(int done, int total)> progress;  // called with done = 0 before the first image, then after each
 };
 
 struct ObjectCheck {

@@ -1,0 +1,45 @@
+#!/usr/bin/env bash
+# `yk6d generate` on bad input: each case exits with code 2 and one stderr line (after any progress output)
+# that names the problem. Usage: cli_generate_test.sh /path/to/yk6d
+set -u
+YK6D=${1:?usage: cli_generate_test.sh /path/to/yk6d}
+TMP=$(mktemp -d "${TMPDIR:-/tmp}/yk6d_cli_gen.XXXXXX")
+trap 'rm -rf "$TMP"' EXIT
+failures=0
+checks=0
+
+# expect_error NAME PATTERN ARGS...: exit code 2 and an "error: ..." line matching PATTERN.
+expect_error() {
+  local name=$1 pattern=$2
+  shift 2
+  "$YK6D" "$@" >"$TMP/out" 2>"$TMP/err"
+  local rc=$?
+  checks=$((checks + 1))
+  local err_lines
+  err_lines=$(grep -c '^error: ' "$TMP/err")
+  if [[ $rc -ne 2 ]]; then
+    echo "FAIL: $name: exit code $rc, expected 2 ($(tail -1 "$TMP/err"))" >&2
+    failures=$((failures + 1))
+  elif [[ $err_lines -ne 1 ]] || ! grep '^error: ' "$TMP/err" | grep -Eq "$pattern"; then
+    echo "FAIL: $name: expected one error line matching '$pattern', got: $(cat "$TMP/err")" >&2
+    failures=$((failures + 1))
+  fi
+}
+
+small=(--count 2 width=160 height=120 fx=150 fy=150 cx=80 cy=60 distractors_per_image=0)
+expect_error "d_min >= d_max" "d_min" generate --out "$TMP/a" "${small[@]}" d_min=1.0 d_max=0.5
+expect_error "unknown key" "unknown key 'colour'" generate --out "$TMP/b" "${small[@]}" colour=red
+expect_error "unknown object" "no_such_object" generate --out "$TMP/c" "${small[@]}" objects=[no_such_object]
+expect_error "missing config" "/nonexistent.yaml" generate --config /nonexistent.yaml --out "$TMP/d" "${small[@]}"
+mkdir -p "$TMP/empty"
+expect_error "empty background folder" "no images" generate --out "$TMP/e" "${small[@]}" backgrounds="$TMP/empty"
+expect_error "missing background folder" "does not exist" generate --out "$TMP/f" "${small[@]}" backgrounds="$TMP/nope"
+expect_error "bad shard" "shard" generate --out "$TMP/g" "${small[@]}" --shard 3/2
+# A K with a focal length so short that every object is smaller than a pixel.
+expect_error "no object in view" "no target was visible" generate --out "$TMP/h" --count 4 width=160 height=120 fx=0.05 fy=0.05 cx=80 cy=60 distractors_per_image=0
+# Output folder that cannot be created (a file is in the way).
+touch "$TMP/file"
+expect_error "unwritable output" "file" generate --out "$TMP/file/sub" "${small[@]}"
+
+echo "cli_generate_test: $((checks - failures)) passed, $failures failed"
+[[ $failures -eq 0 ]]
