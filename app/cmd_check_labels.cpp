@@ -18,7 +18,7 @@ void registerCheckLabels(CLI::App& app) {
   struct Opts {
     std::string dir, json;
     bool quiet = false;
-    double visib_tol_mm = 15, kp_tol_mm = 10;
+    double visib_tol_mm = 15, visib_certain_mm = 1, kp_tol_mm = 10;
     generator::CheckLabelsOptions c;
   };
   auto o = std::make_shared<Opts>();
@@ -44,12 +44,16 @@ void registerCheckLabels(CLI::App& app) {
   cmd->add_option("--visib-depth-tol", o->visib_tol_mm,
                   "Depth image nearer than the model by more than this (mm) = occluded (BOP's delta)")
       ->capture_default_str()->check(CLI::NonNegativeNumber);
+  cmd->add_option("--visib-depth-certain", o->visib_certain_mm,
+                  "Depth image nearer than the model by less than this (mm) = visible; in between: not scored")
+      ->capture_default_str()->check(CLI::NonNegativeNumber);
   cmd->add_option("--kp-occlusion-tol", o->kp_tol_mm, "Keypoint occlusion tolerance of the writer (mm)")
       ->capture_default_str()->check(CLI::NonNegativeNumber);
   cmd->add_flag("--quiet", o->quiet, "No progress on stderr");
   cmd->callback([o]() {
     generator::CheckLabelsOptions c = o->c;
     c.visib_depth_tolerance_m = o->visib_tol_mm * geometry::kMetresPerMillimetre;
+    c.visib_depth_certain_m = o->visib_certain_mm * geometry::kMetresPerMillimetre;
     c.keypoint_occlusion_tolerance_m = o->kp_tol_mm * geometry::kMetresPerMillimetre;
     std::unique_ptr<ProgressBar> bar;
     if (!o->quiet)

@@ -10,5 +10,12 @@ void registerInfo(CLI::App& app);
 void registerRender(CLI::App& app);
 void registerBench(CLI::App& app);
 void registerGenerate(CLI::App& app);
+void registerCheckLabels(CLI::App& app);
+
+// Thrown by a subcommand that ran to the end but whose verdict is negative (check-labels found bad labels):
+// main() exits with `code` and prints nothing more (the command has printed its report).
+struct ExitCode {
+  int code = 1;
+};
 
 }  // namespace yk6d::app

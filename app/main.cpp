@@ -20,6 +20,7 @@ int main(int argc, char** argv) {
   yk6d::app::registerInfo(app);
   yk6d::app::registerRender(app);
   yk6d::app::registerGenerate(app);
+  yk6d::app::registerCheckLabels(app);
   yk6d::app::registerBench(app);
   try {
     app.parse(argc, argv);
@@ -30,6 +31,8 @@ int main(int argc, char** argv) {
     std::replace(msg.begin(), msg.end(), '\n', ' ');
     std::fprintf(stderr, "error: %s\n", msg.c_str());
     return 2;
+  } catch (const yk6d::app::ExitCode& e) {
+    return e.code;
   } catch (const yk6d::Failure& e) {
     std::fprintf(stderr, "error: %s\n", e.what());
     return 2;

@@ -7,14 +7,9 @@ file(CONFIGURE OUTPUT ${generated}/generate_yaml.hpp
      @ONLY)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/configs/generate.yaml)
 
-set(sources src/config.cpp src/scene.cpp src/labels.cpp src/augment.cpp src/generator.cpp src/pipeline.cpp src/bop_writer.cpp)
-# BOP reader and label checks (written alongside).
-foreach(f src/bop_common.cpp src/bop_reader.cpp src/check_labels.cpp)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${f})
-    list(APPEND sources ${f})
-  endif()
-endforeach()
-add_library(yk6d_generator STATIC ${sources})
+add_library(yk6d_generator STATIC
+  src/config.cpp src/scene.cpp src/labels.cpp src/augment.cpp src/generator.cpp src/pipeline.cpp
+  src/bop_common.cpp src/bop_writer.cpp src/bop_reader.cpp src/check_labels.cpp)
 target_include_directories(yk6d_generator PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include PRIVATE ${generated})
 target_link_libraries(yk6d_generator
   PUBLIC yk6d_core yk6d_geometry yk6d_model yk6d_renderer opencv_core

@@ -118,9 +118,9 @@ PinholeCamera camera(int i) {
   return PinholeCamera::fromIntrinsics(380.0 + 10 * i, 382.0 + 10 * i, 159.5 + 2 * i, 119.5 - i, kWidth, kHeight);
 }
 
-// Scene 0: our full layout (rgb PNG, depth, scene_gt_info, scene_gt_kp), with mutual occlusion, an unlabelled
-// occluder and an object crossing the image border. Scene 1: LINEMOD-like (gray JPEG, no depth, neither
-// scene_gt_info.json nor scene_gt_kp.json, im_ids 3 and 10).
+// Scene 0: our full layout (rgb PNG, depth, scene_gt_info, scene_gt_kp), with mutual occlusion, unlabelled
+// occluders (one far in front, one touching) and an object crossing the image border. Scene 1: LINEMOD-like
+// (gray JPEG, no depth, neither scene_gt_info.json nor scene_gt_kp.json, im_ids 3 and 10).
 std::vector<Image> scene0() {
   return {
       {0, camera(0),
@@ -132,6 +132,10 @@ std::vector<Image> scene0() {
       {2, camera(2),
        {{1, pose(1.2, {0.1, 0.2, 1}, {-0.17, 0.02, 0.40})}, {2, pose(-0.4, {1, -1, 0}, {0.05, 0.03, 0.38})}},
        {}},
+      // The bar faces the camera (front face at z = 388 mm); an unlabelled plate lies 2 mm in front of it, post
+      // towards the camera, so the plate's face is 12 mm nearer than the bar: inside BOP's 15 mm tolerance.
+      {3, camera(5), {{1, pose(0.0, {1, 0, 0}, {0.0, 0.0, 0.40})}},
+       {{2, pose(geometry::kPi, {1, 0, 0}, {0.04, 0.01, 0.361})}}},
   };
 }
 
@@ -437,7 +441,7 @@ TEST(BopReader, RoundTripsWhatWasWritten) {
       EXPECT_DOUBLE_EQ(im.depth_scale, kDepthScale);
       const std::string stem = generator::bop::imageStem(w.im_id);
       const fs::path dir = b.root / "test" / generator::bop::sceneDirName(scene_id);
-      EXPECT_EQ(im.rgb_path, scene_id == 0 ? (dir / "rgb" / (stem + ".png")).string() : (dir / "gray" / (stem + ".jpg")).string());
+      EXPECT_EQ(im.rgb_path, (scene_id == 0 ? dir / "rgb" / (stem + ".png") : dir / "gray" / (stem + ".jpg")).string());
       EXPECT_EQ(im.depth_path, scene_id == 0 ? (dir / "depth" / (stem + ".png")).string() : "");
       ASSERT_EQ(im.instances.size(), w.gt.size());
       for (std::size_t k = 0; k < w.gt.size(); ++k) {
@@ -451,8 +455,9 @@ TEST(BopReader, RoundTripsWhatWasWritten) {
         EXPECT_EQ(g.visib_fract.has_value(), scene_id == 0);
         if (scene_id != 0) continue;
         // scene_gt_info.json against the masks on disk.
-        const cv::Mat mask = cv::imread((dir / "mask" / generator::bop::maskName(w.im_id, static_cast<int>(k))).string(), cv::IMREAD_GRAYSCALE);
-        const cv::Mat visib = cv::imread((dir / "mask_visib" / generator::bop::maskName(w.im_id, static_cast<int>(k))).string(), cv::IMREAD_GRAYSCALE);
+        const std::string mask_name = generator::bop::maskName(w.im_id, static_cast<int>(k));
+        const cv::Mat mask = cv::imread((dir / "mask" / mask_name).string(), cv::IMREAD_GRAYSCALE);
+        const cv::Mat visib = cv::imread((dir / "mask_visib" / mask_name).string(), cv::IMREAD_GRAYSCALE);
         ASSERT_FALSE(mask.empty());
         EXPECT_EQ(*g.px_count_all, cv::countNonZero(mask));
         EXPECT_EQ(*g.px_count_valid, cv::countNonZero(mask));
@@ -475,6 +480,7 @@ TEST(BopReader, RoundTripsWhatWasWritten) {
   EXPECT_LT(*s0[0].instances[1].visib_fract, 0.95);  // the plate behind the bar
   EXPECT_LT(*s0[1].instances[0].visib_fract, 0.95);  // the bar behind the unlabelled plate
   EXPECT_EQ(s0[2].instances[0].bbox_obj->x, 0);      // the bar crosses the left border
+  EXPECT_LT(*s0[3].instances[0].visib_fract, 0.9);   // the bar under the touching plate
   int outside = 0, occluded = 0;
   for (const auto& im : s0)
     for (const auto& g : im.instances)
@@ -530,8 +536,9 @@ TEST(BopReader, BadInputNamesTheFileAndTheProblem) {
        "", "", "scene_gt.json", "cam_t_m2c must be a list of 3 numbers (has 2)"},
       {"R with 8 numbers", gtWith(R"({"cam_R_m2c": [1, 0, 0, 0, 1, 0, 0, 0], "cam_t_m2c": [10, 20, 400], "obj_id": 1})"),
        "", "", "scene_gt.json", "cam_R_m2c must be a list of 9 numbers"},
-      {"overflowing number", gtWith(R"({"cam_R_m2c": [1, 0, 0, 0, 1, 0, 0, 0, 1], "cam_t_m2c": [10, 1e999, 400], "obj_id": 1})"),
-       "", "", "scene_gt.json", "invalid JSON: [json.exception.out_of_range.406] number overflow"},
+      {"overflowing number",
+       gtWith(R"({"cam_R_m2c": [1, 0, 0, 0, 1, 0, 0, 0, 1], "cam_t_m2c": [10, 1e999, 400], "obj_id": 1})"), "", "",
+       "scene_gt.json", "invalid JSON: [json.exception.out_of_range.406] number overflow"},
       {"NaN as text", gtWith(R"({"cam_R_m2c": [1, 0, 0, 0, 1, 0, 0, 0, 1], "cam_t_m2c": [10, "NaN", 400], "obj_id": 1})"),
        "", "", "scene_gt.json", "cam_t_m2c[1] is not a number"},
       {"no obj_id", gtWith(R"({"cam_R_m2c": [1, 0, 0, 0, 1, 0, 0, 0, 1], "cam_t_m2c": [10, 20, 400]})"), "", "",
@@ -623,8 +630,8 @@ TEST(CheckLabels, PassesOnCleanData) {
   const generator::CheckLabelsReport rep = check(dataset().root);
   EXPECT_TRUE(rep.passed) << text(rep);
   EXPECT_EQ(rep.splits, std::vector<std::string>{"test"});
-  EXPECT_EQ(rep.images, 5);
-  EXPECT_EQ(rep.instances, 9);
+  EXPECT_EQ(rep.images, 6);
+  EXPECT_EQ(rep.instances, 10);
   EXPECT_EQ(rep.failed_instances, 0) << text(rep);
   EXPECT_TRUE(rep.problems.empty()) << text(rep);
   EXPECT_NEAR(rep.depth_ratio, 1.0, 1e-3);
@@ -648,19 +655,27 @@ TEST(CheckLabels, PassesOnCleanData) {
 
   const json j = json::parse(generator::reportJson(rep, {}));
   EXPECT_EQ(j["passed"], true);
-  EXPECT_EQ(j["instances"], 9);
+  EXPECT_EQ(j["instances"], 10);
   EXPECT_EQ(j["objects"].size(), 2u);
   EXPECT_GT(j["objects"][0]["iou_mask_min"].get<double>(), 0.999);
   EXPECT_DOUBLE_EQ(j["thresholds"]["min_iou"].get<double>(), 0.95);
 }
 
-TEST(CheckLabels, WithoutTheDepthTestTheUnlabelledOccluderFails) {
-  // Shows the depth path is what accounts for clutter: an enormous tolerance turns it off.
+TEST(CheckLabels, UnlabelledOccludersNeedTheDepthRules) {
+  // Without the depth test (an enormous tolerance) the far occluder of image 1 is missed ...
   generator::CheckLabelsOptions opts;
   opts.visib_depth_tolerance_m = 10.0;
-  const generator::CheckLabelsReport rep = check(dataset().root, opts);
+  opts.visib_depth_certain_m = 10.0;
+  generator::CheckLabelsReport rep = check(dataset().root, opts);
   EXPECT_FALSE(rep.passed);
-  EXPECT_LT(object(rep, 1).iou_visib_min, 0.95) << text(rep);
+  EXPECT_TRUE(anyExampleHas(rep, "000000 image 1 gt 0 (obj 1): mask_visib IoU")) << text(rep);
+  // ... and with bop_toolkit's rule alone (no unscored band) the touching plate of image 3 counts as visible.
+  opts = {};
+  opts.visib_depth_certain_m = opts.visib_depth_tolerance_m;
+  rep = check(dataset().root, opts);
+  EXPECT_FALSE(rep.passed);
+  EXPECT_EQ(rep.failed_instances, 1) << text(rep);
+  EXPECT_TRUE(anyExampleHas(rep, "000000 image 3 gt 0 (obj 1): mask_visib IoU")) << text(rep);
 }
 
 TEST(CheckLabels, MaxImagesSpreadsOverScenes) {
@@ -675,9 +690,9 @@ TEST(CheckLabels, MaxImagesSpreadsOverScenes) {
   const generator::CheckLabelsReport rep = check(dataset().root, opts);
   EXPECT_EQ(calls, 4);
   EXPECT_EQ(rep.images, 3);
-  EXPECT_EQ(rep.images_total, 5);
+  EXPECT_EQ(rep.images_total, 6);
   EXPECT_TRUE(rep.passed) << text(rep);
-  // Images 0, 1 and 3 of the five: two of scene 0 (4 instances) and the first of scene 1 (1 instance).
+  // Images 0, 2 and 4 of the six: images 0 and 2 of scene 0 (4 instances), the first of scene 1 (1 instance).
   EXPECT_EQ(rep.instances, 5);
 }
 
@@ -833,7 +848,7 @@ TEST(CheckLabelsCli, ExitCodes) {
 
   CliRun r = runCli("check-labels " + root.string() + " --json " + json_path.string());
   EXPECT_EQ(r.code, 0) << r.out << r.err;
-  EXPECT_NE(r.out.find("PASS: 0 of 9 instances failed"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("PASS: 0 of 10 instances failed"), std::string::npos) << r.out;
   const json j = readJson(json_path);
   fs::remove(json_path);
   EXPECT_EQ(j["passed"], true);
@@ -842,7 +857,7 @@ TEST(CheckLabelsCli, ExitCodes) {
   const fs::path shifted = perturbedCopy("shift", [](Pose& p) { p.t_m2c.x() += 0.005; });
   r = runCli("check-labels " + shifted.string() + " --quiet");
   EXPECT_EQ(r.code, 1) << r.out << r.err;
-  EXPECT_NE(r.out.find("FAIL: 9 of 9 instances failed"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("FAIL: 10 of 10 instances failed"), std::string::npos) << r.out;
   EXPECT_EQ(r.err, "");
 
   // Bad input: exit code 2 and one line naming the folder.

@@ -208,9 +208,12 @@ TEST(Generator, LabelsAgreeWithTheFilesOnDisk) {
         EXPECT_EQ(in["px_count_visib"].get<int>(), cv::countNonZero(visib));
         EXPECT_EQ(cv::countNonZero(visib & ~mask), 0) << "visible pixels outside the amodal mask";
         const cv::Rect bv = cv::boundingRect(visib);
-        if (bv.area() > 0) EXPECT_EQ(in["bbox_visib"], json::array({bv.x, bv.y, bv.width, bv.height}));
-        if (cv::countNonZero(mask) > 0)
+        if (bv.area() > 0) {
+          EXPECT_EQ(in["bbox_visib"], json::array({bv.x, bv.y, bv.width - 1, bv.height - 1}));  // bop_toolkit's w
+        }
+        if (cv::countNonZero(mask) > 0) {
           EXPECT_NEAR(in["visib_fract"].get<double>(), static_cast<double>(cv::countNonZero(visib)) / cv::countNonZero(mask), 1e-9);
+        }
         // Keypoints: the GT pose projected through K (a second code path: JSON numbers, not generator state).
         const auto expect = geometry::projectKeypoints(kps_model, pose, cam);
         const auto kps_cam = geometry::keypointsInCamera(kps_model, pose);

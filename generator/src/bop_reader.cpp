@@ -318,12 +318,14 @@ Result<std::vector<ImageGt>> Reader::scene(int scene_id) const {
           const std::string where = instanceWhere(im_id, k);
           const json& e = list[k];
           if (!e.is_object()) throw BadField(where + ": expected a JSON object");
-          if (e.contains("bbox_obj")) inst[k].bbox_obj = box(e["bbox_obj"], where + ": bbox_obj");
-          if (e.contains("bbox_visib")) inst[k].bbox_visib = box(e["bbox_visib"], where + ": bbox_visib");
-          if (e.contains("px_count_all")) inst[k].px_count_all = integer(e["px_count_all"], where + ": px_count_all");
-          if (e.contains("px_count_valid")) inst[k].px_count_valid = integer(e["px_count_valid"], where + ": px_count_valid");
-          if (e.contains("px_count_visib")) inst[k].px_count_visib = integer(e["px_count_visib"], where + ": px_count_visib");
-          if (e.contains("visib_fract")) inst[k].visib_fract = number(e["visib_fract"], where + ": visib_fract");
+          // Every field optional: older BOP sets lack some (bbox_visib, px_count_valid).
+          GtInstance& g = inst[k];
+          if (e.contains("bbox_obj")) g.bbox_obj = box(e["bbox_obj"], where + ": bbox_obj");
+          if (e.contains("bbox_visib")) g.bbox_visib = box(e["bbox_visib"], where + ": bbox_visib");
+          if (e.contains("px_count_all")) g.px_count_all = integer(e["px_count_all"], where + ": px_count_all");
+          if (e.contains("px_count_valid")) g.px_count_valid = integer(e["px_count_valid"], where + ": px_count_valid");
+          if (e.contains("px_count_visib")) g.px_count_visib = integer(e["px_count_visib"], where + ": px_count_visib");
+          if (e.contains("visib_fract")) g.visib_fract = number(e["visib_fract"], where + ": visib_fract");
         }
       }
     });

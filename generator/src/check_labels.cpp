@@ -227,6 +227,7 @@ Result<CheckLabelsReport> checkLabels(const std::string& dataset_dir, const Chec
   std::map<std::string, int> missing;  // "what is missing" -> scenes
   std::vector<double> depth_ratios;
   bool any_geometry_check = false;
+  int bad_depth_images = 0;
   std::vector<renderer::FrameResult> results;
   int done = 0;
   std::size_t last_scene = static_cast<std::size_t>(-1);
@@ -285,8 +286,9 @@ Result<CheckLabelsReport> checkLabels(const std::string& dataset_dir, const Chec
       const cv::Mat raw = cv::imread(im.depth_path, cv::IMREAD_ANYDEPTH);
       if (raw.empty()) return makeError(im.depth_path, "cannot decode depth image");
       if (raw.cols != W || raw.rows != H) {
-        rep.problems.push_back(im.depth_path + ": " + std::to_string(raw.cols) + "x" + std::to_string(raw.rows) +
-                               " but the image is " + std::to_string(W) + "x" + std::to_string(H));
+        if (bad_depth_images++ == 0)  // reported once: usually every image of a dataset is affected
+          rep.problems.push_back(im.depth_path + ": " + std::to_string(raw.cols) + "x" + std::to_string(raw.rows) +
+                                 " but the image is " + std::to_string(W) + "x" + std::to_string(H));
       } else {
         raw.convertTo(depth_m, CV_32F, im.depth_scale * geometry::kMetresPerMillimetre);
       }
@@ -308,23 +310,29 @@ Result<CheckLabelsReport> checkLabels(const std::string& dataset_dir, const Chec
       const cv::Mat depth_alone(H, W, CV_32F, const_cast<float*>(alone.depth.data()));
       const cv::Mat amodal = ids_alone != 0;
       cv::Mat visible = ids_all == (k + 1);
+      cv::Mat unsure;  // pixels the depth image cannot call: not scored
       if (!depth_m.empty()) {
-        // Scale check on what only GT objects would hide; then clutter the labels do not know about.
-        cv::Mat sample = visible & (depth_m > 0);
+        // Scale check on what only GT objects would hide; then clutter the labels do not know about. Nearer
+        // than the model by more than visib_depth_tolerance_m is occluded (bop_toolkit's rule for sensor
+        // depth); by less than visib_depth_certain_m is the model itself (rendered depth, quantised); in
+        // between is a real occluder close to the surface or sensor noise, and the two rules disagree there.
+        const cv::Mat sample = visible & (depth_m > 0);
         std::vector<double> ratios;
         for (int v = 0; v < H; ++v)
           for (int u = 0; u < W; ++u)
             if (sample.at<std::uint8_t>(v, u)) ratios.push_back(depth_m.at<float>(v, u) / depth_alone.at<float>(v, u));
         if (!ratios.empty()) depth_ratios.push_back(median(std::move(ratios)));
-        const cv::Mat model_minus_tol = depth_alone - opts.visib_depth_tolerance_m;
-        const cv::Mat occluded = (depth_m > 0) & (depth_m < model_minus_tol);
+        const cv::Mat occluded_below = depth_alone - opts.visib_depth_tolerance_m;
+        const cv::Mat visible_above = depth_alone - opts.visib_depth_certain_m;
+        const cv::Mat occluded = sample & (depth_m < occluded_below);
+        unsure = sample & (depth_m < visible_above) & ~occluded;
         visible.setTo(0, occluded);
       }
 
       const std::string stem = bop::maskName(im.im_id, k);
       cv::Mat mask, mask_visib;
-      auto compare = [&](const char* folder, const cv::Mat& rendered, cv::Mat& stored, int& scored, double& sum,
-                         double& mn) {
+      auto compare = [&](const char* folder, const cv::Mat& rendered, const cv::Mat& dont_care, cv::Mat& stored,
+                         int& scored, double& sum, double& mn) {
         const fs::path p = scene_dir / folder / stem;
         stored = readMask(p);
         if (stored.empty()) {
@@ -337,15 +345,21 @@ Result<CheckLabelsReport> checkLabels(const std::string& dataset_dir, const Chec
           return;
         }
         any_geometry_check = true;
-        if (std::max(cv::countNonZero(stored), cv::countNonZero(rendered)) < opts.min_mask_px) return;
-        const double q = iou(stored, rendered);
+        cv::Mat a_scored = stored.clone(), b_scored = rendered.clone();
+        if (!dont_care.empty()) {
+          a_scored.setTo(0, dont_care);
+          b_scored.setTo(0, dont_care);
+        }
+        if (std::max(cv::countNonZero(a_scored), cv::countNonZero(b_scored)) < opts.min_mask_px) return;
+        const double q = iou(a_scored, b_scored);
         ++scored;
         sum += q;
         mn = std::min(mn, q);
         if (q < opts.min_iou) why.push_back(std::string(folder) + " IoU " + fmt("%.3f", q));
       };
-      if (has_mask) compare("mask", amodal, mask, a.c.mask_scored, a.iou_mask_sum, a.c.iou_mask_min);
-      if (has_visib) compare("mask_visib", visible, mask_visib, a.c.visib_scored, a.iou_visib_sum, a.c.iou_visib_min);
+      if (has_mask) compare("mask", amodal, cv::Mat(), mask, a.c.mask_scored, a.iou_mask_sum, a.c.iou_mask_min);
+      if (has_visib)
+        compare("mask_visib", visible, unsure, mask_visib, a.c.visib_scored, a.iou_visib_sum, a.c.iou_visib_min);
 
       // scene_gt_info.json against the mask files.
       auto count_check = [&](const char* name, const std::optional<int>& stored_count, int counted) {
@@ -463,7 +477,8 @@ std::string formatReport(const CheckLabelsReport& rep, const CheckLabelsOptions&
                 "IoU visib mean/min", "visib_fract", "kp err px", "failures");
   out += line;
   for (const auto& o : rep.objects) {
-    const std::string m = cell(o.iou_mask_mean, o.mask_scored > 0, "%.4f") + "/" + cell(o.iou_mask_min, o.mask_scored > 0, "%.4f");
+    const std::string m =
+        cell(o.iou_mask_mean, o.mask_scored > 0, "%.4f") + "/" + cell(o.iou_mask_min, o.mask_scored > 0, "%.4f");
     const std::string v =
         cell(o.iou_visib_mean, o.visib_scored > 0, "%.4f") + "/" + cell(o.iou_visib_min, o.visib_scored > 0, "%.4f");
     std::snprintf(line, sizeof line, "%6d %9d %18s %18s %11s %10s %9d\n", o.obj_id, o.instances, m.c_str(), v.c_str(),
@@ -507,6 +522,7 @@ std::string reportJson(const CheckLabelsReport& rep, const CheckLabelsOptions& o
                      {"max_bbox_error_px", opts.max_bbox_error_px},
                      {"max_keypoint_error_px", opts.max_keypoint_error_px},
                      {"visib_depth_tolerance_m", opts.visib_depth_tolerance_m},
+                     {"visib_depth_certain_m", opts.visib_depth_certain_m},
                      {"keypoint_occlusion_tolerance_m", opts.keypoint_occlusion_tolerance_m},
                      {"max_model_rel_error", opts.max_model_rel_error},
                      {"max_depth_scale_error", opts.max_depth_scale_error}};

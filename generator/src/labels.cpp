@@ -8,7 +8,8 @@ namespace yk6d::generator {
 BoxXywh maskBox(const cv::Mat& mask) {
   const cv::Rect r = cv::boundingRect(mask);
   if (r.width <= 0 || r.height <= 0) return {};
-  return {r.x, r.y, r.width, r.height};
+  // bop_toolkit's calc_2d_bbox: width = x_max - x_min over the pixels (one less than the pixel count).
+  return {r.x, r.y, r.width - 1, r.height - 1};
 }
 
 KeypointVisibility keypointVisibility(const Eigen::Vector2d& uv, double z, const cv::Mat& depth_m, double tolerance_m) {

@@ -92,8 +92,8 @@ Stream::Stream(std::shared_ptr<Generator> g, std::int64_t first, std::int64_t co
                              // The sample the consumer waits for always fits, so this cannot deadlock.
                              cv_.wait(lock, [&] { return stop_ || s.index < next_ + capacity_; });
                              if (stop_) return makeError("stream", "stopped");
-                             const std::int64_t idx = s.index;
-                             ready_.emplace(idx, std::move(s));
+                             const std::int64_t key = s.index;
+                             ready_.emplace(key, std::move(s));
                              cv_.notify_all();
                              return true;
                            },

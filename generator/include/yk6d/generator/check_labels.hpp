@@ -4,7 +4,9 @@
 //  * mask/        vs the instance rendered alone (amodal silhouette), IoU
 //  * mask_visib/  vs all GT instances rendered together (instance ids); where a depth image exists, pixels
 //                 whose depth is nearer than the model by more than visib_depth_tolerance_m count as occluded
-//                 too, as bop_toolkit does, so occluders without labels (distractors, clutter) are allowed for
+//                 too, as bop_toolkit does, so occluders without labels (distractors, clutter) are allowed for;
+//                 pixels nearer by between visib_depth_certain_m and that are not scored (a rendered visible
+//                 mask calls a touching occluder occluding, bop_toolkit's rule calls it visible)
 //  * scene_gt_info.json  px_count_* and visib_fract vs the mask files' pixel counts, bboxes vs the masks
 //  * scene_gt_kp.json    keypoints re-projected from the GT pose and the models_info.json box; visibility
 //                        flags vs the image bounds and (with depth) the depth at the keypoint
@@ -34,6 +36,7 @@ struct CheckLabelsOptions {
   int max_bbox_error_px = 1;              // bbox_* vs the masks' boxes (bop_toolkit's width is one less than ours)
   double max_keypoint_error_px = 0.01;    // scene_gt_kp.json vs re-projection
   double visib_depth_tolerance_m = 0.015; // BOP's delta: depth image nearer than the model by more = occluded
+  double visib_depth_certain_m = 0.001;   // nearer by less = the model itself (exceeds depth PNG quantisation)
   double keypoint_occlusion_tolerance_m = 0.010;  // the writer's (labels.hpp)
   double max_model_rel_error = 0.01;      // models_info.json diameter and box vs the PLY, relative to the diameter
   double max_depth_scale_error = 0.05;    // median depth image / rendered depth must be within 1 +- this

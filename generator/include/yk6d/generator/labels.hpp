@@ -25,16 +25,17 @@ struct Keypoint {
   KeypointVisibility visibility = KeypointVisibility::Outside;
 };
 
-// 2D box as BOP writes it: x, y of the top-left pixel, width, height (pixels, inclusive extent); -1s if empty.
+// 2D box as bop_toolkit writes it: x, y of the top-left pixel, w = x_max - x_min, h = y_max - y_min over the
+// pixels (so a single pixel has w = h = 0); all -1 when there are no pixels.
 struct BoxXywh {
   int x = -1, y = -1, w = -1, h = -1;
-  bool empty() const { return w <= 0 || h <= 0; }
+  bool empty() const { return w < 0 || h < 0; }
 };
 
 struct InstanceLabel {
   int obj_id = 0;                 // BOP object id (1-based)
   geometry::Pose pose;            // model -> camera, metres
-  BoxXywh bbox_obj;               // of the amodal mask (whole object, clipped to the image)
+  BoxXywh bbox_obj;               // of the amodal mask (clipped to the image; bop_toolkit does not clip)
   BoxXywh bbox_visib;             // of the visible mask
   int px_count_all = 0;           // amodal mask pixels
   int px_count_valid = 0;         // amodal pixels with valid depth (= px_count_all for synthetic data)
