@@ -122,6 +122,12 @@ nlohmann::json benchGenerate(const BenchGenerateOpts& o) {
     }
   }
   const double stream_s = secs(t0);
+  const auto& st = gen->stats();
+  const double n_images = static_cast<double>(st.images.load());
+  nlohmann::json stages = {{"render_thread_ms", st.render_us.load() / 1e3 / n_images},
+                           {"backgrounds_ms", st.background_us.load() / 1e3 / n_images},
+                           {"labels_and_augment_ms", st.finish_us.load() / 1e3 / n_images},
+                           {"amodal_renders_per_image", st.amodal_renders.load() / n_images}};
   // 2. BOP files into a temporary folder (removed afterwards).
   char tmpl[] = "/tmp/yk6d-bench-XXXXXX";
   if (!mkdtemp(tmpl)) throw Failure("bench generate: cannot create a temporary folder in /tmp");
@@ -154,6 +160,7 @@ nlohmann::json benchGenerate(const BenchGenerateOpts& o) {
   j["objects"] = cfg.objects;
   j["images"] = o.count;
   j["stream_fps"] = o.count / stream_s;
+  j["stream_ms_per_image"] = stages;
   j["bop_fps"] = o.count / bop_s;
   j["bop_format"] = cfg.jpeg_quality > 0 ? "rgb jpg q" + std::to_string(cfg.jpeg_quality) + ", depth/mask png" : "rgb/depth/mask png";
   return j;

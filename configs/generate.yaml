@@ -29,6 +29,9 @@ margin: 0.05                   # target centres stay inside the image by this fr
 distractor_d_min: 0.3          # distractor depth range (may be nearer than targets: occluders)
 distractor_d_max: 1.5
 distractor_margin: -0.1        # negative: distractors may sit partly outside the image
+distractor_size_min: 0.05      # distractors are scaled to a diameter drawn from [min, max] metres
+distractor_size_max: 0.25      # 0 = keep their real size
+distractor_max_triangles: 6000 # larger distractor meshes are simplified to about this many (0 = never)
 
 # --- lights and materials
 lights_min: 1                  # point lights per image, at least
@@ -65,3 +68,4 @@ images_per_scene: 1000         # images per scene folder (BOP: at most 1000); sh
 jpeg_quality: 95               # rgb/ JPEG quality; 0 = PNG
 depth_scale: 0.1               # depth PNG unit in mm (0.1 mm steps, up to 6.5 m)
 threads: 0                     # CPU worker threads (0 = number of cores)
+renderers: 2                   # Vulkan renderers fed in parallel (lavapipe runs each one's geometry on one thread)

@@ -20,7 +20,7 @@ esac
 packages=(
   build-essential cmake pkg-config
   libeigen3-dev libnanoflann-dev            # geometry
-  libassimp-dev libtinygltf-dev             # model loading
+  libassimp-dev libtinygltf-dev libmeshoptimizer-dev  # model loading, simplification
   libopencv-dev                             # images, reference projections in tests
   nlohmann-json3-dev libcli11-dev libyaml-cpp-dev  # JSON, CLI, configs
   libvulkan-dev mesa-vulkan-drivers glslang-tools vulkan-validationlayers  # renderer (lavapipe on CPU)

@@ -19,6 +19,8 @@
 #include "yk6d/generator/generator.hpp"
 #include "yk6d/generator/pipeline.hpp"
 #include "yk6d/geometry/keypoints.hpp"
+#include "yk6d/model/model.hpp"
+#include "yk6d/model/simplify.hpp"
 
 using namespace yk6d;
 namespace fs = std::filesystem;
@@ -286,4 +288,19 @@ TEST(Generator, BadConfigIsAClearError) {
   EXPECT_EQ(samples.size(), 8u);
   EXPECT_EQ(g3.stats().unreadable_backgrounds.load(), 1);
   fs::remove_all(empty);
+}
+
+TEST(Generator, SimplifiedDistractorsKeepTheirShape) {
+  // kitchenaid (50k triangles) down to ~6000: the 3D box stays within 2% of the diameter.
+  const auto m = model::loadModel(std::string(YK6D_ASSETS_DIR) + "/models/kitchenaid/kitchenaid.obj").take();
+  const model::Mesh s = model::simplified(m.mesh, 6000);
+  EXPECT_LT(s.triangleCount(), 6600u);
+  EXPECT_GT(s.triangleCount(), 1000u);
+  std::vector<Eigen::Vector3d> pts;
+  for (auto i : s.indices) pts.push_back(s.positions[i].cast<double>());
+  const auto box = geometry::Box3::fromPoints(pts);
+  EXPECT_LT((box.min - m.box.min).norm(), 0.02 * m.diameter);
+  EXPECT_LT((box.max - m.box.max).norm(), 0.02 * m.diameter);
+  // Small meshes are left alone.
+  EXPECT_EQ(model::simplified(m.mesh, 100000).indices, m.mesh.indices);
 }

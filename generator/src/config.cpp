@@ -61,6 +61,8 @@ std::map<std::string, FieldRef> fields(GeneratorConfig& c) {
       {"elevation_min", field(c.elevation_min)}, {"elevation_max", field(c.elevation_max)},
       {"inplane_max", field(c.inplane_max)}, {"margin", field(c.margin)}, {"distractor_d_min", field(c.distractor_d_min)},
       {"distractor_d_max", field(c.distractor_d_max)}, {"distractor_margin", field(c.distractor_margin)},
+      {"distractor_size_min", field(c.distractor_size_min)}, {"distractor_size_max", field(c.distractor_size_max)},
+      {"distractor_max_triangles", field(c.distractor_max_triangles)},
       {"lights_min", field(c.lights_min)}, {"lights_max", field(c.lights_max)},
       {"light_distance_min", field(c.light_distance_min)}, {"light_distance_max", field(c.light_distance_max)},
       {"light_intensity_min", field(c.light_intensity_min)}, {"light_intensity_max", field(c.light_intensity_max)},
@@ -73,7 +75,7 @@ std::map<std::string, FieldRef> fields(GeneratorConfig& c) {
       {"blur_sigma_max", field(c.blur_sigma_max)}, {"noise_std", field(c.noise_std)},
       {"visib_tolerance", field(c.visib_tolerance)}, {"split", field(c.split)},
       {"images_per_scene", field(c.images_per_scene)}, {"jpeg_quality", field(c.jpeg_quality)},
-      {"depth_scale", field(c.depth_scale)}, {"threads", field(c.threads)},
+      {"depth_scale", field(c.depth_scale)}, {"threads", field(c.threads)}, {"renderers", field(c.renderers)},
   };
 }
 
@@ -117,6 +119,8 @@ Result<bool> GeneratorConfig::validate() const {
   if (!(elevation_min >= -90 && elevation_max <= 90 && elevation_min <= elevation_max)) return bad("elevation_min", "need -90 <= elevation_min <= elevation_max <= 90");
   if (!(margin >= 0 && margin < 0.5)) return bad("margin", "must be in [0, 0.5)");
   if (!(distractor_margin > -0.5 && distractor_margin < 0.5)) return bad("distractor_margin", "must be in (-0.5, 0.5)");
+  if (!(distractor_size_min >= 0 && distractor_size_min <= distractor_size_max)) return bad("distractor_size_min", "need 0 <= min <= max (max 0 keeps real sizes)");
+  if (distractor_max_triangles < 0) return bad("distractor_max_triangles", "must be >= 0 (0 = no limit)");
   if (lights_min < 0 || lights_max > 8 || lights_min > lights_max) return bad("lights_min", "need 0 <= lights_min <= lights_max <= 8");
   if (!(light_distance_min > 0 && light_distance_min <= light_distance_max)) return bad("light_distance_min", "need 0 < min <= max");
   if (!(light_intensity_min >= 0 && light_intensity_min <= light_intensity_max)) return bad("light_intensity_min", "need 0 <= min <= max");
@@ -132,6 +136,7 @@ Result<bool> GeneratorConfig::validate() const {
   if (images_per_scene < 1 || images_per_scene > 1000) return bad("images_per_scene", "must be in 1..1000 (BOP)");
   if (jpeg_quality < 0 || jpeg_quality > 100) return bad("jpeg_quality", "must be in 0..100 (0 = PNG)");
   if (!(depth_scale > 0)) return bad("depth_scale", "must be positive");
+  if (renderers < 1 || renderers > 8) return bad("renderers", "must be in 1..8");
   if (split.empty() || split.find('/') != std::string::npos) return bad("split", "must be a plain folder name");
   return true;
 }

@@ -1,6 +1,7 @@
 #include "yk6d/generator/generator.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <list>
@@ -14,6 +15,7 @@
 #include "yk6d/geometry/depth.hpp"
 #include "yk6d/geometry/keypoints.hpp"
 #include "yk6d/model/assets.hpp"
+#include "yk6d/model/simplify.hpp"
 #include "yk6d/renderer/renderer.hpp"
 
 namespace yk6d::generator {
@@ -120,7 +122,7 @@ struct Generator::Impl {
   std::vector<int> obj_ids;
   std::vector<std::string> background_files;
   std::unique_ptr<BackgroundCache> backgrounds;
-  std::unique_ptr<renderer::Renderer> renderer;
+  std::vector<std::unique_ptr<renderer::Renderer>> renderers;  // same meshes in the same order: same handles
   std::vector<renderer::MeshHandle> target_meshes, distractor_meshes;
   std::unique_ptr<SceneSampler> sampler;
   std::vector<geometry::Keypoints3> target_kps;  // model frame
@@ -179,31 +181,34 @@ Result<Generator> Generator::create(const GeneratorConfig& cfg, std::uint64_t se
   impl->background_files = std::move(files).value();
   impl->backgrounds = std::make_unique<BackgroundCache>(impl->background_files, static_cast<size_t>(cfg.background_cache));
 
-  auto r = renderer::RendererBuilder().maxFramesInFlight(8).build();
-  if (!r) return Error{r.error()};
-  impl->renderer = std::make_unique<renderer::Renderer>(std::move(r).value());
-  for (const auto& m : impl->targets) {
-    auto h = impl->renderer->addMesh(m.mesh);
-    if (!h) return makeError(m.path, h.error());
-    impl->target_meshes.push_back(h.value());
-    impl->target_kps.push_back(geometry::modelKeypoints(m.box));
+  for (int k = 0; k < cfg.renderers; ++k) {
+    auto r = renderer::RendererBuilder().maxFramesInFlight(8).build();
+    if (!r) return Error{r.error()};
+    auto rend = std::make_unique<renderer::Renderer>(std::move(r).value());
+    for (int pass = 0; pass < 2; ++pass) {
+      for (const auto& m : pass == 0 ? impl->targets : impl->distractors) {
+        // Distractors only need a plausible silhouette: simplify big meshes (geometry is serial on lavapipe).
+        auto h = pass == 0 ? rend->addMesh(m.mesh)
+                           : rend->addMesh(model::simplified(m.mesh, static_cast<std::size_t>(cfg.distractor_max_triangles)));
+        if (!h) return makeError(m.path, h.error());
+        if (k == 0) (pass == 0 ? impl->target_meshes : impl->distractor_meshes).push_back(h.value());
+      }
+    }
+    impl->renderers.push_back(std::move(rend));
   }
-  for (const auto& m : impl->distractors) {
-    auto h = impl->renderer->addMesh(m.mesh);
-    if (!h) return makeError(m.path, h.error());
-    impl->distractor_meshes.push_back(h.value());
-  }
-  std::vector<double> diameters;
-  for (const auto& m : impl->targets) diameters.push_back(m.diameter);
+  for (const auto& m : impl->targets) impl->target_kps.push_back(geometry::modelKeypoints(m.box));
+  std::vector<double> distractor_diameters;
+  for (const auto& m : impl->distractors) distractor_diameters.push_back(m.diameter);
   impl->sampler = std::make_unique<SceneSampler>(cfg, static_cast<int>(impl->targets.size()),
-                                                 static_cast<int>(impl->distractors.size()),
-                                                 static_cast<int>(impl->background_files.size()), diameters);
+                                                 static_cast<int>(impl->background_files.size()), distractor_diameters);
   impl->depth_range = {cfg.d_min, cfg.d_max};
   return Generator(std::move(impl));
 }
 
-Result<std::vector<RenderedImage>> Generator::render(const std::vector<std::int64_t>& indices) {
+Result<std::vector<RenderedImage>> Generator::render(const std::vector<std::int64_t>& indices, int renderer) {
   Impl& g = *impl_;
+  if (renderer < 0 || renderer >= static_cast<int>(g.renderers.size())) return makeError("generator", "no such renderer");
+  const auto t_start = std::chrono::steady_clock::now();
   std::vector<RenderedImage> out(indices.size());
   std::vector<cv::Mat> backgrounds(indices.size());
   std::vector<renderer::Frame> frames;
@@ -220,6 +225,7 @@ Result<std::vector<RenderedImage>> Generator::render(const std::vector<std::int6
   } catch (const Failure& e) {
     return Error{e.what()};
   }
+  const auto t_backgrounds = std::chrono::steady_clock::now();
   for (size_t i = 0; i < indices.size(); ++i) {
     const SceneSpec& s = out[i].spec;
     renderer::Frame f;
@@ -228,10 +234,11 @@ Result<std::vector<RenderedImage>> Generator::render(const std::vector<std::int6
     f.ambient = s.ambient;
     f.background_pixels = backgrounds[i].data;
     std::vector<cv::Rect2d> bounds;
-    std::vector<double> depths;
+    std::vector<double> z_near, z_far;  // depth range each instance can occupy (centre depth -+ radius)
     std::uint16_t id = 1;
-    auto add = [&](const PlacedObject& o, renderer::MeshHandle mesh, const model::Model& m) {
+    auto add = [&](const PlacedObject& o, renderer::MeshHandle mesh, const model::Model& m, bool target) {
       renderer::Instance inst;
+      inst.exact_depth = target;  // distractor depth only decides occlusion; skip the costly exact path
       inst.mesh = mesh;
       inst.pose = o.pose;
       inst.scale = o.scale;
@@ -239,16 +246,19 @@ Result<std::vector<RenderedImage>> Generator::render(const std::vector<std::int6
       inst.material = o.material;
       f.instances.push_back(inst);
       bounds.push_back(projectedBounds(m.box, o.pose, o.scale, s.camera));
-      depths.push_back(o.pose.t_m2c.z());
+      const double radius = 0.5 * m.box.size().norm() * o.scale;  // origin = box centre: the box's half diagonal bounds it
+      z_near.push_back(o.pose.t_m2c.z() - radius);
+      z_far.push_back(o.pose.t_m2c.z() + radius);
     };
-    for (const auto& t : s.targets) add(t, g.target_meshes[t.object], g.targets[t.object]);
-    for (const auto& d : s.distractors) add(d, g.distractor_meshes[d.object], g.distractors[d.object]);
+    for (const auto& t : s.targets) add(t, g.target_meshes[t.object], g.targets[t.object], true);
+    for (const auto& d : s.distractors) add(d, g.distractor_meshes[d.object], g.distractors[d.object], false);
     frames.push_back(f);
-    // A target needs its own (amodal) render only if another instance's projected box overlaps its own.
+    // A target needs its own (amodal) render only if another instance may hide part of it: its projected
+    // box overlaps the target's and it is not entirely behind the target.
     for (size_t t = 0; t < s.targets.size(); ++t) {
       bool overlap = false;
       for (size_t o = 0; o < bounds.size() && !overlap; ++o)
-        overlap = o != t && (bounds[o] & bounds[t]).area() > 0;
+        overlap = o != t && (bounds[o] & bounds[t]).area() > 0 && z_near[o] < z_far[t];
       if (overlap) amodal_jobs.push_back({i, t, 0});
     }
   }
@@ -258,10 +268,11 @@ Result<std::vector<RenderedImage>> Generator::render(const std::vector<std::int6
     renderer::Frame alone;
     alone.camera = frames[job.image].camera;
     alone.instances = {frames[job.image].instances[job.target]};
+    alone.read_color = alone.read_depth = false;  // only the mask is needed
     frames.push_back(alone);
   }
   std::vector<renderer::FrameResult> results;
-  auto ok = g.renderer->render(frames, results);
+  auto ok = g.renderers[static_cast<size_t>(renderer)]->render(frames, results);
   if (!ok) return Error{ok.error()};
   const int W = g.cfg.width, H = g.cfg.height;
   for (size_t i = 0; i < indices.size(); ++i) {
@@ -280,11 +291,14 @@ Result<std::vector<RenderedImage>> Generator::render(const std::vector<std::int6
     out[job.image].amodal[job.target] = (ids != 0);
   }
   g.stats.amodal_renders += static_cast<std::int64_t>(amodal_jobs.size());
+  g.stats.render_us += std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::steady_clock::now() - t_start).count();
+  g.stats.background_us += std::chrono::duration_cast<std::chrono::microseconds>(t_backgrounds - t_start).count();
   return out;
 }
 
 Sample Generator::finish(RenderedImage&& r) const {
   const Impl& g = *impl_;
+  const auto t_start = std::chrono::steady_clock::now();
   Sample s;
   s.index = r.index;
   s.scene_id = static_cast<int>(r.index / g.cfg.images_per_scene);
@@ -316,6 +330,7 @@ Sample Generator::finish(RenderedImage&& r) const {
   applyNoise(s.rgb, g.cfg.noise_std, r.spec.noise_seed);
   auto& stats = const_cast<GeneratorStats&>(g.stats);
   ++stats.images;
+  stats.finish_us += std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::steady_clock::now() - t_start).count();
   for (const auto& l : s.instances)
     if (l.px_count_visib == 0) ++stats.invisible_targets;
   return s;
@@ -334,6 +349,7 @@ const std::vector<model::Model>& Generator::targets() const { return impl_->targ
 const std::vector<int>& Generator::objIds() const { return impl_->obj_ids; }
 const std::vector<std::string>& Generator::backgroundFiles() const { return impl_->background_files; }
 const GeneratorStats& Generator::stats() const { return impl_->stats; }
-std::string Generator::deviceName() const { return impl_->renderer->device().name; }
+std::string Generator::deviceName() const { return impl_->renderers.front()->device().name; }
+int Generator::renderers() const { return static_cast<int>(impl_->renderers.size()); }
 
 }  // namespace yk6d::generator

@@ -7,9 +7,10 @@ namespace yk6d::generator {
 int defaultWorkers() { return static_cast<int>(std::max(1u, std::thread::hardware_concurrency())); }
 
 Result<bool> runPipeline(Generator& g, const std::vector<std::int64_t>& indices, int workers,
-                         const std::function<Result<bool>(Sample&&)>& sink, const std::function<bool()>& cancelled) {
+                         const std::function<Result<bool>(Sample&&)>& sink, const std::function<bool()>& cancelled,
+                         const std::function<void(std::int64_t)>& before_render) {
   constexpr size_t kBatch = 8;                // frames per renderer submission
-  const size_t queue_cap = 2 * kBatch;        // rendered images waiting for a worker
+  const size_t queue_cap = 2 * kBatch * static_cast<size_t>(g.renderers());  // rendered images waiting for a worker
   if (workers <= 0) workers = defaultWorkers();
   std::mutex mu;
   std::condition_variable cv_work, cv_space;
@@ -44,27 +45,38 @@ Result<bool> runPipeline(Generator& g, const std::vector<std::int64_t>& indices,
       }
     });
   }
-  for (size_t b = 0; b < indices.size(); b += kBatch) {
-    {
-      std::unique_lock<std::mutex> lock(mu);
-      cv_space.wait(lock, [&] { return queue.size() < queue_cap || error; });
-      if (error) break;
+  // Render threads, one per renderer, take batches in turn.
+  std::atomic<size_t> next_batch{0};
+  auto render_loop = [&](int renderer) {
+    for (;;) {
+      const size_t b = next_batch.fetch_add(kBatch);
+      if (b >= indices.size()) return;
+      {
+        std::unique_lock<std::mutex> lock(mu);
+        cv_space.wait(lock, [&] { return queue.size() < queue_cap || error; });
+        if (error) return;
+      }
+      if (before_render) before_render(indices[b]);
+      if (cancelled && cancelled()) {
+        fail("cancelled");
+        return;
+      }
+      const std::vector<std::int64_t> batch(indices.begin() + static_cast<std::ptrdiff_t>(b),
+                                            indices.begin() + static_cast<std::ptrdiff_t>(std::min(indices.size(), b + kBatch)));
+      auto rendered = g.render(batch, renderer);
+      if (!rendered) {
+        fail(rendered.error());
+        return;
+      }
+      std::lock_guard<std::mutex> lock(mu);
+      for (auto& r : rendered.value()) queue.push_back(std::move(r));
+      cv_work.notify_all();
     }
-    if (cancelled && cancelled()) {
-      fail("cancelled");
-      break;
-    }
-    const std::vector<std::int64_t> batch(indices.begin() + static_cast<std::ptrdiff_t>(b),
-                                          indices.begin() + static_cast<std::ptrdiff_t>(std::min(indices.size(), b + kBatch)));
-    auto rendered = g.render(batch);
-    if (!rendered) {
-      fail(rendered.error());
-      break;
-    }
-    std::lock_guard<std::mutex> lock(mu);
-    for (auto& r : rendered.value()) queue.push_back(std::move(r));
-    cv_work.notify_all();
-  }
+  };
+  std::vector<std::thread> renderers;
+  for (int k = 1; k < g.renderers(); ++k) renderers.emplace_back(render_loop, k);
+  render_loop(0);
+  for (auto& t : renderers) t.join();
   {
     std::lock_guard<std::mutex> lock(mu);
     done_rendering = true;
@@ -88,16 +100,19 @@ Stream::Stream(std::shared_ptr<Generator> g, std::int64_t first, std::int64_t co
       for (std::int64_t i = 0; i < n; ++i) idx[static_cast<size_t>(i)] = start + i;
       auto r = runPipeline(*g_, idx, workers,
                            [this](Sample&& s) -> Result<bool> {
-                             std::unique_lock<std::mutex> lock(mu_);
-                             // The sample the consumer waits for always fits, so this cannot deadlock.
-                             cv_.wait(lock, [&] { return stop_ || s.index < next_ + capacity_; });
-                             if (stop_) return makeError("stream", "stopped");
+                             std::lock_guard<std::mutex> lock(mu_);
                              const std::int64_t key = s.index;
                              ready_.emplace(key, std::move(s));
                              cv_.notify_all();
                              return true;
                            },
-                           [this] { return stop_.load(); });
+                           [this] { return stop_.load(); },
+                           // The bound applies before rendering, never to workers: blocking a worker on a late
+                           // index could starve the one the consumer waits for.
+                           [this](std::int64_t batch_first) {
+                             std::unique_lock<std::mutex> lock(mu_);
+                             cv_.wait(lock, [&] { return stop_ || batch_first < next_ + capacity_; });
+                           });
       if (!r) {
         std::lock_guard<std::mutex> lock(mu_);
         if (!stop_) error_ = r.error();

@@ -14,10 +14,9 @@ std::uint64_t imageSeed(std::uint64_t seed, std::int64_t index) {
   return z ^ (z >> 31);
 }
 
-SceneSampler::SceneSampler(const GeneratorConfig& cfg, int n_targets, int n_distractors, int n_backgrounds,
-                           std::vector<double> target_diameters)
-    : cfg_(cfg), n_targets_(n_targets), n_distractors_(n_distractors), n_backgrounds_(n_backgrounds),
-      target_diameters_(std::move(target_diameters)) {}
+SceneSampler::SceneSampler(const GeneratorConfig& cfg, int n_targets, int n_backgrounds, std::vector<double> distractor_diameters)
+    : cfg_(cfg), n_targets_(n_targets), n_distractors_(static_cast<int>(distractor_diameters.size())),
+      n_backgrounds_(n_backgrounds), distractor_diameters_(std::move(distractor_diameters)) {}
 
 namespace {
 // Draws from [a, b); a == b gives a (still consuming one draw, so later draws do not shift).
@@ -76,9 +75,14 @@ SceneSpec SceneSampler::sample(std::uint64_t image_seed) const {
   };
   for (int i = 0; i < cfg_.targets_per_image; ++i)
     s.targets.push_back(place(uniformInt(rng, 0, n_targets_ - 1), cfg_.d_min, cfg_.d_max, cfg_.margin));
-  for (int i = 0; i < cfg_.distractors_per_image && n_distractors_ > 0; ++i)
+  for (int i = 0; i < cfg_.distractors_per_image && n_distractors_ > 0; ++i) {
     s.distractors.push_back(place(uniformInt(rng, 0, n_distractors_ - 1), cfg_.distractor_d_min, cfg_.distractor_d_max,
                                   cfg_.distractor_margin));
+    // Resized to a random diameter: a 40 cm teddy bear 30 cm from the lens would hide everything.
+    const double size = uniform(rng, cfg_.distractor_size_min, cfg_.distractor_size_max);
+    const double d = distractor_diameters_[static_cast<size_t>(s.distractors.back().object)];
+    if (cfg_.distractor_size_max > 0 && d > 0) s.distractors.back().scale = size / d;
+  }
   const int n_lights = uniformInt(rng, cfg_.lights_min, cfg_.lights_max);
   for (int i = 0; i < n_lights; ++i) {
     renderer::Light l;

@@ -12,6 +12,19 @@ namespace yk6d::model::detail {
 
 namespace {
 
+// Index i of an index accessor, read as an integer (a float would lose indices above 2^24).
+std::uint32_t readIndex(const tinygltf::Model& g, const tinygltf::Accessor& acc, size_t i) {
+  const tinygltf::BufferView& view = g.bufferViews[acc.bufferView];
+  const int size = tinygltf::GetComponentSizeInBytes(acc.componentType);
+  const size_t stride = view.byteStride ? view.byteStride : static_cast<size_t>(size);
+  const unsigned char* p = g.buffers[view.buffer].data.data() + view.byteOffset + acc.byteOffset + i * stride;
+  switch (acc.componentType) {
+    case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE: return *p;
+    case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: { std::uint16_t v; std::memcpy(&v, p, 2); return v; }
+    default: { std::uint32_t v; std::memcpy(&v, p, 4); return v; }
+  }
+}
+
 // Reads accessor element i, component c as float (handles strides, normalised integers).
 float readComponent(const tinygltf::Model& g, const tinygltf::Accessor& acc, size_t i, int c) {
   const tinygltf::BufferView& view = g.bufferViews[acc.bufferView];
@@ -171,7 +184,7 @@ Result<Model> loadGltf(const std::string& path, const LoadOptions& opts, FileMet
           if (!accessorValid(g, prim.indices)) return makeError(path, "invalid index accessor");
           const auto& ia = g.accessors[prim.indices];
           for (size_t k = 0; k < ia.count; ++k)
-            mesh.indices.push_back(base + static_cast<std::uint32_t>(readComponent(g, ia, k, 0)));
+            mesh.indices.push_back(base + readIndex(g, ia, k));
         } else {
           for (size_t k = 0; k < pos.count; ++k) mesh.indices.push_back(base + static_cast<std::uint32_t>(k));
         }

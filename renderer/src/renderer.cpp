@@ -135,6 +135,7 @@ struct Slot {
 
 struct DrawItem {
   std::uint32_t mesh, submesh, draw_index;
+  bool exact;  // through the geometry stage (Instance::exact_depth)
 };
 
 }  // namespace
@@ -166,10 +167,11 @@ struct Renderer::Impl {
   VkRenderPass render_pass_load = VK_NULL_HANDLE;  // keeps the colour target (background copied in first)
   VkPipeline pipe_background = VK_NULL_HANDLE;
   struct MeshPipelines {
-    VkPipeline opaque = VK_NULL_HANDLE, blend = VK_NULL_HANDLE;
+    VkPipeline opaque = VK_NULL_HANDLE, blend = VK_NULL_HANDLE;              // exact depth (geometry stage)
+    VkPipeline opaque_fast = VK_NULL_HANDLE, blend_fast = VK_NULL_HANDLE;    // without it
   };
   MeshPipelines mesh_pipes[kMaxLights + 1];  // by light count (specialisation constant), built on first use
-  VkShaderModule mesh_vs = VK_NULL_HANDLE, mesh_gs = VK_NULL_HANDLE, mesh_fs = VK_NULL_HANDLE;
+  VkShaderModule mesh_vs = VK_NULL_HANDLE, mesh_gs = VK_NULL_HANDLE, mesh_fs = VK_NULL_HANDLE, mesh_fs_fast = VK_NULL_HANDLE;
   VkSampler sampler_repeat = VK_NULL_HANDLE, sampler_clamp = VK_NULL_HANDLE;
   VkDescriptorPool slot_pool = VK_NULL_HANDLE;
   std::vector<VkDescriptorPool> texture_pools;
@@ -646,11 +648,10 @@ struct Renderer::Impl {
   void createPipelines() {
     // Mesh shader modules stay alive: mesh pipelines are built per light count on first use.
     mesh_vs = shaderModule(spv_mesh_vert, sizeof(spv_mesh_vert), "mesh.vert", deletion);
+    mesh_fs_fast = shaderModule(spv_mesh_frag_nogeom, sizeof(spv_mesh_frag_nogeom), "mesh.frag (no geometry stage)", deletion);
     if (geometry_stage) {
       mesh_gs = shaderModule(spv_mesh_geom, sizeof(spv_mesh_geom), "mesh.geom", deletion);
       mesh_fs = shaderModule(spv_mesh_frag, sizeof(spv_mesh_frag), "mesh.frag", deletion);
-    } else {
-      mesh_fs = shaderModule(spv_mesh_frag_nogeom, sizeof(spv_mesh_frag_nogeom), "mesh.frag (no geometry stage)", deletion);
     }
     DeletionQueue modules;
     VkShaderModule bv = shaderModule(spv_background_vert, sizeof(spv_background_vert), "background.vert", modules);
@@ -663,8 +664,15 @@ struct Renderer::Impl {
   const MeshPipelines& meshPipelines(int num_lights) {
     MeshPipelines& p = mesh_pipes[num_lights];
     if (!p.opaque) {
-      p.opaque = createPipeline(mesh_vs, mesh_gs, mesh_fs, /*mesh=*/true, /*blend=*/false, num_lights);
-      p.blend = independent_blend ? createPipeline(mesh_vs, mesh_gs, mesh_fs, /*mesh=*/true, /*blend=*/true, num_lights) : p.opaque;
+      p.opaque_fast = createPipeline(mesh_vs, VK_NULL_HANDLE, mesh_fs_fast, /*mesh=*/true, /*blend=*/false, num_lights);
+      p.blend_fast = independent_blend ? createPipeline(mesh_vs, VK_NULL_HANDLE, mesh_fs_fast, true, true, num_lights) : p.opaque_fast;
+      if (geometry_stage) {
+        p.opaque = createPipeline(mesh_vs, mesh_gs, mesh_fs, /*mesh=*/true, /*blend=*/false, num_lights);
+        p.blend = independent_blend ? createPipeline(mesh_vs, mesh_gs, mesh_fs, /*mesh=*/true, /*blend=*/true, num_lights) : p.opaque;
+      } else {
+        p.opaque = p.opaque_fast;
+        p.blend = p.blend_fast;
+      }
     }
     return p;
   }
@@ -972,7 +980,7 @@ struct Renderer::Impl {
         d.ids[0] = inst.id;
         d.ids[1] = sm.texture >= 0 ? 1u : 0u;
         d.ids[2] = d.ids[3] = 0;
-        (sm.blended ? blended : opaque).push_back({inst.mesh, si, n_draws});
+        (sm.blended ? blended : opaque).push_back({inst.mesh, si, n_draws, inst.exact_depth});
         ++n_draws;
       }
     }
@@ -1020,11 +1028,16 @@ struct Renderer::Impl {
     for (int pass = 0; pass < 2; ++pass) {
       const auto& list = pass == 0 ? opaque : blended;
       if (list.empty()) continue;
-      vkCmdBindPipeline(cmd, VK_PIPELINE_BIND_POINT_GRAPHICS, pass == 0 ? pipes.opaque : pipes.blend);
       vkCmdBindDescriptorSets(cmd, VK_PIPELINE_BIND_POINT_GRAPHICS, pipeline_layout, 0, 1, &s.set0, 0, nullptr);
       std::uint32_t bound_mesh = UINT32_MAX;
       int bound_tex = -2;
+      int bound_exact = -1;
       for (const DrawItem& di : list) {
+        if (static_cast<int>(di.exact) != bound_exact) {  // same layout: bound sets and push constants stay valid
+          const VkPipeline p = pass == 0 ? (di.exact ? pipes.opaque : pipes.opaque_fast) : (di.exact ? pipes.blend : pipes.blend_fast);
+          vkCmdBindPipeline(cmd, VK_PIPELINE_BIND_POINT_GRAPHICS, p);
+          bound_exact = di.exact;
+        }
         const GpuMesh& gm = meshes[di.mesh];
         const GpuSubMesh& sm = gm.submeshes[di.submesh];
         if (di.mesh != bound_mesh) {
@@ -1050,9 +1063,9 @@ struct Renderer::Impl {
     region.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1};
     region.imageExtent = {extent.width, extent.height, 1};
     region.bufferOffset = 0;
-    vkCmdCopyImageToBuffer(cmd, s.color.image, VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL, s.readback.buffer, 1, &region);
+    if (f.read_color) vkCmdCopyImageToBuffer(cmd, s.color.image, VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL, s.readback.buffer, 1, &region);
     region.bufferOffset = pixels * 4;
-    vkCmdCopyImageToBuffer(cmd, s.depth_metric.image, VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL, s.readback.buffer, 1, &region);
+    if (f.read_depth) vkCmdCopyImageToBuffer(cmd, s.depth_metric.image, VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL, s.readback.buffer, 1, &region);
     region.bufferOffset = pixels * 8;
     vkCmdCopyImageToBuffer(cmd, s.ids.image, VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL, s.readback.buffer, 1, &region);
   }
@@ -1088,12 +1101,12 @@ struct Renderer::Impl {
       FrameResult& r = out[i];
       r.width = static_cast<int>(extent.width);
       r.height = static_cast<int>(extent.height);
-      r.rgba.resize(pixels * 4);
-      r.depth.resize(pixels);
-      r.ids.resize(pixels);
       const auto* base = static_cast<const std::uint8_t*>(s.readback.mapped);
-      std::memcpy(r.rgba.data(), base, pixels * 4);
-      std::memcpy(r.depth.data(), base + pixels * 4, pixels * 4);
+      r.rgba.resize(frames[i].read_color ? pixels * 4 : 0);
+      r.depth.resize(frames[i].read_depth ? pixels : 0);
+      r.ids.resize(pixels);
+      if (frames[i].read_color) std::memcpy(r.rgba.data(), base, pixels * 4);
+      if (frames[i].read_depth) std::memcpy(r.depth.data(), base + pixels * 4, pixels * 4);
       std::memcpy(r.ids.data(), base + pixels * 8, pixels * 2);
     }
     const auto t3 = Clock::now();

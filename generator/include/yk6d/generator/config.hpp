@@ -27,6 +27,8 @@ struct GeneratorConfig {
   double elevation_min = -90, elevation_max = 90, inplane_max = 180;
   double margin = 0.05;
   double distractor_d_min = 0.3, distractor_d_max = 1.5, distractor_margin = -0.1;
+  double distractor_size_min = 0.05, distractor_size_max = 0.25;
+  int distractor_max_triangles = 6000;
   // lights and materials
   int lights_min = 1, lights_max = 4;
   double light_distance_min = 0.5, light_distance_max = 2.0;
@@ -49,6 +51,7 @@ struct GeneratorConfig {
   int jpeg_quality = 95;
   double depth_scale = 0.1;
   int threads = 0;
+  int renderers = 2;
 
   // Range and consistency checks; errors name the key.
   Result<bool> validate() const;

@@ -36,6 +36,10 @@ struct GeneratorStats {
   std::atomic<std::int64_t> amodal_renders{0};
   std::atomic<std::int64_t> unreadable_backgrounds{0};
   std::atomic<std::int64_t> invisible_targets{0};
+  // Wall time spent in each stage, summed over calls (microseconds).
+  std::atomic<std::int64_t> render_us{0};      // render(): sampling, backgrounds, rendering, readback
+  std::atomic<std::int64_t> background_us{0};  //   of which: photo crop and resize
+  std::atomic<std::int64_t> finish_us{0};      // finish(): labels and augmentation (summed over workers)
 };
 
 class Generator {
@@ -45,8 +49,12 @@ class Generator {
   Generator& operator=(Generator&&) noexcept;
   ~Generator();
 
-  // Render stage: one thread at a time (the renderer is not thread-safe). Batches of up to 8 pay best.
-  Result<std::vector<RenderedImage>> render(const std::vector<std::int64_t>& indices);
+  // Render stage on renderer `renderer` (0..renderers()-1): one thread at a time per renderer. Batches of up to
+  // 8 pay best.
+  Result<std::vector<RenderedImage>> render(const std::vector<std::int64_t>& indices, int renderer = 0);
+  // Independent Vulkan renderers (config key `renderers`): on lavapipe each runs its geometry stage on one
+  // thread, so two renderers fed from two threads keep both cores busy.
+  int renderers() const;
   // Labels and augmentation; thread-safe.
   Sample finish(RenderedImage&& r) const;
   // render + finish for a few images (tests, tools).

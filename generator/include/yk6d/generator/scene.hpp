@@ -40,15 +40,15 @@ struct SceneSpec {
 
 class SceneSampler {
  public:
-  SceneSampler(const GeneratorConfig& cfg, int n_targets, int n_distractors, int n_backgrounds,
-               std::vector<double> target_diameters);
+  // Diameters in metres, used to size distractors (distractor_size_min/max).
+  SceneSampler(const GeneratorConfig& cfg, int n_targets, int n_backgrounds, std::vector<double> distractor_diameters);
   SceneSpec sample(std::uint64_t image_seed) const;
 
  private:
   Eigen::Matrix3d sampleRotation(std::mt19937_64& rng) const;
   GeneratorConfig cfg_;
   int n_targets_, n_distractors_, n_backgrounds_;
-  std::vector<double> target_diameters_;
+  std::vector<double> distractor_diameters_;
 };
 
 }  // namespace yk6d::generator

@@ -37,6 +37,9 @@ struct Instance {
   double scale = 1.0;             // uniform scale of the model before the pose (distractors, markers)
   std::uint16_t id = 1;           // written to the instance mask; 0 is reserved for background
   MaterialTweak material;
+  // Keep silhouette-edge depth on the mesh (shaders/mesh.geom). Costs a geometry stage per triangle, which on
+  // lavapipe runs serially: worth it for labelled objects, not for large distractor meshes.
+  bool exact_depth = true;
 };
 
 struct Frame {
@@ -54,6 +57,10 @@ struct Frame {
   Eigen::Vector3f ambient = Eigen::Vector3f::Constant(0.25f);
   std::vector<Light> lights;       // at most kMaxLights
   std::vector<Instance> instances;
+  // What to copy back (instance ids always). Skipping colour and depth saves ~2/3 of the readback for
+  // mask-only frames such as amodal masks; the skipped FrameResult buffers are left empty.
+  bool read_color = true;
+  bool read_depth = true;
 };
 
 struct FrameResult {
