@@ -291,10 +291,11 @@ TEST(Generator, BadConfigIsAClearError) {
 }
 
 TEST(Generator, SimplifiedDistractorsKeepTheirShape) {
-  // kitchenaid (50k triangles) down to ~6000: the 3D box stays within 2% of the diameter.
+  // kitchenaid (50k triangles) aimed at 6000; the error bound (2% of the extent) may stop it earlier. Its 3D box
+  // stays within 2% of the diameter.
   const auto m = model::loadModel(std::string(YK6D_ASSETS_DIR) + "/models/kitchenaid/kitchenaid.obj").take();
   const model::Mesh s = model::simplified(m.mesh, 6000);
-  EXPECT_LT(s.triangleCount(), 6600u);
+  EXPECT_LT(s.triangleCount(), m.mesh.triangleCount() / 4);
   EXPECT_GT(s.triangleCount(), 1000u);
   std::vector<Eigen::Vector3d> pts;
   for (auto i : s.indices) pts.push_back(s.positions[i].cast<double>());
