@@ -132,15 +132,7 @@ nlohmann::json benchGenerate(const BenchGenerateOpts& o) {
   char tmpl[] = "/tmp/yk6d-bench-XXXXXX";
   if (!mkdtemp(tmpl)) throw Failure("bench generate: cannot create a temporary folder in /tmp");
   const std::string dir = tmpl;
-  std::vector<std::pair<int, const model::Model*>> models;
-  for (size_t i = 0; i < gen->targets().size(); ++i) models.emplace_back(gen->objIds()[i], &gen->targets()[i]);
-  generator::bop::WriterOptions wo;
-  wo.split = cfg.split;
-  wo.images_per_scene = cfg.images_per_scene;
-  wo.jpeg_quality = cfg.jpeg_quality;
-  wo.depth_scale = cfg.depth_scale;
-  const auto cam = geometry::PinholeCamera::fromIntrinsics(cfg.fx, cfg.fy, cfg.cx, cfg.cy, cfg.width, cfg.height);
-  const auto writer = generator::bop::Writer::create(dir, wo, models, cam).take();
+  const auto writer = gen->createWriter(dir).take();
   std::vector<std::int64_t> idx(static_cast<size_t>(o.count));
   for (std::int64_t i = 0; i < o.count; ++i) idx[static_cast<size_t>(i)] = i;
   t0 = Clock::now();

@@ -66,15 +66,7 @@ void registerGenerate(CLI::App& app) {
         throw Failure(settings_path.string() + ": this folder was generated with other settings (count, seed or config); use another --out or the same arguments");
     }
     auto gen = std::make_shared<generator::Generator>(generator::Generator::create(cfg, o->seed).take());
-    std::vector<std::pair<int, const model::Model*>> models;
-    for (size_t i = 0; i < gen->targets().size(); ++i) models.emplace_back(gen->objIds()[i], &gen->targets()[i]);
-    generator::bop::WriterOptions wo;
-    wo.split = cfg.split;
-    wo.images_per_scene = cfg.images_per_scene;
-    wo.jpeg_quality = cfg.jpeg_quality;
-    wo.depth_scale = cfg.depth_scale;
-    const auto cam = geometry::PinholeCamera::fromIntrinsics(cfg.fx, cfg.fy, cfg.cx, cfg.cy, cfg.width, cfg.height);
-    const generator::bop::Writer writer = generator::bop::Writer::create(o->out, wo, models, cam).take();
+    const generator::bop::Writer writer = gen->createWriter(o->out).take();
     {
       std::ofstream out(settings_path.string() + ".tmp");
       out << settings.str();

@@ -97,6 +97,23 @@ renderer::Frame makeFrame(const PinholeCamera& cam) {
   return f;
 }
 
+// Renders model `mi` alone (id 1) at kPosesPerModel random cameras and poses.
+std::vector<renderer::FrameResult> renderRandomPoses(Shared& sh, size_t mi, std::mt19937& rng, std::vector<PinholeCamera>& cams,
+                                                     std::vector<Pose>& poses) {
+  std::vector<renderer::Frame> frames;
+  for (int pi = 0; pi < kPosesPerModel; ++pi) {
+    cams.push_back(randomCamera(rng, pi));
+    poses.push_back(randomPose(rng, cams.back(), sh.models[mi].diameter));
+    renderer::Frame f = makeFrame(cams.back());
+    renderer::Instance inst;
+    inst.mesh = sh.handles[mi];
+    inst.pose = poses.back();
+    f.instances.push_back(inst);
+    frames.push_back(f);
+  }
+  return sh.r.render(frames).take();
+}
+
 // CPU reference silhouette: pixel (u, v) is inside when its centre (u, v) lies in a projected triangle.
 std::vector<std::uint8_t> cpuSilhouette(const model::Model& m, const Pose& pose, const PinholeCamera& cam) {
   std::vector<std::uint8_t> mask(static_cast<size_t>(cam.width) * cam.height, 0);
@@ -301,20 +318,9 @@ TEST_F(RendererTest, SilhouetteMatchesCpuRasterisation) {
   std::mt19937 rng(99);
   double worst_iou = 1, worst_centroid = 0;
   for (size_t mi = 0; mi < sh.models.size(); ++mi) {
-    std::vector<renderer::Frame> frames;
     std::vector<Pose> poses;
     std::vector<PinholeCamera> cams;
-    for (int pi = 0; pi < kPosesPerModel; ++pi) {
-      cams.push_back(randomCamera(rng, pi));
-      poses.push_back(randomPose(rng, cams.back(), sh.models[mi].diameter));
-      renderer::Frame f = makeFrame(cams.back());
-      renderer::Instance inst;
-      inst.mesh = sh.handles[mi];
-      inst.pose = poses.back();
-      f.instances.push_back(inst);
-      frames.push_back(f);
-    }
-    auto out = sh.r.render(frames).take();
+    const auto out = renderRandomPoses(sh, mi, rng, cams, poses);
     for (int pi = 0; pi < kPosesPerModel; ++pi) {
       const auto ref = cpuSilhouette(sh.models[mi], poses[pi], cams[pi]);
       std::vector<std::uint8_t> got(ref.size());
@@ -344,20 +350,9 @@ TEST_F(RendererTest, DepthIsMetric) {
   std::vector<double> all_d;
   for (size_t mi = 0; mi < sh.models.size(); ++mi) {
     MeshDistance md(sh.models[mi]);
-    std::vector<renderer::Frame> frames;
     std::vector<Pose> poses;
     std::vector<PinholeCamera> cams;
-    for (int pi = 0; pi < kPosesPerModel; ++pi) {
-      cams.push_back(randomCamera(rng, pi));
-      poses.push_back(randomPose(rng, cams.back(), sh.models[mi].diameter));
-      renderer::Frame f = makeFrame(cams.back());
-      renderer::Instance inst;
-      inst.mesh = sh.handles[mi];
-      inst.pose = poses.back();
-      f.instances.push_back(inst);
-      frames.push_back(f);
-    }
-    auto out = sh.r.render(frames).take();
+    const auto out = renderRandomPoses(sh, mi, rng, cams, poses);
     for (int pi = 0; pi < kPosesPerModel; ++pi) {
       const auto& res = out[pi];
       std::vector<size_t> pix;

@@ -344,6 +344,19 @@ Result<std::vector<Sample>> Generator::generate(const std::vector<std::int64_t>&
   return out;
 }
 
+Result<bop::Writer> Generator::createWriter(const std::string& dataset_dir) const {
+  const GeneratorConfig& cfg = impl_->cfg;
+  std::vector<std::pair<int, const model::Model*>> models;
+  for (size_t i = 0; i < impl_->targets.size(); ++i) models.emplace_back(impl_->obj_ids[i], &impl_->targets[i]);
+  bop::WriterOptions wo;
+  wo.split = cfg.split;
+  wo.images_per_scene = cfg.images_per_scene;
+  wo.jpeg_quality = cfg.jpeg_quality;
+  wo.depth_scale = cfg.depth_scale;
+  const auto cam = geometry::PinholeCamera::fromIntrinsics(cfg.fx, cfg.fy, cfg.cx, cfg.cy, cfg.width, cfg.height);
+  return bop::Writer::create(dataset_dir, wo, models, cam);
+}
+
 const GeneratorConfig& Generator::config() const { return impl_->cfg; }
 const std::vector<model::Model>& Generator::targets() const { return impl_->targets; }
 const std::vector<int>& Generator::objIds() const { return impl_->obj_ids; }

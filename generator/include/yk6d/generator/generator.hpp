@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "yk6d/core/result.hpp"
+#include "yk6d/generator/bop.hpp"
 #include "yk6d/generator/config.hpp"
 #include "yk6d/generator/labels.hpp"
 #include "yk6d/generator/scene.hpp"
@@ -59,6 +60,9 @@ class Generator {
   Sample finish(RenderedImage&& r) const;
   // render + finish for a few images (tests, tools).
   Result<std::vector<Sample>> generate(const std::vector<std::int64_t>& indices);
+
+  // A BOP writer for this generator's objects, camera and output settings, into dataset_dir.
+  Result<bop::Writer> createWriter(const std::string& dataset_dir) const;
 
   const GeneratorConfig& config() const;
   // Target models and their BOP obj_ids, in config order.
