@@ -4,6 +4,7 @@
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <unistd.h>
 
 #include "commands.hpp"
 #include "yk6d/core/progress.hpp"
@@ -68,11 +69,15 @@ void registerGenerate(CLI::App& app) {
     auto gen = std::make_shared<generator::Generator>(generator::Generator::create(cfg, o->seed).take());
     const generator::bop::Writer writer = gen->createWriter(o->out).take();
     {
-      std::ofstream out(settings_path.string() + ".tmp");
+      // Shards may start together into one folder: unique temporary name, then rename.
+      const std::string tmp = settings_path.string() + ".tmp." + std::to_string(::getpid());
+      std::ofstream out(tmp);
       out << settings.str();
+      out.close();
       if (!out) throw Failure(settings_path.string() + ": cannot write");
+      fs::rename(tmp, settings_path, ec);
+      if (ec) throw Failure(settings_path.string() + ": cannot write (" + ec.message() + ")");
     }
-    fs::rename(settings_path.string() + ".tmp", settings_path);
 
     const std::int64_t S = cfg.images_per_scene;
     const std::int64_t n_scenes = (o->count + S - 1) / S;

@@ -7,6 +7,7 @@
 
 #include <chrono>
 #include <filesystem>
+#include <future>
 #include <fstream>
 #include <map>
 #include <opencv2/imgcodecs.hpp>
@@ -304,4 +305,31 @@ TEST(Generator, SimplifiedDistractorsKeepTheirShape) {
   EXPECT_LT((box.max - m.box.max).norm(), 0.02 * m.diameter);
   // Small meshes are left alone.
   EXPECT_EQ(model::simplified(m.mesh, 100000).indices, m.mesh.indices);
+}
+
+TEST(Generator, StreamReportsARenderErrorInsteadOfHanging) {
+  // Backgrounds are decoded lazily: a photo that goes bad after start-up makes rendering fail mid-stream.
+  const fs::path dir = tempDir("bad_later");
+  fs::create_directories(dir);
+  fs::copy_file(fs::path(YK6D_ASSETS_DIR) / "backgrounds" / "opencv_fruits.jpg", dir / "only.jpg");
+  auto cfg = generator::loadConfig("", {"backgrounds=" + dir.string(), "width=160", "height=120", "distractors_per_image=0"}).take();
+  auto g = std::make_shared<generator::Generator>(generator::Generator::create(cfg, 0).take());
+  std::ofstream(dir / "only.jpg", std::ios::trunc) << "broken";
+  auto result = std::async(std::launch::async, [g] {
+    generator::Stream stream(g, 0, 64, /*workers=*/2, /*capacity=*/4);
+    try {
+      while (stream.next()) {
+      }
+    } catch (const Failure& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  });
+  if (result.wait_for(std::chrono::seconds(60)) != std::future_status::ready) {
+    ADD_FAILURE() << "stream hung after a render error";
+    std::_Exit(1);  // the stuck threads cannot be joined
+  }
+  const std::string err = result.get();
+  EXPECT_NE(err.find("none of the 1 images can be decoded"), std::string::npos) << err;
+  fs::remove_all(dir);
 }

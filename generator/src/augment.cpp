@@ -71,7 +71,8 @@ void rotateInPlane(Sample& s, double theta_rad, double visib_tolerance_m) {
     for (int c = 0; c < 3; ++c) Hcv.at<double>(r, c) = H(r, c);
   // warpPerspective maps with the pixel-centre convention of conventions.hpp (OpenCV's own), so H applies as is.
   const cv::Size size = s.rgb.size();
-  cv::warpPerspective(s.rgb, s.rgb, Hcv, size, cv::INTER_LINEAR, cv::BORDER_REFLECT_101);
+  // Uncovered corners get Ultralytics' grey: reflecting would mirror objects in without labels.
+  cv::warpPerspective(s.rgb, s.rgb, Hcv, size, cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar::all(114));
   cv::warpPerspective(s.depth, s.depth, Hcv, size, cv::INTER_NEAREST, cv::BORDER_CONSTANT, 0);
   for (auto& l : s.instances) {
     cv::warpPerspective(l.mask, l.mask, Hcv, size, cv::INTER_NEAREST, cv::BORDER_CONSTANT, 0);

@@ -74,7 +74,12 @@ class BackgroundCache {
         lru_.splice(lru_.begin(), lru_, it->second.second);
         return it->second.first;
       }
-      cv::Mat img = cv::imread(files_[i], cv::IMREAD_COLOR);
+      cv::Mat img;
+      try {
+        img = cv::imread(files_[i], cv::IMREAD_COLOR);
+      } catch (const cv::Exception&) {  // e.g. beyond OpenCV's pixel limit: treat as unreadable
+        img.release();
+      }
       if (img.empty()) {
         std::fprintf(stderr, "warning: %s: cannot decode background image, skipped\n", files_[i].c_str());
         bad_.insert(i);
@@ -222,7 +227,7 @@ Result<std::vector<RenderedImage>> Generator::render(const std::vector<std::int6
       out[i].spec = g.sampler->sample(imageSeed(g.seed, indices[i]));
       backgrounds[i] = g.backgroundRgba(out[i].spec);
     }
-  } catch (const Failure& e) {
+  } catch (const std::exception& e) {
     return Error{e.what()};
   }
   const auto t_backgrounds = std::chrono::steady_clock::now();

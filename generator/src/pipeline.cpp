@@ -8,7 +8,8 @@ int defaultWorkers() { return static_cast<int>(std::max(1u, std::thread::hardwar
 
 Result<bool> runPipeline(Generator& g, const std::vector<std::int64_t>& indices, int workers,
                          const std::function<Result<bool>(Sample&&)>& sink, const std::function<bool()>& cancelled,
-                         const std::function<void(std::int64_t)>& before_render) {
+                         const std::function<void(std::int64_t)>& before_render,
+                         const std::function<void(const std::string&)>& on_error) {
   constexpr size_t kBatch = 8;                // frames per renderer submission
   const size_t queue_cap = 2 * kBatch * static_cast<size_t>(g.renderers());  // rendered images waiting for a worker
   if (workers <= 0) workers = defaultWorkers();
@@ -18,10 +19,15 @@ Result<bool> runPipeline(Generator& g, const std::vector<std::int64_t>& indices,
   bool done_rendering = false;
   std::optional<std::string> error;
   auto fail = [&](const std::string& e) {
-    std::lock_guard<std::mutex> lock(mu);
-    if (!error) error = e;
-    cv_work.notify_all();
-    cv_space.notify_all();
+    bool first = false;
+    {
+      std::lock_guard<std::mutex> lock(mu);
+      first = !error;
+      if (first) error = e;
+      cv_work.notify_all();
+      cv_space.notify_all();
+    }
+    if (first && on_error) on_error(e);
   };
   std::vector<std::thread> pool;
   for (int w = 0; w < workers; ++w) {
@@ -63,14 +69,19 @@ Result<bool> runPipeline(Generator& g, const std::vector<std::int64_t>& indices,
       }
       const std::vector<std::int64_t> batch(indices.begin() + static_cast<std::ptrdiff_t>(b),
                                             indices.begin() + static_cast<std::ptrdiff_t>(std::min(indices.size(), b + kBatch)));
-      auto rendered = g.render(batch, renderer);
-      if (!rendered) {
-        fail(rendered.error());
+      try {
+        auto rendered = g.render(batch, renderer);
+        if (!rendered) {
+          fail(rendered.error());
+          return;
+        }
+        std::lock_guard<std::mutex> lock(mu);
+        for (auto& r : rendered.value()) queue.push_back(std::move(r));
+        cv_work.notify_all();
+      } catch (const std::exception& e) {  // out of memory, OpenCV errors: an error, not std::terminate
+        fail(std::string("render: ") + e.what());
         return;
       }
-      std::lock_guard<std::mutex> lock(mu);
-      for (auto& r : rendered.value()) queue.push_back(std::move(r));
-      cv_work.notify_all();
     }
   };
   std::vector<std::thread> renderers;
@@ -111,7 +122,12 @@ Stream::Stream(std::shared_ptr<Generator> g, std::int64_t first, std::int64_t co
                            // index could starve the one the consumer waits for.
                            [this](std::int64_t batch_first) {
                              std::unique_lock<std::mutex> lock(mu_);
-                             cv_.wait(lock, [&] { return stop_ || batch_first < next_ + capacity_; });
+                             cv_.wait(lock, [&] { return stop_ || error_ || batch_first < next_ + capacity_; });
+                           },
+                           [this](const std::string& e) {  // release the consumer and the wait above at once
+                             std::lock_guard<std::mutex> lock(mu_);
+                             if (!error_ && !stop_) error_ = e;
+                             cv_.notify_all();
                            });
       if (!r) {
         std::lock_guard<std::mutex> lock(mu_);

@@ -46,7 +46,8 @@ Eigen::Matrix3d SceneSampler::sampleRotation(std::mt19937_64& rng) const {
     return geometry::rotZ(roll) * R_c2m.transpose();
   }
   std::normal_distribution<double> n(0.0, 1.0);  // normalised Gaussian quaternion: Haar-uniform rotation
-  return Eigen::Quaterniond(n(rng), n(rng), n(rng), n(rng)).normalized().toRotationMatrix();
+  const double w = n(rng), x = n(rng), y = n(rng), z = n(rng);  // named: argument order is unspecified in C++
+  return Eigen::Quaterniond(w, x, y, z).normalized().toRotationMatrix();
 }
 
 SceneSpec SceneSampler::sample(std::uint64_t image_seed) const {
@@ -54,10 +55,11 @@ SceneSpec SceneSampler::sample(std::uint64_t image_seed) const {
   SceneSpec s;
   const int W = cfg_.width, H = cfg_.height;
   const double j = cfg_.k_jitter;
-  s.camera = geometry::PinholeCamera::fromIntrinsics(cfg_.fx * uniform(rng, 1 - j, 1 + j),
-                                                     cfg_.fy * uniform(rng, 1 - j, 1 + j),
-                                                     cfg_.cx + uniform(rng, -j, j) * W,
-                                                     cfg_.cy + uniform(rng, -j, j) * H, W, H);
+  // Every draw is its own statement: the order of function-argument evaluation differs between compilers,
+  // and image i must be the same whichever built the binary.
+  const double jfx = uniform(rng, 1 - j, 1 + j), jfy = uniform(rng, 1 - j, 1 + j);
+  const double jcx = uniform(rng, -j, j), jcy = uniform(rng, -j, j);
+  s.camera = geometry::PinholeCamera::fromIntrinsics(cfg_.fx * jfx, cfg_.fy * jfy, cfg_.cx + jcx * W, cfg_.cy + jcy * H, W, H);
   auto place = [&](int object, double d_min, double d_max, double margin) {
     PlacedObject o;
     o.object = object;
@@ -67,9 +69,7 @@ SceneSpec SceneSampler::sample(std::uint64_t image_seed) const {
     const double v = uniform(rng, margin * H - 0.5, (1 - margin) * H - 0.5);
     o.pose.t_m2c = s.camera.backProject({u, v}, z);  // centre (keypoint 8) projects to (u, v)
     const double mj = cfg_.material_jitter;
-    o.material.diffuse_gain = Eigen::Vector3f(static_cast<float>(uniform(rng, 1 - mj, 1 + mj)),
-                                              static_cast<float>(uniform(rng, 1 - mj, 1 + mj)),
-                                              static_cast<float>(uniform(rng, 1 - mj, 1 + mj)));
+    for (int c = 0; c < 3; ++c) o.material.diffuse_gain[c] = static_cast<float>(uniform(rng, 1 - mj, 1 + mj));
     o.material.specular_gain = static_cast<float>(uniform(rng, cfg_.specular_min, cfg_.specular_max));
     return o;
   };
@@ -87,12 +87,14 @@ SceneSpec SceneSampler::sample(std::uint64_t image_seed) const {
   for (int i = 0; i < n_lights; ++i) {
     renderer::Light l;
     // Around and in front of the camera (z > -0.3 d): lights behind the scene would only light back faces.
-    Eigen::Vector3d dir(uniform(rng, -1, 1), uniform(rng, -1, 1), uniform(rng, -0.3, 1));
+    Eigen::Vector3d dir;
+    dir.x() = uniform(rng, -1, 1);
+    dir.y() = uniform(rng, -1, 1);
+    dir.z() = uniform(rng, -0.3, 1);
     if (dir.norm() < 1e-6) dir = Eigen::Vector3d::UnitZ();
     l.position_cam = dir.normalized() * uniform(rng, cfg_.light_distance_min, cfg_.light_distance_max);
     const double cj = cfg_.light_color_jitter;
-    l.color = Eigen::Vector3f(static_cast<float>(uniform(rng, 1 - cj, 1 + cj)), static_cast<float>(uniform(rng, 1 - cj, 1 + cj)),
-                              static_cast<float>(uniform(rng, 1 - cj, 1 + cj)));
+    for (int c = 0; c < 3; ++c) l.color[c] = static_cast<float>(uniform(rng, 1 - cj, 1 + cj));
     l.intensity = static_cast<float>(uniform(rng, cfg_.light_intensity_min, cfg_.light_intensity_max));
     s.lights.push_back(l);
   }

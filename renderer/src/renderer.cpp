@@ -149,6 +149,7 @@ struct Renderer::Impl {
   int max_draws = 4096;
   bool independent_blend = false;
   bool geometry_stage = false;  // mesh.geom clamps depth to each triangle (see there)
+  bool broken = false;          // a submission failed or timed out: the command buffer may still be pending
 
   VkInstance instance = VK_NULL_HANDLE;
   VkDebugUtilsMessengerEXT messenger = VK_NULL_HANDLE;
@@ -187,6 +188,7 @@ struct Renderer::Impl {
   DeletionQueue deletion;          // everything else, flushed at destruction
 
   ~Impl() {
+    if (broken) return;  // the device may never go idle: leak rather than hang
     if (device) vkDeviceWaitIdle(device);
     targets_deletion.flush();
     deletion.flush();
@@ -364,7 +366,7 @@ struct Renderer::Impl {
       int family = -1;
       for (std::uint32_t i = 0; i < qn; ++i)
         if (qf[i].queueFlags & VK_QUEUE_GRAPHICS_BIT) { family = static_cast<int>(i); break; }
-      if (family < 0 || p.apiVersion < VK_API_VERSION_1_1) continue;
+      if (family < 0 || p.apiVersion < VK_API_VERSION_1_2) continue;  // shaders are SPIR-V 1.5 (Vulkan 1.2)
       const bool is_cpu = p.deviceType == VK_PHYSICAL_DEVICE_TYPE_CPU;
       int score;
       if (preference == "cpu") score = is_cpu ? 10 : -1;
@@ -608,7 +610,9 @@ struct Renderer::Impl {
     ds.depthCompareOp = VK_COMPARE_OP_LESS;
     VkPipelineColorBlendAttachmentState cb[3]{};
     for (auto& c : cb) c.colorWriteMask = 0xf;
-    if (!mesh) cb[1].colorWriteMask = cb[2].colorWriteMask = 0;  // background: depth and id stay cleared
+    // Background: depth and id keep their clear values (the shader writes the same zeros where the device
+    // lacks independentBlend, which requires identical attachment states).
+    if (!mesh && independent_blend) cb[1].colorWriteMask = cb[2].colorWriteMask = 0;
     if (blend) {
       cb[0].blendEnable = VK_TRUE;
       cb[0].srcColorBlendFactor = VK_BLEND_FACTOR_SRC_ALPHA;
@@ -880,7 +884,7 @@ struct Renderer::Impl {
     if (ext.width == extent.width && ext.height == extent.height) return;
     vkDeviceWaitIdle(device);
     targets_deletion.flush();
-    extent = ext;
+    extent = {0, 0};  // until every slot is rebuilt: a failure below must not leave stale handles in use
     const VkDeviceSize pixels = static_cast<VkDeviceSize>(ext.width) * ext.height;
     for (Slot& s : slots) {
       const VkImageUsageFlags att = VK_IMAGE_USAGE_COLOR_ATTACHMENT_BIT | VK_IMAGE_USAGE_TRANSFER_SRC_BIT;
@@ -903,6 +907,7 @@ struct Renderer::Impl {
       s.readback = createBuffer(pixels * (4 + 4 + 2), VK_BUFFER_USAGE_TRANSFER_DST_BIT, true, targets_deletion);
       s.upload = createBuffer(pixels * 4, VK_BUFFER_USAGE_TRANSFER_SRC_BIT, true, targets_deletion);
     }
+    extent = ext;
   }
 
   // ------------------------------------------------------------------------------------- 6. render
@@ -1087,11 +1092,13 @@ struct Renderer::Impl {
     VkSubmitInfo si{VK_STRUCTURE_TYPE_SUBMIT_INFO};
     si.commandBufferCount = 1;
     si.pCommandBuffers = &cmd;
+    broken = true;  // until the fence says the submission finished
     check(vkQueueSubmit(queue, 1, &si, fence), "vkQueueSubmit");
     // Bounded wait: a lost device or a hung driver becomes an error instead of a hang.
     const VkResult wr = vkWaitForFences(device, 1, &fence, VK_TRUE, 120ull * 1000 * 1000 * 1000);
     if (wr == VK_TIMEOUT) throw VkFailure("Vulkan: rendering did not finish within 120 s");
     check(wr, "vkWaitForFences");
+    broken = false;
     vkResetFences(device, 1, &fence);
     const auto t2 = Clock::now();
     const size_t pixels = static_cast<size_t>(extent.width) * extent.height;
@@ -1118,6 +1125,7 @@ struct Renderer::Impl {
   }
 
   void render(const std::vector<Frame>& frames, std::vector<FrameResult>& out) {
+    if (broken) throw VkFailure("Vulkan: renderer unusable after an earlier failed or timed-out submission");
     for (const Frame& f : frames) validateFrame(f);
     out.resize(frames.size());
     timings = RenderTimings{};

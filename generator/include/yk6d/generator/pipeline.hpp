@@ -20,11 +20,13 @@ namespace yk6d::generator {
 
 // Renders `indices` in batches (one thread per renderer, the calling thread among them) and finishes them on
 // `workers` threads, calling `sink` (from a worker; samples arrive out of order; the sink must not block).
-// `before_render(first index of a batch)` may block to hold rendering back (the Stream's bound). Stops at the
-// first error (from rendering or the sink) or when `cancelled` returns true, and returns that error.
+// `before_render(first index of a batch)` may block to hold rendering back (the Stream's bound); `on_error` is
+// called once, at the first error, so such a wait can be released. Stops at the first error (from rendering or
+// the sink) or when `cancelled` returns true, and returns that error.
 Result<bool> runPipeline(Generator& g, const std::vector<std::int64_t>& indices, int workers,
                          const std::function<Result<bool>(Sample&&)>& sink, const std::function<bool()>& cancelled = {},
-                         const std::function<void(std::int64_t)>& before_render = {});
+                         const std::function<void(std::int64_t)>& before_render = {},
+                         const std::function<void(const std::string&)>& on_error = {});
 
 // In-memory stream of samples [first, first + count) (count < 0: endless), in index order, exactly those the
 // BOP writer would write for the same config and seed. Producer threads run ahead by at most `capacity`.
