@@ -34,6 +34,7 @@ add_subdirectory(model)
 add_subdirectory(shaders)
 add_subdirectory(renderer)
 add_subdirectory(generator)
+add_subdirectory(trainer)
 add_subdirectory(viz)
 add_subdirectory(app)
 

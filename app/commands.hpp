@@ -11,6 +11,7 @@ void registerRender(CLI::App& app);
 void registerBench(CLI::App& app);
 void registerGenerate(CLI::App& app);
 void registerCheckLabels(CLI::App& app);
+void registerEval(CLI::App& app);
 
 // Thrown by a subcommand that ran to the end but whose verdict is negative (check-labels found bad labels):
 // main() exits with `code` and prints nothing more (the command has printed its report).

@@ -21,6 +21,7 @@ int main(int argc, char** argv) {
   yk6d::app::registerRender(app);
   yk6d::app::registerGenerate(app);
   yk6d::app::registerCheckLabels(app);
+  yk6d::app::registerEval(app);
   yk6d::app::registerBench(app);
   try {
     app.parse(argc, argv);

@@ -37,3 +37,8 @@ target_link_libraries(test_generator PRIVATE yk6d_generator nlohmann_json::nlohm
 target_compile_definitions(test_generator PRIVATE YK6D_BINARY="$<TARGET_FILE:yk6d>")
 add_dependencies(test_generator yk6d)
 add_test(NAME cli_generate_test COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_generate_test.sh $<TARGET_FILE:yk6d>)
+
+yk6d_add_test(test_eval test_eval.cpp)
+target_link_libraries(test_eval PRIVATE yk6d_eval nlohmann_json::nlohmann_json)
+target_compile_definitions(test_eval PRIVATE YK6D_BINARY="$<TARGET_FILE:yk6d>")
+add_dependencies(test_eval yk6d)

@@ -1,0 +1,170 @@
+// Evaluation: hand-computed ADD and ADD-S cases on a small generated BOP split, and malformed results files.
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+#include <unistd.h>
+
+#include <Eigen/Geometry>
+#include <filesystem>
+#include <fstream>
+
+#include "yk6d/trainer/evaluate.hpp"
+
+using namespace yk6d;
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+fs::path tempDir(const std::string& name) {
+  fs::path p = fs::temp_directory_path() / ("yk6d_test_eval_" + std::to_string(::getpid()) + "_" + name);
+  fs::remove_all(p);
+  fs::create_directories(p);
+  return p;
+}
+
+std::string readFile(const fs::path& p) {
+  std::ifstream in(p);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+// woodToy (obj 1, no symmetry) and mamadeira (obj 2, continuous symmetry about its y axis), 8 images.
+struct Dataset {
+  fs::path dir = tempDir("data");
+  json models_info;
+  std::vector<json> gts;  // per scene_gt entry: {scene, im, obj_id, R (9), t (mm)}
+  Dataset() {
+    const std::string cmd = std::string(YK6D_BINARY) + " generate --out " + dir.string() +
+                            " --count 8 width=160 height=120 fx=143 fy=143 cx=80 cy=60 distractors_per_image=0"
+                            " targets_per_image=2 objects=[woodToy,mamadeira] > /dev/null 2>&1";
+    EXPECT_EQ(std::system(cmd.c_str()), 0);
+    models_info = json::parse(readFile(dir / "models" / "models_info.json"));
+    const json gt = json::parse(readFile(dir / "train_synt" / "000000" / "scene_gt.json"));
+    for (const auto& [im, list] : gt.items())
+      for (const auto& e : list) gts.push_back({{"im", std::stoi(im)}, {"obj_id", e["obj_id"]}, {"R", e["cam_R_m2c"]}, {"t", e["cam_t_m2c"]}});
+  }
+  ~Dataset() { fs::remove_all(dir); }
+};
+
+Dataset& data() {
+  static Dataset d;
+  return d;
+}
+
+int gtCount(int obj_id) {
+  int n = 0;
+  for (const auto& g : data().gts) n += g["obj_id"].get<int>() == obj_id;
+  return n;
+}
+
+// Writes a results CSV: every GT pose changed by `edit(R_m2c, t_mm, obj_id)`.
+fs::path writeResults(const std::string& name, const std::function<void(Eigen::Matrix3d&, Eigen::Vector3d&, int)>& edit,
+                      bool skip_obj2 = false) {
+  const fs::path p = tempDir("csv") / (name + ".csv");
+  std::ofstream out(p);
+  out << "scene_id,im_id,obj_id,score,R,t,time\n";
+  for (const auto& g : data().gts) {
+    const int obj = g["obj_id"];
+    if (skip_obj2 && obj == 2) continue;
+    Eigen::Matrix3d R;
+    for (int i = 0; i < 9; ++i) R(i / 3, i % 3) = g["R"][i];
+    Eigen::Vector3d t(g["t"][0], g["t"][1], g["t"][2]);
+    edit(R, t, obj);
+    out << "0," << g["im"].get<int>() << "," << obj << ",1.0,";
+    out.precision(17);
+    for (int i = 0; i < 9; ++i) out << (i ? " " : "") << R(i / 3, i % 3);
+    out << "," << t.x() << " " << t.y() << " " << t.z() << ",0.01\n";
+  }
+  return p;
+}
+
+trainer::EvalReport score(const fs::path& csv) {
+  return trainer::evaluate(data().dir.string(), trainer::readBopResultsCsv(csv.string()).take()).take();
+}
+
+}  // namespace
+
+TEST(Eval, ExactPosesScorePerfectly) {
+  const auto r = score(writeResults("exact", [](Eigen::Matrix3d&, Eigen::Vector3d&, int) {}));
+  ASSERT_EQ(r.objects.size(), 2u);
+  EXPECT_EQ(gtCount(1) + gtCount(2), 16);  // 8 images x 2 targets
+  for (const auto& o : r.objects) {
+    EXPECT_EQ(o.count, gtCount(o.obj_id));
+    EXPECT_DOUBLE_EQ(o.add_s_01d, 1.0);
+    EXPECT_DOUBLE_EQ(o.proj2d_5px, 1.0);
+    EXPECT_DOUBLE_EQ(o.cm5deg5, 1.0);
+    EXPECT_NEAR(o.rot_err_med_deg, 0.0, 1e-5);
+    EXPECT_NEAR(o.trans_err_med_mm, 0.0, 1e-6);
+  }
+  EXPECT_EQ(r.missing, 0);
+}
+
+TEST(Eval, TranslationOffsetsGiveAddEqualToTheOffset) {
+  // A pure translation moves every model point by |dt|, so ADD = |dt| exactly: 0.09 d passes, 0.11 d fails.
+  // ADD-S (the symmetric bottle) is at most ADD, so for it only the passing case is certain.
+  const double d1 = data().models_info["1"]["diameter"];
+  const double d2 = data().models_info["2"]["diameter"];
+  auto offset = [&](double frac) {
+    return [=](Eigen::Matrix3d&, Eigen::Vector3d& t, int obj) { t.x() += frac * (obj == 1 ? d1 : d2); };
+  };
+  const auto pass = score(writeResults("near", offset(0.09)));
+  const auto fail = score(writeResults("far", offset(0.11)));
+  for (size_t i = 0; i < 2; ++i) {
+    const double d = pass.objects[i].obj_id == 1 ? d1 : d2;
+    EXPECT_DOUBLE_EQ(pass.objects[i].add_s_01d, 1.0);
+    if (fail.objects[i].obj_id == 1) {
+      EXPECT_DOUBLE_EQ(fail.objects[i].add_s_01d, 0.0);
+    }
+    EXPECT_NEAR(pass.objects[i].trans_err_med_mm, 0.09 * d, 1e-6);
+    EXPECT_NEAR(fail.objects[i].trans_err_med_mm, 0.11 * d, 1e-6);
+    EXPECT_NEAR(pass.objects[i].rot_err_med_deg, 0.0, 1e-5);
+  }
+}
+
+TEST(Eval, SymmetricObjectUsesAddS) {
+  // Turning both objects 90 deg about their model y axis: the bottle (symmetric about y) still matches under
+  // ADD-S; the wooden toy does not under ADD. The rotation error is 90 deg for both either way.
+  const auto r = score(writeResults("turned", [](Eigen::Matrix3d& R, Eigen::Vector3d&, int) {
+    R = R * Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  }));
+  for (const auto& o : r.objects) {
+    EXPECT_NEAR(o.rot_err_med_deg, 90.0, 1e-4);
+    if (o.obj_id == 2) {
+      EXPECT_DOUBLE_EQ(o.add_s_01d, 1.0) << "ADD-S should forgive a turn about the symmetry axis";
+    } else {
+      EXPECT_DOUBLE_EQ(o.add_s_01d, 0.0) << "ADD must not forgive it for an asymmetric object";
+    }
+  }
+}
+
+TEST(Eval, MissingEstimatesCountAsWrongAndJsonHasTheKeys) {
+  const auto r = score(writeResults("partial", [](Eigen::Matrix3d&, Eigen::Vector3d&, int) {}, /*skip_obj2=*/true));
+  EXPECT_EQ(r.missing, gtCount(2));
+  for (const auto& o : r.objects) EXPECT_DOUBLE_EQ(o.add_s_01d, o.obj_id == 1 ? 1.0 : 0.0);
+  EXPECT_DOUBLE_EQ(r.mean.add_s_01d, 0.5);
+  const json j = json::parse(trainer::reportJson(r));
+  for (const char* k : {"obj_id", "name", "count", "add_s_01d", "proj2d_5px", "cm5deg5", "rot_err_med_deg", "trans_err_med_mm"})
+    EXPECT_TRUE(j["objects"][0].contains(k)) << k;
+  for (const char* k : {"add_s_01d", "proj2d_5px", "cm5deg5", "rot_err_med_deg", "trans_err_med_mm"}) EXPECT_TRUE(j["mean"].contains(k)) << k;
+}
+
+TEST(Eval, MalformedResultsNameTheLine) {
+  const fs::path p = tempDir("bad") / "bad.csv";
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"0,0,1,1.0,1 0 0 0 1 0 0 0 1,0 0 500\n", "7 fields"},
+      {"0,0,1,1.0,1 0 0 0 1 0 0 0,0 0 500,0.1\n", "R must be 9"},
+      {"0,0,1,1.0,1 0 0 0 1 0 0 0 1,0 0,0.1\n", "t must be 3"},
+      {"0,x,1,1.0,1 0 0 0 1 0 0 0 1,0 0 500,0.1\n", "integers"},
+      {"0,0,1,nan,1 0 0 0 1 0 0 0 1,0 0 500,0.1\n", "score"},
+  };
+  for (const auto& [row, why] : cases) {
+    std::ofstream(p) << "scene_id,im_id,obj_id,score,R,t,time\n" << row;
+    auto r = trainer::readBopResultsCsv(p.string());
+    ASSERT_FALSE(r.ok()) << row;
+    EXPECT_NE(r.error().find(p.string() + ":2"), std::string::npos) << r.error();
+    EXPECT_NE(r.error().find(why), std::string::npos) << r.error();
+  }
+  EXPECT_FALSE(trainer::readBopResultsCsv("/nonexistent/results.csv").ok());
+  auto no_data = trainer::evaluate("/nonexistent/dataset", {});
+  ASSERT_FALSE(no_data.ok());
+  EXPECT_NE(no_data.error().find("/nonexistent/dataset"), std::string::npos);
+}
