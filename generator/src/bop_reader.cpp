@@ -10,6 +10,7 @@
 #include <limits>
 #include <stdexcept>
 
+#include "yk6d/core/json_file.hpp"
 #include "yk6d/generator/bop.hpp"
 
 namespace yk6d::generator::bop {
@@ -24,15 +25,6 @@ struct BadField : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-Result<json> readJsonFile(const fs::path& p) {
-  std::ifstream in(p);
-  if (!in) return makeError(p.string(), "cannot open");
-  try {
-    return json::parse(in);
-  } catch (const std::exception& e) {
-    return makeError(p.string(), std::string("invalid JSON: ") + e.what());
-  }
-}
 
 const json& field(const json& obj, const char* key, const std::string& where) {
   if (!obj.is_object()) throw BadField(where + ": expected a JSON object");
@@ -97,6 +89,22 @@ Result<bool> parseFile(const fs::path& p, F&& parse) {
 
 std::string imageWhere(int im_id) { return "image " + std::to_string(im_id); }
 std::string instanceWhere(int im_id, std::size_t k) { return imageWhere(im_id) + ", instance " + std::to_string(k); }
+
+// For files keyed like scene_gt.json (scene_gt_info.json, scene_gt_kp.json): calls fn for every entry of every
+// known image, after checking that the image lists as many entries as scene_gt.json does.
+template <typename Images, typename F>
+void forEachInstance(const json& j, Images& images, F&& fn) {
+  for (const auto& [key, list] : j.items()) {
+    const int im_id = idKey(key, "an image id");
+    const auto it = images.find(im_id);
+    if (it == images.end()) continue;
+    auto& inst = it->second.instances;
+    if (!list.is_array() || list.size() != inst.size())
+      throw BadField(imageWhere(im_id) + ": " + (list.is_array() ? std::to_string(list.size()) : "no list of") +
+                     " entries, scene_gt.json has " + std::to_string(inst.size()));
+    for (std::size_t k = 0; k < inst.size(); ++k) fn(im_id, k, list[k], inst[k]);
+  }
+}
 
 // camera.json at the dataset root: image size, and K / depth_scale for datasets with one fixed camera.
 struct DatasetCamera {
@@ -306,28 +314,17 @@ Result<std::vector<ImageGt>> Reader::scene(int scene_id) const {
   const fs::path info_path = dir / "scene_gt_info.json";
   if (fs::exists(info_path, ec)) {
     ok = parseFile(info_path, [&](const json& j) {
-      for (const auto& [key, list] : j.items()) {
-        const int im_id = idKey(key, "an image id");
-        const auto it = images.find(im_id);
-        if (it == images.end()) continue;
-        auto& inst = it->second.instances;
-        if (!list.is_array() || list.size() != inst.size())
-          throw BadField(imageWhere(im_id) + ": " + (list.is_array() ? std::to_string(list.size()) : "no list of") +
-                         " entries, scene_gt.json has " + std::to_string(inst.size()));
-        for (std::size_t k = 0; k < inst.size(); ++k) {
-          const std::string where = instanceWhere(im_id, k);
-          const json& e = list[k];
-          if (!e.is_object()) throw BadField(where + ": expected a JSON object");
-          // Every field optional: older BOP sets lack some (bbox_visib, px_count_valid).
-          GtInstance& g = inst[k];
-          if (e.contains("bbox_obj")) g.bbox_obj = box(e["bbox_obj"], where + ": bbox_obj");
-          if (e.contains("bbox_visib")) g.bbox_visib = box(e["bbox_visib"], where + ": bbox_visib");
-          if (e.contains("px_count_all")) g.px_count_all = integer(e["px_count_all"], where + ": px_count_all");
-          if (e.contains("px_count_valid")) g.px_count_valid = integer(e["px_count_valid"], where + ": px_count_valid");
-          if (e.contains("px_count_visib")) g.px_count_visib = integer(e["px_count_visib"], where + ": px_count_visib");
-          if (e.contains("visib_fract")) g.visib_fract = number(e["visib_fract"], where + ": visib_fract");
-        }
-      }
+      forEachInstance(j, images, [&](int im_id, std::size_t k, const json& e, GtInstance& g) {
+        const std::string where = instanceWhere(im_id, k);
+        if (!e.is_object()) throw BadField(where + ": expected a JSON object");
+        // Every field optional: older BOP sets lack some (bbox_visib, px_count_valid).
+        if (e.contains("bbox_obj")) g.bbox_obj = box(e["bbox_obj"], where + ": bbox_obj");
+        if (e.contains("bbox_visib")) g.bbox_visib = box(e["bbox_visib"], where + ": bbox_visib");
+        if (e.contains("px_count_all")) g.px_count_all = integer(e["px_count_all"], where + ": px_count_all");
+        if (e.contains("px_count_valid")) g.px_count_valid = integer(e["px_count_valid"], where + ": px_count_valid");
+        if (e.contains("px_count_visib")) g.px_count_visib = integer(e["px_count_visib"], where + ": px_count_visib");
+        if (e.contains("visib_fract")) g.visib_fract = number(e["visib_fract"], where + ": visib_fract");
+      });
     });
     if (!ok) return Error{ok.error()};
   }
@@ -335,34 +332,25 @@ Result<std::vector<ImageGt>> Reader::scene(int scene_id) const {
   const fs::path kp_path = dir / "scene_gt_kp.json";
   if (fs::exists(kp_path, ec)) {
     ok = parseFile(kp_path, [&](const json& j) {
-      for (const auto& [key, list] : j.items()) {
-        const int im_id = idKey(key, "an image id");
-        const auto it = images.find(im_id);
-        if (it == images.end()) continue;
-        auto& inst = it->second.instances;
-        if (!list.is_array() || list.size() != inst.size())
-          throw BadField(imageWhere(im_id) + ": " + (list.is_array() ? std::to_string(list.size()) : "no list of") +
-                         " entries, scene_gt.json has " + std::to_string(inst.size()));
-        for (std::size_t k = 0; k < inst.size(); ++k) {
-          const std::string where = instanceWhere(im_id, k);
-          const int obj_id = integer(field(list[k], "obj_id", where), where + ": obj_id");
-          if (obj_id != inst[k].obj_id)
-            throw BadField(where + ": obj_id " + std::to_string(obj_id) + " but scene_gt.json has " +
-                           std::to_string(inst[k].obj_id));
-          const json& kp = field(list[k], "kp", where);
-          if (!kp.is_array() || kp.size() != geometry::kNumKeypoints)
-            throw BadField(where + ": kp must list " + std::to_string(geometry::kNumKeypoints) + " keypoints");
-          std::array<Keypoint, geometry::kNumKeypoints> kps;
-          for (int i = 0; i < geometry::kNumKeypoints; ++i) {
-            const std::string w = where + ": kp[" + std::to_string(i) + "]";
-            const std::vector<double> uvv = numbers(kp[i], 3, w);
-            if (uvv[2] != 0 && uvv[2] != 1 && uvv[2] != 2) throw BadField(w + ": visibility must be 0, 1 or 2");
-            kps[i].uv = Eigen::Vector2d(uvv[0], uvv[1]);
-            kps[i].visibility = static_cast<KeypointVisibility>(static_cast<int>(uvv[2]));
-          }
-          inst[k].keypoints = kps;
+      forEachInstance(j, images, [&](int im_id, std::size_t k, const json& e, GtInstance& g) {
+        const std::string where = instanceWhere(im_id, k);
+        const int obj_id = integer(field(e, "obj_id", where), where + ": obj_id");
+        if (obj_id != g.obj_id)
+          throw BadField(where + ": obj_id " + std::to_string(obj_id) + " but scene_gt.json has " +
+                         std::to_string(g.obj_id));
+        const json& kp = field(e, "kp", where);
+        if (!kp.is_array() || kp.size() != geometry::kNumKeypoints)
+          throw BadField(where + ": kp must list " + std::to_string(geometry::kNumKeypoints) + " keypoints");
+        std::array<Keypoint, geometry::kNumKeypoints> kps;
+        for (int i = 0; i < geometry::kNumKeypoints; ++i) {
+          const std::string w = where + ": kp[" + std::to_string(i) + "]";
+          const std::vector<double> uvv = numbers(kp[i], 3, w);
+          if (uvv[2] != 0 && uvv[2] != 1 && uvv[2] != 2) throw BadField(w + ": visibility must be 0, 1 or 2");
+          kps[i].uv = Eigen::Vector2d(uvv[0], uvv[1]);
+          kps[i].visibility = static_cast<KeypointVisibility>(static_cast<int>(uvv[2]));
         }
-      }
+        g.keypoints = kps;
+      });
     });
     if (!ok) return Error{ok.error()};
   }

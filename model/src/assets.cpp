@@ -9,6 +9,7 @@
 #include <unistd.h>
 
 #include "loaders.hpp"
+#include "yk6d/core/json_file.hpp"
 
 namespace yk6d::model {
 
@@ -17,15 +18,6 @@ using nlohmann::json;
 
 namespace {
 
-Result<json> readJson(const fs::path& p) {
-  std::ifstream in(p);
-  if (!in) return makeError(p.string(), "cannot open");
-  try {
-    return json::parse(in);
-  } catch (const std::exception& e) {
-    return makeError(p.string(), std::string("invalid JSON: ") + e.what());
-  }
-}
 
 std::string canonicalPath(const fs::path& p) {
   std::error_code ec;
@@ -34,7 +26,7 @@ std::string canonicalPath(const fs::path& p) {
 }
 
 Result<std::vector<AssetEntry>> parseModelsJson(const fs::path& json_path) {
-  auto j = readJson(json_path);
+  auto j = readJsonFile(json_path);
   if (!j) return Error{j.error()};
   if (!j->is_array()) return makeError(json_path.string(), "expected a JSON list of model entries");
   const fs::path root = json_path.parent_path().parent_path();
@@ -112,7 +104,7 @@ FileMetadata metadataBeside(const std::string& path) {
   const std::string stem = file.stem().string();
   if (std::regex_match(stem, match, bop_re) && fs::exists(dir / "models_info.json")) {
     meta.unit = Unit::Millimetre;
-    auto j = readJson(dir / "models_info.json");
+    auto j = readJsonFile(dir / "models_info.json");
     const std::string key = match[1].str();
     if (j && j->is_object() && j->contains(key)) meta.symmetries = bopSymmetries((*j)[key]);
     return meta;
