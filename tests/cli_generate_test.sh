@@ -41,5 +41,15 @@ expect_error "no object in view" "no target was visible" generate --out "$TMP/h"
 touch "$TMP/file"
 expect_error "unwritable output" "file" generate --out "$TMP/file/sub" "${small[@]}"
 
+# A full disk, simulated by a 20 KB file-size limit (SIGXFSZ ignored, so write() fails with EFBIG).
+(
+  trap "" XFSZ
+  failures=0
+  ulimit -f 20
+  expect_error "write failure" "write failed" generate --out "$TMP/full" "${small[@]}" jpeg_quality=0
+  exit $failures
+) || failures=$((failures + 1))
+checks=$((checks + 1))
+
 echo "cli_generate_test: $((checks - failures)) passed, $failures failed"
 [[ $failures -eq 0 ]]
