@@ -34,6 +34,7 @@ expect_error "missing config" "/nonexistent.yaml" generate --config /nonexistent
 mkdir -p "$TMP/empty"
 expect_error "empty background folder" "no images" generate --out "$TMP/e" "${small[@]}" backgrounds="$TMP/empty"
 expect_error "missing background folder" "does not exist" generate --out "$TMP/f" "${small[@]}" backgrounds="$TMP/nope"
+expect_error "unknown device" "no device matches 'no-such-gpu'" generate --out "$TMP/dev" "${small[@]}" device=no-such-gpu
 expect_error "bad shard" "shard" generate --out "$TMP/g" "${small[@]}" --shard 3/2
 # A K with a focal length so short that every object is smaller than a pixel.
 expect_error "no object in view" "no target was visible" generate --out "$TMP/h" --count 4 width=160 height=120 fx=0.05 fy=0.05 cx=80 cy=60 distractors_per_image=0

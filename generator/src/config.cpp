@@ -76,6 +76,7 @@ std::map<std::string, FieldRef> fields(GeneratorConfig& c) {
       {"visib_tolerance", field(c.visib_tolerance)}, {"split", field(c.split)},
       {"images_per_scene", field(c.images_per_scene)}, {"jpeg_quality", field(c.jpeg_quality)},
       {"depth_scale", field(c.depth_scale)}, {"threads", field(c.threads)}, {"renderers", field(c.renderers)},
+      {"device", field(c.device)},
   };
 }
 

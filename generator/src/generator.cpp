@@ -187,7 +187,11 @@ Result<Generator> Generator::create(const GeneratorConfig& cfg, std::uint64_t se
   impl->backgrounds = std::make_unique<BackgroundCache>(impl->background_files, static_cast<size_t>(cfg.background_cache));
 
   for (int k = 0; k < cfg.renderers; ++k) {
-    auto r = renderer::RendererBuilder().maxFramesInFlight(8).build();
+    // "auto" defers to $YK6D_VK_DEVICE, then the renderer's own preference (GPU, else lavapipe).
+    renderer::RendererBuilder builder;
+    builder.maxFramesInFlight(8);
+    if (cfg.device != "auto") builder.device(cfg.device);
+    auto r = builder.build();
     if (!r) return Error{r.error()};
     auto rend = std::make_unique<renderer::Renderer>(std::move(r).value());
     for (int pass = 0; pass < 2; ++pass) {

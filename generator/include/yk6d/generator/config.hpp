@@ -52,6 +52,7 @@ struct GeneratorConfig {
   double depth_scale = 0.1;
   int threads = 0;
   int renderers = 2;
+  std::string device = "auto";
 
   // Range and consistency checks; errors name the key.
   Result<bool> validate() const;
