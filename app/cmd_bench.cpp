@@ -125,7 +125,7 @@ nlohmann::json benchGenerate(const BenchGenerateOpts& o) {
   const auto& st = gen->stats();
   const double n_images = static_cast<double>(st.images.load());
   nlohmann::json stages = {{"render_thread_ms", st.render_us.load() / 1e3 / n_images},
-                           {"backgrounds_ms", st.background_us.load() / 1e3 / n_images},
+                           {"sampling_and_backgrounds_ms", st.background_us.load() / 1e3 / n_images},
                            {"labels_and_augment_ms", st.finish_us.load() / 1e3 / n_images},
                            {"amodal_renders_per_image", st.amodal_renders.load() / n_images}};
   // 2. BOP files into a temporary folder (removed afterwards).

@@ -306,7 +306,7 @@ Result<std::vector<RenderedImage>> Generator::render(const std::vector<std::int6
 }
 
 Sample Generator::finish(RenderedImage&& r) const {
-  const Impl& g = *impl_;
+  Impl& g = *impl_;  // finish() changes nothing but the (atomic) stats
   const auto t_start = std::chrono::steady_clock::now();
   Sample s;
   s.index = r.index;
@@ -337,7 +337,7 @@ Sample Generator::finish(RenderedImage&& r) const {
   applyHsv(s.rgb, r.spec.hsv_gain[0], r.spec.hsv_gain[1], r.spec.hsv_gain[2]);
   applyBlur(s.rgb, r.spec.blur_sigma);
   applyNoise(s.rgb, g.cfg.noise_std, r.spec.noise_seed);
-  auto& stats = const_cast<GeneratorStats&>(g.stats);
+  GeneratorStats& stats = g.stats;
   ++stats.images;
   stats.finish_us += std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::steady_clock::now() - t_start).count();
   for (const auto& l : s.instances)

@@ -39,7 +39,7 @@ struct GeneratorStats {
   std::atomic<std::int64_t> invisible_targets{0};
   // Wall time spent in each stage, summed over calls (microseconds).
   std::atomic<std::int64_t> render_us{0};      // render(): sampling, backgrounds, rendering, readback
-  std::atomic<std::int64_t> background_us{0};  //   of which: photo crop and resize
+  std::atomic<std::int64_t> background_us{0};  //   of which: scene sampling and photo crop/resize
   std::atomic<std::int64_t> finish_us{0};      // finish(): labels and augmentation (summed over workers)
 };
 
