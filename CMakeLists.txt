@@ -26,6 +26,7 @@ find_package(CLI11 REQUIRED)
 find_package(Vulkan REQUIRED)
 find_package(yaml-cpp REQUIRED)
 find_package(Threads REQUIRED)
+find_package(Torch REQUIRED)  # libtorch-dev (CPU); a CUDA build is picked up the same way
 find_program(GLSLANG_VALIDATOR glslangValidator REQUIRED)
 
 add_subdirectory(core)

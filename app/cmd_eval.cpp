@@ -1,5 +1,7 @@
 // yk6d eval --results R.csv --data DIR: scores a BOP results CSV (any method's) against a BOP split.
+// yk6d eval --weights W --data DIR: runs the network first (runs/eval/<name>/results.csv, overlays/), then scores.
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 
 #include "commands.hpp"
@@ -10,16 +12,33 @@ namespace yk6d::app {
 void registerEval(CLI::App& app) {
   auto* cmd = app.add_subcommand("eval", "Score pose estimates (BOP results CSV) on a BOP split: ADD(-S) 0.1d, 2D 5 px, 5 cm 5 deg");
   struct Opts {
-    std::string results, data, split, json;
+    std::string results, weights, model, data, split, json, project = "runs/eval", name = "exp";
     double visib_min = 0.0;
+    double conf = 0.25;
+    int imgsz = 0, overlays = 16;
   };
   auto o = std::make_shared<Opts>();
-  cmd->add_option("--results", o->results, "BOP results CSV: scene_id,im_id,obj_id,score,R,t,time (R row-major, t in mm)")->required();
+  auto* res = cmd->add_option("--results", o->results, "BOP results CSV: scene_id,im_id,obj_id,score,R,t,time (R row-major, t in mm)");
+  auto* w = cmd->add_option("--weights", o->weights, "Or: a checkpoint to run on the split first (weights/best.pt)");
+  res->excludes(w);
+  cmd->add_option("--model", o->model, "With --weights: network config to rebuild (default: the checkpoint's)");
+  cmd->add_option("--conf", o->conf, "With --weights: minimum detection score")->capture_default_str();
+  cmd->add_option("--imgsz", o->imgsz, "With --weights: network input side (default: the training one)");
+  cmd->add_option("--overlays", o->overlays, "With --weights: images drawn with predicted (magenta) and GT (green) boxes")->capture_default_str();
+  cmd->add_option("--project", o->project, "With --weights: output project folder")->capture_default_str();
+  cmd->add_option("--name", o->name, "With --weights: run name")->capture_default_str();
   cmd->add_option("--data", o->data, "BOP dataset folder (with models/)")->required();
   cmd->add_option("--split", o->split, "Split folder (default: the only one with scenes)");
   cmd->add_option("--visib-min", o->visib_min, "Skip GT instances with a smaller visib_fract")->capture_default_str();
   cmd->add_option("--json", o->json, "Also write the figures as JSON to this file");
   cmd->callback([o]() {
+    if (o->results.empty() == o->weights.empty()) throw Failure("eval: give --results R.csv or --weights W");
+    if (!o->weights.empty()) {
+      std::filesystem::path dir = std::filesystem::path(o->project) / o->name;
+      for (int k = 2; std::filesystem::exists(dir); ++k) dir = std::filesystem::path(o->project) / (o->name + std::to_string(k));
+      o->results = predictToCsv(o->weights, o->data, o->split, o->model, o->conf, o->imgsz, dir.string(), o->overlays);
+      std::fprintf(stderr, "eval: estimates in %s\n", o->results.c_str());
+    }
     const auto estimates = trainer::readBopResultsCsv(o->results).take();
     trainer::EvalOptions eo;
     eo.split = o->split;

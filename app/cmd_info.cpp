@@ -48,13 +48,25 @@ void registerInfo(CLI::App& app) {
     std::string model;
     std::string unit;
     bool json = false;
+    std::string network;   // --model: a network config instead of a mesh
+    int imgsz = 640;
+    int nc = 1;
   };
   auto opts = std::make_shared<Opts>();
-  cmd->add_option("MODEL", opts->model, "Mesh file (OBJ, PLY, STL, glTF/GLB, ...) or bundled object name")->required();
+  cmd->add_option("MODEL", opts->model, "Mesh file (OBJ, PLY, STL, glTF/GLB, ...) or bundled object name");
+  cmd->add_option("--model", opts->network, "Instead: a network config (yk6d11n, yk6d11s or a YAML): layers, parameters, GFLOPs");
+  cmd->add_option("--imgsz", opts->imgsz, "With --model: input side for the GFLOPs")->capture_default_str();
+  cmd->add_option("--nc", opts->nc, "With --model: number of classes (objects)")->capture_default_str();
   cmd->add_option("--unit", opts->unit, "Unit of the file's coordinates (default: asset metadata, else guessed)")
       ->check(CLI::IsMember({"mm", "cm", "m"}));
   cmd->add_flag("--json", opts->json, "Print JSON (lengths in metres)");
   cmd->callback([opts]() {
+    if (!opts->network.empty()) {
+      if (!opts->model.empty()) throw Failure("info: give a mesh (MODEL) or a network config (--model), not both");
+      printNetworkInfo(opts->network, opts->imgsz, opts->nc, opts->json);
+      return;
+    }
+    if (opts->model.empty()) throw Failure("info: MODEL (a mesh or bundled object name) or --model CFG is required");
     model::LoadOptions lo;
     if (!opts->unit.empty()) lo.unit = model::parseUnit(opts->unit);
     const model::Model m = model::loadModelByNameOrPath(opts->model, lo).take();

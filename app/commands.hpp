@@ -12,6 +12,14 @@ void registerBench(CLI::App& app);
 void registerGenerate(CLI::App& app);
 void registerCheckLabels(CLI::App& app);
 void registerEval(CLI::App& app);
+void registerTrain(CLI::App& app);
+void registerPredict(CLI::App& app);
+
+// `yk6d info --model CFG`: the network's layers, parameters and GFLOPs (cmd_train.cpp, which owns LibTorch).
+void printNetworkInfo(const std::string& cfg, int imgsz, int nc, bool json);
+// `yk6d eval --weights`: runs the network on the split and returns the BOP results CSV it wrote.
+std::string predictToCsv(const std::string& weights, const std::string& data, const std::string& split, const std::string& model_cfg,
+                         double conf, int imgsz, const std::string& out_dir, int overlays);
 
 // Thrown by a subcommand that ran to the end but whose verdict is negative (check-labels found bad labels):
 // main() exits with `code` and prints nothing more (the command has printed its report).

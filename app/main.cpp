@@ -22,6 +22,8 @@ int main(int argc, char** argv) {
   yk6d::app::registerGenerate(app);
   yk6d::app::registerCheckLabels(app);
   yk6d::app::registerEval(app);
+  yk6d::app::registerTrain(app);
+  yk6d::app::registerPredict(app);
   yk6d::app::registerBench(app);
   try {
     app.parse(argc, argv);

@@ -24,6 +24,7 @@ packages=(
   libopencv-dev                             # images, reference projections in tests
   nlohmann-json3-dev libcli11-dev libyaml-cpp-dev  # JSON, CLI, configs
   libvulkan-dev mesa-vulkan-drivers glslang-tools vulkan-validationlayers  # renderer (lavapipe on CPU)
+  libtorch-dev                              # trainer (LibTorch, CPU)
   libgtest-dev                              # tests
 )
 

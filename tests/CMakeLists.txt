@@ -42,3 +42,7 @@ yk6d_add_test(test_eval test_eval.cpp)
 target_link_libraries(test_eval PRIVATE yk6d_eval nlohmann_json::nlohmann_json)
 target_compile_definitions(test_eval PRIVATE YK6D_BINARY="$<TARGET_FILE:yk6d>")
 add_dependencies(test_eval yk6d)
+
+# viz/plot: the results.png chart grid and its CSV reader.
+yk6d_add_test(test_viz_plot test_viz_plot.cpp)
+target_link_libraries(test_viz_plot PRIVATE yk6d_viz opencv_core)

@@ -64,6 +64,18 @@ double median(std::vector<double> v) {
   return 0.5 * (hi + *std::max_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(m)));
 }
 
+struct ObjectModel {
+  bop::ModelInfo info;
+  std::vector<Eigen::Vector3d> pts;          // model frame of the PLY (BOP models are already centred)
+  std::unique_ptr<geometry::AddSScorer> adds;  // symmetric objects only
+  bool symmetric() const { return !info.symmetries.empty(); }
+  double addError(const geometry::Pose& est, const geometry::Pose& gt) const {
+    return symmetric() ? adds->error(est, gt) : geometry::addError(pts, est, gt);
+  }
+};
+
+}  // namespace
+
 // The split to score: the named one, or the only folder of the dataset that holds scene folders.
 Result<std::string> findSplit(const std::string& dataset_dir, const std::string& split) {
   std::error_code ec;
@@ -82,18 +94,6 @@ Result<std::string> findSplit(const std::string& dataset_dir, const std::string&
   if (found.size() > 1) return makeError(dataset_dir, "several splits; choose one with --split");
   return found.front();
 }
-
-struct ObjectModel {
-  bop::ModelInfo info;
-  std::vector<Eigen::Vector3d> pts;          // model frame of the PLY (BOP models are already centred)
-  std::unique_ptr<geometry::AddSScorer> adds;  // symmetric objects only
-  bool symmetric() const { return !info.symmetries.empty(); }
-  double addError(const geometry::Pose& est, const geometry::Pose& gt) const {
-    return symmetric() ? adds->error(est, gt) : geometry::addError(pts, est, gt);
-  }
-};
-
-}  // namespace
 
 Result<std::vector<PoseEstimate>> readBopResultsCsv(const std::string& path) {
   std::ifstream in(path);

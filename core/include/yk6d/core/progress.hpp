@@ -39,6 +39,12 @@ class ProgressBar {
     draw(done_.load(), Clock::now(), true);
   }
 
+  // Text shown after the ETA (losses, say); thread-safe.
+  void setSuffix(std::string s) {
+    std::lock_guard<std::mutex> lock(mu_);
+    suffix_ = std::move(s);
+  }
+
   double elapsed() const { return seconds(start_, Clock::now()); }
   std::int64_t done() const { return done_.load(); }
 
@@ -62,13 +68,14 @@ class ProgressBar {
     std::string bar(kWidth, ' ');
     for (int i = 0; i < static_cast<int>(frac * kWidth + 1e-9) && i < kWidth; ++i) bar[i] = '#';
     const std::string eta = rate > 0 && total_ > 0 ? hms((total_ - done) / rate) : "?";
-    std::fprintf(stderr, "%s%s [%s] %lld/%lld %3.0f%%  %.1f %s/s  %s  ETA %s%s", tty_ ? "\r" : "", label_.c_str(), bar.c_str(),
+    std::fprintf(stderr, "%s%s [%s] %lld/%lld %3.0f%%  %.2f %s/s  %s  ETA %s%s%s%s", tty_ ? "\r" : "", label_.c_str(), bar.c_str(),
                  static_cast<long long>(done), static_cast<long long>(total_), 100.0 * frac, rate, unit_.c_str(),
-                 hms(el).c_str(), final ? "0:00" : eta.c_str(), (tty_ && !final) ? "" : "\n");
+                 hms(el).c_str(), final ? "0:00" : eta.c_str(), suffix_.empty() ? "" : "  ", suffix_.c_str(),
+                 (tty_ && !final) ? "\x1b[K" : "\n");
     std::fflush(stderr);
   }
 
-  std::string label_, unit_;
+  std::string label_, unit_, suffix_;
   std::int64_t total_;
   bool tty_;
   Clock::time_point start_;

@@ -50,5 +50,7 @@ class [[nodiscard]] Result {
 };
 
 inline Error makeError(const std::string& where, const std::string& what) { return Error{where + ": " + what}; }
+// A message that already says where (or concerns no single file).
+inline Error makeError(const std::string& message) { return Error{message}; }
 
 }  // namespace yk6d

@@ -50,6 +50,9 @@ struct EvalOptions {
 Result<EvalReport> evaluate(const std::string& dataset_dir, const std::vector<PoseEstimate>& estimates,
                             const EvalOptions& opts = {});
 
+// The split folder: DATASET/split, or (split empty) the only folder of the dataset holding scene folders.
+Result<std::string> findSplit(const std::string& dataset_dir, const std::string& split);
+
 std::string formatReport(const EvalReport& r);
 // {"objects": [{obj_id, name, count, add_s_01d, proj2d_5px, cm5deg5, rot_err_med_deg, trans_err_med_mm}, ...],
 //  "mean": {same metric keys}}

@@ -1,0 +1,180 @@
+// yk6d train / predict, `info --model` and the network half of `eval --weights` (every LibTorch use of the CLI).
+#include <nlohmann/json.hpp>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+
+#include "commands.hpp"
+#include "yk6d/generator/bop.hpp"
+#include "yk6d/generator/generator.hpp"
+#include "yk6d/trainer/infer.hpp"
+#include "yk6d/trainer/model.hpp"
+#include "yk6d/trainer/train.hpp"
+
+namespace fs = std::filesystem;
+
+namespace yk6d::app {
+
+namespace {
+
+std::string newRunDir(const std::string& project, const std::string& name) {
+  fs::path p = fs::path(project) / name;
+  for (int k = 2; fs::exists(p); ++k) p = fs::path(project) / (name + std::to_string(k));
+  return p.string();
+}
+
+// fx,fy,cx,cy,width,height or a BOP camera.json.
+geometry::PinholeCamera parseCamera(const std::string& s) {
+  if (fs::exists(s)) {
+    nlohmann::json j;
+    std::ifstream in(s);
+    try {
+      in >> j;
+      return geometry::PinholeCamera::fromIntrinsics(j.at("fx").get<double>(), j.at("fy").get<double>(), j.at("cx").get<double>(),
+                                                     j.at("cy").get<double>(), j.at("width").get<int>(), j.at("height").get<int>());
+    } catch (const std::exception& e) {
+      throw Failure(s + ": not a camera.json with fx, fy, cx, cy, width, height (" + e.what() + ")");
+    }
+  }
+  std::vector<double> v;
+  std::string cur;
+  for (char c : s + ",") {
+    if (c == ',') {
+      char* end = nullptr;
+      const double d = std::strtod(cur.c_str(), &end);
+      if (cur.empty() || *end) throw Failure("--camera '" + s + "': expected fx,fy,cx,cy,width,height or a camera.json file");
+      v.push_back(d);
+      cur.clear();
+    } else {
+      cur += c;
+    }
+  }
+  if (v.size() != 6) throw Failure("--camera '" + s + "': expected fx,fy,cx,cy,width,height or a camera.json file");
+  auto cam = geometry::PinholeCamera::fromIntrinsics(v[0], v[1], v[2], v[3], static_cast<int>(v[4]), static_cast<int>(v[5]));
+  if (!cam.valid()) throw Failure("--camera '" + s + "': not a valid camera");
+  return cam;
+}
+
+}  // namespace
+
+void printNetworkInfo(const std::string& cfg, int imgsz, int nc, bool json) {
+  if (imgsz < 32 || imgsz % 32) throw Failure("--imgsz must be a positive multiple of 32");
+  if (nc < 1) throw Failure("--nc must be at least 1");
+  const trainer::ModelSpec spec = trainer::loadModelSpec(cfg, nc).take();
+  trainer::Yk6dNet net(spec);
+  const trainer::ModelSummary s = trainer::summarize(net, imgsz);
+  if (json) {
+    nlohmann::json j{{"name", spec.name},      {"scale", spec.scale}, {"nc", spec.nc},          {"keypoints", spec.keypoints},
+                     {"parameters", s.parameters}, {"gradients", s.gradients}, {"layers", s.layers}, {"gflops", s.gflops},
+                     {"imgsz", imgsz}};
+    std::cout << j.dump(2) << "\n";
+    return;
+  }
+  std::cout << net->describe();
+  std::printf("%s summary: %d layers, %lld parameters, %lld gradients, %.1f GFLOPs at %dx%d (nc %d, keypoint head %s)\n", spec.name.c_str(), s.layers,
+              static_cast<long long>(s.parameters), static_cast<long long>(s.gradients), s.gflops, imgsz, imgsz, spec.nc,
+              spec.keypoints ? "on" : "off");
+}
+
+std::string predictToCsv(const std::string& weights, const std::string& data, const std::string& split, const std::string& model_cfg,
+                         double conf, int imgsz, const std::string& out_dir, int overlays) {
+  trainer::setTorchThreads(0);
+  trainer::LoadedNet ln = trainer::loadNet(weights, model_cfg).take();
+  trainer::InferOptions io;
+  io.decode.conf = conf;
+  io.imgsz = imgsz;
+  io.overlay_dir = overlays > 0 ? (fs::path(out_dir) / "overlays").string() : "";
+  io.max_overlays = overlays;
+  std::error_code ec;
+  fs::create_directories(out_dir, ec);
+  if (ec) throw Failure(out_dir + ": cannot create folder: " + ec.message());
+  const auto est = trainer::predictBop(ln, data, split, io).take();
+  const std::string csv = (fs::path(out_dir) / "results.csv").string();
+  trainer::writeBopResultsCsv(csv, est).take();
+  return csv;
+}
+
+void registerTrain(CLI::App& app) {
+  auto* cmd = app.add_subcommand("train", "Train Yolo-Key-6D on the generator's stream (runs/train/<name>/)");
+  struct Opts {
+    std::vector<std::string> overrides;
+    std::string config, resume;
+  };
+  auto o = std::make_shared<Opts>();
+  cmd->add_option("OVERRIDES", o->overrides, "key=value settings (configs/train.yaml; generator keys as gen.KEY=value)");
+  cmd->add_option("--config", o->config, "Train config YAML (keys of configs/train.yaml)");
+  cmd->add_option("--resume", o->resume, "Continue a run from its weights/last.pt (OVERRIDES may change epochs and time)");
+  cmd->callback([o]() {
+    trainer::TrainResult r;
+    if (!o->resume.empty()) {
+      if (!o->config.empty()) throw Failure("train: --resume takes the run's own config; drop --config");
+      r = trainer::resumeTraining(o->resume, o->overrides).take();
+    } else {
+      const trainer::TrainConfig cfg = trainer::loadTrainConfig(o->config, o->overrides).take();
+      trainer::setTorchThreads(cfg.integer("threads"));
+      r = trainer::train(cfg).take();
+    }
+    std::printf("train: %d epochs done, best fitness %.4f, results in %s (weights/best.pt, weights/last.pt, results.csv, results.png)\n",
+                r.epochs_done, r.best_fitness, r.run_dir.c_str());
+  });
+}
+
+void registerPredict(CLI::App& app) {
+  auto* cmd = app.add_subcommand("predict", "Estimate 6D poses on images and draw their 3D boxes (runs/predict/<name>/)");
+  struct Opts {
+    std::string weights, camera, model, project = "runs/predict", name = "exp";
+    std::vector<std::string> sources;
+    double conf = 0.25;
+    int imgsz = 0;
+  };
+  auto o = std::make_shared<Opts>();
+  cmd->add_option("--weights", o->weights, "Checkpoint (weights/best.pt)")->required();
+  cmd->add_option("--source", o->sources, "Image files or folders")->required();
+  cmd->add_option("--camera", o->camera, "Intrinsics: fx,fy,cx,cy,width,height or a BOP camera.json")->required();
+  cmd->add_option("--model", o->model, "Network config to rebuild (default: the one in the checkpoint)");
+  cmd->add_option("--conf", o->conf, "Minimum detection score")->capture_default_str();
+  cmd->add_option("--imgsz", o->imgsz, "Network input side (default: the training one)");
+  cmd->add_option("--project", o->project, "Output project folder")->capture_default_str();
+  cmd->add_option("--name", o->name, "Run name")->capture_default_str();
+  cmd->callback([o]() {
+    const geometry::PinholeCamera cam = parseCamera(o->camera);
+    std::vector<std::string> images;
+    for (const auto& s : o->sources) {
+      if (fs::is_directory(s)) {
+        auto list = generator::listImages(s).take();
+        if (list.empty()) throw Failure(s + ": no images in this folder");
+        images.insert(images.end(), list.begin(), list.end());
+      } else if (fs::exists(s)) {
+        images.push_back(s);
+      } else {
+        throw Failure(s + ": no such image or folder");
+      }
+    }
+    trainer::setTorchThreads(0);
+    trainer::LoadedNet ln = trainer::loadNet(o->weights, o->model).take();
+    trainer::InferOptions io;
+    io.decode.conf = o->conf;
+    io.imgsz = o->imgsz;
+    io.overlay_dir = newRunDir(o->project, o->name);
+    const auto dets = trainer::predictImages(ln, images, cam, io).take();
+    nlohmann::json j = nlohmann::json::array();
+    for (size_t i = 0; i < images.size(); ++i) {
+      for (const auto& d : dets[i]) {
+        nlohmann::json R = nlohmann::json::array(), t = nlohmann::json::array();
+        for (int k = 0; k < 9; ++k) R.push_back(d.pose.R_m2c(k / 3, k % 3));
+        for (int k = 0; k < 3; ++k) t.push_back(d.pose.t_m2c[k]);
+        j.push_back({{"image", images[i]}, {"obj_id", d.obj_id}, {"score", d.score}, {"R_m2c", R}, {"t_m2c", t},
+                     {"box_xyxy", {d.box[0], d.box[1], d.box[2], d.box[3]}}});
+      }
+      std::printf("%s: %zu object(s)\n", images[i].c_str(), dets[i].size());
+    }
+    std::ofstream out(fs::path(io.overlay_dir) / "predictions.json");
+    out << j.dump(2) << "\n";
+    if (!out) throw Failure(io.overlay_dir + "/predictions.json: cannot write");
+    std::printf("predict: overlays and predictions.json (t in metres) in %s\n", io.overlay_dir.c_str());
+  });
+}
+
+}  // namespace yk6d::app

@@ -1,0 +1,57 @@
+# yk6d train: Yolo-Key-6D training. Every key can be overridden on the command line as key=value; generator
+# keys as gen.KEY=value (see configs/generate.yaml). Lengths in metres, angles in degrees.
+
+# --- data and model
+model: yk6d11n                 # model config: bundled name (configs/models; scale letter after yk6d11) or YAML path
+data: stream                   # stream: train on the generator's in-memory stream (configured by gen.*)
+generate: ""                   # generator config YAML for the stream ("" = configs/generate.yaml)
+train_images: 0                # stream: 0 = endless fresh images; N > 0 = cycle over the first N (a fixed set)
+val_images: 64                 # held-out images generated once at start (no augmentation), scored each epoch
+imgsz: 640                     # network input side, pixels (multiple of 32); images are letterboxed
+visib_min: 0.1                 # instances less visible than this are not targets
+kpt: true                      # keypoint head (false = the paper's ablation without it)
+
+# --- schedule
+epochs: 30                     # epochs
+epoch_images: 2000             # images per epoch
+batch: 16                      # images per batch
+time: 0                        # minutes; > 0 stops after the epoch that passes this (checkpoint kept)
+optimizer: AdamW               # AdamW or SGD
+lr0: 0.002                     # initial learning rate
+lrf: 0.01                      # final learning rate = lr0 x lrf
+cos_lr: true                   # cosine decay (false: linear)
+momentum: 0.937                # SGD momentum / Adam beta1
+weight_decay: 0.0005           # on convolution weights (not on biases and norms)
+warmup_epochs: 1.0             # linear learning-rate warm-up (epochs, may be fractional)
+grad_clip: 10.0                # max gradient norm
+ema: true                      # exponential moving average of the weights (validated and saved as best)
+ema_decay: 0.9999              # EMA decay, ramped as decay (1 - exp(-updates / ema_tau))
+ema_tau: 2000
+seed: 0                        # seeds torch and the generator
+
+# --- loss weights (lambda) and options
+box: 7.5                       # CIoU
+cls: 0.5                       # class BCE
+dfl: 1.5                       # distribution focal loss
+rot: 1.0                       # geodesic rotation loss (radians)
+depth: 5.0                     # SmoothL1 (beta 1) on sigma
+kp: 1.0                        # visibility-weighted keypoint loss
+kobj: 1.0                      # keypoint visibility BCE
+sym_min: true                  # rotation loss: minimum over the object's symmetries
+kp_mask: inside                # keypoints in the loss: inside (in the image) or visible (not occluded)
+topk: 10                       # task-aligned assignment: positives per object
+tal_alpha: 0.5                 # alignment = score^alpha x IoU^beta
+tal_beta: 6.0
+
+# --- validation and prediction
+conf: 0.25                     # minimum detection score
+iou: 0.7                       # NMS IoU
+max_det: 100                   # detections per image
+overlays: 8                    # validation images drawn with 3D boxes each epoch
+
+# --- run
+project: runs/train            # runs go to PROJECT/NAME
+name: exp                      # run name (exp, exp2, ... when taken, unless exist_ok)
+exist_ok: false
+threads: 0                     # LibTorch threads (0 = number of cores)
+workers: 1                     # generator CPU workers for the stream

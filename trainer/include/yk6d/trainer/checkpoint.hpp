@@ -1,0 +1,50 @@
+// Checkpoints: the network (and, for training, its EMA and optimiser) plus what is needed to rebuild and use it
+// (model YAML, objects, depth range, input size). Written to a temporary file and renamed: never half-written.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "yk6d/core/result.hpp"
+#include "yk6d/trainer/data.hpp"
+#include "yk6d/trainer/model.hpp"
+
+namespace yk6d::trainer {
+
+struct CheckpointMeta {
+  std::string model_name, model_yaml, scale;
+  int nc = 1;
+  bool keypoints = true;
+  ObjectTable objects;           // class index -> object
+  geometry::DepthRange depth;    // sigma <-> t_z
+  int imgsz = 640;
+  int epoch = 0;                 // completed epochs
+  std::int64_t iteration = 0;    // completed optimiser steps
+  std::int64_t ema_updates = 0;
+  double best_fitness = -1;
+  std::string train_args;        // the training config (YAML)
+  std::string results_csv;       // results.csv up to this epoch
+  std::string run_dir;
+};
+
+ModelSpec specOf(const CheckpointMeta& meta);
+
+// `ema` and `optimizer` may be null (best.pt keeps only the EMA weights, as "model").
+Result<bool> saveCheckpoint(const std::string& path, const CheckpointMeta& meta, Yk6dNet& model, Yk6dNet* ema,
+                            torch::optim::Optimizer* optimizer);
+
+Result<CheckpointMeta> readCheckpointMeta(const std::string& path);
+
+// Loads the "model" weights into `net`; an error names the first parameter whose name or shape differs.
+Result<bool> loadWeights(const std::string& path, Yk6dNet& net, const std::string& which = "model");
+Result<bool> loadOptimizer(const std::string& path, torch::optim::Optimizer& optimizer);
+
+// A network ready for inference from a checkpoint (eval mode). `model_cfg` non-empty rebuilds from that config
+// instead of the one stored (a mismatch is then an error).
+struct LoadedNet {
+  CheckpointMeta meta;
+  Yk6dNet net{nullptr};
+};
+Result<LoadedNet> loadNet(const std::string& path, const std::string& model_cfg = "");
+
+}  // namespace yk6d::trainer

@@ -1,0 +1,58 @@
+// From labelled images (generator Samples, in memory or read from BOP) to network batches.
+//   image: letterboxed to imgsz x imgsz (grey 114 padding), RGB float in [0, 1];
+//   labels: boxes, keypoints in letterboxed pixels; R, sigma as they are (a letterbox does not change the pose).
+#pragma once
+
+#include <torch/torch.h>
+
+#include <string>
+#include <vector>
+
+#include "yk6d/core/result.hpp"
+#include "yk6d/generator/labels.hpp"
+#include "yk6d/geometry/box.hpp"
+#include "yk6d/geometry/camera.hpp"
+#include "yk6d/geometry/depth.hpp"
+#include "yk6d/geometry/symmetry.hpp"
+#include "yk6d/trainer/loss.hpp"
+
+namespace yk6d::trainer {
+
+// The objects a network knows: class index c <-> BOP obj_id, with what decoding and scoring need.
+struct ObjectInfo {
+  int obj_id = 0;
+  std::string name;
+  geometry::Box3 box;                    // model frame, metres
+  double diameter = 0;                   // metres
+  geometry::Symmetries symmetries;
+  std::vector<Eigen::Matrix3d> sym_rotations;  // identity first, then the rotations of the symmetry transforms
+};
+
+struct ObjectTable {
+  std::vector<ObjectInfo> objects;      // index = class
+  int classOf(int obj_id) const;        // -1 if unknown
+};
+
+// Fills sym_rotations from symmetries (continuous ones sampled every `step_deg`).
+void expandSymmetries(ObjectInfo& o, double step_deg = 10.0);
+
+struct Batch {
+  torch::Tensor images;                            // (B, 3, S, S)
+  Targets targets;
+  std::vector<geometry::Letterbox> letterbox;      // per image
+  std::vector<geometry::PinholeCamera> cameras;    // per image, original K
+};
+
+struct BatchOptions {
+  int imgsz = 640;            // network input side (multiple of 32)
+  double visib_min = 0.1;     // instances less visible than this are not targets
+  geometry::DepthRange depth; // for sigma (recomputed from t_z)
+};
+
+// Letterboxes and stacks. Instances of unknown objects are dropped.
+Batch makeBatch(const std::vector<const generator::Sample*>& samples, const ObjectTable& objects, const BatchOptions& opts);
+
+// Letterboxed image tensor (3, S, S) from a BGR image.
+torch::Tensor imageTensor(const cv::Mat& bgr, const geometry::Letterbox& lb);
+
+}  // namespace yk6d::trainer

@@ -1,0 +1,63 @@
+// The Yolo-Key-6D loss: box (CIoU + DFL), class (BCE), rotation (geodesic on the SVD-projected R), depth
+// (SmoothL1 on sigma), keypoints (the paper's visibility-weighted L2) and keypoint visibility (BCE).
+//   L = B (l_box L_box + l_dfl L_dfl + l_cls L_cls + l_rot L_R + l_depth L_t + l_kp L_kp + l_kobj L_vis)
+// (scaled by the batch size B, as Ultralytics does).
+#pragma once
+
+#include <torch/torch.h>
+
+#include <array>
+#include <string>
+
+#include "yk6d/trainer/assigner.hpp"
+#include "yk6d/trainer/model.hpp"
+
+namespace yk6d::trainer {
+
+struct LossOptions {
+  double box = 7.5;     // CIoU weight
+  double cls = 0.5;     // class BCE weight
+  double dfl = 1.5;     // distribution focal loss weight
+  double rot = 1.0;     // geodesic rotation weight (radians)
+  double depth = 5.0;   // SmoothL1 on sigma weight
+  double kp = 1.0;      // keypoint weight
+  double kobj = 1.0;    // keypoint visibility BCE weight
+  bool sym_min = true;  // rotation loss: minimum over the object's symmetry rotations
+  bool kp_inside = true;  // keypoints inside the image count (true) or only visible ones (false, the paper's v)
+  AssignerOptions assigner;
+};
+
+// Ground truth of a batch, padded to M instances per image (mask 0 for padding). Pixels of the network input.
+struct Targets {
+  torch::Tensor labels;   // (B, M, 1) long class index
+  torch::Tensor boxes;    // (B, M, 4) xyxy pixels
+  torch::Tensor mask;     // (B, M, 1) float 1 = real
+  torch::Tensor R;        // (B, M, 3, 3) R_m2c
+  torch::Tensor sigma;    // (B, M, 1) normalised depth
+  torch::Tensor kp;       // (B, M, 9, 3) u, v pixels, visibility code (0 outside, 1 occluded, 2 visible)
+  torch::Tensor sym;      // (B, M, S, 3, 3) symmetry rotations of the object (identity first, padded by identity)
+};
+
+// Loss parts, each a mean over what it covers (unweighted), for logging.
+inline constexpr std::array<const char*, 7> kLossNames = {"box", "cls", "dfl", "rot", "depth", "kp", "kobj"};
+
+struct LossResult {
+  torch::Tensor total;               // weighted sum x batch size; backward() on this
+  std::array<double, 7> parts{};     // unweighted parts in kLossNames order
+  std::int64_t positives = 0;        // positive anchors
+};
+
+LossResult computeLoss(const HeadOutput& out, const Targets& targets, const LossOptions& opts);
+
+// Decoding shared by the loss and inference.
+torch::Tensor dflExpectation(const torch::Tensor& box_logits, int reg_max);   // (B, A, 4R) -> (B, A, 4) ltrb
+torch::Tensor distToBox(const torch::Tensor& ltrb, const torch::Tensor& anchors);  // -> xyxy (grid units)
+// Keypoints (B, A, 27) raw -> (B, A, 9, 3): x, y in grid units, visibility logit.
+torch::Tensor decodeKeypoints(const torch::Tensor& kp_raw, const torch::Tensor& anchors);
+// Geodesic rotation loss per anchor, minimised over symmetry rotations: R_pred (N,3,3), R_gt (N,3,3), sym (N,S,3,3).
+torch::Tensor rotationLoss(const torch::Tensor& R_pred, const torch::Tensor& R_gt, const torch::Tensor& sym);
+// The paper's keypoint loss per anchor: (N_kp / sum v) sum_i v_i |d_i| / s, with s = sqrt(box area) (grid units).
+torch::Tensor keypointLoss(const torch::Tensor& pred_xy, const torch::Tensor& gt_xy, const torch::Tensor& v,
+                           const torch::Tensor& area);
+
+}  // namespace yk6d::trainer

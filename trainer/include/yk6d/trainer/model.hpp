@@ -1,0 +1,85 @@
+// The Yolo-Key-6D network: YOLO11 backbone + PAN neck built from a YAML in the Ultralytics style, and the 6D
+// head on P3-P5 (box DFL + class, rotation 9D, depth sigma, 9 keypoints).
+//
+//   ModelSpec spec = loadModelSpec("yk6d11n.yaml", /*nc=*/1).take();
+//   Yk6dNet net(spec);
+//   HeadOutput out = net->forward(images);   // images: (B, 3, H, W) float RGB in [0, 1], H, W multiples of 32
+#pragma once
+
+#include <torch/torch.h>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "yk6d/core/result.hpp"
+
+namespace yk6d::trainer {
+
+// A parsed model YAML with one scale chosen.
+struct ModelSpec {
+  std::string name;          // e.g. "yk6d11n"
+  std::string yaml_text;     // the YAML as read (stored in checkpoints)
+  std::string scale;         // n, s, m ...
+  double depth_multiple = 1.0, width_multiple = 1.0;
+  int max_channels = 1024;
+  int nc = 1;                // classes
+  bool keypoints = true;     // keypoint head on
+  int reg_max = 16;          // DFL bins
+};
+
+// `cfg`: a YAML path, or a bundled name ("yk6d11n", "yk6d11s.yaml"); the scale letter follows "yk6d11" in the
+// file name, or `scale` when given. `nc` > 0 overrides the YAML's nc; `keypoints` (0/1) overrides kpt.
+Result<ModelSpec> loadModelSpec(const std::string& cfg, int nc = 0, const std::string& scale = "", int keypoints = -1);
+// The same from YAML text (checkpoints carry it).
+Result<ModelSpec> parseModelSpec(const std::string& yaml_text, const std::string& name, const std::string& scale,
+                                 int nc = 0, int keypoints = -1);
+
+// Raw head outputs, anchors flattened over P3, P4, P5 (A = sum of H_l W_l).
+struct HeadOutput {
+  torch::Tensor box;      // (B, A, 4 reg_max) DFL logits of the distances to the box sides (left, top, right, bottom)
+  torch::Tensor cls;      // (B, A, nc) class logits
+  torch::Tensor rot;      // (B, A, 9) rotation, row-major 3x3 before the SVD projection
+  torch::Tensor depth;    // (B, A, 1) sigma logit (sigma = sigmoid)
+  torch::Tensor kp;       // (B, A, 27) keypoints: per keypoint dx, dy (grid units / 2 from the cell) and
+                          // visibility logit; undefined when the keypoint head is off
+  torch::Tensor anchors;  // (A, 2) cell centres in grid units (x + 0.5, y + 0.5)
+  torch::Tensor strides;  // (A, 1) pixels per grid unit
+};
+
+class LayerImpl;
+
+class Yk6dNetImpl : public torch::nn::Module {
+ public:
+  explicit Yk6dNetImpl(const ModelSpec& spec);
+  HeadOutput forward(const torch::Tensor& images);
+  const ModelSpec& spec() const { return spec_; }
+  std::vector<int> strides() const { return {8, 16, 32}; }
+  // One line per layer: index, from, repeats, params, module, args (as Ultralytics prints it).
+  std::string describe() const;
+
+ private:
+  struct LayerInfo {
+    std::vector<int> from;
+    int repeats = 1;
+    std::string module, args;
+  };
+  ModelSpec spec_;
+  std::vector<std::shared_ptr<LayerImpl>> layers_;
+  std::vector<LayerInfo> info_;
+  std::vector<bool> keep_;  // outputs referenced by later layers
+};
+TORCH_MODULE(Yk6dNet);
+
+struct ModelSummary {
+  std::int64_t parameters = 0;
+  std::int64_t gradients = 0;   // trainable parameters
+  int layers = 0;
+  double gflops = 0;            // 2 x multiply-adds of every convolution at imgsz x imgsz (as Ultralytics)
+};
+ModelSummary summarize(Yk6dNet& net, int imgsz = 640);
+
+// The bundled configs/models folder (compiled in) or $YK6D_CONFIGS/models.
+std::string bundledModelsDir();
+
+}  // namespace yk6d::trainer

@@ -1,0 +1,111 @@
+// Samples -> batches: letterbox, tensors, padded targets.
+#include "yk6d/trainer/data.hpp"
+
+#include <cmath>
+
+#include <opencv2/imgproc.hpp>
+
+namespace yk6d::trainer {
+
+int ObjectTable::classOf(int obj_id) const {
+  for (size_t i = 0; i < objects.size(); ++i)
+    if (objects[i].obj_id == obj_id) return static_cast<int>(i);
+  return -1;
+}
+
+void expandSymmetries(ObjectInfo& o, double step_deg) {
+  o.sym_rotations.clear();
+  const double step = 2.0 * std::sin(step_deg * M_PI / 360.0);  // chord at unit radius
+  for (const auto& p : o.symmetries.transforms(/*max_radius=*/1.0, /*max_step=*/step)) {
+    bool dup = false;
+    for (const auto& R : o.sym_rotations) dup = dup || (R - p.R_m2c).norm() < 1e-9;
+    if (!dup) o.sym_rotations.push_back(p.R_m2c);
+  }
+  if (o.sym_rotations.empty()) o.sym_rotations.push_back(Eigen::Matrix3d::Identity());
+}
+
+torch::Tensor imageTensor(const cv::Mat& bgr, const geometry::Letterbox& lb) {
+  cv::Mat resized;
+  if (bgr.cols == lb.resized_width && bgr.rows == lb.resized_height) resized = bgr;
+  else cv::resize(bgr, resized, cv::Size(lb.resized_width, lb.resized_height), 0, 0, cv::INTER_LINEAR);
+  cv::Mat padded;
+  cv::copyMakeBorder(resized, padded, lb.pad_top, lb.dst_height - lb.resized_height - lb.pad_top, lb.pad_left,
+                     lb.dst_width - lb.resized_width - lb.pad_left, cv::BORDER_CONSTANT, cv::Scalar(114, 114, 114));
+  cv::Mat rgb;
+  cv::cvtColor(padded, rgb, cv::COLOR_BGR2RGB);
+  auto t = torch::from_blob(rgb.data, {rgb.rows, rgb.cols, 3}, torch::kUInt8).clone();
+  return t.permute({2, 0, 1}).to(torch::kFloat32).div_(255.0);
+}
+
+Batch makeBatch(const std::vector<const generator::Sample*>& samples, const ObjectTable& objects, const BatchOptions& opts) {
+  Batch b;
+  const auto B = static_cast<std::int64_t>(samples.size());
+  std::vector<torch::Tensor> images;
+  // Kept instances per image.
+  std::vector<std::vector<const generator::InstanceLabel*>> kept(samples.size());
+  std::int64_t M = 0;
+  size_t S = 1;
+  for (size_t i = 0; i < samples.size(); ++i) {
+    for (const auto& inst : samples[i]->instances) {
+      const int c = objects.classOf(inst.obj_id);
+      if (c < 0 || inst.bbox_visib.empty() || inst.visib_fract < opts.visib_min) continue;
+      kept[i].push_back(&inst);
+      S = std::max(S, objects.objects[static_cast<size_t>(c)].sym_rotations.size());
+    }
+    M = std::max<std::int64_t>(M, static_cast<std::int64_t>(kept[i].size()));
+  }
+  Targets& t = b.targets;
+  t.labels = torch::zeros({B, M, 1}, torch::kLong);
+  t.boxes = torch::zeros({B, M, 4});
+  t.mask = torch::zeros({B, M, 1});
+  t.R = torch::eye(3).repeat({B, M, 1, 1});
+  t.sigma = torch::zeros({B, M, 1});
+  t.kp = torch::zeros({B, M, 9, 3});
+  t.sym = torch::eye(3).repeat({B, M, static_cast<std::int64_t>(S), 1, 1});
+  auto labels = t.labels.accessor<std::int64_t, 3>();
+  auto boxes = t.boxes.accessor<float, 3>();
+  auto mask = t.mask.accessor<float, 3>();
+  auto R = t.R.accessor<float, 4>();
+  auto sigma = t.sigma.accessor<float, 3>();
+  auto kp = t.kp.accessor<float, 4>();
+  auto sym = t.sym.accessor<float, 5>();
+  for (size_t i = 0; i < samples.size(); ++i) {
+    const generator::Sample& s = *samples[i];
+    const auto lb = geometry::Letterbox::compute(s.rgb.cols, s.rgb.rows, opts.imgsz, opts.imgsz);
+    b.letterbox.push_back(lb);
+    b.cameras.push_back(s.camera);
+    images.push_back(imageTensor(s.rgb, lb));
+    for (size_t m = 0; m < kept[i].size(); ++m) {
+      const auto& inst = *kept[i][m];
+      const int c = objects.classOf(inst.obj_id);
+      labels[static_cast<long>(i)][static_cast<long>(m)][0] = c;
+      mask[static_cast<long>(i)][static_cast<long>(m)][0] = 1;
+      // bop box (w = x_max - x_min over pixels) -> continuous pixel edges -> letterboxed.
+      const Eigen::Vector2d p0 = lb.forward({inst.bbox_visib.x - 0.5, inst.bbox_visib.y - 0.5});
+      const Eigen::Vector2d p1 = lb.forward({inst.bbox_visib.x + inst.bbox_visib.w + 0.5, inst.bbox_visib.y + inst.bbox_visib.h + 0.5});
+      boxes[static_cast<long>(i)][static_cast<long>(m)][0] = static_cast<float>(p0.x());
+      boxes[static_cast<long>(i)][static_cast<long>(m)][1] = static_cast<float>(p0.y());
+      boxes[static_cast<long>(i)][static_cast<long>(m)][2] = static_cast<float>(p1.x());
+      boxes[static_cast<long>(i)][static_cast<long>(m)][3] = static_cast<float>(p1.y());
+      for (int r = 0; r < 3; ++r)
+        for (int q = 0; q < 3; ++q) R[static_cast<long>(i)][static_cast<long>(m)][r][q] = static_cast<float>(inst.pose.R_m2c(r, q));
+      sigma[static_cast<long>(i)][static_cast<long>(m)][0] = static_cast<float>(opts.depth.sigma(inst.pose.t_m2c.z()));
+      for (int k = 0; k < 9; ++k) {
+        const auto& kpt = inst.keypoints[static_cast<size_t>(k)];
+        const Eigen::Vector2d uv = lb.forward(kpt.uv);
+        kp[static_cast<long>(i)][static_cast<long>(m)][k][0] = static_cast<float>(uv.x());
+        kp[static_cast<long>(i)][static_cast<long>(m)][k][1] = static_cast<float>(uv.y());
+        kp[static_cast<long>(i)][static_cast<long>(m)][k][2] = static_cast<float>(static_cast<int>(kpt.visibility));
+      }
+      const auto& rots = objects.objects[static_cast<size_t>(c)].sym_rotations;
+      for (size_t k = 0; k < rots.size(); ++k)
+        for (int r = 0; r < 3; ++r)
+          for (int q = 0; q < 3; ++q)
+            sym[static_cast<long>(i)][static_cast<long>(m)][static_cast<long>(k)][r][q] = static_cast<float>(rots[k](r, q));
+    }
+  }
+  b.images = torch::stack(images);
+  return b;
+}
+
+}  // namespace yk6d::trainer
