@@ -14,7 +14,7 @@ void registerEval(CLI::App& app) {
   struct Opts {
     std::string results, weights, model, data, split, json, project = "runs/eval", name = "exp";
     double visib_min = 0.0;
-    double conf = 0.25;
+    double conf = 0.0;  // the best detection per object is scored, however unsure (LINEMOD protocol)
     int imgsz = 0, overlays = 16;
   };
   auto o = std::make_shared<Opts>();

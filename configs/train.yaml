@@ -7,6 +7,7 @@ data: stream                   # stream: train on the generator's in-memory stre
 generate: ""                   # generator config YAML for the stream ("" = configs/generate.yaml)
 train_images: 0                # stream: 0 = endless fresh images; N > 0 = cycle over the first N (a fixed set)
 val_images: 64                 # held-out images generated once at start (no augmentation), scored each epoch
+val_set: heldout               # heldout (fresh images, another seed) or train (the fixed set: does the run fit it?)
 imgsz: 640                     # network input side, pixels (multiple of 32); images are letterboxed
 visib_min: 0.1                 # instances less visible than this are not targets
 kpt: true                      # keypoint head (false = the paper's ablation without it)

@@ -46,3 +46,7 @@ add_dependencies(test_eval yk6d)
 # viz/plot: the results.png chart grid and its CSV reader.
 yk6d_add_test(test_viz_plot test_viz_plot.cpp)
 target_link_libraries(test_viz_plot PRIVATE yk6d_viz opencv_core)
+
+# trainer: SVD head, geodesic loss, assignment, decoding, network counts, resume, overfit, bad input (LibTorch).
+yk6d_add_test(test_trainer test_trainer.cpp)
+target_link_libraries(test_trainer PRIVATE yk6d_trainer yk6d_geometry)

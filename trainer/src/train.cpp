@@ -115,6 +115,8 @@ Result<bool> checkConfig(const TrainConfig& c) {
     if (opt != "AdamW" && opt != "SGD") return makeError("train config: optimizer must be AdamW or SGD (got " + opt + ")");
     const std::string km = c.str("kp_mask");
     if (km != "inside" && km != "visible") return makeError("train config: kp_mask must be inside or visible");
+    if (c.str("val_set") != "heldout" && c.str("val_set") != "train") return makeError("train config: val_set must be heldout or train");
+    if (c.str("val_set") == "train" && c.integer("train_images") < 1) return makeError("train config: val_set=train needs a fixed set (train_images > 0)");
     if (c.str("data") != "stream") return makeError("train config: data must be 'stream' (got " + c.str("data") + ")");
     if (!(c.num("lr0") > 0)) return makeError("train config: lr0 must be > 0");
     for (const char* k : {"box", "cls", "dfl", "rot", "depth", "kp", "kobj", "lrf", "momentum", "weight_decay", "warmup_epochs", "grad_clip", "time"})
@@ -464,16 +466,20 @@ ValMetrics scoreDetections(const std::vector<generator::Sample>& val, const std:
       const int c = objects.classOf(gt.obj_id);
       if (c < 0 || gt.visib_fract < visib_min) continue;
       ++m.count;
+      // The highest-scoring unused detection of the object overlapping its box (dets are sorted by score).
       int best = -1;
-      double best_err = 1e18;
-      for (size_t k = 0; k < dets[i].size(); ++k) {
+      const Eigen::Vector4d gt_box(gt.bbox_obj.x - 0.5, gt.bbox_obj.y - 0.5, gt.bbox_obj.x + gt.bbox_obj.w + 0.5, gt.bbox_obj.y + gt.bbox_obj.h + 0.5);
+      for (size_t k = 0; k < dets[i].size() && best < 0; ++k) {
         if (used[k] || dets[i][k].cls != c) continue;
-        const double e = geometry::addErrorSymmetric(models[static_cast<size_t>(c)].pts, dets[i][k].pose, gt.pose, models[static_cast<size_t>(c)].sym);
-        if (e < best_err) {
-          best_err = e;
-          best = static_cast<int>(k);
-        }
+        const auto& db = dets[i][k].box;
+        const double iw = std::max(0.0, std::min(db[2], gt_box[2]) - std::max(db[0], gt_box[0]));
+        const double ih = std::max(0.0, std::min(db[3], gt_box[3]) - std::max(db[1], gt_box[1]));
+        const double uni = (db[2] - db[0]) * (db[3] - db[1]) + (gt_box[2] - gt_box[0]) * (gt_box[3] - gt_box[1]) - iw * ih;
+        if (uni > 0 && iw * ih / uni >= 0.3) best = static_cast<int>(k);
       }
+      const double best_err = best < 0 ? 1e18
+                                        : geometry::addErrorSymmetric(models[static_cast<size_t>(c)].pts, dets[i][static_cast<size_t>(best)].pose,
+                                                                      gt.pose, models[static_cast<size_t>(c)].sym);
       if (best < 0) {
         rot.push_back(180.0);
         trans.push_back(1e9);
@@ -597,7 +603,15 @@ Result<TrainResult> runTraining(const TrainConfig& cfg, const std::string& resum
 
   std::vector<generator::Sample> val;
   const int n_val = cfg.integer("val_images");
-  if (n_val > 0) {
+  const bool val_on_train = cfg.str("val_set") == "train";
+  if (val_on_train) {
+    // The fixed training images themselves (to check that a run can fit them).
+    std::vector<std::int64_t> idx;
+    for (int i = 0; i < std::min(n_val, cfg.integer("train_images")); ++i) idx.push_back(i);
+    auto r = g->generate(idx);
+    if (!r) return Error{r.error()};
+    val = std::move(r).take();
+  } else if (n_val > 0) {
     generator::GeneratorConfig vc = gc;
     vc.hsv_h = vc.hsv_s = vc.hsv_v = 0;
     vc.blur_prob = 0;
@@ -723,7 +737,7 @@ Result<TrainResult> runTraining(const TrainConfig& cfg, const std::string& resum
   bo.visib_min = cfg.num("visib_min");
   bo.depth = depth;
   DecodeOptions dopts;
-  dopts.conf = cfg.num("conf");
+  dopts.conf = 0.0;  // validation scores the best-scoring detection per object (LINEMOD's protocol), however unsure
   dopts.iou = cfg.num("iou");
   dopts.max_det = cfg.integer("max_det");
   dopts.depth = depth;
@@ -731,6 +745,9 @@ Result<TrainResult> runTraining(const TrainConfig& cfg, const std::string& resum
   const bool use_ema = cfg.flag("ema");
   const double time_limit_s = cfg.num("time") * 60.0;
 
+  // YK6D_FAULT_NAN_LOSS_AT=N makes iteration N's loss NaN: how the tests check that such a run stops cleanly.
+  const char* fault_env = std::getenv("YK6D_FAULT_NAN_LOSS_AT");
+  const std::int64_t fault_nan_at = fault_env ? std::atoll(fault_env) : -1;
   SampleSource source(g, meta.iteration * batch, cfg.integer("train_images"), std::max(1, cfg.integer("workers")));
 
   TrainResult result;
@@ -755,7 +772,8 @@ Result<TrainResult> runTraining(const TrainConfig& cfg, const std::string& resum
       Batch b = makeBatch(ptrs, objects, bo);
       const HeadOutput out = net->forward(b.images);
       LossResult loss = computeLoss(out, b.targets, lo);
-      const double lt = loss.total.item<double>();
+      double lt = loss.total.item<double>();
+      if (fault_nan_at >= 0 && ni == fault_nan_at) lt = std::nan("");  // fault injection (tests)
       if (!std::isfinite(lt)) {
         bar.finish();
         const std::string path = (run / "weights" / "last.pt").string();
@@ -813,8 +831,9 @@ Result<TrainResult> runTraining(const TrainConfig& cfg, const std::string& resum
     row << "," << epoch_loss << "," << vm.add_s_01d << "," << vm.proj2d_5px << "," << vm.cm5deg5 << "," << vm.rot_med << ","
         << vm.trans_med_mm << "," << vm.recall << "," << lrAt(meta.iteration) << "\n";
     meta.results_csv += row.str();
-    std::fprintf(stderr, "  val: ADD(-S) 0.1d %.3f  2D 5px %.3f  5cm5deg %.3f  rot med %.1f deg  trans med %.1f mm  found %.3f (%d)\n", vm.add_s_01d,
-                 vm.proj2d_5px, vm.cm5deg5, vm.rot_med, vm.trans_med_mm, vm.recall, vm.count);
+    std::fprintf(stderr, "  val: ADD(-S) 0.1d %.3f  2D 5px %.3f  5cm5deg %.3f  rot med %.1f deg  trans med %s mm  found %.3f of %d\n", vm.add_s_01d,
+                 vm.proj2d_5px, vm.cm5deg5, vm.rot_med, vm.trans_med_mm >= 1e8 ? "inf" : std::to_string(static_cast<int>(std::lround(vm.trans_med_mm))).c_str(),
+                 vm.recall, vm.count);
     const bool best = vm.fitness() > meta.best_fitness;
     if (best) meta.best_fitness = vm.fitness();
     if (auto r = writeFileAtomic((run / "results.csv").string(), meta.results_csv); !r) return Error{r.error()};
@@ -829,6 +848,9 @@ Result<TrainResult> runTraining(const TrainConfig& cfg, const std::string& resum
       cv::imwrite((run / "results.png").string(), viz::plotGrid(series, 5));
     }
     result.epochs_done = meta.epoch;
+    result.add_s_01d = vm.add_s_01d;
+    result.rot_err_med_deg = vm.rot_med;
+    result.trans_err_med_mm = vm.trans_med_mm;
     result.best_fitness = meta.best_fitness;
     if (time_limit_s > 0 && elapsed > time_limit_s && epoch + 1 < epochs) {
       std::fprintf(stderr, "train: time limit (%.1f min) reached after epoch %d; resume with --resume %s\n", time_limit_s / 60, meta.epoch,

@@ -31,6 +31,8 @@ struct TrainResult {
   double best_fitness = 0;
   double last_loss = 0;       // mean total loss (per image) of the last epoch
   std::vector<double> epoch_losses;  // mean total loss of each epoch run in this call
+  // Validation of the last epoch.
+  double add_s_01d = 0, rot_err_med_deg = 180, trans_err_med_mm = 0;
 };
 
 Result<TrainResult> train(const TrainConfig& cfg);

@@ -1,0 +1,416 @@
+// Trainer: SVD head gradients, geodesic loss, task-aligned assignment, decoding under letterbox, the network
+// against Ultralytics' numbers, checkpoint/resume, overfitting a fixed set, and bad input.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <random>
+
+#include "yk6d/geometry/camera.hpp"
+#include "yk6d/geometry/so3.hpp"
+#include "yk6d/trainer/assigner.hpp"
+#include "yk6d/trainer/checkpoint.hpp"
+#include "yk6d/trainer/decode.hpp"
+#include "yk6d/trainer/loss.hpp"
+#include "yk6d/trainer/model.hpp"
+#include "yk6d/trainer/so3.hpp"
+#include "yk6d/trainer/train.hpp"
+
+namespace fs = std::filesystem;
+using namespace yk6d;
+using namespace yk6d::trainer;
+
+namespace {
+
+torch::Tensor toTensor(const Eigen::Matrix3d& M) {
+  auto t = torch::zeros({3, 3}, torch::kDouble);
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) t[r][c] = M(r, c);
+  return t;
+}
+
+Eigen::Matrix3d toEigen(const torch::Tensor& t) {
+  Eigen::Matrix3d M;
+  auto a = t.to(torch::kDouble).contiguous();
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) M(r, c) = a[r][c].item<double>();
+  return M;
+}
+
+Eigen::Matrix3d randomRotation(std::mt19937& rng) {
+  std::normal_distribution<double> n(0, 1);
+  Eigen::Matrix3d M;
+  for (int i = 0; i < 9; ++i) M(i / 3, i % 3) = n(rng);
+  return geometry::makeRotationMatrix(M);
+}
+
+fs::path tempDir(const std::string& name) {
+  const fs::path p = fs::temp_directory_path() / ("yk6d_test_trainer_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(p);
+  fs::create_directories(p);
+  return p;
+}
+
+}  // namespace
+
+// ------------------------------------------------------------------------------------------------ SO(3)
+
+TEST(Svd, ProjectionMatchesEigenPath) {
+  std::mt19937 rng(1);
+  std::normal_distribution<double> n(0, 1);
+  for (int k = 0; k < 50; ++k) {
+    Eigen::Matrix3d M;
+    for (int i = 0; i < 9; ++i) M(i / 3, i % 3) = n(rng);
+    const Eigen::Matrix3d R = toEigen(svdToRotation(toTensor(M).unsqueeze(0))[0]);
+    EXPECT_LT((R - geometry::makeRotationMatrix(M)).norm(), 1e-9);
+    EXPECT_NEAR(R.determinant(), 1.0, 1e-9);
+    EXPECT_LT((R.transpose() * R - Eigen::Matrix3d::Identity()).norm(), 1e-9);
+  }
+}
+
+TEST(Svd, GradientFiniteForNearDegenerateInputs) {
+  std::vector<Eigen::Matrix3d> cases;
+  cases.push_back(Eigen::Matrix3d::Identity());                         // all singular values equal
+  cases.push_back(Eigen::Matrix3d::Identity() * 1e-7);                  // tiny
+  cases.push_back(Eigen::Vector3d(1, 1, -1).asDiagonal());              // reflection with equal singular values
+  cases.push_back(Eigen::Vector3d(2, 1, 0).asDiagonal());               // rank 2
+  cases.push_back(Eigen::Vector3d(1, 0, 0).asDiagonal());               // rank 1
+  cases.push_back(Eigen::Matrix3d::Zero());                             // nothing
+  Eigen::Matrix3d near = Eigen::Matrix3d::Identity();
+  near(0, 1) = 1e-12;
+  cases.push_back(near);
+  std::mt19937 rng(3);
+  for (const auto& M : cases) {
+    auto m = toTensor(M).unsqueeze(0).to(torch::kFloat32).requires_grad_(true);
+    const auto R = svdToRotation(m);
+    const auto target = toTensor(randomRotation(rng)).to(torch::kFloat32).unsqueeze(0);
+    const auto loss = geodesicDistance(R, target).sum() + (R * torch::randn({1, 3, 3})).sum();
+    loss.backward();
+    ASSERT_TRUE(m.grad().defined());
+    EXPECT_TRUE(m.grad().isfinite().all().item<bool>()) << M;
+    EXPECT_TRUE(R.isfinite().all().item<bool>()) << M;
+  }
+}
+
+TEST(Svd, GradientMatchesFiniteDifferences) {
+  std::mt19937 rng(5);
+  std::normal_distribution<double> n(0, 1);
+  for (int k = 0; k < 5; ++k) {
+    auto m = torch::randn({1, 3, 3}, torch::kDouble).requires_grad_(true);
+    const auto W = torch::randn({1, 3, 3}, torch::kDouble);
+    (svdToRotation(m) * W).sum().backward();
+    const auto g = m.grad().clone();
+    const double h = 1e-6;
+    for (int i = 0; i < 9; ++i) {
+      auto mp = m.detach().clone();
+      auto mm = m.detach().clone();
+      mp.view({-1})[i] += h;
+      mm.view({-1})[i] -= h;
+      const double fd = ((svdToRotation(mp) * W).sum().item<double>() - (svdToRotation(mm) * W).sum().item<double>()) / (2 * h);
+      EXPECT_NEAR(g.view({-1})[i].item<double>(), fd, 1e-5);
+    }
+  }
+}
+
+TEST(Geodesic, MatchesClosedFormAndStaysFinite) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(0, M_PI);
+  for (int k = 0; k < 40; ++k) {
+    const Eigen::Matrix3d Ra = randomRotation(rng);
+    const Eigen::Vector3d axis = Eigen::Vector3d::Random().normalized();
+    const double theta = k == 0 ? 0.0 : (k == 1 ? M_PI : u(rng));
+    const Eigen::Matrix3d Rb = Ra * geometry::rotationFromAxisAngle(axis, theta);
+    const double d = geodesicDistance(toTensor(Ra), toTensor(Rb)).item<double>();
+    EXPECT_NEAR(d, theta, 1e-6) << theta;
+    const double acos_form = std::acos(std::clamp(((Ra.transpose() * Rb).trace() - 1) / 2, -1.0, 1.0));
+    EXPECT_NEAR(d, acos_form, 1e-6);
+  }
+  // Finite gradients where arccos has none (0 and pi).
+  for (double theta : {0.0, M_PI, 1e-9, M_PI - 1e-9}) {
+    auto Ra = toTensor(Eigen::Matrix3d::Identity()).requires_grad_(true);
+    const auto Rb = toTensor(geometry::rotationFromAxisAngle(Eigen::Vector3d(Eigen::Vector3d::UnitZ()), theta));
+    geodesicDistance(Ra, Rb).backward();
+    EXPECT_TRUE(Ra.grad().isfinite().all().item<bool>()) << theta;
+  }
+}
+
+TEST(Geodesic, SymmetricMinimumPicksTheNearestSymmetry) {
+  // 180-degree symmetry about z: R_gt Rz(pi) is as good as R_gt.
+  std::mt19937 rng(9);
+  const Eigen::Matrix3d Rgt = randomRotation(rng);
+  const Eigen::Matrix3d Rz = geometry::rotationFromAxisAngle(Eigen::Vector3d(Eigen::Vector3d::UnitZ()), M_PI);
+  const Eigen::Matrix3d Rpred = Rgt * Rz * geometry::rotationFromAxisAngle(Eigen::Vector3d(Eigen::Vector3d::UnitX()), 0.1);
+  auto sym = torch::stack({toTensor(Eigen::Matrix3d::Identity()), toTensor(Rz)}).unsqueeze(0);
+  const double with = rotationLoss(toTensor(Rpred).unsqueeze(0), toTensor(Rgt).unsqueeze(0), sym).item<double>();
+  const double without = rotationLoss(toTensor(Rpred).unsqueeze(0), toTensor(Rgt).unsqueeze(0), sym.index({torch::indexing::Slice(), torch::indexing::Slice(0, 1)})).item<double>();
+  EXPECT_NEAR(with, 0.1, 1e-6);
+  EXPECT_GT(without, 2.5);
+}
+
+// ------------------------------------------------------------------------------------------------ assigner
+
+namespace {
+
+// Anchors on a 10 x 10 grid of pixel centres 0.5 .. 9.5 (stride 1).
+torch::Tensor gridAnchors() {
+  std::vector<float> v;
+  for (int y = 0; y < 10; ++y)
+    for (int x = 0; x < 10; ++x) {
+      v.push_back(x + 0.5f);
+      v.push_back(y + 0.5f);
+    }
+  return torch::tensor(v).view({100, 2});
+}
+
+int anchorAt(int x, int y) { return y * 10 + x; }
+
+}  // namespace
+
+TEST(Assigner, PositivesAreInsideTheBoxAndTheBestAlignedGetsItsIoU) {
+  const auto anchors = gridAnchors();
+  const auto gt = torch::tensor({2.0f, 2.0f, 6.0f, 6.0f}).view({1, 1, 4});  // 16 anchor centres inside
+  // Every anchor predicts a box overlapping the GT a little, except (3, 3), which predicts it exactly.
+  auto pd_boxes = torch::tensor({3.0f, 3.0f, 7.0f, 7.0f}).repeat({1, 100, 1});
+  pd_boxes[0][anchorAt(3, 3)] = torch::tensor({2.0f, 2.0f, 6.0f, 6.0f});
+  pd_boxes[0][anchorAt(4, 3)] = torch::tensor({2.5f, 2.0f, 6.0f, 6.0f});
+  const auto scores = torch::full({1, 100, 1}, 0.5f);
+  AssignerOptions o;
+  o.topk = 10;
+  const Assignment a = taskAlignedAssign(scores, pd_boxes, anchors, torch::zeros({1, 1, 1}, torch::kLong), gt, torch::ones({1, 1, 1}), o);
+  const auto fg = a.fg_mask[0];
+  EXPECT_EQ(fg.sum().item<int>(), 10);  // top-k of the 16 inside
+  for (int y = 0; y < 10; ++y)
+    for (int x = 0; x < 10; ++x) {
+      const bool inside = x >= 2 && x < 6 && y >= 2 && y < 6;
+      if (!inside) EXPECT_FALSE(fg[anchorAt(x, y)].item<bool>()) << x << "," << y;
+    }
+  EXPECT_TRUE(fg[anchorAt(3, 3)].item<bool>());
+  EXPECT_TRUE(fg[anchorAt(4, 3)].item<bool>());
+  // Target score = alignment normalised so the best anchor gets its IoU (1 here); the second gets less.
+  EXPECT_NEAR(a.target_scores[0][anchorAt(3, 3)][0].item<float>(), 1.0f, 1e-4);
+  const float second = a.target_scores[0][anchorAt(4, 3)][0].item<float>();
+  EXPECT_GT(second, 0.0f);
+  EXPECT_LT(second, 1.0f);
+  // Hand value: align = s^0.5 IoU^6; normalised by max align (IoU 1), times max IoU (1) -> IoU^6 (CIoU here: the
+  // boxes share the centre row, so the CIoU terms are small but not zero).
+  const float ciou_val = ciou(torch::tensor({2.5f, 2.0f, 6.0f, 6.0f}), torch::tensor({2.0f, 2.0f, 6.0f, 6.0f})).item<float>();
+  EXPECT_NEAR(second, std::pow(ciou_val, 6.0f), 1e-4);
+  EXPECT_TRUE(torch::allclose(a.target_boxes[0][anchorAt(3, 3)], gt[0][0]));
+}
+
+TEST(Assigner, TopKLimitsPositives) {
+  const auto anchors = gridAnchors();
+  const auto gt = torch::tensor({0.0f, 0.0f, 10.0f, 10.0f}).view({1, 1, 4});
+  const auto pd = torch::tensor({0.0f, 0.0f, 10.0f, 10.0f}).repeat({1, 100, 1});
+  auto scores = torch::full({1, 100, 1}, 0.1f);
+  scores[0][7][0] = 0.9f;
+  scores[0][42][0] = 0.8f;
+  AssignerOptions o;
+  o.topk = 2;
+  const Assignment a = taskAlignedAssign(scores, pd, anchors, torch::zeros({1, 1, 1}, torch::kLong), gt, torch::ones({1, 1, 1}), o);
+  EXPECT_EQ(a.fg_mask.sum().item<int>(), 2);
+  EXPECT_TRUE(a.fg_mask[0][7].item<bool>());
+  EXPECT_TRUE(a.fg_mask[0][42].item<bool>());
+}
+
+TEST(Assigner, SharedAnchorGoesToTheHigherIoU) {
+  const auto anchors = gridAnchors();
+  // Two overlapping GTs; anchor (4, 4) is inside both and predicts a box close to GT 1.
+  const auto gt = torch::tensor({0.0f, 0.0f, 6.0f, 6.0f, 3.0f, 3.0f, 9.0f, 9.0f}).view({1, 2, 4});
+  auto pd = torch::tensor({3.0f, 3.0f, 9.0f, 9.0f}).repeat({1, 100, 1});
+  pd[0][anchorAt(4, 4)] = torch::tensor({2.8f, 2.8f, 9.0f, 9.0f});
+  const auto scores = torch::full({1, 100, 1}, 0.5f);
+  AssignerOptions o;
+  o.topk = 100;
+  const Assignment a = taskAlignedAssign(scores, pd, anchors, torch::zeros({1, 2, 1}, torch::kLong), gt, torch::ones({1, 2, 1}), o);
+  ASSERT_TRUE(a.fg_mask[0][anchorAt(4, 4)].item<bool>());
+  EXPECT_EQ(a.target_gt_idx[0][anchorAt(4, 4)].item<std::int64_t>(), 1);
+  // Anchor (1, 1) is only inside GT 0.
+  if (a.fg_mask[0][anchorAt(1, 1)].item<bool>()) EXPECT_EQ(a.target_gt_idx[0][anchorAt(1, 1)].item<std::int64_t>(), 0);
+}
+
+TEST(Assigner, PaddingAndEmptyImagesHaveNoPositives) {
+  const auto anchors = gridAnchors();
+  const auto scores = torch::full({2, 100, 1}, 0.5f);
+  const auto pd = torch::tensor({2.0f, 2.0f, 6.0f, 6.0f}).repeat({2, 100, 1});
+  const auto gt = torch::tensor({2.0f, 2.0f, 6.0f, 6.0f}).repeat({2, 1, 1});
+  auto mask = torch::ones({2, 1, 1});
+  mask[1][0][0] = 0;  // image 1: the GT row is padding
+  const Assignment a = taskAlignedAssign(scores, pd, anchors, torch::zeros({2, 1, 1}, torch::kLong), gt, mask);
+  EXPECT_GT(a.fg_mask[0].sum().item<int>(), 0);
+  EXPECT_EQ(a.fg_mask[1].sum().item<int>(), 0);
+  const Assignment e = taskAlignedAssign(scores, pd, anchors, torch::zeros({2, 0, 1}, torch::kLong), torch::zeros({2, 0, 4}), torch::zeros({2, 0, 1}));
+  EXPECT_EQ(e.fg_mask.sum().item<int>(), 0);
+}
+
+// ------------------------------------------------------------------------------------------------ decoding
+
+TEST(Decode, PoseIsInvariantUnderLetterboxAndResize) {
+  std::mt19937 rng(11);
+  const auto cam = geometry::PinholeCamera::fromIntrinsics(572.4, 573.6, 325.3, 242.0, 640, 480);
+  geometry::Pose pose;
+  pose.R_m2c = randomRotation(rng);
+  pose.t_m2c = {0.05, -0.03, 0.8};
+  const geometry::DepthRange depth{0.4, 1.2};
+  const double sigma = depth.sigma(pose.t_m2c.z());
+  ObjectTable objects;
+  objects.objects.push_back({});
+  objects.objects[0].obj_id = 3;
+  for (int side : {640, 320, 256, 416, 1024}) {
+    const auto lb = geometry::Letterbox::compute(cam.width, cam.height, side, side);
+    const geometry::PinholeCamera cam_lb = lb.apply(cam);
+    const Eigen::Vector2d centre_lb = lb.forward(cam.project(pose.t_m2c));
+    // Direct: K folded with the letterbox.
+    const geometry::Pose p = decodePose(pose.R_m2c * 1.7, sigma, centre_lb, cam_lb, depth);
+    EXPECT_LT((p.t_m2c - pose.t_m2c).norm(), 1e-9) << side;
+    EXPECT_LT((p.R_m2c - pose.R_m2c).norm(), 1e-9);
+    // Through decode(): one anchor whose raw outputs encode this pose at stride 8.
+    HeadOutput out;
+    const float stride = 8.0f;
+    const Eigen::Vector2d a(std::floor(centre_lb.x() / stride) + 0.5, std::floor(centre_lb.y() / stride) + 0.5);
+    out.anchors = torch::tensor({static_cast<float>(a.x()), static_cast<float>(a.y())}).view({1, 2});
+    out.strides = torch::full({1, 1}, stride);
+    out.box = torch::zeros({1, 1, 64});
+    out.cls = torch::full({1, 1, 1}, 5.0f);
+    std::vector<float> r9;
+    for (int i = 0; i < 9; ++i) r9.push_back(static_cast<float>(pose.R_m2c(i / 3, i % 3)));
+    out.rot = torch::tensor(r9).view({1, 1, 9});
+    out.depth = torch::full({1, 1, 1}, static_cast<float>(std::log(sigma / (1 - sigma))));
+    auto kp = torch::zeros({1, 1, 27});
+    kp[0][0][8 * 3 + 0] = static_cast<float>((centre_lb.x() / stride - (a.x() - 0.5)) / 2);
+    kp[0][0][8 * 3 + 1] = static_cast<float>((centre_lb.y() / stride - (a.y() - 0.5)) / 2);
+    out.kp = kp;
+    DecodeOptions o;
+    o.depth = depth;
+    const auto dets = decode(out, {lb}, {cam}, objects, o);
+    ASSERT_EQ(dets.size(), 1u);
+    ASSERT_EQ(dets[0].size(), 1u);
+    EXPECT_EQ(dets[0][0].obj_id, 3);
+    EXPECT_LT((dets[0][0].pose.t_m2c - pose.t_m2c).norm(), 2e-5) << side;  // float outputs
+    EXPECT_LT((dets[0][0].pose.R_m2c - pose.R_m2c).norm(), 1e-5);
+    const Eigen::Vector2d c = dets[0][0].keypoints[8].head<2>();
+    EXPECT_LT((c - cam.project(pose.t_m2c)).norm(), 1e-3) << side;  // keypoints come back in original pixels
+  }
+}
+
+// ------------------------------------------------------------------------------------------------ network
+
+TEST(Network, MatchesUltralyticsYolo11Counts) {
+  // Ultralytics' YOLO11n backbone+neck layer parameter counts (its model summary), then our 6D head.
+  const ModelSpec spec = loadModelSpec("yk6d11n", 1).take();
+  Yk6dNet net(spec);
+  const std::string d = net->describe();
+  for (const char* p : {" 464 ", " 4672 ", " 6640 ", " 36992 ", " 26080 ", " 147712 ", " 87040 ", " 295424 ", " 346112 ", " 164608 ",
+                        " 249728 ", " 111296 ", " 32096 ", " 86720 ", " 378880 "})
+    EXPECT_NE(d.find(p), std::string::npos) << p << "\n" << d;
+  const ModelSummary s = summarize(net, 640);
+  EXPECT_NEAR(static_cast<double>(s.parameters), 2.85e6, 0.03e6);  // the paper: 2.85 M
+  EXPECT_NEAR(s.gflops, 7.3, 0.15);                                   // the paper: 7.3 GFLOPs
+  // Output shapes at 256: 32x32 + 16x16 + 8x8 anchors.
+  const HeadOutput o = net->forward(torch::zeros({2, 3, 256, 256}));
+  EXPECT_EQ(o.box.sizes(), (std::vector<std::int64_t>{2, 1344, 64}));
+  EXPECT_EQ(o.rot.sizes(), (std::vector<std::int64_t>{2, 1344, 9}));
+  EXPECT_EQ(o.kp.sizes(), (std::vector<std::int64_t>{2, 1344, 27}));
+  EXPECT_EQ(o.depth.sizes(), (std::vector<std::int64_t>{2, 1344, 1}));
+  // The no-keypoint ablation has no keypoint output and fewer parameters.
+  Yk6dNet nokp(loadModelSpec("yk6d11n", 1, "", /*keypoints=*/0).take());
+  EXPECT_FALSE(nokp->forward(torch::zeros({1, 3, 64, 64})).kp.defined());
+  EXPECT_LT(summarize(nokp, 64).parameters, s.parameters);
+}
+
+TEST(Network, BadConfigsAreErrors) {
+  const fs::path dir = tempDir("cfg");
+  EXPECT_FALSE(loadModelSpec((dir / "none.yaml").string()).ok());
+  std::ofstream(dir / "bad.yaml") << "nc: 1\nbackbone: [[-1, 1, Conv, [16, 3, 2]]]\nhead: [[-1, 1, Frobnicate, [1]]]\n";
+  auto spec = loadModelSpec((dir / "bad.yaml").string());
+  ASSERT_TRUE(spec.ok()) << spec.error();
+  try {
+    Yk6dNet net(spec.value());
+    FAIL() << "an unknown module must throw";
+  } catch (const Failure& f) {
+    EXPECT_NE(std::string(f.what()).find("Frobnicate"), std::string::npos);
+  }
+  auto noscale = loadModelSpec("yk6d11", 1, "q");
+  ASSERT_FALSE(noscale.ok());
+  EXPECT_NE(noscale.error().find("scale 'q'"), std::string::npos);
+}
+
+// ------------------------------------------------------------------------------------------------ training
+
+namespace {
+
+// A small, fast training config: 128 px images of woodToy near the camera, no distractors.
+TrainConfig smallConfig(const fs::path& project, std::vector<std::string> extra) {
+  std::vector<std::string> o = {"imgsz=128", "batch=4", "val_images=4", "threads=2", "workers=1", "project=" + project.string(),
+                                "warmup_epochs=0", "gen.width=160", "gen.height=120", "gen.fx=143.1", "gen.fy=143.4", "gen.cx=80.1",
+                                "gen.cy=60.0", "gen.d_min=0.3", "gen.d_max=0.5", "gen.distractors_per_image=0", "gen.renderers=1"};
+  o.insert(o.end(), extra.begin(), extra.end());
+  return loadTrainConfig("", o).take();
+}
+
+}  // namespace
+
+TEST(Train, ResumeReproducesTheUninterruptedRun) {
+  const fs::path dir = tempDir("resume");
+  const auto full = train(smallConfig(dir, {"epochs=3", "epoch_images=8", "name=full"})).take();
+  ASSERT_EQ(full.epoch_losses.size(), 3u);
+  const auto part = train(smallConfig(dir, {"epochs=3", "epoch_images=8", "name=part", "time=0.0001"})).take();
+  ASSERT_EQ(part.epoch_losses.size(), 1u);  // stopped by the time limit after epoch 1, checkpoint kept
+  EXPECT_DOUBLE_EQ(part.epoch_losses[0], full.epoch_losses[0]);
+  const auto resumed = resumeTraining((fs::path(part.run_dir) / "weights" / "last.pt").string(), {"time=0"}).take();
+  ASSERT_EQ(resumed.epoch_losses.size(), 2u);
+  EXPECT_NEAR(resumed.epoch_losses[0], full.epoch_losses[1], 1e-6 * std::abs(full.epoch_losses[1]));
+  EXPECT_NEAR(resumed.epoch_losses[1], full.epoch_losses[2], 1e-6 * std::abs(full.epoch_losses[2]));
+  EXPECT_EQ(resumed.run_dir, part.run_dir);
+  for (const char* f : {"args.yaml", "results.csv", "results.png", "weights/last.pt", "weights/best.pt", "val_pred.jpg"})
+    EXPECT_TRUE(fs::exists(fs::path(full.run_dir) / f)) << f;
+}
+
+TEST(Train, OverfitsAFixedSet) {
+  const fs::path dir = tempDir("overfit");
+  const auto r = train(smallConfig(dir, {"epochs=25", "epoch_images=48", "train_images=4", "val_set=train", "ema=false", "lr0=0.002",
+                                         "gen.hsv_h=0", "gen.hsv_s=0", "gen.hsv_v=0", "gen.noise_std=0", "gen.blur_prob=0", "name=fit"}))
+                     .take();
+  ASSERT_EQ(r.epoch_losses.size(), 25u);
+  EXPECT_LT(r.epoch_losses.back(), r.epoch_losses.front() / 10.0) << r.epoch_losses.front() << " -> " << r.epoch_losses.back();
+  EXPECT_GE(r.add_s_01d, 0.75);          // 3 of the 4 poses within 0.1 d
+  EXPECT_LT(r.rot_err_med_deg, 10.0);
+}
+
+TEST(Train, NonFiniteLossStopsWithACheckpoint) {
+  const fs::path dir = tempDir("nan");
+  ::setenv("YK6D_FAULT_NAN_LOSS_AT", "3", 1);
+  auto r = train(smallConfig(dir, {"epochs=2", "epoch_images=8", "name=nan"}));
+  ::unsetenv("YK6D_FAULT_NAN_LOSS_AT");
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.error().find("non-finite loss at iteration 3"), std::string::npos) << r.error();
+  const fs::path last = dir / "nan" / "weights" / "last.pt";
+  ASSERT_TRUE(fs::exists(last));
+  EXPECT_NE(r.error().find(last.string()), std::string::npos);
+  auto meta = readCheckpointMeta(last.string());
+  ASSERT_TRUE(meta.ok()) << meta.error();
+  EXPECT_EQ(meta.value().iteration, 3);  // the weights before the bad step
+  auto net = loadNet(last.string());
+  ASSERT_TRUE(net.ok()) << net.error();
+  for (const auto& p : net.value().net->parameters()) ASSERT_TRUE(p.isfinite().all().item<bool>());
+}
+
+TEST(Train, WeightsThatDoNotMatchTheConfigAreAnError) {
+  const fs::path dir = tempDir("mismatch");
+  const auto r = train(smallConfig(dir, {"epochs=1", "epoch_images=4", "name=m"})).take();
+  const std::string best = (fs::path(r.run_dir) / "weights" / "best.pt").string();
+  ASSERT_TRUE(loadNet(best).ok());
+  auto bad = loadNet(best, "yk6d11s");
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.error().find("do not match"), std::string::npos) << bad.error();
+  EXPECT_NE(bad.error().find(best), std::string::npos);
+  std::ofstream(dir / "junk.pt") << "not a checkpoint";
+  auto junk = loadNet((dir / "junk.pt").string());
+  ASSERT_FALSE(junk.ok());
+  EXPECT_NE(junk.error().find("junk.pt"), std::string::npos);
+  EXPECT_FALSE(loadTrainConfig("", {"imgsz=100"}).ok());
+  EXPECT_FALSE(loadTrainConfig("", {"nonsense=1"}).ok());
+  EXPECT_FALSE(loadTrainConfig("", {"optimizer=Lion"}).ok());
+}
