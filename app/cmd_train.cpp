@@ -1,6 +1,8 @@
 // yk6d train / predict, `info --model` and the network half of `eval --weights` (every LibTorch use of the CLI).
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
+#include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -94,6 +96,48 @@ std::string predictToCsv(const std::string& weights, const std::string& data, co
   const std::string csv = (fs::path(out_dir) / "results.csv").string();
   trainer::writeBopResultsCsv(csv, est).take();
   return csv;
+}
+
+void registerBenchNetwork(CLI::App& bench) {
+  auto* cmd = bench.add_subcommand("infer", "Network forward pass (inference) ms and images/s on the CPU");
+  struct Opts {
+    std::string model = "yk6d11n";
+    int imgsz = 640, batch = 1, iters = 20, threads = 0;
+    bool json = false;
+  };
+  auto o = std::make_shared<Opts>();
+  cmd->add_option("--model", o->model, "Network config")->capture_default_str();
+  cmd->add_option("--imgsz", o->imgsz, "Input side")->capture_default_str();
+  cmd->add_option("--batch", o->batch, "Images per forward pass")->capture_default_str()->check(CLI::Range(1, 256));
+  cmd->add_option("--iters", o->iters, "Timed passes (after 3 warm-up passes)")->capture_default_str()->check(CLI::Range(1, 100000));
+  cmd->add_option("--threads", o->threads, "LibTorch threads (0 = cores)")->capture_default_str();
+  cmd->add_flag("--json", o->json, "Print JSON only");
+  cmd->callback([o]() {
+    if (o->imgsz < 64 || o->imgsz % 32) throw Failure("--imgsz must be a multiple of 32, at least 64");
+    trainer::setTorchThreads(o->threads);
+    trainer::Yk6dNet net(trainer::loadModelSpec(o->model, 1).take());
+    net->eval();
+    torch::NoGradGuard ng;
+    const auto x = torch::rand({o->batch, 3, o->imgsz, o->imgsz});
+    for (int i = 0; i < 3; ++i) net->forward(x);
+    std::vector<double> ms;
+    for (int i = 0; i < o->iters; ++i) {
+      const auto t0 = std::chrono::steady_clock::now();
+      const auto out = net->forward(x);
+      (void)out.box.sum().item<float>();
+      ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    }
+    std::sort(ms.begin(), ms.end());
+    const double med = ms[ms.size() / 2];
+    nlohmann::json j{{"model", o->model}, {"imgsz", o->imgsz}, {"batch", o->batch}, {"threads", at::get_num_threads()},
+                     {"ms_per_pass_median", med}, {"ms_per_pass_min", ms.front()}, {"images_per_s", 1000.0 * o->batch / med}};
+    if (o->json) {
+      std::cout << j.dump(2) << "\n";
+      return;
+    }
+    std::printf("infer %s %dx%d batch %d, %d threads: %.1f ms per pass (median of %d), %.1f images/s\n", o->model.c_str(), o->imgsz, o->imgsz,
+                o->batch, at::get_num_threads(), med, o->iters, 1000.0 * o->batch / med);
+  });
 }
 
 void registerTrain(CLI::App& app) {

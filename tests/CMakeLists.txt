@@ -50,3 +50,5 @@ target_link_libraries(test_viz_plot PRIVATE yk6d_viz opencv_core)
 # trainer: SVD head, geodesic loss, assignment, decoding, network counts, resume, overfit, bad input (LibTorch).
 yk6d_add_test(test_trainer test_trainer.cpp)
 target_link_libraries(test_trainer PRIVATE yk6d_trainer yk6d_geometry)
+add_test(NAME cli_train_test COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_train_test.sh $<TARGET_FILE:yk6d>)
+set_tests_properties(cli_train_test PROPERTIES TIMEOUT 600)

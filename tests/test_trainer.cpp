@@ -184,7 +184,9 @@ TEST(Assigner, PositivesAreInsideTheBoxAndTheBestAlignedGetsItsIoU) {
   for (int y = 0; y < 10; ++y)
     for (int x = 0; x < 10; ++x) {
       const bool inside = x >= 2 && x < 6 && y >= 2 && y < 6;
-      if (!inside) EXPECT_FALSE(fg[anchorAt(x, y)].item<bool>()) << x << "," << y;
+      if (!inside) {
+        EXPECT_FALSE(fg[anchorAt(x, y)].item<bool>()) << x << "," << y;
+      }
     }
   EXPECT_TRUE(fg[anchorAt(3, 3)].item<bool>());
   EXPECT_TRUE(fg[anchorAt(4, 3)].item<bool>());
@@ -228,7 +230,9 @@ TEST(Assigner, SharedAnchorGoesToTheHigherIoU) {
   ASSERT_TRUE(a.fg_mask[0][anchorAt(4, 4)].item<bool>());
   EXPECT_EQ(a.target_gt_idx[0][anchorAt(4, 4)].item<std::int64_t>(), 1);
   // Anchor (1, 1) is only inside GT 0.
-  if (a.fg_mask[0][anchorAt(1, 1)].item<bool>()) EXPECT_EQ(a.target_gt_idx[0][anchorAt(1, 1)].item<std::int64_t>(), 0);
+  if (a.fg_mask[0][anchorAt(1, 1)].item<bool>()) {
+    EXPECT_EQ(a.target_gt_idx[0][anchorAt(1, 1)].item<std::int64_t>(), 0);
+  }
 }
 
 TEST(Assigner, PaddingAndEmptyImagesHaveNoPositives) {

@@ -1,6 +1,7 @@
 // Decoding (poses, NMS) and running a trained network on BOP splits and image files.
 #include "yk6d/trainer/infer.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -121,6 +122,17 @@ std::vector<std::vector<Detection>> decode(const HeadOutput& out, const std::vec
   return result;
 }
 
+std::vector<Detection> detectionsToDraw(const std::vector<Detection>& dets, double conf) {
+  std::vector<Detection> out;
+  std::vector<int> seen;
+  for (const auto& d : dets) {  // sorted by score
+    const bool first = std::find(seen.begin(), seen.end(), d.cls) == seen.end();
+    if (first) seen.push_back(d.cls);
+    if (first || d.score >= conf) out.push_back(d);
+  }
+  return out;
+}
+
 // ------------------------------------------------------------------------------------------------ running
 
 namespace {
@@ -223,7 +235,7 @@ Result<std::vector<PoseEstimate>> predictBop(LoadedNet& net, const std::string& 
           const int c = net.meta.objects.classOf(g.obj_id);
           if (c >= 0) viz::drawBox3d(img, group[j].cam, g.pose, net.meta.objects.objects[static_cast<size_t>(c)].box, {0, 200, 0}, 1);
         }
-        drawDetections(img, group[j].cam, dets[j], net.meta.objects);
+        drawDetections(img, group[j].cam, detectionsToDraw(dets[j], 0.25), net.meta.objects);
         char name[64];
         std::snprintf(name, sizeof name, "%06d_%06d.jpg", group[j].scene_id, group[j].im_id);
         cv::imwrite((fs::path(opts.overlay_dir) / name).string(), img);

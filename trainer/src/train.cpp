@@ -516,7 +516,7 @@ cv::Mat overlayMosaic(const std::vector<generator::Sample>& val, const std::vect
       const int c = objects.classOf(gt.obj_id);
       if (c >= 0) viz::drawBox3d(img, val[static_cast<size_t>(i)].camera, gt.pose, objects.objects[static_cast<size_t>(c)].box, {0, 200, 0}, 1);
     }
-    for (const auto& d : dets[static_cast<size_t>(i)]) {
+    for (const auto& d : detectionsToDraw(dets[static_cast<size_t>(i)], 0.25)) {
       viz::drawBox3d(img, val[static_cast<size_t>(i)].camera, d.pose, objects.objects[static_cast<size_t>(d.cls)].box, {255, 0, 255}, 2);
       char buf[64];
       std::snprintf(buf, sizeof buf, "%s %.2f", objects.objects[static_cast<size_t>(d.cls)].name.c_str(), d.score);
@@ -704,6 +704,10 @@ Result<TrainResult> runTraining(const TrainConfig& cfg, const std::string& resum
   fs::create_directories(run / "weights", ec);
   if (ec) return makeError(meta.run_dir, "cannot create run folder: " + ec.message());
   if (auto r = writeFileAtomic((run / "args.yaml").string(), cfg.yaml()); !r) return Error{r.error()};
+  // The untrained network, as a baseline for `yk6d eval --weights weights/init.pt`.
+  if (resume_from.empty()) {
+    if (auto r = saveCheckpoint((run / "weights" / "init.pt").string(), meta, net, nullptr, nullptr); !r) return Error{r.error()};
+  }
 
   const int epochs = cfg.integer("epochs"), batch = cfg.integer("batch");
   const std::int64_t ipe = (cfg.integer("epoch_images") + batch - 1) / batch;  // iterations per epoch
@@ -876,7 +880,12 @@ Result<TrainResult> train(const TrainConfig& cfg) {
 Result<TrainResult> resumeTraining(const std::string& last_pt, const std::vector<std::string>& overrides) {
   auto meta = readCheckpointMeta(last_pt);
   if (!meta) return Error{meta.error()};
-  if (meta.value().train_args.empty()) return makeError(last_pt, "not a training checkpoint (no training arguments; resume from weights/last.pt)");
+  {
+    auto ar = openArchive(last_pt);
+    torch::serialize::InputArchive oa;
+    if (!ar || !ar.value().try_read("optimizer", oa))
+      return makeError(last_pt, "has no optimiser state (best.pt and init.pt keep only weights): resume from weights/last.pt");
+  }
   TrainConfig cfg;
   if (auto r = mergeYaml(cfg, kTrainYaml, "configs/train.yaml", true); !r) return Error{r.error()};
   cfg.gen_overrides.clear();

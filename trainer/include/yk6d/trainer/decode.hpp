@@ -42,4 +42,7 @@ std::vector<std::vector<Detection>> decode(const HeadOutput& out, const std::vec
                                            const std::vector<geometry::PinholeCamera>& cameras, const ObjectTable& objects,
                                            const DecodeOptions& opts);
 
+// What an overlay shows: the best detection of each object, and any other with score >= conf.
+std::vector<Detection> detectionsToDraw(const std::vector<Detection>& dets, double conf);
+
 }  // namespace yk6d::trainer

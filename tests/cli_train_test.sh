@@ -1,0 +1,88 @@
+#!/usr/bin/env bash
+# CLI of the network: `info --model` figures, a tiny train -> eval --weights -> predict round trip, and bad
+# input (exit 2 and one stderr line naming the file or value): unknown keys, bad values, missing or foreign
+# weights, weights that do not match the model config, a bad camera, an object id with no model, a NaN loss.
+# Usage: cli_train_test.sh /path/to/yk6d      (bash, grep, awk only)
+set -u
+YK6D=${1:?usage: cli_train_test.sh /path/to/yk6d}
+TMP=$(mktemp -d "${TMPDIR:-/tmp}/yk6d_cli_train.XXXXXX")
+trap 'rm -rf "$TMP"' EXIT
+cd "$TMP"
+failures=0
+checks=0
+fail() { echo "FAIL: $*" >&2; failures=$((failures + 1)); }
+pass() { checks=$((checks + 1)); }
+in_range() { awk -v v="$1" -v lo="$2" -v hi="$3" 'BEGIN { exit !(v ~ /^-?[0-9.eE+-]+$/ && v + 0 >= lo && v + 0 <= hi) }'; }
+scalar() { tr -d ' \n' <"$2" | grep -o "\"$1\":[^,}]*" | head -n1 | sed 's/^"[^"]*"://'; }
+
+expect_error() {
+  local needle=$1
+  shift
+  "$YK6D" "$@" >"$TMP/out" 2>"$TMP/err"
+  local rc=$? lines
+  lines=$(awk 'END { print NR }' "$TMP/err")
+  if [[ $rc -ne 2 ]]; then fail "'yk6d $*' exited with $rc, expected 2 (stderr: $(cat "$TMP/err"))"
+  elif [[ "$lines" -ne 1 ]]; then fail "'yk6d $*' printed $lines stderr lines, expected 1: $(cat "$TMP/err")"
+  elif ! grep -qF -- "$needle" "$TMP/err"; then fail "'yk6d $*' error does not name '$needle': $(cat "$TMP/err")"
+  else pass; fi
+}
+
+# ---- info --model: the paper's 2.85 M parameters and 7.3 GFLOPs ----------------------------------------------
+"$YK6D" info --model yk6d11n --json >info.json 2>err || fail "info --model yk6d11n: $(cat err)"
+in_range "$(scalar parameters info.json)" 2800000 2900000 && pass || fail "parameters $(scalar parameters info.json)"
+in_range "$(scalar gflops info.json)" 7.1 7.5 && pass || fail "gflops $(scalar gflops info.json)"
+expect_error nosuchnet info --model nosuchnet
+expect_error "--imgsz" info --model yk6d11n --imgsz 100
+
+# ---- a tiny run: train, eval --weights, predict ------------------------------------------------------------
+gen=(gen.width=160 gen.height=120 gen.fx=143.1 gen.fy=143.4 gen.cx=80 gen.cy=60 gen.d_min=0.3 gen.d_max=0.5 gen.renderers=1)
+"$YK6D" train imgsz=64 batch=2 epochs=1 epoch_images=2 val_images=1 project=runs/train name=tiny "${gen[@]}" >out 2>err
+rc=$?
+[[ $rc -eq 0 ]] && pass || fail "tiny train exited $rc: $(tail -3 err)"
+for f in args.yaml results.csv results.png weights/init.pt weights/last.pt weights/best.pt; do
+  [[ -s runs/train/tiny/$f ]] && pass || fail "train did not write $f"
+done
+"$YK6D" generate --out data --count 3 --seed 5 width=160 height=120 fx=143.1 fy=143.4 cx=80 cy=60 d_min=0.3 d_max=0.5 renderers=1 >/dev/null 2>err ||
+  fail "generate: $(cat err)"
+"$YK6D" eval --weights runs/train/tiny/weights/best.pt --data data --project runs/eval --name e --json eval.json >out 2>err
+rc=$?
+[[ $rc -eq 0 ]] && pass || fail "eval --weights exited $rc: $(tail -3 err)"
+grep -q '^mean' out && pass || fail "eval --weights printed no mean row: $(cat out)"
+for k in add_s_01d proj2d_5px cm5deg5 rot_err_med_deg trans_err_med_mm; do
+  grep -q "\"$k\"" eval.json && pass || fail "eval.json has no $k"
+done
+[[ -s runs/eval/e/results.csv ]] && pass || fail "eval --weights wrote no results.csv"
+[[ $(ls runs/eval/e/overlays | wc -l) -eq 3 ]] && pass || fail "eval --weights: expected 3 overlays"
+# The CSV it wrote scores the same through --results.
+"$YK6D" eval --results runs/eval/e/results.csv --data data >out2 2>err || fail "eval --results on its CSV: $(cat err)"
+diff <(grep '^mean' out) <(grep '^mean' out2) >/dev/null && pass || fail "eval --weights and --results of its CSV differ"
+"$YK6D" predict --weights runs/train/tiny/weights/best.pt --camera data/camera.json --source data/train_synt/000000/rgb \
+  --project runs/predict --name p >out 2>err
+rc=$?
+[[ $rc -eq 0 ]] && pass || fail "predict exited $rc: $(cat err)"
+[[ -s runs/predict/p/predictions.json && $(ls runs/predict/p/*.jpg | wc -l) -eq 3 ]] && pass || fail "predict outputs missing"
+
+# ---- bad input -------------------------------------------------------------------------------------------------
+expect_error nonsense train nonsense=1
+expect_error imgsz train imgsz=100
+expect_error Lion train optimizer=Lion
+expect_error "$TMP/none.pt" eval --weights "$TMP/none.pt" --data data
+printf 'not a checkpoint' >junk.pt
+expect_error junk.pt eval --weights junk.pt --data data
+expect_error "do not match" eval --weights runs/train/tiny/weights/best.pt --model yk6d11s --data data
+expect_error "--camera" predict --weights runs/train/tiny/weights/best.pt --camera 1,2,3 --source data
+expect_error "$TMP/nofolder" predict --weights runs/train/tiny/weights/best.pt --camera data/camera.json --source "$TMP/nofolder"
+expect_error "best.pt" train --resume runs/train/tiny/weights/best.pt
+printf 'scene_id,im_id,obj_id,score,R,t,time\n0,0,99,1,1 0 0 0 1 0 0 0 1,0 0 500,0.1\n' >obj99.csv
+expect_error "object 99" eval --results obj99.csv --data data
+
+# A NaN loss: exit 2, the last line is the error naming the iteration and the checkpoint, which exists.
+YK6D_FAULT_NAN_LOSS_AT=0 "$YK6D" train imgsz=64 batch=2 epochs=1 epoch_images=2 val_images=1 project=runs/train name=nan "${gen[@]}" >out 2>err
+rc=$?
+last=$(tail -n1 err)
+[[ $rc -eq 2 ]] && pass || fail "NaN loss: exit $rc, expected 2"
+grep -q "non-finite loss at iteration 0" <<<"$last" && grep -qF "runs/train/nan/weights/last.pt" <<<"$last" && pass || fail "NaN loss error: $last"
+[[ -s runs/train/nan/weights/last.pt ]] && pass || fail "NaN loss: no checkpoint"
+
+if [[ $failures -ne 0 ]]; then echo "cli_train_test: $failures failed, $checks passed" >&2; exit 1; fi
+echo "cli_train_test: all $checks checks passed"
