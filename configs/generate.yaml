@@ -25,6 +25,8 @@ rotation: uniform              # uniform: Haar-uniform on SO(3); view_sphere: ca
 elevation_min: -90             # view_sphere: lowest camera elevation above the model's x-z plane
 elevation_max: 90              # view_sphere: highest camera elevation
 inplane_max: 180               # view_sphere: in-plane angle drawn from +- this
+azimuth_min: -180              # view_sphere: camera azimuth about the model's y axis (0 = on its +z side)
+azimuth_max: 180               #   narrow it for objects that arrive facing one way (and for near-symmetric ones)
 margin: 0.05                   # target centres stay inside the image by this fraction of its width/height
 distractor_d_min: 0.3          # distractor depth range (may be nearer than targets: occluders)
 distractor_d_max: 1.5

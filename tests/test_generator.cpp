@@ -5,7 +5,9 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <filesystem>
 #include <future>
 #include <fstream>
@@ -332,4 +334,42 @@ TEST(Generator, StreamReportsARenderErrorInsteadOfHanging) {
   const std::string err = result.get();
   EXPECT_NE(err.find("none of the 1 images can be decoded"), std::string::npos) << err;
   fs::remove_all(dir);
+}
+
+TEST(SceneSampler, ViewSphereKeepsAzimuthAndElevationInRange) {
+  // The camera direction in the model frame is -(row 2 of R_m2c) = (cos el sin az, sin el, cos el cos az).
+  auto viewAngles = [](const geometry::Pose& p) {
+    const Eigen::Vector3d d = -p.R_m2c.row(2).transpose();
+    return std::pair<double, double>{std::atan2(d.x(), d.z()) * 180 / M_PI, std::asin(std::clamp(d.y(), -1.0, 1.0)) * 180 / M_PI};
+  };
+  generator::GeneratorConfig cfg;
+  cfg.rotation = "view_sphere";
+  cfg.elevation_min = 10;
+  cfg.elevation_max = 80;
+  cfg.azimuth_min = -90;
+  cfg.azimuth_max = 90;
+  cfg.distractors_per_image = 0;
+  ASSERT_TRUE(cfg.validate().ok());
+  const generator::SceneSampler narrow(cfg, 1, 1, {});
+  double az_lo = 1e9, az_hi = -1e9;
+  for (std::uint64_t i = 0; i < 300; ++i) {
+    const auto [az, el] = viewAngles(narrow.sample(i * 7919 + 1).targets.at(0).pose);
+    EXPECT_GE(az, -90 - 1e-6);
+    EXPECT_LE(az, 90 + 1e-6);
+    EXPECT_GE(el, 10 - 1e-6);
+    EXPECT_LE(el, 80 + 1e-6);
+    az_lo = std::min(az_lo, az);
+    az_hi = std::max(az_hi, az);
+  }
+  EXPECT_LT(az_lo, -60);  // the whole range is used
+  EXPECT_GT(az_hi, 60);
+  cfg.azimuth_min = -180;
+  cfg.azimuth_max = 180;
+  const generator::SceneSampler full(cfg, 1, 1, {});
+  int behind = 0;
+  for (std::uint64_t i = 0; i < 300; ++i) behind += std::abs(viewAngles(full.sample(i * 7919 + 1).targets.at(0).pose).first) > 90;
+  EXPECT_GT(behind, 100);
+  cfg.azimuth_min = 100;
+  cfg.azimuth_max = 50;
+  EXPECT_FALSE(cfg.validate().ok());
 }

@@ -59,7 +59,7 @@ std::map<std::string, FieldRef> fields(GeneratorConfig& c) {
       {"fx", field(c.fx)}, {"fy", field(c.fy)}, {"cx", field(c.cx)}, {"cy", field(c.cy)}, {"k_jitter", field(c.k_jitter)},
       {"d_min", field(c.d_min)}, {"d_max", field(c.d_max)}, {"rotation", field(c.rotation)},
       {"elevation_min", field(c.elevation_min)}, {"elevation_max", field(c.elevation_max)},
-      {"inplane_max", field(c.inplane_max)}, {"margin", field(c.margin)}, {"distractor_d_min", field(c.distractor_d_min)},
+      {"inplane_max", field(c.inplane_max)}, {"azimuth_min", field(c.azimuth_min)}, {"azimuth_max", field(c.azimuth_max)}, {"margin", field(c.margin)}, {"distractor_d_min", field(c.distractor_d_min)},
       {"distractor_d_max", field(c.distractor_d_max)}, {"distractor_margin", field(c.distractor_margin)},
       {"distractor_size_min", field(c.distractor_size_min)}, {"distractor_size_max", field(c.distractor_size_max)},
       {"distractor_max_triangles", field(c.distractor_max_triangles)},
@@ -118,6 +118,7 @@ Result<bool> GeneratorConfig::validate() const {
   if (!(distractor_d_min > 0.02 && distractor_d_min < distractor_d_max)) return bad("distractor_d_min", "need 0.02 < distractor_d_min < distractor_d_max");
   if (rotation != "uniform" && rotation != "view_sphere") return bad("rotation", "must be uniform or view_sphere");
   if (!(elevation_min >= -90 && elevation_max <= 90 && elevation_min <= elevation_max)) return bad("elevation_min", "need -90 <= elevation_min <= elevation_max <= 90");
+  if (!(azimuth_min >= -180 && azimuth_max <= 180 && azimuth_min <= azimuth_max)) return bad("azimuth_min", "need -180 <= azimuth_min <= azimuth_max <= 180");
   if (!(margin >= 0 && margin < 0.5)) return bad("margin", "must be in [0, 0.5)");
   if (!(distractor_margin > -0.5 && distractor_margin < 0.5)) return bad("distractor_margin", "must be in (-0.5, 0.5)");
   if (!(distractor_size_min >= 0 && distractor_size_min <= distractor_size_max)) return bad("distractor_size_min", "need 0 <= min <= max (max 0 keeps real sizes)");

@@ -31,7 +31,7 @@ Eigen::Matrix3d SceneSampler::sampleRotation(std::mt19937_64& rng) const {
   if (cfg_.rotation == "view_sphere") {
     // Camera on a sphere around the object: azimuth uniform, elevation uniform in sin (area-uniform band),
     // looking at the origin, then rolled by the in-plane angle.
-    const double az = uniform(rng, -geometry::kPi, geometry::kPi);
+    const double az = uniform(rng, geometry::degToRad(cfg_.azimuth_min), geometry::degToRad(cfg_.azimuth_max));
     const double s0 = std::sin(geometry::degToRad(cfg_.elevation_min)), s1 = std::sin(geometry::degToRad(cfg_.elevation_max));
     const double el = std::asin(uniform(rng, s0, s1));
     // Direction from the object to the camera, in the model frame (y up as in most CAD files).

@@ -454,7 +454,7 @@ struct ScoredModel {
   double diameter = 0;
 };
 
-// Scores the best detection of each GT instance's object (by score); a miss counts as wrong (180 deg, inf).
+// Scores the best-scoring detection of each GT instance's object; a miss counts as wrong (180 deg, inf).
 ValMetrics scoreDetections(const std::vector<generator::Sample>& val, const std::vector<std::vector<Detection>>& dets,
                            const std::vector<ScoredModel>& models, const ObjectTable& objects, double visib_min) {
   ValMetrics m;
@@ -466,17 +466,10 @@ ValMetrics scoreDetections(const std::vector<generator::Sample>& val, const std:
       const int c = objects.classOf(gt.obj_id);
       if (c < 0 || gt.visib_fract < visib_min) continue;
       ++m.count;
-      // The highest-scoring unused detection of the object overlapping its box (dets are sorted by score).
+      // The highest-scoring unused detection of the object (dets are sorted by score), as `yk6d eval` scores.
       int best = -1;
-      const Eigen::Vector4d gt_box(gt.bbox_obj.x - 0.5, gt.bbox_obj.y - 0.5, gt.bbox_obj.x + gt.bbox_obj.w + 0.5, gt.bbox_obj.y + gt.bbox_obj.h + 0.5);
-      for (size_t k = 0; k < dets[i].size() && best < 0; ++k) {
-        if (used[k] || dets[i][k].cls != c) continue;
-        const auto& db = dets[i][k].box;
-        const double iw = std::max(0.0, std::min(db[2], gt_box[2]) - std::max(db[0], gt_box[0]));
-        const double ih = std::max(0.0, std::min(db[3], gt_box[3]) - std::max(db[1], gt_box[1]));
-        const double uni = (db[2] - db[0]) * (db[3] - db[1]) + (gt_box[2] - gt_box[0]) * (gt_box[3] - gt_box[1]) - iw * ih;
-        if (uni > 0 && iw * ih / uni >= 0.3) best = static_cast<int>(k);
-      }
+      for (size_t k = 0; k < dets[i].size() && best < 0; ++k)
+        if (!used[k] && dets[i][k].cls == c) best = static_cast<int>(k);
       const double best_err = best < 0 ? 1e18
                                         : geometry::addErrorSymmetric(models[static_cast<size_t>(c)].pts, dets[i][static_cast<size_t>(best)].pose,
                                                                       gt.pose, models[static_cast<size_t>(c)].sym);
@@ -486,7 +479,15 @@ ValMetrics scoreDetections(const std::vector<generator::Sample>& val, const std:
         continue;
       }
       used[static_cast<size_t>(best)] = true;
-      ++found;
+      {  // detected: that detection's box overlaps the visible box by IoU >= 0.5
+        const auto& db = dets[i][static_cast<size_t>(best)].box;
+        const auto& vb = gt.bbox_visib;
+        const Eigen::Vector4d g(vb.x - 0.5, vb.y - 0.5, vb.x + vb.w + 0.5, vb.y + vb.h + 0.5);
+        const double iw = std::max(0.0, std::min(db[2], g[2]) - std::max(db[0], g[0]));
+        const double ih = std::max(0.0, std::min(db[3], g[3]) - std::max(db[1], g[1]));
+        const double uni = (db[2] - db[0]) * (db[3] - db[1]) + (g[2] - g[0]) * (g[3] - g[1]) - iw * ih;
+        if (uni > 0 && iw * ih / uni >= 0.5) ++found;
+      }
       const auto& est = dets[i][static_cast<size_t>(best)].pose;
       const auto& sm = models[static_cast<size_t>(c)];
       add_ok += geometry::addCorrect(best_err, sm.diameter) ? 1 : 0;
@@ -566,7 +567,9 @@ Result<TrainResult> runTraining(const TrainConfig& cfg, const std::string& resum
   const int seed = cfg.integer("seed");
   torch::manual_seed(static_cast<std::uint64_t>(seed));
 
-  // --- generator (train stream) and a held-out validation set without augmentation
+  // --- generator (train stream) and a held-out validation set without augmentation.
+  // lavapipe starts a thread per core by default; the network needs the cores and the renderer keeps ahead on one.
+  ::setenv("LP_NUM_THREADS", "1", /*overwrite=*/0);
   auto gcfg = generator::loadConfig(cfg.str("generate"), cfg.gen_overrides);
   if (!gcfg) return Error{gcfg.error()};
   generator::GeneratorConfig gc = std::move(gcfg).take();
@@ -680,7 +683,7 @@ Result<TrainResult> runTraining(const TrainConfig& cfg, const std::string& resum
   meta.train_args = cfg.yaml();
   const std::string header =
       "epoch,time_s,train/box,train/cls,train/dfl,train/rot,train/depth,train/kp,train/kobj,train/loss,"
-      "metrics/add_s_01d,metrics/proj2d_5px,metrics/cm5deg5,metrics/rot_err_med_deg,metrics/trans_err_med_mm,metrics/recall,lr\n";
+      "metrics/add_s_01d,metrics/proj2d_5px,metrics/cm5deg5,metrics/rot_err_med_deg,metrics/trans_err_med_mm,metrics/det_iou50,lr\n";
   if (!resume_from.empty()) {
     auto m = readCheckpointMeta(resume_from);
     if (!m) return Error{m.error()};
@@ -835,7 +838,7 @@ Result<TrainResult> runTraining(const TrainConfig& cfg, const std::string& resum
     row << "," << epoch_loss << "," << vm.add_s_01d << "," << vm.proj2d_5px << "," << vm.cm5deg5 << "," << vm.rot_med << ","
         << vm.trans_med_mm << "," << vm.recall << "," << lrAt(meta.iteration) << "\n";
     meta.results_csv += row.str();
-    std::fprintf(stderr, "  val: ADD(-S) 0.1d %.3f  2D 5px %.3f  5cm5deg %.3f  rot med %.1f deg  trans med %s mm  found %.3f of %d\n", vm.add_s_01d,
+    std::fprintf(stderr, "  val: ADD(-S) 0.1d %.3f  2D 5px %.3f  5cm5deg %.3f  rot med %.1f deg  trans med %s mm  detected (IoU 0.5) %.3f of %d\n", vm.add_s_01d,
                  vm.proj2d_5px, vm.cm5deg5, vm.rot_med, vm.trans_med_mm >= 1e8 ? "inf" : std::to_string(static_cast<int>(std::lround(vm.trans_med_mm))).c_str(),
                  vm.recall, vm.count);
     const bool best = vm.fitness() > meta.best_fitness;

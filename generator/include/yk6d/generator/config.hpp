@@ -25,6 +25,7 @@ struct GeneratorConfig {
   double d_min = 0.4, d_max = 1.2;
   std::string rotation = "uniform";
   double elevation_min = -90, elevation_max = 90, inplane_max = 180;
+  double azimuth_min = -180, azimuth_max = 180;  // view_sphere: camera azimuth about the model's y axis (0 = +z side)
   double margin = 0.05;
   double distractor_d_min = 0.3, distractor_d_max = 1.5, distractor_margin = -0.1;
   double distractor_size_min = 0.05, distractor_size_max = 0.25;
