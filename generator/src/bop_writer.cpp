@@ -13,6 +13,7 @@
 #include <thread>
 #include <unistd.h>
 
+#include "yk6d/core/atomic_file.hpp"
 #include "yk6d/generator/bop.hpp"
 #include "yk6d/geometry/conventions.hpp"
 
@@ -26,31 +27,6 @@ namespace {
 constexpr const char* kRecordDir = ".yk6d_records";  // per-image label records of a scene still open
 constexpr double kMm = geometry::kMillimetresPerMetre;
 
-std::string tempName(const fs::path& p) {
-  std::ostringstream os;
-  os << p.string() << ".tmp." << ::getpid() << "." << std::this_thread::get_id();
-  return os.str();
-}
-
-Result<bool> writeFileAtomic(const fs::path& path, const void* data, size_t size) {
-  const std::string tmp = tempName(path);
-  FILE* f = std::fopen(tmp.c_str(), "wb");
-  if (!f) return makeError(path.string(), std::string("cannot write (") + std::strerror(errno) + ")");
-  const size_t n = std::fwrite(data, 1, size, f);
-  const int err_write = n == size ? 0 : errno;
-  const int rc = std::fclose(f);
-  if (n != size || rc != 0) {
-    std::remove(tmp.c_str());
-    return makeError(path.string(), std::string("write failed (") + std::strerror(err_write ? err_write : errno) + ")");
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::remove(tmp.c_str());
-    return makeError(path.string(), std::string("cannot rename into place (") + std::strerror(errno) + ")");
-  }
-  return true;
-}
-
-Result<bool> writeTextAtomic(const fs::path& path, const std::string& text) { return writeFileAtomic(path, text.data(), text.size()); }
 
 Result<bool> writeImageAtomic(const fs::path& path, const cv::Mat& img, const std::vector<int>& params) {
   std::vector<uchar> buf;

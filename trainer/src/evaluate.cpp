@@ -155,6 +155,12 @@ Result<EvalReport> evaluate(const std::string& dataset_dir, const std::vector<Po
     return &models.emplace(obj_id, std::move(om)).first->second;
   };
 
+  // An estimate of an object the dataset has no model of cannot be scored: say so rather than drop it.
+  for (const auto& e : estimates)
+    if (!infos->count(e.obj_id))
+      return makeError(models_dir, "models_info.json has no object " + std::to_string(e.obj_id) + " (obj_id of an estimate for scene " +
+                                       std::to_string(e.scene_id) + ", image " + std::to_string(e.im_id) + ")");
+
   // Estimates by (scene, image, object), best score first.
   std::map<std::tuple<int, int, int>, std::vector<const PoseEstimate*>> by_key;
   for (const auto& e : estimates) by_key[{e.scene_id, e.im_id, e.obj_id}].push_back(&e);

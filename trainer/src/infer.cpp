@@ -13,6 +13,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "yk6d/core/atomic_file.hpp"
 #include "yk6d/core/progress.hpp"
 #include "yk6d/generator/bop.hpp"
 #include "yk6d/geometry/so3.hpp"
@@ -137,6 +138,20 @@ std::vector<Detection> detectionsToDraw(const std::vector<Detection>& dets, doub
 
 namespace {
 
+// Input size and decoding settings for a run; creates its overlay folder.
+Result<std::pair<int, DecodeOptions>> prepareRun(const LoadedNet& net, const InferOptions& opts) {
+  const int imgsz = opts.imgsz > 0 ? opts.imgsz : net.meta.imgsz;
+  if (imgsz % 32 != 0 || imgsz < 64) return makeError("--imgsz must be a multiple of 32, at least 64");
+  DecodeOptions dopts = opts.decode;
+  dopts.depth = net.meta.depth;
+  if (!opts.overlay_dir.empty()) {
+    std::error_code ec;
+    fs::create_directories(opts.overlay_dir, ec);
+    if (ec) return makeError(opts.overlay_dir, "cannot create folder: " + ec.message());
+  }
+  return std::pair<int, DecodeOptions>{imgsz, dopts};
+}
+
 void drawDetections(cv::Mat& img, const geometry::PinholeCamera& cam, const std::vector<Detection>& dets, const ObjectTable& objects) {
   for (const auto& d : dets) {
     if (d.cls < 0 || d.cls >= static_cast<int>(objects.objects.size())) continue;
@@ -184,15 +199,9 @@ Result<std::vector<PoseEstimate>> predictBop(LoadedNet& net, const std::string& 
   if (!split_dir) return Error{split_dir.error()};
   auto reader = generator::bop::Reader::open(split_dir.value());
   if (!reader) return Error{reader.error()};
-  const int imgsz = opts.imgsz > 0 ? opts.imgsz : net.meta.imgsz;
-  if (imgsz % 32 != 0 || imgsz < 64) return makeError("--imgsz must be a multiple of 32, at least 64");
-  DecodeOptions dopts = opts.decode;
-  dopts.depth = net.meta.depth;
-  if (!opts.overlay_dir.empty()) {
-    std::error_code ec;
-    fs::create_directories(opts.overlay_dir, ec);
-    if (ec) return makeError(opts.overlay_dir, "cannot create folder: " + ec.message());
-  }
+  auto run = prepareRun(net, opts);
+  if (!run) return Error{run.error()};
+  const auto [imgsz, dopts] = run.value();
   std::vector<generator::bop::ImageGt> all;
   for (int sid : reader.value().sceneIds()) {
     auto s = reader.value().scene(sid);
@@ -250,15 +259,9 @@ Result<std::vector<PoseEstimate>> predictBop(LoadedNet& net, const std::string& 
 
 Result<std::vector<std::vector<Detection>>> predictImages(LoadedNet& net, const std::vector<std::string>& images,
                                                          const geometry::PinholeCamera& camera, const InferOptions& opts) {
-  const int imgsz = opts.imgsz > 0 ? opts.imgsz : net.meta.imgsz;
-  if (imgsz % 32 != 0 || imgsz < 64) return makeError("--imgsz must be a multiple of 32, at least 64");
-  DecodeOptions dopts = opts.decode;
-  dopts.depth = net.meta.depth;
-  if (!opts.overlay_dir.empty()) {
-    std::error_code ec;
-    fs::create_directories(opts.overlay_dir, ec);
-    if (ec) return makeError(opts.overlay_dir, "cannot create folder: " + ec.message());
-  }
+  auto run = prepareRun(net, opts);
+  if (!run) return Error{run.error()};
+  const auto [imgsz, dopts] = run.value();
   std::vector<std::vector<Detection>> all;
   for (const auto& path : images) {
     Pending p;
@@ -279,24 +282,16 @@ Result<std::vector<std::vector<Detection>>> predictImages(LoadedNet& net, const 
 }
 
 Result<bool> writeBopResultsCsv(const std::string& path, const std::vector<PoseEstimate>& estimates) {
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp);
-    out << "scene_id,im_id,obj_id,score,R,t,time\n" << std::setprecision(9);
-    for (const auto& e : estimates) {
-      out << e.scene_id << "," << e.im_id << "," << e.obj_id << "," << e.score << ",";
-      for (int i = 0; i < 9; ++i) out << (i ? " " : "") << e.pose.R_m2c(i / 3, i % 3);
-      out << ",";
-      for (int i = 0; i < 3; ++i) out << (i ? " " : "") << e.pose.t_m2c[i] * 1000.0;
-      out << "," << e.time_s << "\n";
-    }
-    out.close();
-    if (!out) return makeError(path, "cannot write results");
+  std::ostringstream out;
+  out << "scene_id,im_id,obj_id,score,R,t,time\n" << std::setprecision(9);
+  for (const auto& e : estimates) {
+    out << e.scene_id << "," << e.im_id << "," << e.obj_id << "," << e.score << ",";
+    for (int i = 0; i < 9; ++i) out << (i ? " " : "") << e.pose.R_m2c(i / 3, i % 3);
+    out << ",";
+    for (int i = 0; i < 3; ++i) out << (i ? " " : "") << e.pose.t_m2c[i] * 1000.0;
+    out << "," << e.time_s << "\n";
   }
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) return makeError(path, "cannot write results: " + ec.message());
-  return true;
+  return writeTextAtomic(path, out.str());
 }
 
 }  // namespace yk6d::trainer

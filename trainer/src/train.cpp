@@ -16,6 +16,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "train_yaml.hpp"
+#include "yk6d/core/atomic_file.hpp"
 #include "yk6d/core/progress.hpp"
 #include "yk6d/generator/generator.hpp"
 #include "yk6d/generator/pipeline.hpp"
@@ -539,20 +540,6 @@ cv::Mat overlayMosaic(const std::vector<generator::Sample>& val, const std::vect
   return mosaic;
 }
 
-Result<bool> writeFileAtomic(const std::string& path, const std::string& text) {
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary);
-    out << text;
-    out.close();
-    if (!out) return makeError(path, "cannot write");
-  }
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) return makeError(path, "cannot write: " + ec.message());
-  return true;
-}
-
 std::string newRunDir(const std::string& project, const std::string& name, bool exist_ok) {
   fs::path p = fs::path(project) / name;
   if (!exist_ok) {
@@ -706,7 +693,7 @@ Result<TrainResult> runTraining(const TrainConfig& cfg, const std::string& resum
   std::error_code ec;
   fs::create_directories(run / "weights", ec);
   if (ec) return makeError(meta.run_dir, "cannot create run folder: " + ec.message());
-  if (auto r = writeFileAtomic((run / "args.yaml").string(), cfg.yaml()); !r) return Error{r.error()};
+  if (auto r = writeTextAtomic(run / "args.yaml", cfg.yaml()); !r) return Error{r.error()};
   // The untrained network, as a baseline for `yk6d eval --weights weights/init.pt`.
   if (resume_from.empty()) {
     if (auto r = saveCheckpoint((run / "weights" / "init.pt").string(), meta, net, nullptr, nullptr); !r) return Error{r.error()};
@@ -843,7 +830,7 @@ Result<TrainResult> runTraining(const TrainConfig& cfg, const std::string& resum
                  vm.recall, vm.count);
     const bool best = vm.fitness() > meta.best_fitness;
     if (best) meta.best_fitness = vm.fitness();
-    if (auto r = writeFileAtomic((run / "results.csv").string(), meta.results_csv); !r) return Error{r.error()};
+    if (auto r = writeTextAtomic(run / "results.csv", meta.results_csv); !r) return Error{r.error()};
     if (auto r = saveCheckpoint((run / "weights" / "last.pt").string(), meta, net, &ema.net, opt.get()); !r) return Error{r.error()};
     if (best) {
       if (auto r = saveCheckpoint((run / "weights" / "best.pt").string(), meta, vnet, nullptr, nullptr); !r) return Error{r.error()};
