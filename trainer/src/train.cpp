@@ -828,7 +828,7 @@ Result<TrainResult> runTraining(const TrainConfig& cfg, const std::string& resum
     std::fprintf(stderr, "  val: ADD(-S) 0.1d %.3f  2D 5px %.3f  5cm5deg %.3f  rot med %.1f deg  trans med %s mm  detected (IoU 0.5) %.3f of %d\n", vm.add_s_01d,
                  vm.proj2d_5px, vm.cm5deg5, vm.rot_med, vm.trans_med_mm >= 1e8 ? "inf" : std::to_string(static_cast<int>(std::lround(vm.trans_med_mm))).c_str(),
                  vm.recall, vm.count);
-    const bool best = vm.fitness() > meta.best_fitness;
+    const bool best = val.empty() || vm.fitness() > meta.best_fitness;  // without validation, best = last
     if (best) meta.best_fitness = vm.fitness();
     if (auto r = writeTextAtomic(run / "results.csv", meta.results_csv); !r) return Error{r.error()};
     if (auto r = saveCheckpoint((run / "weights" / "last.pt").string(), meta, net, &ema.net, opt.get()); !r) return Error{r.error()};
