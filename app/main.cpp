@@ -40,7 +40,10 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "error: %s\n", e.what());
     return 2;
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "error: %s\n", e.what());
+    // Library exceptions (LibTorch's carry a backtrace) are cut to their first line: errors are one line.
+    std::string msg = e.what();
+    msg = msg.substr(0, msg.find('\n'));
+    std::fprintf(stderr, "error: %s\n", msg.c_str());
     return 2;
   }
   return 0;

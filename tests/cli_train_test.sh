@@ -33,6 +33,10 @@ in_range "$(scalar parameters info.json)" 2800000 2900000 && pass || fail "param
 in_range "$(scalar gflops info.json)" 7.1 7.5 && pass || fail "gflops $(scalar gflops info.json)"
 expect_error nosuchnet info --model nosuchnet
 expect_error "--imgsz" info --model yk6d11n --imgsz 100
+printf 'nc: 1\nbackbone:\n  - [-1, x, Conv, [16, 3, 2]]\nhead:\n  - [[0, 0, 0], 1, Pose6D, [nc]]\n' >badnet.yaml
+expect_error "$TMP/badnet.yaml" info --model "$TMP/badnet.yaml"
+printf 'nc: 1\nbackbone:\n  - [-1, 1, Conv, [16, 3, 2]]\nhead:\n  - [-1, 1, Frobnicate, [1]]\n' >unknown.yaml
+expect_error "Frobnicate" info --model "$TMP/unknown.yaml"
 
 # ---- a tiny run: train, eval --weights, predict ------------------------------------------------------------
 gen=(gen.width=160 gen.height=120 gen.fx=143.1 gen.fy=143.4 gen.cx=80 gen.cy=60 gen.d_min=0.3 gen.d_max=0.5 gen.renderers=1)

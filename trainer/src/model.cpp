@@ -378,18 +378,31 @@ Result<ModelSpec> loadModelSpec(const std::string& cfg, int nc, const std::strin
   std::stringstream ss;
   ss << in.rdbuf();
   const std::string name = unscaled + sc;
-  return parseModelSpec(ss.str(), name, sc, nc, keypoints);
+  auto spec = parseModelSpec(ss.str(), name, sc, nc, keypoints);
+  if (!spec) return makeError(path, spec.error());
+  spec.value().source = path;
+  return spec;
 }
 
 // ------------------------------------------------------------------------------------------------ network
 
 Yk6dNetImpl::Yk6dNetImpl(const ModelSpec& spec) : spec_(spec) {
+  try {
+    build();
+  } catch (const YAML::Exception& e) {
+    throw Failure((spec.source.empty() ? spec.name : spec.source) + ": " + e.what());
+  }
+}
+
+void Yk6dNetImpl::build() {
+  const ModelSpec& spec = spec_;
   const YAML::Node root = YAML::Load(spec.yaml_text);
   std::vector<YAML::Node> rows;
   for (const auto& n : root["backbone"]) rows.push_back(n);
   for (const auto& n : root["head"]) rows.push_back(n);
   std::vector<int> ch;  // output channels of each layer
-  auto fail = [&](size_t i, const std::string& what) { throw Failure(spec.name + ": layer " + std::to_string(i) + ": " + what); };
+  const std::string where = spec.source.empty() ? spec.name : spec.source;
+  auto fail = [&](size_t i, const std::string& what) { throw Failure(where + ": layer " + std::to_string(i) + ": " + what); };
   for (size_t i = 0; i < rows.size(); ++i) {
     const YAML::Node& row = rows[i];
     if (!row.IsSequence() || row.size() != 4) fail(i, "expected [from, repeats, module, args]");
@@ -459,7 +472,7 @@ Yk6dNetImpl::Yk6dNetImpl(const ModelSpec& spec) : spec_(spec) {
     info_.push_back(li);
     ch.push_back(c2);
   }
-  if (info_.empty() || info_.back().module != "Pose6D") throw Failure(spec.name + ": the last layer must be Pose6D");
+  if (info_.empty() || info_.back().module != "Pose6D") throw Failure(where + ": the last layer must be Pose6D");
   keep_.assign(layers_.size(), false);
   for (size_t i = 1; i < info_.size(); ++i)
     for (int f : info_[i].from) keep_[static_cast<size_t>(f)] = true;

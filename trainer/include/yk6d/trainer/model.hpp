@@ -20,6 +20,7 @@ namespace yk6d::trainer {
 struct ModelSpec {
   std::string name;          // e.g. "yk6d11n"
   std::string yaml_text;     // the YAML as read (stored in checkpoints)
+  std::string source;        // the file it came from ("" when rebuilt from a checkpoint), for error messages
   std::string scale;         // n, s, m ...
   double depth_multiple = 1.0, width_multiple = 1.0;
   int max_channels = 1024;
@@ -64,6 +65,7 @@ class Yk6dNetImpl : public torch::nn::Module {
     int repeats = 1;
     std::string module, args;
   };
+  void build();  // layers from spec_.yaml_text (YAML errors become Failure naming the config)
   ModelSpec spec_;
   std::vector<std::shared_ptr<LayerImpl>> layers_;
   std::vector<LayerInfo> info_;
