@@ -5,6 +5,7 @@
 #include <fstream>
 
 #include "commands.hpp"
+#include "yk6d/generator/bop.hpp"
 #include "yk6d/trainer/evaluate.hpp"
 
 namespace yk6d::app {
@@ -34,6 +35,9 @@ void registerEval(CLI::App& app) {
   cmd->callback([o]() {
     if (o->results.empty() == o->weights.empty()) throw Failure("eval: give --results R.csv or --weights W");
     if (!o->weights.empty()) {
+      // Fail before running the network if the dataset cannot be scored.
+      trainer::findSplit(o->data, o->split).take();
+      generator::bop::readModelsInfo((std::filesystem::path(o->data) / "models" / "models_info.json").string()).take();
       std::filesystem::path dir = std::filesystem::path(o->project) / o->name;
       for (int k = 2; std::filesystem::exists(dir); ++k) dir = std::filesystem::path(o->project) / (o->name + std::to_string(k));
       o->results = predictToCsv(o->weights, o->data, o->split, o->model, o->conf, o->imgsz, dir.string(), o->overlays);

@@ -71,6 +71,8 @@ expect_error nonsense train nonsense=1
 expect_error imgsz train imgsz=100
 expect_error Lion train optimizer=Lion
 expect_error "$TMP/none.pt" eval --weights "$TMP/none.pt" --data data
+mkdir -p nomodels/train_synt && cp -r data/train_synt/000000 nomodels/train_synt/
+expect_error "nomodels/models/models_info.json" eval --weights runs/train/tiny/weights/best.pt --data nomodels
 printf 'not a checkpoint' >junk.pt
 expect_error junk.pt eval --weights junk.pt --data data
 expect_error "do not match" eval --weights runs/train/tiny/weights/best.pt --model yk6d11s --data data
