@@ -101,7 +101,7 @@ std::string predictToCsv(const std::string& weights, const std::string& data, co
 void registerBenchNetwork(CLI::App& bench) {
   auto* cmd = bench.add_subcommand("infer", "Network forward pass (inference) ms and images/s on the CPU");
   struct Opts {
-    std::string model = "yk6d11n";
+    std::string model = "yk6d11n", device = "auto";
     int imgsz = 640, batch = 1, iters = 20, threads = 0;
     bool json = false;
   };
@@ -111,14 +111,19 @@ void registerBenchNetwork(CLI::App& bench) {
   cmd->add_option("--batch", o->batch, "Images per forward pass")->capture_default_str()->check(CLI::Range(1, 256));
   cmd->add_option("--iters", o->iters, "Timed passes (after 3 warm-up passes)")->capture_default_str()->check(CLI::Range(1, 100000));
   cmd->add_option("--threads", o->threads, "LibTorch threads (0 = cores)")->capture_default_str();
+  cmd->add_option("--device", o->device, "auto (CUDA if available), cpu or cuda")->capture_default_str()->check(CLI::IsMember({"auto", "cpu", "cuda"}));
   cmd->add_flag("--json", o->json, "Print JSON only");
   cmd->callback([o]() {
     if (o->imgsz < 64 || o->imgsz % 32) throw Failure("--imgsz must be a multiple of 32, at least 64");
     trainer::setTorchThreads(o->threads);
     trainer::Yk6dNet net(trainer::loadModelSpec(o->model, 1).take());
+    const bool cuda = o->device == "cuda" || (o->device == "auto" && torch::cuda::is_available());
+    if (cuda && !torch::cuda::is_available()) throw Failure("--device cuda: this LibTorch has no CUDA or no GPU is visible");
+    const torch::Device device = cuda ? torch::Device(torch::kCUDA) : torch::Device(torch::kCPU);
+    net->to(device);
     net->eval();
     torch::NoGradGuard ng;
-    const auto x = torch::rand({o->batch, 3, o->imgsz, o->imgsz});
+    const auto x = torch::rand({o->batch, 3, o->imgsz, o->imgsz}, torch::TensorOptions().device(device));
     for (int i = 0; i < 3; ++i) net->forward(x);
     std::vector<double> ms;
     for (int i = 0; i < o->iters; ++i) {
@@ -129,14 +134,14 @@ void registerBenchNetwork(CLI::App& bench) {
     }
     std::sort(ms.begin(), ms.end());
     const double med = ms[ms.size() / 2];
-    nlohmann::json j{{"model", o->model}, {"imgsz", o->imgsz}, {"batch", o->batch}, {"threads", at::get_num_threads()},
+    nlohmann::json j{{"model", o->model}, {"imgsz", o->imgsz}, {"batch", o->batch}, {"device", device.str()}, {"threads", at::get_num_threads()},
                      {"ms_per_pass_median", med}, {"ms_per_pass_min", ms.front()}, {"images_per_s", 1000.0 * o->batch / med}};
     if (o->json) {
       std::cout << j.dump(2) << "\n";
       return;
     }
-    std::printf("infer %s %dx%d batch %d, %d threads: %.1f ms per pass (median of %d), %.1f images/s\n", o->model.c_str(), o->imgsz, o->imgsz,
-                o->batch, at::get_num_threads(), med, o->iters, 1000.0 * o->batch / med);
+    std::printf("infer %s %dx%d batch %d on %s (%d threads): %.1f ms per pass (median of %d), %.1f images/s\n", o->model.c_str(), o->imgsz, o->imgsz,
+                o->batch, device.str().c_str(), at::get_num_threads(), med, o->iters, 1000.0 * o->batch / med);
   });
 }
 

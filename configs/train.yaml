@@ -54,5 +54,6 @@ overlays: 8                    # validation images drawn with 3D boxes each epoc
 project: runs/train            # runs go to PROJECT/NAME
 name: exp                      # run name (exp, exp2, ... when taken, unless exist_ok)
 exist_ok: false
+device: auto                   # auto (CUDA if this LibTorch has it and a GPU is visible), cpu, cuda or cuda:N
 threads: 0                     # LibTorch threads (0 = number of cores)
 workers: 1                     # generator CPU workers for the stream

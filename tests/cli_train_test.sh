@@ -70,6 +70,7 @@ rc=$?
 expect_error nonsense train nonsense=1
 expect_error imgsz train imgsz=100
 expect_error Lion train optimizer=Lion
+expect_error tpu train device=tpu
 expect_error "$TMP/none.pt" eval --weights "$TMP/none.pt" --data data
 mkdir -p nomodels/train_synt && cp -r data/train_synt/000000 nomodels/train_synt/
 expect_error "nomodels/models/models_info.json" eval --weights runs/train/tiny/weights/best.pt --data nomodels

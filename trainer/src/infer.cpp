@@ -54,15 +54,15 @@ std::vector<std::vector<Detection>> decode(const HeadOutput& out, const std::vec
   torch::NoGradGuard ng;
   const auto B = out.box.size(0);
   const int reg_max = static_cast<int>(out.box.size(2) / 4);
-  const auto boxes = (distToBox(dflExpectation(out.box, reg_max), out.anchors.unsqueeze(0)) * out.strides).to(torch::kDouble).contiguous();
-  const auto scores = out.cls.sigmoid().to(torch::kDouble).contiguous();
-  const auto rot = out.rot.to(torch::kDouble).contiguous();
-  const auto sigma = out.depth.sigmoid().to(torch::kDouble).contiguous();
+  const auto boxes = (distToBox(dflExpectation(out.box, reg_max), out.anchors.unsqueeze(0)) * out.strides).cpu().to(torch::kDouble).contiguous();
+  const auto scores = out.cls.sigmoid().cpu().to(torch::kDouble).contiguous();
+  const auto rot = out.rot.cpu().to(torch::kDouble).contiguous();
+  const auto sigma = out.depth.sigmoid().cpu().to(torch::kDouble).contiguous();
   torch::Tensor kp;
   if (out.kp.defined()) {
     kp = decodeKeypoints(out.kp, out.anchors).to(torch::kDouble);
     const auto xy = kp.index({"...", Slice(0, 2)}) * out.strides.to(torch::kDouble).view({1, -1, 1, 1});
-    kp = torch::cat({xy, kp.index({"...", Slice(2, 3)}).sigmoid()}, -1).contiguous();
+    kp = torch::cat({xy, kp.index({"...", Slice(2, 3)}).sigmoid()}, -1).cpu().contiguous();
   }
   const auto A = out.box.size(1), nc = out.cls.size(2);
   std::vector<std::vector<Detection>> result(static_cast<size_t>(B));
@@ -186,7 +186,8 @@ std::vector<std::vector<Detection>> runGroup(LoadedNet& net, const std::vector<P
     images.push_back(imageTensor(p.bgr, lb));
   }
   torch::NoGradGuard ng;
-  auto dets = decode(net.net->forward(torch::stack(images)), lbs, cams, net.meta.objects, dopts);
+  const auto device = net.net->parameters().front().device();
+  auto dets = decode(net.net->forward(torch::stack(images).to(device)), lbs, cams, net.meta.objects, dopts);
   seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return dets;
 }

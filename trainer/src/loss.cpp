@@ -101,8 +101,8 @@ Assignment taskAlignedAssign(const torch::Tensor& pd_scores, const torch::Tensor
   if (M == 0) {
     r.target_boxes = torch::zeros({B, A, 4}, pd_boxes.options());
     r.target_scores = torch::zeros({B, A, nc}, pd_scores.options());
-    r.fg_mask = torch::zeros({B, A}, torch::kBool);
-    r.target_gt_idx = torch::zeros({B, A}, torch::kLong);
+    r.fg_mask = torch::zeros({B, A}, pd_scores.options().dtype(torch::kBool));
+    r.target_gt_idx = torch::zeros({B, A}, pd_scores.options().dtype(torch::kLong));
     return r;
   }
   // Anchors inside each GT box: (B, M, A).
@@ -124,7 +124,7 @@ Assignment taskAlignedAssign(const torch::Tensor& pd_scores, const torch::Tensor
   const int k = static_cast<int>(std::min<std::int64_t>(o.topk, A));
   auto topk_idx = std::get<1>(align.topk(k, -1, /*largest=*/true));
   topk_idx.masked_fill_(~(mask_gt > 0).expand({B, M, k}), 0);
-  auto count = torch::zeros({B, M, A}, torch::kInt);
+  auto count = torch::zeros({B, M, A}, pd_scores.options().dtype(torch::kInt));
   count.scatter_add_(-1, topk_idx, torch::ones_like(topk_idx, torch::kInt));
   count.masked_fill_(count > 1, 0);
   auto mask_pos = count.to(pd_scores.dtype()) * mask_in * mask_gt;
@@ -142,7 +142,7 @@ Assignment taskAlignedAssign(const torch::Tensor& pd_scores, const torch::Tensor
   const auto gt_idx = mask_pos.argmax(-2);  // (B, A)
 
   // Targets.
-  const auto batch_ind = torch::arange(B, torch::kLong).unsqueeze(1);
+  const auto batch_ind = torch::arange(B, pd_scores.options().dtype(torch::kLong)).unsqueeze(1);
   const auto flat_idx = gt_idx + batch_ind * M;
   const auto t_labels = labels.flatten().index({flat_idx});              // (B, A)
   r.target_boxes = gt_boxes.reshape({-1, 4}).index({flat_idx});          // (B, A, 4)
@@ -236,7 +236,7 @@ LossResult computeLoss(const HeadOutput& out, const Targets& t, const LossOption
     l_dfl = (dfl * weight).sum() / tss;
 
     // Pose parts: per positive anchor, against its assigned GT.
-    const auto batch_idx = torch::arange(B, torch::kLong).unsqueeze(1).expand({B, A}).index({fg});
+    const auto batch_idx = torch::arange(B, out.box.options().dtype(torch::kLong)).unsqueeze(1).expand({B, A}).index({fg});
     const auto gt_idx = as.target_gt_idx.index({fg});
     const auto R_gt = t.R.index({batch_idx, gt_idx});                     // (N, 3, 3)
     const auto R_pred = svdToRotation(out.rot.index({fg}));

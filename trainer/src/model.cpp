@@ -524,7 +524,7 @@ ModelSummary summarize(Yk6dNet& net, int imgsz) {
     torch::NoGradGuard ng;
     g_macs = &macs;
     try {
-      net->forward(torch::zeros({1, 3, imgsz, imgsz}));
+      net->forward(torch::zeros({1, 3, imgsz, imgsz}, net->parameters().front().options()));
     } catch (...) {
       g_macs = nullptr;
       throw;

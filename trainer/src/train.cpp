@@ -118,6 +118,9 @@ Result<bool> checkConfig(const TrainConfig& c) {
     if (km != "inside" && km != "visible") return makeError("train config: kp_mask must be inside or visible");
     if (c.str("val_set") != "heldout" && c.str("val_set") != "train") return makeError("train config: val_set must be heldout or train");
     if (c.str("val_set") == "train" && c.integer("train_images") < 1) return makeError("train config: val_set=train needs a fixed set (train_images > 0)");
+    const std::string dev = c.str("device");
+    if (dev != "auto" && dev != "cpu" && dev != "cuda" && dev.rfind("cuda:", 0) != 0)
+      return makeError("train config: device must be auto, cpu, cuda or cuda:N (got " + dev + ")");
     if (c.str("data") != "stream") return makeError("train config: data must be 'stream' (got " + c.str("data") + ")");
     if (!(c.num("lr0") > 0)) return makeError("train config: lr0 must be > 0");
     for (const char* k : {"box", "cls", "dfl", "rot", "depth", "kp", "kobj", "lrf", "momentum", "weight_decay", "warmup_epochs", "grad_clip", "time"})
@@ -252,8 +255,9 @@ Result<CheckpointMeta> parseMeta(const std::string& text, const std::string& pat
 }
 
 void writeState(torch::serialize::OutputArchive& ar, const std::string& prefix, Yk6dNet& net) {
-  for (const auto& p : net->named_parameters()) ar.write(prefix + p.key(), p.value().detach());
-  for (const auto& b : net->named_buffers()) ar.write(prefix + b.key(), b.value(), /*is_buffer=*/true);
+  // CPU copies: a checkpoint written on a GPU loads anywhere.
+  for (const auto& p : net->named_parameters()) ar.write(prefix + p.key(), p.value().detach().cpu());
+  for (const auto& b : net->named_buffers()) ar.write(prefix + b.key(), b.value().cpu(), /*is_buffer=*/true);
 }
 
 }  // namespace
@@ -366,6 +370,7 @@ Result<LoadedNet> loadNet(const std::string& path, const std::string& model_cfg)
     return makeError(path, e.what());
   }
   if (auto r = loadWeights(path, ln.net, "model"); !r) return Error{r.error()};
+  if (torch::cuda::is_available()) ln.net->to(torch::kCUDA);  // inference on the GPU when this LibTorch has one
   ln.net->eval();
   return ln;
 }
@@ -540,6 +545,17 @@ cv::Mat overlayMosaic(const std::vector<generator::Sample>& val, const std::vect
   return mosaic;
 }
 
+// auto: CUDA when this LibTorch has it and a GPU is visible, else the CPU.
+torch::Device trainingDevice(const std::string& name) {
+  if (name == "cpu") return torch::kCPU;
+  if (name == "cuda" || name.rfind("cuda:", 0) == 0) {
+    if (!torch::cuda::is_available()) throw Failure("device " + name + ": this LibTorch has no CUDA or no GPU is visible");
+    return torch::Device(name);
+  }
+  if (name == "auto") return torch::cuda::is_available() ? torch::Device(torch::kCUDA) : torch::Device(torch::kCPU);
+  throw Failure("train config: device must be auto, cpu, cuda or cuda:N (got " + name + ")");
+}
+
 std::string newRunDir(const std::string& project, const std::string& name, bool exist_ok) {
   fs::path p = fs::path(project) / name;
   if (!exist_ok) {
@@ -623,9 +639,12 @@ Result<TrainResult> runTraining(const TrainConfig& cfg, const std::string& resum
   auto spec_r = loadModelSpec(cfg.str("model"), static_cast<int>(objects.objects.size()), "", cfg.flag("kpt") ? 1 : 0);
   if (!spec_r) return Error{spec_r.error()};
   const ModelSpec spec = std::move(spec_r).take();
+  const torch::Device device = trainingDevice(cfg.str("device"));
   Yk6dNet net(spec);
   Ema ema;
   ema.net = Yk6dNet(spec);
+  net->to(device);
+  ema.net->to(device);
   ema.decay = cfg.num("ema_decay");
   ema.tau = cfg.num("ema_tau");
   copyWeights(ema.net, net);
@@ -746,9 +765,11 @@ Result<TrainResult> runTraining(const TrainConfig& cfg, const std::string& resum
 
   TrainResult result;
   result.run_dir = meta.run_dir;
-  std::fprintf(stderr, "train: %s (%lld parameters), %zu object(s), imgsz %d, batch %d, %d epochs x %lld iterations, %d LibTorch threads -> %s\n",
-               spec.name.c_str(), static_cast<long long>(summarize(net, 64).parameters), objects.objects.size(), meta.imgsz, batch, epochs,
-               static_cast<long long>(ipe), at::get_num_threads(), meta.run_dir.c_str());
+  std::int64_t n_params = 0;
+  for (const auto& p : net->parameters()) n_params += p.numel();
+  std::fprintf(stderr, "train: %s (%lld parameters), %zu object(s), imgsz %d, batch %d, %d epochs x %lld iterations, on %s (%d LibTorch threads) -> %s\n",
+               spec.name.c_str(), static_cast<long long>(n_params), objects.objects.size(), meta.imgsz, batch, epochs,
+               static_cast<long long>(ipe), device.str().c_str(), at::get_num_threads(), meta.run_dir.c_str());
   const auto t_start = Clock::now();
   for (int epoch = meta.epoch; epoch < epochs; ++epoch) {
     net->train();
@@ -764,8 +785,8 @@ Result<TrainResult> runTraining(const TrainConfig& cfg, const std::string& resum
       std::vector<const generator::Sample*> ptrs;
       for (const auto& s : samples) ptrs.push_back(&s);
       Batch b = makeBatch(ptrs, objects, bo);
-      const HeadOutput out = net->forward(b.images);
-      LossResult loss = computeLoss(out, b.targets, lo);
+      const HeadOutput out = net->forward(b.images.to(device));
+      LossResult loss = computeLoss(out, b.targets.to(device), lo);
       double lt = loss.total.item<double>();
       if (fault_nan_at >= 0 && ni == fault_nan_at) lt = std::nan("");  // fault injection (tests)
       if (!std::isfinite(lt)) {
@@ -810,7 +831,7 @@ Result<TrainResult> runTraining(const TrainConfig& cfg, const std::string& resum
         std::vector<const generator::Sample*> ptrs;
         for (size_t j = k; j < std::min(val.size(), k + 8); ++j) ptrs.push_back(&val[j]);
         Batch b = makeBatch(ptrs, objects, bo);
-        auto d = decode(vnet->forward(b.images), b.letterbox, b.cameras, objects, dopts);
+        auto d = decode(vnet->forward(b.images.to(device)), b.letterbox, b.cameras, objects, dopts);
         for (auto& x : d) dets.push_back(std::move(x));
       }
       vm = scoreDetections(val, dets, scored, objects, bo.visib_min);

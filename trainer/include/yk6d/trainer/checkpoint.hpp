@@ -39,7 +39,7 @@ Result<CheckpointMeta> readCheckpointMeta(const std::string& path);
 Result<bool> loadWeights(const std::string& path, Yk6dNet& net, const std::string& which = "model");
 Result<bool> loadOptimizer(const std::string& path, torch::optim::Optimizer& optimizer);
 
-// A network ready for inference from a checkpoint (eval mode). `model_cfg` non-empty rebuilds from that config
+// A network ready for inference from a checkpoint (eval mode; on the GPU when this LibTorch has CUDA and one is visible). `model_cfg` non-empty rebuilds from that config
 // instead of the one stored (a mismatch is then an error).
 struct LoadedNet {
   CheckpointMeta meta;

@@ -36,6 +36,10 @@ struct Targets {
   torch::Tensor sigma;    // (B, M, 1) normalised depth
   torch::Tensor kp;       // (B, M, 9, 3) u, v pixels, visibility code (0 outside, 1 occluded, 2 visible)
   torch::Tensor sym;      // (B, M, S, 3, 3) symmetry rotations of the object (identity first, padded by identity)
+
+  Targets to(const torch::Device& device) const {
+    return {labels.to(device), boxes.to(device), mask.to(device), R.to(device), sigma.to(device), kp.to(device), sym.to(device)};
+  }
 };
 
 // Loss parts, each a mean over what it covers (unweighted), for logging.
