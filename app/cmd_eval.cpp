@@ -7,6 +7,7 @@
 #include "commands.hpp"
 #include "yk6d/generator/bop.hpp"
 #include "yk6d/trainer/evaluate.hpp"
+#include "yk6d/trainer/train.hpp"
 
 namespace yk6d::app {
 
@@ -38,9 +39,8 @@ void registerEval(CLI::App& app) {
       // Fail before running the network if the dataset cannot be scored.
       trainer::findSplit(o->data, o->split).take();
       generator::bop::readModelsInfo((std::filesystem::path(o->data) / "models" / "models_info.json").string()).take();
-      std::filesystem::path dir = std::filesystem::path(o->project) / o->name;
-      for (int k = 2; std::filesystem::exists(dir); ++k) dir = std::filesystem::path(o->project) / (o->name + std::to_string(k));
-      o->results = predictToCsv(o->weights, o->data, o->split, o->model, o->conf, o->imgsz, dir.string(), o->overlays);
+      const std::string dir = trainer::newRunDir(o->project, o->name);
+      o->results = predictToCsv(o->weights, o->data, o->split, o->model, o->conf, o->imgsz, dir, o->overlays);
       std::fprintf(stderr, "eval: estimates in %s\n", o->results.c_str());
     }
     const auto estimates = trainer::readBopResultsCsv(o->results).take();

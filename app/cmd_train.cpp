@@ -21,12 +21,6 @@ namespace yk6d::app {
 
 namespace {
 
-std::string newRunDir(const std::string& project, const std::string& name) {
-  fs::path p = fs::path(project) / name;
-  for (int k = 2; fs::exists(p); ++k) p = fs::path(project) / (name + std::to_string(k));
-  return p.string();
-}
-
 // fx,fy,cx,cy,width,height or a BOP camera.json.
 geometry::PinholeCamera parseCamera(const std::string& s) {
   if (fs::exists(s)) {
@@ -206,7 +200,7 @@ void registerPredict(CLI::App& app) {
     trainer::InferOptions io;
     io.decode.conf = o->conf;
     io.imgsz = o->imgsz;
-    io.overlay_dir = newRunDir(o->project, o->name);
+    io.overlay_dir = trainer::newRunDir(o->project, o->name);
     const auto dets = trainer::predictImages(ln, images, cam, io).take();
     nlohmann::json j = nlohmann::json::array();
     for (size_t i = 0; i < images.size(); ++i) {

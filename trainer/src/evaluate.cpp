@@ -55,15 +55,6 @@ bool parseNumbers(const std::string& s, size_t n, std::vector<double>& out) {
   return out.size() == n;
 }
 
-double median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  const size_t m = v.size() / 2;
-  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(m), v.end());
-  const double hi = v[m];
-  if (v.size() % 2) return hi;
-  return 0.5 * (hi + *std::max_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(m)));
-}
-
 struct ObjectModel {
   bop::ModelInfo info;
   std::vector<Eigen::Vector3d> pts;          // model frame of the PLY (BOP models are already centred)
@@ -75,6 +66,15 @@ struct ObjectModel {
 };
 
 }  // namespace
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  const size_t m = v.size() / 2;
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(m), v.end());
+  const double hi = v[m];
+  if (v.size() % 2) return hi;
+  return 0.5 * (hi + *std::max_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(m)));
+}
 
 // The split to score: the named one, or the only folder of the dataset that holds scene folders.
 Result<std::string> findSplit(const std::string& dataset_dir, const std::string& split) {

@@ -36,8 +36,6 @@ geometry::Pose decodePose(const Eigen::Matrix3d& rot9, double sigma, const Eigen
   return p;
 }
 
-namespace {
-
 double boxIou(const Eigen::Vector4d& a, const Eigen::Vector4d& b) {
   const double iw = std::max(0.0, std::min(a[2], b[2]) - std::max(a[0], b[0]));
   const double ih = std::max(0.0, std::min(a[3], b[3]) - std::max(a[1], b[1]));
@@ -45,8 +43,6 @@ double boxIou(const Eigen::Vector4d& a, const Eigen::Vector4d& b) {
   const double uni = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter;
   return uni > 0 ? inter / uni : 0.0;
 }
-
-}  // namespace
 
 std::vector<std::vector<Detection>> decode(const HeadOutput& out, const std::vector<geometry::Letterbox>& letterbox,
                                            const std::vector<geometry::PinholeCamera>& cameras, const ObjectTable& objects,

@@ -199,7 +199,7 @@ torch::Tensor keypointLoss(const torch::Tensor& pred_xy, const torch::Tensor& gt
 
 LossResult computeLoss(const HeadOutput& out, const Targets& t, const LossOptions& o) {
   LossResult res;
-  const auto B = out.box.size(0), A = out.box.size(1), nc = out.cls.size(2);
+  const auto B = out.box.size(0), A = out.box.size(1);
   const int reg_max = static_cast<int>(out.box.size(2) / 4);
   const auto dtype = out.box.dtype();
   const auto pred_ltrb = dflExpectation(out.box, reg_max);
@@ -232,7 +232,6 @@ LossResult computeLoss(const HeadOutput& out, const Targets& t, const LossOption
     const auto ce_l = torch::nn::functional::cross_entropy(logits, tl, torch::nn::functional::CrossEntropyFuncOptions().reduction(torch::kNone));
     const auto ce_r = torch::nn::functional::cross_entropy(logits, tl + 1, torch::nn::functional::CrossEntropyFuncOptions().reduction(torch::kNone));
     const auto dfl = (ce_l * wl + ce_r * wr).view({-1, 4}).mean(-1, true);
-    l_box = l_box;
     l_dfl = (dfl * weight).sum() / tss;
 
     // Pose parts: per positive anchor, against its assigned GT.
@@ -267,7 +266,6 @@ LossResult computeLoss(const HeadOutput& out, const Targets& t, const LossOption
     res.parts[i] = parts[i].item<double>();
   }
   res.total = total * static_cast<double>(B);
-  (void)nc;
   return res;
 }
 

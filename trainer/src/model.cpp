@@ -245,7 +245,7 @@ class UpsampleLayer : public LayerImpl {
 // The 6D head: per level a box branch (4 reg_max), a class branch (nc), rotation (9), depth (1) and keypoints (27).
 class Pose6DHead : public LayerImpl {
  public:
-  Pose6DHead(int nc, int reg_max, bool keypoints, const std::vector<int>& ch) : nc_(nc), reg_max_(reg_max), kp_(keypoints) {
+  Pose6DHead(int nc, int reg_max, bool keypoints, const std::vector<int>& ch) : kp_(keypoints) {
     const int c2 = std::max({16, ch[0] / 4, reg_max * 4});
     const int c3 = std::max(ch[0], std::min(nc, 100));
     const int c_kp = std::max(ch[0] / 4, 27);
@@ -306,7 +306,6 @@ class Pose6DHead : public LayerImpl {
   }
 
  private:
-  int nc_, reg_max_;
   bool kp_;
   std::vector<torch::nn::Sequential> box_, cls_, rot_, depth_, kpt_;
 };
@@ -358,7 +357,7 @@ Result<ModelSpec> loadModelSpec(const std::string& cfg, int nc, const std::strin
   std::string sc = scale;
   // yk6d11n(.yaml) -> yk6d11.yaml with scale n, as Ultralytics' guess_model_scale.
   std::string unscaled = base;
-  if (base.size() > 6 && base.rfind("yk6d11", 0) == 0 && base.size() == 7) {
+  if (base.size() == 7 && base.rfind("yk6d11", 0) == 0) {
     if (sc.empty()) sc = base.substr(6, 1);
     unscaled = "yk6d11";
   }
@@ -370,8 +369,6 @@ Result<ModelSpec> loadModelSpec(const std::string& cfg, int nc, const std::strin
         break;
       }
     }
-  } else if (base.size() == 7 && base.rfind("yk6d11", 0) == 0 && sc.empty()) {
-    sc = base.substr(6, 1);
   }
   std::ifstream in(path);
   if (!in) return makeError(cfg + ": no such model config (bundled: " + bundledModelsDir() + ")");
@@ -479,14 +476,12 @@ void Yk6dNetImpl::build() {
 }
 
 HeadOutput Yk6dNetImpl::forward(const torch::Tensor& images) {
-  std::vector<torch::Tensor> outs(layers_.size());
-  torch::Tensor x = images;
+  std::vector<torch::Tensor> outs(layers_.size());  // kept only where a later layer reads them
   for (size_t i = 0; i + 1 < layers_.size(); ++i) {
     std::vector<torch::Tensor> in;
     for (int f : info_[i].from) in.push_back(i == 0 ? images : outs[static_cast<size_t>(f)]);
-    if (info_[i].from.size() == 1 && static_cast<size_t>(info_[i].from[0]) + 1 == i) in = {x};
-    x = layers_[i]->forward(in);
-    if (keep_[i]) outs[i] = x;
+    auto y = layers_[i]->forward(in);
+    if (keep_[i]) outs[i] = std::move(y);
   }
   std::vector<torch::Tensor> levels;
   for (int f : info_.back().from) levels.push_back(outs[static_cast<size_t>(f)]);

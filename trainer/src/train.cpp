@@ -23,6 +23,7 @@
 #include "yk6d/geometry/metrics.hpp"
 #include "yk6d/trainer/checkpoint.hpp"
 #include "yk6d/trainer/decode.hpp"
+#include "yk6d/trainer/evaluate.hpp"
 #include "yk6d/trainer/loss.hpp"
 #include "yk6d/viz/overlay.hpp"
 #include "yk6d/viz/plot.hpp"
@@ -447,13 +448,6 @@ struct ValMetrics {
   double fitness() const { return add_s_01d + 0.1 * proj2d_5px + 0.01 * (1.0 - rot_med / 180.0); }
 };
 
-double median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  const size_t m = v.size() / 2;
-  return v.size() % 2 ? v[m] : 0.5 * (v[m - 1] + v[m]);
-}
-
 struct ScoredModel {
   std::vector<Eigen::Vector3d> pts;
   std::vector<geometry::Pose> sym;
@@ -485,15 +479,10 @@ ValMetrics scoreDetections(const std::vector<generator::Sample>& val, const std:
         continue;
       }
       used[static_cast<size_t>(best)] = true;
-      {  // detected: that detection's box overlaps the visible box by IoU >= 0.5
-        const auto& db = dets[i][static_cast<size_t>(best)].box;
-        const auto& vb = gt.bbox_visib;
-        const Eigen::Vector4d g(vb.x - 0.5, vb.y - 0.5, vb.x + vb.w + 0.5, vb.y + vb.h + 0.5);
-        const double iw = std::max(0.0, std::min(db[2], g[2]) - std::max(db[0], g[0]));
-        const double ih = std::max(0.0, std::min(db[3], g[3]) - std::max(db[1], g[1]));
-        const double uni = (db[2] - db[0]) * (db[3] - db[1]) + (g[2] - g[0]) * (g[3] - g[1]) - iw * ih;
-        if (uni > 0 && iw * ih / uni >= 0.5) ++found;
-      }
+      // Detected: that detection's box overlaps the visible box (continuous pixel edges) by IoU >= 0.5.
+      const auto& vb = gt.bbox_visib;
+      const Eigen::Vector4d visible_box(vb.x - 0.5, vb.y - 0.5, vb.x + vb.w + 0.5, vb.y + vb.h + 0.5);
+      if (boxIou(dets[i][static_cast<size_t>(best)].box, visible_box) >= 0.5) ++found;
       const auto& est = dets[i][static_cast<size_t>(best)].pose;
       const auto& sm = models[static_cast<size_t>(c)];
       add_ok += geometry::addCorrect(best_err, sm.diameter) ? 1 : 0;
@@ -554,14 +543,6 @@ torch::Device trainingDevice(const std::string& name) {
   }
   if (name == "auto") return torch::cuda::is_available() ? torch::Device(torch::kCUDA) : torch::Device(torch::kCPU);
   throw Failure("train config: device must be auto, cpu, cuda or cuda:N (got " + name + ")");
-}
-
-std::string newRunDir(const std::string& project, const std::string& name, bool exist_ok) {
-  fs::path p = fs::path(project) / name;
-  if (!exist_ok) {
-    for (int k = 2; fs::exists(p); ++k) p = fs::path(project) / (name + std::to_string(k));
-  }
-  return p.string();
 }
 
 Result<TrainResult> runTraining(const TrainConfig& cfg, const std::string& resume_from) {
@@ -878,6 +859,14 @@ Result<TrainResult> runTraining(const TrainConfig& cfg, const std::string& resum
 
 }  // namespace
 
+std::string newRunDir(const std::string& project, const std::string& name, bool exist_ok) {
+  fs::path p = fs::path(project) / name;
+  if (!exist_ok) {
+    for (int k = 2; fs::exists(p); ++k) p = fs::path(project) / (name + std::to_string(k));
+  }
+  return p.string();
+}
+
 Result<TrainResult> train(const TrainConfig& cfg) {
   try {
     return runTraining(cfg, "");
@@ -899,7 +888,6 @@ Result<TrainResult> resumeTraining(const std::string& last_pt, const std::vector
   }
   TrainConfig cfg;
   if (auto r = mergeYaml(cfg, kTrainYaml, "configs/train.yaml", true); !r) return Error{r.error()};
-  cfg.gen_overrides.clear();
   if (auto r = mergeYaml(cfg, meta.value().train_args, last_pt, false); !r) return Error{r.error()};
   for (const auto& o : overrides) {
     const auto eq = o.find('=');

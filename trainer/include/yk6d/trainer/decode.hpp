@@ -42,6 +42,9 @@ std::vector<std::vector<Detection>> decode(const HeadOutput& out, const std::vec
                                            const std::vector<geometry::PinholeCamera>& cameras, const ObjectTable& objects,
                                            const DecodeOptions& opts);
 
+// IoU of two xyxy boxes (0 when the union is empty).
+double boxIou(const Eigen::Vector4d& a, const Eigen::Vector4d& b);
+
 // What an overlay shows: the best detection of each object, and any other with score >= conf.
 std::vector<Detection> detectionsToDraw(const std::vector<Detection>& dets, double conf);
 

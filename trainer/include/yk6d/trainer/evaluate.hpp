@@ -50,6 +50,9 @@ struct EvalOptions {
 Result<EvalReport> evaluate(const std::string& dataset_dir, const std::vector<PoseEstimate>& estimates,
                             const EvalOptions& opts = {});
 
+// Median (mean of the two middle values for an even count; 0 for none).
+double median(std::vector<double> values);
+
 // The split folder: DATASET/split, or (split empty) the only folder of the dataset holding scene folders.
 Result<std::string> findSplit(const std::string& dataset_dir, const std::string& split);
 

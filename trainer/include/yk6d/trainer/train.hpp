@@ -39,6 +39,9 @@ Result<TrainResult> train(const TrainConfig& cfg);
 // Continues a run from its weights/last.pt; `overrides` may change keys that do not alter the run (epochs, time).
 Result<TrainResult> resumeTraining(const std::string& last_pt, const std::vector<std::string>& overrides = {});
 
+// PROJECT/NAME, or (unless exist_ok) PROJECT/NAME2, NAME3, ... when taken: Ultralytics' run folders.
+std::string newRunDir(const std::string& project, const std::string& name, bool exist_ok = false);
+
 // Sets the LibTorch thread counts once (0 = cores). LibTorch here defaults to one thread.
 void setTorchThreads(int threads);
 
