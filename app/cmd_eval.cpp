@@ -12,13 +12,26 @@
 
 namespace yk6d::app {
 
+namespace {
+
+void writeJson(const std::string& path, const std::string& text) {
+  if (path.empty()) return;
+  std::ofstream out(path);
+  out << text;
+  out.close();
+  if (!out) throw Failure(path + ": cannot write");
+}
+
+}  // namespace
+
 void registerEval(CLI::App& app) {
   auto* cmd = app.add_subcommand("eval", "Score pose estimates (BOP results CSV) on a BOP split: ADD(-S) 0.1d, 2D 5 px, 5 cm 5 deg");
   struct Opts {
-    std::string results, weights, model, data, split, json, targets, project = "runs/eval", name = "exp", pose = "head";
+    std::string results, weights, model, data, split, json, targets, negatives, project = "runs/eval", name = "exp", pose = "head";
     double visib_min = 0.0;
     std::vector<int> objects;
     double conf = 0.0;  // the best detection per object is scored, however unsure (LINEMOD protocol)
+    double fp_conf = -1;  // false positives from: the checkpoint's calibrated threshold, else 0.25
     int imgsz = 0, overlays = 16;
   };
   auto o = std::make_shared<Opts>();
@@ -34,13 +47,27 @@ void registerEval(CLI::App& app) {
   cmd->add_option("--overlays", o->overlays, "With --weights: images drawn with predicted (magenta) and GT (green) boxes")->capture_default_str();
   cmd->add_option("--project", o->project, "With --weights: output project folder")->capture_default_str();
   cmd->add_option("--name", o->name, "With --weights: run name")->capture_default_str();
-  cmd->add_option("--data", o->data, "BOP dataset folder (with models/)")->required();
+  cmd->add_option("--fp-conf", o->fp_conf,
+                  "Score from which a detection counts as one (false positives, --negatives; default: the checkpoint's calibrated threshold, else 0.25)");
+  cmd->add_option("--negatives", o->negatives, "With --weights: also score a folder of photos that show none of the objects (images with a detection)");
+  cmd->add_option("--data", o->data, "BOP dataset folder (with models/); optional with --negatives");
   cmd->add_option("--split", o->split, "Split folder (default: the only one with scenes)");
   cmd->add_option("--visib-min", o->visib_min, "Skip GT instances with a smaller visib_fract")->capture_default_str();
   cmd->add_option("--json", o->json, "Also write the figures as JSON to this file");
   cmd->add_option("--targets", o->targets, "Score only these images: BOP test_targets_bop19.json or 'scene_id im_id' lines");
   cmd->callback([o]() {
     if (o->results.empty() == o->weights.empty()) throw Failure("eval: give --results R.csv or --weights W");
+    if (!o->negatives.empty() && o->weights.empty()) throw Failure("eval: --negatives needs --weights (the network is run on the photos)");
+    if (o->data.empty() && o->negatives.empty()) throw Failure("eval: --data DIR is required (a BOP dataset)");
+    if (o->fp_conf > 1) throw Failure("eval: --fp-conf must be in [0, 1]");
+    const double fp_conf = o->weights.empty() ? (o->fp_conf >= 0 ? o->fp_conf : 0.25) : checkpointConf(o->weights, o->fp_conf);
+    trainer::EvalReport r;
+    if (o->data.empty()) {  // only the photos
+      r.negatives = trainer::negativeStats(o->negatives, negativeMaxScores(o->weights, o->negatives, o->model, o->imgsz), fp_conf);
+      std::fputs(trainer::formatNegatives(*r.negatives).c_str(), stdout);
+      writeJson(o->json, trainer::reportJson(r));
+      return;
+    }
     std::vector<std::pair<int, int>> images;
     if (!o->targets.empty()) images = generator::readImageList(o->targets).take();
     if (!o->weights.empty()) {
@@ -57,14 +84,12 @@ void registerEval(CLI::App& app) {
     eo.visib_min = o->visib_min;
     eo.objects = o->objects;
     eo.images = images;  // with --weights: the objects the network knows (as validation scores them)
-    const trainer::EvalReport r = trainer::evaluate(o->data, estimates, eo).take();
+    eo.fp_conf = fp_conf;
+    r = trainer::evaluate(o->data, estimates, eo).take();
+    if (!o->negatives.empty())
+      r.negatives = trainer::negativeStats(o->negatives, negativeMaxScores(o->weights, o->negatives, o->model, o->imgsz), fp_conf);
     std::fputs(trainer::formatReport(r).c_str(), stdout);
-    if (!o->json.empty()) {
-      std::ofstream out(o->json);
-      out << trainer::reportJson(r);
-      out.close();
-      if (!out) throw Failure(o->json + ": cannot write");
-    }
+    writeJson(o->json, trainer::reportJson(r));
   });
 }
 

@@ -101,6 +101,38 @@ std::string predictToCsv(const std::string& weights, const std::string& data, co
   return csv;
 }
 
+double defaultConf(double conf, const trainer::CheckpointMeta& meta) {
+  if (conf >= 0) return conf;
+  return meta.score_threshold >= 0 ? meta.score_threshold : 0.25;
+}
+
+double checkpointConf(const std::string& weights, double conf) {
+  if (conf >= 0) return conf;
+  return defaultConf(conf, trainer::readCheckpointMeta(weights).take());
+}
+
+std::vector<double> negativeMaxScores(const std::string& weights, const std::string& folder, const std::string& model_cfg, int imgsz) {
+  std::error_code ec;
+  if (!fs::is_directory(folder, ec)) throw Failure(folder + ": --negatives needs a folder of photos");
+  const auto images = generator::listImages(folder).take();
+  if (images.empty()) throw Failure(folder + ": no images in this folder (--negatives)");
+  trainer::setTorchThreads(0);
+  trainer::LoadedNet ln = trainer::loadNet(weights, model_cfg).take();
+  trainer::InferOptions io;
+  io.decode.conf = 0.0;  // every score: the distribution is reported
+  io.decode.max_det = 1;
+  io.imgsz = imgsz;
+  // Scores do not depend on K: any camera will do (predictImages scales it to each image).
+  const auto dets = trainer::predictImages(ln, images, geometry::PinholeCamera::fromIntrinsics(500, 500, 319.5, 239.5, 640, 480), io).take();
+  std::vector<double> max_scores;
+  for (const auto& d : dets) {
+    double m = 0;
+    for (const auto& x : d) m = std::max(m, x.score);
+    max_scores.push_back(m);
+  }
+  return max_scores;
+}
+
 void registerBenchNetwork(CLI::App& bench) {
   auto* cmd = bench.add_subcommand("infer", "Network forward pass (inference) ms and images/s on the CPU");
   struct Opts {
@@ -285,7 +317,7 @@ void registerPredict(CLI::App& app) {
   struct Opts {
     std::string weights, camera, model, project = "runs/predict", name = "exp", pose = "head";
     std::vector<std::string> sources;
-    double conf = 0.25;
+    double conf = -1;  // the checkpoint's calibrated threshold, else 0.25
     int imgsz = 0;
   };
   auto o = std::make_shared<Opts>();
@@ -293,7 +325,7 @@ void registerPredict(CLI::App& app) {
   cmd->add_option("--source", o->sources, "Image files or folders")->required();
   cmd->add_option("--camera", o->camera, "Intrinsics: fx,fy,cx,cy,width,height or a BOP camera.json")->required();
   cmd->add_option("--model", o->model, "Network config to rebuild (default: the one in the checkpoint)");
-  cmd->add_option("--conf", o->conf, "Minimum detection score")->capture_default_str();
+  cmd->add_option("--conf", o->conf, "Minimum detection score (default: the checkpoint's calibrated one, which keeps 99% of validation's true detections; else 0.25)");
   cmd->add_option("--imgsz", o->imgsz, "Network input side (default: the training one)");
   cmd->add_option("--pose", o->pose, "Pose from the head (the paper), pnp (solvePnP on the keypoints) or fused (PnP from the head's pose)")
       ->capture_default_str()
@@ -317,7 +349,9 @@ void registerPredict(CLI::App& app) {
     trainer::setTorchThreads(0);
     trainer::LoadedNet ln = trainer::loadNet(o->weights, o->model).take();
     trainer::InferOptions io;
-    io.decode.conf = o->conf;
+    io.decode.conf = defaultConf(o->conf, ln.meta);
+    std::fprintf(stderr, "predict: detections from score %.3f%s\n", io.decode.conf,
+                 o->conf >= 0 ? "" : ln.meta.score_threshold >= 0 ? " (the checkpoint's calibrated threshold)" : " (the checkpoint has no calibrated threshold)");
     io.decode.pose = trainer::parsePoseSource(o->pose).take();
     io.imgsz = o->imgsz;
     io.overlay_dir = trainer::newRunDir(o->project, o->name);

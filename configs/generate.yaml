@@ -8,6 +8,7 @@ obj_ids: []                    # BOP obj_id of each target object (default 1, 2,
 distractors: [tetrapak, iphone, kalender, teddyBear, kitchenaid, mamadeira, desklamp]  # pool drawn from; [] for none
 targets_per_image: 1           # target instances per image (drawn from objects, uniformly)
 distractors_per_image: 2       # distractor instances per image
+negatives: 0.0                 # fraction of images without any target (distractors and background only): the network learns absence
 
 # --- camera (defaults: LINEMOD's Kinect)
 width: 640                     # image width

@@ -175,3 +175,127 @@ TEST(Eval, MalformedResultsNameTheLine) {
   ASSERT_FALSE(no_data.ok());
   EXPECT_NE(no_data.error().find("/nonexistent/dataset"), std::string::npos);
 }
+
+// ---- false positives, score calibration, object-free photos (issue 15) ------------------------------------
+
+namespace {
+
+// A 10 cm cube (no symmetry) seen by a 160 x 120 camera; poses 0.5 m in front of it.
+struct FpScene {
+  static trainer::ScoringModel makeCube() {
+    std::vector<Eigen::Vector3d> pts;
+    for (int c = 0; c < 8; ++c) pts.emplace_back((c & 1) ? 0.05 : -0.05, (c & 2) ? 0.05 : -0.05, (c & 4) ? 0.05 : -0.05);
+    return trainer::ScoringModel("cube", pts, 0.1 * std::sqrt(3.0), {});
+  }
+  trainer::ScoringModel cube = makeCube();
+  geometry::PinholeCamera cam = geometry::PinholeCamera::fromIntrinsics(143, 143, 80, 60, 160, 120);
+  std::map<int, const trainer::ScoringModel*> models{{1, &cube}, {2, &cube}};
+  static geometry::Pose at(double x, double y) {
+    geometry::Pose p;
+    p.t_m2c = {x, y, 0.5};
+    return p;
+  }
+  trainer::GtPose gt(int im, int obj, double x, double y) const {
+    trainer::GtPose g;
+    g.im_id = im;
+    g.obj_id = obj;
+    g.pose = at(x, y);
+    g.camera = cam;
+    return g;
+  }
+  static trainer::PoseEstimate est(int im, int obj, double score, double x, double y) {
+    trainer::PoseEstimate e;
+    e.im_id = im;
+    e.obj_id = obj;
+    e.score = score;
+    e.pose = at(x, y);
+    return e;
+  }
+};
+
+}  // namespace
+
+TEST(FalsePositives, CountsUnmatchedWrongClassAndImagesWithoutObjects) {
+  FpScene s;
+  // Image 0 shows object 1 at the centre; image 1 shows nothing; image 2 shows object 1 on the left.
+  const std::vector<trainer::GtPose> gts = {s.gt(0, 1, 0, 0), s.gt(2, 1, -0.1, 0)};
+  const std::vector<trainer::PoseEstimate> ests = {
+      FpScene::est(0, 1, 0.9, 0.005, 0),  // matches the GT (box IoU ~0.9): true positive
+      FpScene::est(0, 1, 0.8, 0, 0),      // the same GT again, already taken: false positive (a duplicate)
+      FpScene::est(0, 2, 0.7, 0, 0),      // right place, wrong class: false positive
+      FpScene::est(0, 1, 0.6, 0.15, 0),   // no overlap: false positive
+      FpScene::est(0, 1, 0.1, 0.2, 0),    // below conf: not counted
+      FpScene::est(1, 1, 0.5, 0, 0),      // an image without objects: false positive
+      FpScene::est(2, 1, 0.95, -0.1, 0),  // true positive
+      FpScene::est(3, 1, 0.99, 0, 0),     // an image not scored: ignored
+  };
+  const auto st = trainer::countFalsePositives(gts, ests, {{0, 0}, {0, 1}, {0, 2}}, s.models, /*conf=*/0.25);
+  EXPECT_EQ(st.images, 3);
+  EXPECT_EQ(st.detections, 6);
+  EXPECT_EQ(st.false_positives, 4);
+  EXPECT_EQ(st.images_with_fp, 2);
+  EXPECT_DOUBLE_EQ(st.perImage(), 4.0 / 3.0);
+  // The duplicate is the lower-scoring one: with the 0.9 estimate gone, the 0.8 one is the true positive.
+  std::vector<trainer::PoseEstimate> fewer(ests.begin() + 1, ests.end());
+  EXPECT_EQ(trainer::countFalsePositives(gts, fewer, {{0, 0}, {0, 1}, {0, 2}}, s.models, 0.25).false_positives, 3);
+  // Above every score: nothing is counted.
+  const auto none = trainer::countFalsePositives(gts, ests, {{0, 0}, {0, 1}, {0, 2}}, s.models, 1.0);
+  EXPECT_EQ(none.detections, 0);
+  EXPECT_EQ(none.false_positives, 0);
+}
+
+TEST(FalsePositives, CalibrationKeepsTheAskedShareOfTrueDetections) {
+  FpScene s;
+  // 100 images, each with one object found at score (i + 1) / 100, and a stray detection at 0.3 on every 10th.
+  std::vector<trainer::GtPose> gts;
+  std::vector<trainer::PoseEstimate> ests;
+  std::vector<std::pair<int, int>> images;
+  for (int i = 0; i < 100; ++i) {
+    gts.push_back(s.gt(i, 1, 0, 0));
+    ests.push_back(FpScene::est(i, 1, (i + 1) / 100.0, 0, 0));
+    if (i % 10 == 0) ests.push_back(FpScene::est(i, 1, 0.3, 0.15, 0.1));
+    images.emplace_back(0, i);
+  }
+  const auto c99 = trainer::calibrateScores(gts, ests, images, s.models, 0.99);
+  EXPECT_EQ(c99.true_detections, 100);
+  EXPECT_DOUBLE_EQ(c99.threshold, 0.02);  // 99 of the 100 scores are >= 0.02
+  EXPECT_EQ(c99.at_threshold.false_positives, 10);
+  const auto c50 = trainer::calibrateScores(gts, ests, images, s.models, 0.5);
+  EXPECT_DOUBLE_EQ(c50.threshold, 0.51);  // 50 scores are >= 0.51
+  EXPECT_EQ(c50.at_threshold.false_positives, 0);
+  EXPECT_EQ(c50.at_threshold.detections, 50);
+}
+
+TEST(FalsePositives, NegativeFractionIsTheHandCount) {
+  const auto n = trainer::negativeStats("photos", {0.0, 0.1, 0.24, 0.25, 0.9}, 0.25);
+  EXPECT_EQ(n.images, 5);
+  EXPECT_EQ(n.images_with_detection, 2);
+  EXPECT_DOUBLE_EQ(n.fraction(), 0.4);
+  trainer::EvalReport r;
+  r.negatives = n;
+  const json j = json::parse(trainer::reportJson(r));
+  EXPECT_FALSE(j.contains("objects"));
+  EXPECT_DOUBLE_EQ(j["false_positives"]["negatives"]["fraction"].get<double>(), 0.4);
+  EXPECT_EQ(j["false_positives"]["negatives"]["max_score_histogram"][2].get<int>(), 2);  // 0.24 and 0.25 in [0.2, 0.3)
+}
+
+TEST(FalsePositives, EvaluateCountsThemOnASplit) {
+  // Exact poses: no false positive; every estimate also copied 20 cm to the side: one false positive each.
+  const auto exact = trainer::readBopResultsCsv(writeResults("fp_exact", [](Eigen::Matrix3d&, Eigen::Vector3d&, int) {}).string()).take();
+  auto moved = trainer::readBopResultsCsv(writeResults("fp_moved", [](Eigen::Matrix3d&, Eigen::Vector3d& t, int) { t.x() += 200; }).string()).take();
+  for (auto& e : moved) e.score = 0.5;  // below the exact ones: they take the GT first
+  std::vector<trainer::PoseEstimate> both = exact;
+  both.insert(both.end(), moved.begin(), moved.end());
+  trainer::EvalOptions eo;
+  eo.fp_conf = 0.25;
+  const auto r0 = trainer::evaluate(data().dir.string(), exact, eo).take();
+  ASSERT_TRUE(r0.false_positives.has_value());
+  EXPECT_EQ(r0.false_positives->images, 8);
+  EXPECT_EQ(r0.false_positives->false_positives, 0);
+  const auto r1 = trainer::evaluate(data().dir.string(), both, eo).take();
+  EXPECT_EQ(r1.false_positives->detections, 32);
+  EXPECT_EQ(r1.false_positives->false_positives, 16);
+  EXPECT_DOUBLE_EQ(r1.mean.add_s_01d, r0.mean.add_s_01d);  // pose figures take the best estimate per GT either way
+  // Without fp_conf nothing is counted and the JSON is as before.
+  EXPECT_FALSE(trainer::evaluate(data().dir.string(), exact).take().false_positives.has_value());
+}

@@ -375,6 +375,31 @@ TEST(SceneSampler, ViewSphereKeepsAzimuthAndElevationInRange) {
   EXPECT_FALSE(cfg.validate().ok());
 }
 
+TEST(SceneSampler, NegativesDropTheTargetsAndKeepTheRestOfTheScene) {
+  generator::GeneratorConfig cfg;
+  cfg.targets_per_image = 2;
+  cfg.distractors = {"a", "b"};
+  const generator::SceneSampler plain(cfg, 1, 3, {0.1, 0.2});
+  cfg.negatives = 0.3;
+  const generator::SceneSampler some(cfg, 1, 3, {0.1, 0.2});
+  int negatives = 0;
+  const int n = 2000;
+  for (int i = 0; i < n; ++i) {
+    const auto a = plain.sample(generator::imageSeed(1, i)), b = some.sample(generator::imageSeed(1, i));
+    ASSERT_EQ(a.targets.size(), 2u);
+    if (b.targets.empty()) ++negatives;
+    else ASSERT_LT((a.targets[1].pose.t_m2c - b.targets[1].pose.t_m2c).norm(), 1e-15);  // the same draws
+    ASSERT_EQ(a.distractors.size(), b.distractors.size());
+    for (size_t d = 0; d < a.distractors.size(); ++d) ASSERT_LT((a.distractors[d].pose.t_m2c - b.distractors[d].pose.t_m2c).norm(), 1e-15);
+    ASSERT_EQ(a.background.photo, b.background.photo);
+  }
+  EXPECT_NEAR(negatives / static_cast<double>(n), 0.3, 0.035);  // 3.4 sigma of a binomial(2000, 0.3)
+  cfg.negatives = 1.5;
+  EXPECT_FALSE(cfg.validate().ok());
+  cfg.negatives = -0.1;
+  EXPECT_FALSE(cfg.validate().ok());
+}
+
 // ---------------------------------------------------------------------------------------------- BOP source
 
 namespace {
@@ -447,6 +472,28 @@ TEST(BopSource, GivesTheStreamsTargetsWithAndWithoutKeypointFiles) {
   const fs::path dir = copyOfReference("nokp");
   for (const auto& e : fs::directory_iterator(dir / "train_synt")) fs::remove(e.path() / "scene_gt_kp.json");
   expectSameTargets(generator::BopSource::open((dir / "train_synt").string(), o).take(), stream, o.depth);
+  fs::remove_all(dir);
+}
+
+TEST(BopSource, ImagesWithoutTheObjectsAreNegatives) {
+  // A dataset written with negatives: its object-free images are kept (as negatives) unless asked otherwise.
+  const fs::path dir = tempDir("negatives");
+  ASSERT_EQ(runCli(generateArgs(dir, {"negatives=0.5", "renderers=1"})), 0);
+  const json gt = json::parse(readFile(dir / "train_synt" / "000000" / "scene_gt.json"));
+  ASSERT_FALSE(gt.empty());
+  generator::BopSourceOptions o;
+  const auto all = generator::BopSource::open((dir / "train_synt").string(), o).take();
+  EXPECT_EQ(all.size(), static_cast<size_t>(kCount));
+  size_t empty = 0;
+  for (size_t i = 0; i < all.size(); ++i) {
+    const generator::Sample s = all.load(i).take();
+    EXPECT_EQ(s.instances.size(), all.image(i).instances.size());
+    empty += s.instances.empty();
+  }
+  EXPECT_GT(empty, 0u);
+  EXPECT_LT(empty, static_cast<size_t>(kCount));
+  o.negatives = false;
+  EXPECT_EQ(generator::BopSource::open((dir / "train_synt").string(), o).take().size(), kCount - empty);
   fs::remove_all(dir);
 }
 

@@ -8,6 +8,8 @@
 #include <fstream>
 #include <random>
 
+#include <opencv2/core.hpp>
+
 #include "yk6d/geometry/camera.hpp"
 #include "yk6d/geometry/keypoints.hpp"
 #include "yk6d/geometry/so3.hpp"
@@ -252,6 +254,63 @@ TEST(Assigner, PaddingAndEmptyImagesHaveNoPositives) {
   EXPECT_EQ(a.fg_mask[1].sum().item<int>(), 0);
   const Assignment e = taskAlignedAssign(scores, pd, anchors, torch::zeros({2, 0, 1}, torch::kLong), torch::zeros({2, 0, 4}), torch::zeros({2, 0, 1}));
   EXPECT_EQ(e.fg_mask.sum().item<int>(), 0);
+}
+
+// A batch made only of object-free images (issue 15): a finite loss whose only non-zero part is the class
+// term, which pushes every score down; gradients finite. Then one such image beside one with a target.
+TEST(Loss, NegativesOnlyBatchTrainsOnlyTheClassTerm) {
+  torch::manual_seed(0);
+  Yk6dNet net(loadModelSpec("yk6d11n", 1).take());
+  net->train();
+  ObjectTable objects;
+  ObjectInfo info;
+  info.obj_id = 1;
+  info.box.min = Eigen::Vector3d::Constant(-0.05);
+  info.box.max = Eigen::Vector3d::Constant(0.05);
+  info.diameter = 0.17;
+  expandSymmetries(info);
+  objects.objects.push_back(info);
+  std::vector<generator::Sample> samples(2);
+  for (auto& s : samples) {
+    s.camera = geometry::PinholeCamera::fromIntrinsics(100, 100, 31.5, 23.5, 64, 48);
+    s.rgb = cv::Mat(48, 64, CV_8UC3, cv::Scalar(30, 90, 160));
+  }
+  const std::vector<const generator::Sample*> ptrs = {&samples[0], &samples[1]};
+  BatchOptions bo;
+  bo.imgsz = 64;
+  const Batch batch = makeBatch(ptrs, objects, bo);
+  EXPECT_EQ(batch.targets.boxes.size(1), 0);  // no instance in any image
+  const LossResult loss = computeLoss(net->forward(batch.images), batch.targets, LossOptions{});
+  ASSERT_TRUE(std::isfinite(loss.total.item<double>()));
+  EXPECT_EQ(loss.positives, 0);
+  for (size_t i = 0; i < kLossNames.size(); ++i) {
+    if (std::string(kLossNames[i]) == "cls") EXPECT_GT(loss.parts[i], 0.0);
+    else EXPECT_EQ(loss.parts[i], 0.0) << kLossNames[i];
+  }
+  loss.total.backward();
+  double grad_norm = 0;
+  for (const auto& p : net->parameters())
+    if (p.grad().defined()) {
+      ASSERT_TRUE(torch::isfinite(p.grad()).all().item<bool>());
+      grad_norm += p.grad().norm().item<double>();
+    }
+  EXPECT_GT(grad_norm, 0.0);
+
+  // Beside an image with a target: the same negative image adds only background anchors (mask 0 padding).
+  generator::InstanceLabel inst;
+  inst.obj_id = 1;
+  inst.pose.t_m2c = {0, 0, 0.5};
+  inst.bbox_visib = {20, 14, 24, 20};
+  inst.bbox_obj = inst.bbox_visib;
+  inst.visib_fract = 1.0;
+  samples[0].instances.push_back(inst);
+  const Batch mixed = makeBatch(ptrs, objects, bo);
+  ASSERT_EQ(mixed.targets.mask.size(1), 1);
+  EXPECT_EQ(mixed.targets.mask[1][0][0].item<float>(), 0.0f);
+  net->zero_grad();
+  const LossResult both = computeLoss(net->forward(mixed.images), mixed.targets, LossOptions{});
+  ASSERT_TRUE(std::isfinite(both.total.item<double>()));
+  EXPECT_GT(both.positives, 0);
 }
 
 // ------------------------------------------------------------------------------------------------ decoding

@@ -91,6 +91,9 @@ Result<BopSource> BopSource::open(const std::string& split_dir, const BopSourceO
   }
   for (int id : s.obj_ids_) s.models_[id] = infos->at(id);
   const std::set<int> wanted(s.obj_ids_.begin(), s.obj_ids_.end());
+  const auto showsAny = [&](const bop::ImageGt& im) {
+    return std::any_of(im.instances.begin(), im.instances.end(), [&](const bop::GtInstance& g) { return wanted.count(g.obj_id) > 0; });
+  };
 
   std::map<std::pair<int, int>, size_t> by_key;
   std::vector<bop::ImageGt> all;
@@ -114,12 +117,11 @@ Result<BopSource> BopSource::open(const std::string& split_dir, const BopSourceO
       s.images_.push_back(all[it->second]);
     }
   } else {
-    for (auto& im : all) {
-      const bool has = std::any_of(im.instances.begin(), im.instances.end(), [&](const bop::GtInstance& g) { return wanted.count(g.obj_id) > 0; });
-      if (has) s.images_.push_back(std::move(im));
-    }
+    for (auto& im : all)
+      if (opts.negatives || showsAny(im)) s.images_.push_back(std::move(im));
   }
-  if (s.images_.empty()) return makeError(s.split_dir_, "no image shows any of the selected objects");
+  if (std::none_of(s.images_.begin(), s.images_.end(), showsAny))
+    return makeError(s.split_dir_, "no image shows any of the selected objects");
   s.z_min_ = std::numeric_limits<double>::infinity();
   s.z_max_ = -s.z_min_;
   for (const auto& im : s.images_) {

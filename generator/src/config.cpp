@@ -55,7 +55,7 @@ std::map<std::string, FieldRef> fields(GeneratorConfig& c) {
   return {
       {"assets", field(c.assets)}, {"objects", field(c.objects)}, {"obj_ids", field(c.obj_ids)},
       {"distractors", field(c.distractors)}, {"targets_per_image", field(c.targets_per_image)},
-      {"distractors_per_image", field(c.distractors_per_image)}, {"width", field(c.width)}, {"height", field(c.height)},
+      {"distractors_per_image", field(c.distractors_per_image)}, {"negatives", field(c.negatives)}, {"width", field(c.width)}, {"height", field(c.height)},
       {"fx", field(c.fx)}, {"fy", field(c.fy)}, {"cx", field(c.cx)}, {"cy", field(c.cy)}, {"k_jitter", field(c.k_jitter)},
       {"d_min", field(c.d_min)}, {"d_max", field(c.d_max)}, {"rotation", field(c.rotation)},
       {"elevation_min", field(c.elevation_min)}, {"elevation_max", field(c.elevation_max)},
@@ -109,6 +109,7 @@ Result<bool> GeneratorConfig::validate() const {
     if (id <= 0) return bad("obj_ids", "BOP object ids are positive");
   if (targets_per_image < 1) return bad("targets_per_image", "must be >= 1");
   if (distractors_per_image < 0) return bad("distractors_per_image", "must be >= 0");
+  if (!(negatives >= 0 && negatives <= 1)) return bad("negatives", "must be in [0, 1] (a fraction of the images)");
   if (distractors_per_image > 0 && distractors.empty()) return bad("distractors", "empty but distractors_per_image > 0");
   if (width <= 0 || height <= 0 || width > 8192 || height > 8192) return bad("width/height", "must be in 1..8192");
   if (!(fx > 0 && fy > 0)) return bad("fx/fy", "must be positive");
@@ -175,7 +176,7 @@ Result<GeneratorConfig> loadConfig(const std::string& file, const std::vector<st
     if (!r) return Error{r.error()};
   }
   auto v = c.validate();
-  if (!v) return makeError(file.empty() ? "config" : file, v.error());
+  if (!v) return file.empty() ? Error{v.error()} : makeError(file, v.error());
   return c;
 }
 

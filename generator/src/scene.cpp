@@ -107,6 +107,9 @@ SceneSpec SceneSampler::sample(std::uint64_t image_seed) const {
     s.camera.K = zoomMatrix(s.augment.zoom, s.augment.zoom_centre, cfg_.width, cfg_.height) * s.camera.K;
     s.augment.zoom = 1;
   }
+  // Last and only when asked, so that configs without negatives draw every image as before. The targets were
+  // drawn all the same: the rest of the scene is the one the image would have had.
+  if (cfg_.negatives > 0 && uniform(rng, 0, 1) < cfg_.negatives) s.targets.clear();
   return s;
 }
 

@@ -10,6 +10,7 @@
 #include <limits>
 #include <map>
 #include <memory>
+#include <set>
 #include <sstream>
 
 #include "yk6d/generator/bop.hpp"
@@ -119,7 +120,27 @@ Result<std::vector<PoseEstimate>> readBopResultsCsv(const std::string& path) {
 ScoringModel::ScoringModel(std::string name, std::vector<Eigen::Vector3d> pts_model, double diameter, geometry::Symmetries symmetries)
     : name_(std::move(name)), pts_(std::move(pts_model)), diameter_(diameter), sym_(std::move(symmetries)) {
   transforms_ = sym_.transforms(0.5 * diameter_, 0.01 * diameter_);
+  box_min_ = box_max_ = Eigen::Vector3d::Zero();
+  if (!pts_.empty()) box_min_ = box_max_ = pts_.front();
+  for (const auto& p : pts_) {
+    box_min_ = box_min_.cwiseMin(p);
+    box_max_ = box_max_.cwiseMax(p);
+  }
   if (!sym_.empty()) adds_ = std::make_shared<geometry::AddSScorer>(pts_);
+}
+
+Eigen::Vector4d ScoringModel::projectedBox(const geometry::Pose& pose, const geometry::PinholeCamera& camera) const {
+  Eigen::Vector4d b(INFINITY, INFINITY, -INFINITY, -INFINITY);
+  for (int c = 0; c < 8; ++c) {
+    const Eigen::Vector3d p_model((c & 1) ? box_max_.x() : box_min_.x(), (c & 2) ? box_max_.y() : box_min_.y(),
+                                  (c & 4) ? box_max_.z() : box_min_.z());
+    const Eigen::Vector3d p_cam = pose.R_m2c * p_model + pose.t_m2c;
+    if (p_cam.z() <= 1e-6) continue;  // a corner behind the camera: the box is what lies in front
+    const Eigen::Vector2d uv = camera.project(p_cam);
+    b = Eigen::Vector4d(std::min(b[0], uv.x()), std::min(b[1], uv.y()), std::max(b[2], uv.x()), std::max(b[3], uv.y()));
+  }
+  if (!(b[0] < b[2])) return Eigen::Vector4d::Constant(NAN);
+  return b;
 }
 
 double ScoringModel::addError(const geometry::Pose& est, const geometry::Pose& gt) const {
@@ -251,6 +272,119 @@ Result<EvalReport> scorePoses(const std::vector<GtPose>& gts, const std::vector<
   return report;
 }
 
+namespace {
+
+// Greedy matching of countFalsePositives: per image, estimates by score (highest first) take the unmatched GT
+// instance of their object with the highest projected-box IoU >= 0.5. Returns, per estimate, the GT it took (-1
+// for none); `gt_best` gets each GT's highest matched score (-1 unmatched).
+std::vector<int> matchByBox(const std::vector<GtPose>& gts, const std::vector<PoseEstimate>& estimates,
+                            const std::map<int, const ScoringModel*>& models, std::vector<double>& gt_best) {
+  std::map<std::pair<int, int>, std::vector<size_t>> gt_by_image, est_by_image;
+  for (size_t g = 0; g < gts.size(); ++g) gt_by_image[{gts[g].scene_id, gts[g].im_id}].push_back(g);
+  for (size_t e = 0; e < estimates.size(); ++e) est_by_image[{estimates[e].scene_id, estimates[e].im_id}].push_back(e);
+  std::vector<int> match(estimates.size(), -1);
+  gt_best.assign(gts.size(), -1.0);
+  std::vector<Eigen::Vector4d> gt_box(gts.size(), Eigen::Vector4d::Constant(NAN));
+  for (size_t g = 0; g < gts.size(); ++g) {
+    const auto m = models.find(gts[g].obj_id);
+    if (m != models.end() && m->second) gt_box[g] = m->second->projectedBox(gts[g].pose, gts[g].camera);
+  }
+  for (auto& [image, list] : est_by_image) {
+    std::stable_sort(list.begin(), list.end(), [&](size_t a, size_t b) { return estimates[a].score > estimates[b].score; });
+    const auto git = gt_by_image.find(image);
+    if (git == gt_by_image.end()) continue;
+    std::vector<bool> taken(gts.size(), false);
+    for (size_t e : list) {
+      const PoseEstimate& est = estimates[e];
+      const auto m = models.find(est.obj_id);
+      if (m == models.end() || !m->second) continue;
+      double best_iou = 0.5;
+      int best = -1;
+      for (size_t g : git->second) {
+        if (taken[g] || gts[g].obj_id != est.obj_id || !std::isfinite(gt_box[g][0])) continue;
+        const Eigen::Vector4d box = m->second->projectedBox(est.pose, gts[g].camera);
+        if (!std::isfinite(box[0])) continue;
+        const double iou = geometry::boxIou(box, gt_box[g]);
+        if (iou >= best_iou) {
+          best_iou = iou;
+          best = static_cast<int>(g);
+        }
+      }
+      if (best < 0) continue;
+      taken[static_cast<size_t>(best)] = true;
+      match[e] = best;
+      gt_best[static_cast<size_t>(best)] = std::max(gt_best[static_cast<size_t>(best)], est.score);
+    }
+  }
+  return match;
+}
+
+std::vector<PoseEstimate> onImages(const std::vector<PoseEstimate>& estimates, const std::vector<std::pair<int, int>>& images) {
+  const std::set<std::pair<int, int>> wanted(images.begin(), images.end());
+  std::vector<PoseEstimate> out;
+  for (const auto& e : estimates)
+    if (wanted.count({e.scene_id, e.im_id})) out.push_back(e);
+  return out;
+}
+
+}  // namespace
+
+FalsePositiveStats countFalsePositives(const std::vector<GtPose>& gts, const std::vector<PoseEstimate>& estimates_all,
+                                       const std::vector<std::pair<int, int>>& images,
+                                       const std::map<int, const ScoringModel*>& models, double conf) {
+  FalsePositiveStats st;
+  st.conf = conf;
+  const std::set<std::pair<int, int>> unique_images(images.begin(), images.end());
+  st.images = static_cast<int>(unique_images.size());
+  std::vector<PoseEstimate> estimates;
+  for (const auto& e : onImages(estimates_all, images))
+    if (e.score >= conf) estimates.push_back(e);
+  std::vector<double> gt_best;
+  const std::vector<int> match = matchByBox(gts, estimates, models, gt_best);
+  std::set<std::pair<int, int>> with_fp;
+  for (size_t e = 0; e < estimates.size(); ++e) {
+    ++st.detections;
+    if (match[e] >= 0) continue;
+    ++st.false_positives;
+    with_fp.insert({estimates[e].scene_id, estimates[e].im_id});
+  }
+  st.images_with_fp = static_cast<int>(with_fp.size());
+  return st;
+}
+
+ScoreCalibration calibrateScores(const std::vector<GtPose>& gts, const std::vector<PoseEstimate>& estimates,
+                                 const std::vector<std::pair<int, int>>& images,
+                                 const std::map<int, const ScoringModel*>& models, double keep) {
+  ScoreCalibration c;
+  c.keep = keep;
+  c.gt_instances = static_cast<int>(gts.size());
+  std::vector<double> gt_best;
+  matchByBox(gts, onImages(estimates, images), models, gt_best);
+  std::vector<double> scores;
+  for (double s : gt_best)
+    if (s >= 0) scores.push_back(s);
+  c.true_detections = static_cast<int>(scores.size());
+  if (!scores.empty()) {
+    // The largest threshold with at least ceil(keep x n) scores at or above it.
+    std::sort(scores.begin(), scores.end(), std::greater<double>());
+    const size_t need = static_cast<size_t>(std::ceil(keep * static_cast<double>(scores.size()) - 1e-9));
+    c.threshold = scores[std::clamp<size_t>(need, 1, scores.size()) - 1];
+  }
+  c.at_threshold = countFalsePositives(gts, estimates, images, models, c.threshold);
+  return c;
+}
+
+NegativeStats negativeStats(std::string folder, std::vector<double> max_scores, double conf) {
+  NegativeStats n;
+  n.folder = std::move(folder);
+  n.conf = conf;
+  n.images = static_cast<int>(max_scores.size());
+  for (double s : max_scores)
+    if (s >= conf) ++n.images_with_detection;
+  n.max_scores = std::move(max_scores);
+  return n;
+}
+
 Result<EvalReport> evaluate(const std::string& dataset_dir, const std::vector<PoseEstimate>& estimates, const EvalOptions& opts) {
   auto split = findSplit(dataset_dir, opts.split);
   if (!split) return Error{split.error()};
@@ -265,37 +399,68 @@ Result<EvalReport> evaluate(const std::string& dataset_dir, const std::vector<Po
     if (!infos->count(e.obj_id))
       return makeError(models_dir, "models_info.json has no object " + std::to_string(e.obj_id) + " (obj_id of an estimate for scene " +
                                        std::to_string(e.scene_id) + ", image " + std::to_string(e.im_id) + ")");
-  std::vector<GtPose> gts;
+  const auto learnt = [&](int obj_id) { return opts.objects.empty() || std::find(opts.objects.begin(), opts.objects.end(), obj_id) != opts.objects.end(); };
+  std::vector<GtPose> gts, gts_any_visib;  // scored instances; every instance (false positives)
+  std::vector<std::pair<int, int>> scored_images;
   for (int scene_id : reader->sceneIds()) {
     auto images = reader->scene(scene_id);
     if (!images) return Error{images.error()};
     for (const auto& img : images.value()) {
       if (!opts.images.empty() && std::find(opts.images.begin(), opts.images.end(), std::make_pair(scene_id, img.im_id)) == opts.images.end()) continue;
+      scored_images.emplace_back(scene_id, img.im_id);
       for (const auto& g : img.instances) {
-        if (g.visib_fract && *g.visib_fract < opts.visib_min) continue;
-        if (!opts.objects.empty() && std::find(opts.objects.begin(), opts.objects.end(), g.obj_id) == opts.objects.end()) continue;
+        if (!learnt(g.obj_id)) continue;
         GtPose gp;
         gp.scene_id = scene_id;
         gp.im_id = img.im_id;
         gp.obj_id = g.obj_id;
         gp.pose = g.pose;
         gp.camera = img.camera;
-        gts.push_back(gp);
+        gts_any_visib.push_back(gp);
+        if (!(g.visib_fract && *g.visib_fract < opts.visib_min)) gts.push_back(gp);
       }
     }
   }
   std::map<int, ScoringModel> models;
   std::map<int, const ScoringModel*> ptrs;
-  for (const auto& g : gts) {
-    if (models.count(g.obj_id)) continue;
-    if (!infos->count(g.obj_id)) return makeError(models_dir, "models_info.json has no object " + std::to_string(g.obj_id));
-    auto m = loadScoringModel(models_dir, g.obj_id, infos->at(g.obj_id));
+  auto load = [&](int obj_id) -> Result<bool> {
+    if (models.count(obj_id)) return true;
+    auto m = loadScoringModel(models_dir, obj_id, infos->at(obj_id));
     if (!m) return Error{m.error()};
-    ptrs[g.obj_id] = &models.emplace(g.obj_id, std::move(m).value()).first->second;
+    ptrs[obj_id] = &models.emplace(obj_id, std::move(m).value()).first->second;
+    return true;
+  };
+  for (const auto& g : gts) {
+    if (!infos->count(g.obj_id)) return makeError(models_dir, "models_info.json has no object " + std::to_string(g.obj_id));
+    if (auto ok = load(g.obj_id); !ok) return Error{ok.error()};
   }
-  auto r = scorePoses(gts, estimates, ptrs);
+  // Objects seen only barely count for false positives; they may lack a model (then nothing matches them).
+  for (const auto& g : gts_any_visib)
+    if (opts.fp_conf >= 0 && infos->count(g.obj_id))
+      if (auto ok = load(g.obj_id); !ok) return Error{ok.error()};
+  std::map<int, const ScoringModel*> scored;
+  for (const auto& g : gts) scored[g.obj_id] = ptrs.at(g.obj_id);
+  auto r = scorePoses(gts, estimates, scored);
   if (!r) return makeError(split.value(), r.error());
+  if (opts.fp_conf >= 0) {
+    std::vector<PoseEstimate> learnt_estimates;
+    for (const auto& e : estimates)
+      if (learnt(e.obj_id)) learnt_estimates.push_back(e);
+    r->false_positives = countFalsePositives(gts_any_visib, learnt_estimates, scored_images, ptrs, opts.fp_conf);
+  }
   return r;
+}
+
+std::string formatNegatives(const NegativeStats& n) {
+  std::vector<double> s = n.max_scores;
+  std::sort(s.begin(), s.end());
+  const double p90 = s.empty() ? 0.0 : s[std::min(s.size() - 1, static_cast<size_t>(0.9 * static_cast<double>(s.size())))];
+  char line[512];
+  std::snprintf(line, sizeof line,
+                "negatives %s: %d of %d object-free images (%.1f%%) with a detection at score >= %.3f; highest score per image: median %.3f, "
+                "p90 %.3f, max %.3f\n",
+                n.folder.c_str(), n.images_with_detection, n.images, 100.0 * n.fraction(), n.conf, median(s), p90, s.empty() ? 0.0 : s.back());
+  return line;
 }
 
 std::string formatReport(const EvalReport& r) {
@@ -312,6 +477,13 @@ std::string formatReport(const EvalReport& r) {
   for (const auto& o : r.objects) row(o);
   row(r.mean);
   if (r.missing) os << r.missing << " ground-truth instances had no estimate (scored as wrong)\n";
+  if (r.false_positives) {
+    const auto& f = *r.false_positives;
+    std::snprintf(line, sizeof line, "false positives at score >= %.3f: %d of %d detections, %.3f per image, in %d of %d images\n", f.conf,
+                  f.false_positives, f.detections, f.perImage(), f.images_with_fp, f.images);
+    os << line;
+  }
+  if (r.negatives) os << formatNegatives(*r.negatives);
   return os.str();
 }
 
@@ -329,7 +501,7 @@ std::string reportJson(const EvalReport& r) {
     return j;
   };
   nlohmann::ordered_json j;
-  j["objects"] = nlohmann::ordered_json::array();
+  if (!r.objects.empty()) j["objects"] = nlohmann::ordered_json::array();  // none: only photos were scored (--negatives)
   for (const auto& o : r.objects) {
     nlohmann::ordered_json e;
     e["obj_id"] = o.obj_id;
@@ -339,7 +511,35 @@ std::string reportJson(const EvalReport& r) {
     for (const auto& [k, v] : m.items()) e[k] = v;
     j["objects"].push_back(e);
   }
-  j["mean"] = metrics(r.mean);
+  if (!r.objects.empty()) j["mean"] = metrics(r.mean);
+  if (r.false_positives || r.negatives) {
+    nlohmann::ordered_json fp;
+    if (r.false_positives) {
+      const auto& f = *r.false_positives;
+      fp["conf"] = f.conf;
+      fp["images"] = f.images;
+      fp["detections"] = f.detections;
+      fp["false_positives"] = f.false_positives;
+      fp["per_image"] = f.perImage();
+      fp["images_with_fp"] = f.images_with_fp;
+    }
+    if (r.negatives) {
+      const auto& n = *r.negatives;
+      std::vector<double> s = n.max_scores;
+      std::sort(s.begin(), s.end());
+      std::vector<int> hist(10, 0);  // highest score per image in bins of 0.1
+      for (double x : s) ++hist[static_cast<size_t>(std::clamp(static_cast<int>(x * 10.0), 0, 9))];
+      fp["negatives"] = {{"folder", n.folder},
+                         {"conf", n.conf},
+                         {"images", n.images},
+                         {"images_with_detection", n.images_with_detection},
+                         {"fraction", n.fraction()},
+                         {"max_score_median", median(s)},
+                         {"max_score_max", s.empty() ? 0.0 : s.back()},
+                         {"max_score_histogram", hist}};
+    }
+    j["false_positives"] = fp;
+  }
   return j.dump(2) + "\n";
 }
 

@@ -111,7 +111,7 @@ torch::Device trainingDevice(const std::string& name) {
 const char* kResultsHeader =
     "epoch,time_s,train/box,train/cls,train/dfl,train/rot,train/depth,train/kp,train/kobj,train/loss,"
     "metrics/add_s_01d,metrics/proj2d_5px,metrics/cm5deg5,metrics/rot_err_med_deg,metrics/trans_err_med_mm,metrics/det_iou50,"
-    "metrics/mssd_ar,metrics/mspd_ar,metrics/kp_err_med_px,lr\n";
+    "metrics/mssd_ar,metrics/mspd_ar,metrics/kp_err_med_px,metrics/conf99,metrics/fp_per_img,lr\n";
 
 class Trainer {
  public:
@@ -366,6 +366,7 @@ class Trainer {
       meta_.iteration = old.iteration;
       meta_.ema_updates = old.ema_updates;
       meta_.best_fitness = old.best_fitness;
+      meta_.score_threshold = old.score_threshold;
       meta_.results_csv = old.results_csv;
       meta_.run_dir = old.run_dir;
       ema_.updates = old.ema_updates;
@@ -501,6 +502,11 @@ class Trainer {
                  m.add_s_01d, m.proj2d_5px, m.cm5deg5, m.rot_err_med_deg,
                  std::isfinite(m.trans_err_med_mm) ? std::to_string(static_cast<int>(std::lround(m.trans_err_med_mm))).c_str() : "inf",
                  m.mssd_recall, m.mspd_recall, r.kp_err_med_px, std::max(0.0, m.det_iou50), m.count);
+    if (r.calibration) {
+      const auto& c = *r.calibration;
+      std::fprintf(stderr, "  val: score keeping 99%% of %d true detections %.3f: %d false positives in %d images (%.3f per image)\n",
+                   c.true_detections, c.threshold, c.at_threshold.false_positives, c.at_threshold.images, c.at_threshold.perImage());
+    }
     return r;
   }
 
@@ -512,7 +518,10 @@ class Trainer {
     const auto& m = val.mean;
     row << "," << st.loss << "," << m.add_s_01d << "," << m.proj2d_5px << "," << m.cm5deg5 << "," << m.rot_err_med_deg << ","
         << (std::isfinite(m.trans_err_med_mm) ? m.trans_err_med_mm : 1e9) << "," << std::max(0.0, m.det_iou50) << "," << m.mssd_recall << ","
-        << m.mspd_recall << "," << val.kp_err_med_px << "," << lrAt(meta_.iteration) << "\n";
+        << m.mspd_recall << "," << val.kp_err_med_px << "," << (val.calibration ? val.calibration->threshold : 0.0) << ","
+        << (val.calibration ? val.calibration->at_threshold.perImage() : 0.0) << "," << lrAt(meta_.iteration) << "\n";
+    // This epoch's calibrated threshold goes with its weights: predict's default --conf.
+    meta_.score_threshold = val.calibration ? val.calibration->threshold : -1.0;
     meta_.results_csv += row.str();
     const double fit = fitness(val);
     const bool best = validator_->empty() || fit > meta_.best_fitness;  // without validation, best = last

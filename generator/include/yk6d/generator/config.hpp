@@ -17,6 +17,7 @@ struct GeneratorConfig {
   std::vector<std::string> distractors;
   int targets_per_image = 1;
   int distractors_per_image = 2;
+  double negatives = 0.0;  // fraction of images drawn without targets (distractors and background only)
   // camera
   int width = 640, height = 480;
   double fx = 572.4114, fy = 573.57043, cx = 325.2611, cy = 242.04899;

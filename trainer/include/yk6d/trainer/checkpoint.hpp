@@ -22,6 +22,7 @@ struct CheckpointMeta {
   std::int64_t iteration = 0;    // completed optimiser steps
   std::int64_t ema_updates = 0;
   double best_fitness = -1;
+  double score_threshold = -1;   // validation's score keeping 99% of true detections (predict's default conf); -1 = unknown
   std::string train_args;        // the training config (YAML)
   std::string results_csv;       // results.csv up to this epoch
   std::string run_dir;

@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -49,6 +50,8 @@ class ScoringModel {
   const geometry::Symmetries& symmetries() const { return sym_; }
   // Identity, then the symmetry transforms, continuous ones sampled at 1% of the diameter (bop_toolkit's step).
   const std::vector<geometry::Pose>& transforms() const { return transforms_; }
+  // The model points' axis-aligned 2D box (x0, y0, x1, y1) seen at `pose` through `camera` (its 3D box's corners).
+  Eigen::Vector4d projectedBox(const geometry::Pose& pose, const geometry::PinholeCamera& camera) const;
   const std::string& name() const { return name_; }
   void setName(std::string n) { name_ = std::move(n); }
 
@@ -58,6 +61,7 @@ class ScoringModel {
   double diameter_;
   geometry::Symmetries sym_;
   std::vector<geometry::Pose> transforms_;
+  Eigen::Vector3d box_min_, box_max_;  // model frame, metres
   std::shared_ptr<geometry::AddSScorer> adds_;
 };
 
@@ -78,11 +82,48 @@ struct ObjectMetrics {
   double mspd_recall = 0;       // BOP's AR_MSPD (max 2D distance modulo symmetry, thresholds 5..50 px x w / 640)
 };
 
+// False positives on labelled images (BOP's and COCO's precision): estimates at score >= conf that match no GT
+// instance of their object. Matching, best score first: an estimate takes the unmatched GT instance of its
+// object whose box overlaps its own by IoU >= 0.5, both boxes projected from the poses (the model's 3D box
+// through the image's camera), so that any method's results CSV is counted the same way. GT instances of any
+// visibility count: finding a barely visible object is no false positive.
+struct FalsePositiveStats {
+  double conf = 0.25;           // estimates from this score count
+  int images = 0;               // images looked at
+  int detections = 0;           // estimates at score >= conf
+  int false_positives = 0;      // of which match no GT instance
+  int images_with_fp = 0;       // images with at least one false positive
+  double perImage() const { return images ? static_cast<double>(false_positives) / images : 0.0; }
+};
+
+// Score calibration on labelled images: the threshold that keeps `keep` of the true detections (the estimates
+// matched as above, each GT instance's best), and the false positives at that threshold.
+struct ScoreCalibration {
+  double keep = 0.99;           // fraction of true detections kept
+  double threshold = 0;         // score threshold (0 when nothing was detected)
+  int true_detections = 0;      // GT instances with a matching estimate at any score
+  int gt_instances = 0;
+  FalsePositiveStats at_threshold;
+};
+
+// Score statistics of a folder of photos known to show none of the objects (`eval --negatives`).
+struct NegativeStats {
+  std::string folder;
+  double conf = 0.25;
+  int images = 0;
+  int images_with_detection = 0;          // images with any detection at score >= conf
+  std::vector<double> max_scores;         // per image, the highest detection score (0 without any)
+  double fraction() const { return images ? static_cast<double>(images_with_detection) / images : 0.0; }
+};
+
 struct EvalReport {
   std::vector<ObjectMetrics> objects;
   ObjectMetrics mean;           // mean over objects of each metric (count = total instances)
   int missing = 0;              // GT instances without an estimate (scored as wrong)
   double kp_err_med_px = -1;    // validation only: the keypoint head's median 2D error against the canonical keypoints
+  std::optional<FalsePositiveStats> false_positives;  // on the scored images, when counted
+  std::optional<ScoreCalibration> calibration;        // validation: the 99% threshold
+  std::optional<NegativeStats> negatives;             // eval --negatives
 };
 
 struct EvalOptions {
@@ -90,6 +131,7 @@ struct EvalOptions {
   double visib_min = 0.0;       // GT instances with a smaller visib_fract are skipped (when it is known)
   std::vector<int> objects;     // obj_ids to score; empty = every object with GT
   std::vector<std::pair<int, int>> images;  // (scene_id, im_id) to score; empty = every image
+  double fp_conf = -1;          // >= 0: also count false positives from this score (EvalReport::false_positives)
 };
 
 // The one scoring protocol (LINEMOD's), shared by `yk6d eval` and validation during training. Per image and
@@ -105,7 +147,20 @@ struct EvalOptions {
 Result<EvalReport> scorePoses(const std::vector<GtPose>& gts, const std::vector<PoseEstimate>& estimates,
                               const std::map<int, const ScoringModel*>& models);
 
-// Scores estimates against the split's ground truth with scorePoses (models from DATASET/models).
+// False positives among `estimates` on `images` (scene_id, im_id; estimates of other images are ignored).
+// `gts`: every GT instance of those images; `models`: of every object in gts.
+FalsePositiveStats countFalsePositives(const std::vector<GtPose>& gts, const std::vector<PoseEstimate>& estimates,
+                                       const std::vector<std::pair<int, int>>& images,
+                                       const std::map<int, const ScoringModel*>& models, double conf);
+// The calibration of ScoreCalibration on the same inputs.
+ScoreCalibration calibrateScores(const std::vector<GtPose>& gts, const std::vector<PoseEstimate>& estimates,
+                                 const std::vector<std::pair<int, int>>& images,
+                                 const std::map<int, const ScoringModel*>& models, double keep = 0.99);
+// The fraction and distribution of NegativeStats from per-image highest scores.
+NegativeStats negativeStats(std::string folder, std::vector<double> max_scores, double conf);
+
+// Scores estimates against the split's ground truth with scorePoses (models from DATASET/models), and, with
+// fp_conf >= 0, counts false positives from that score on every scored image.
 Result<EvalReport> evaluate(const std::string& dataset_dir, const std::vector<PoseEstimate>& estimates,
                             const EvalOptions& opts = {});
 
@@ -120,8 +175,13 @@ double median(std::vector<double> values);
 Result<std::string> findSplit(const std::string& dataset_dir, const std::string& split);
 
 std::string formatReport(const EvalReport& r);
+// One line: the fraction of object-free photos with a detection, and their highest scores.
+std::string formatNegatives(const NegativeStats& n);
 // {"objects": [{obj_id, name, count, add_s_01d, proj2d_5px, cm5deg5, rot_err_med_deg, trans_err_med_mm}, ...],
-//  "mean": {same metric keys}}
+//  "mean": {same metric keys},
+//  "false_positives": {conf, images, detections, false_positives, per_image, images_with_fp,
+//                      "negatives": {folder, conf, images, images_with_detection, fraction, max_score_median, max_score_max,
+//                                    max_score_histogram (10 bins of 0.1)}}}  (each part when measured)
 std::string reportJson(const EvalReport& r);
 
 }  // namespace yk6d::trainer
