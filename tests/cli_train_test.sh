@@ -66,6 +66,39 @@ rc=$?
 [[ $rc -eq 0 ]] && pass || fail "predict exited $rc: $(cat err)"
 [[ -s runs/predict/p/predictions.json && $(ls runs/predict/p/*.jpg | wc -l) -eq 3 ]] && pass || fail "predict outputs missing"
 
+# ---- negatives: object-free stream images in training, false positives and object-free photos in eval ---------
+"$YK6D" train imgsz=64 batch=2 epochs=1 epoch_images=4 val_images=2 project=runs/train name=neg gen.negatives=0.5 "${gen[@]}" >out 2>err
+rc=$?
+[[ $rc -eq 0 ]] && pass || fail "train with gen.negatives=0.5 exited $rc: $(tail -3 err)"
+grep -q "score keeping 99% of" err && pass || fail "validation printed no calibrated score: $(grep 'val:' err | head -2)"
+head -n1 runs/train/neg/results.csv | grep -q "metrics/conf99,metrics/fp_per_img" && pass || fail "results.csv has no conf99 / fp_per_img"
+"$YK6D" eval --weights runs/train/tiny/weights/best.pt --data data --overlays 0 --project runs/eval --name fp --json fp.json >out 2>err
+grep -q '"false_positives"' fp.json && grep -q "false positives at score" out && pass || fail "eval --weights reports no false positives: $(cat out)"
+# --negatives: the fraction of photos with a detection equals the count of photos predict finds something on, at
+# the same threshold (the median of the highest scores, so that the count is neither 0 nor all).
+photos=data/train_synt/000000/rgb
+"$YK6D" eval --weights runs/train/tiny/weights/best.pt --negatives $photos --fp-conf 0 --json neg0.json >out 2>err ||
+  fail "eval --negatives: $(cat err)"
+med=$(tr -d ' \n' <neg0.json | grep -o '"max_score_median":[^,}]*' | sed 's/^"[^"]*"://')
+"$YK6D" eval --weights runs/train/tiny/weights/best.pt --negatives $photos --fp-conf "$med" --json neg.json >out 2>err ||
+  fail "eval --negatives --fp-conf $med: $(cat err)"
+"$YK6D" predict --weights runs/train/tiny/weights/best.pt --camera data/camera.json --source $photos --conf "$med" \
+  --project runs/predict --name neg >pout 2>err || fail "predict --conf $med: $(cat err)"
+found=$(grep -c ": [1-9][0-9]* object(s)" pout)
+counted=$(tr -d ' \n' <neg.json | grep -o '"images_with_detection":[^,}]*' | sed 's/^"[^"]*"://')
+[[ "$found" -ge 1 && "$found" == "$counted" ]] && pass || fail "eval --negatives counts $counted images with a detection at $med, predict $found"
+grep -q "object-free images" out && pass || fail "eval --negatives printed no summary: $(cat out)"
+# Without --conf, predict takes the checkpoint's calibrated threshold.
+"$YK6D" predict --weights runs/train/neg/weights/best.pt --camera data/camera.json --source $photos --project runs/predict --name cal \
+  >/dev/null 2>err || fail "predict without --conf: $(cat err)"
+grep -q "the checkpoint's calibrated threshold" err && pass || fail "predict did not use the calibrated threshold: $(cat err)"
+mkdir -p nophotos badphotos && printf 'not a jpeg' >badphotos/a.jpg
+expect_error "nophotos" eval --weights runs/train/tiny/weights/best.pt --negatives "$TMP/nophotos"
+expect_error "badphotos/a.jpg" eval --weights runs/train/tiny/weights/best.pt --negatives "$TMP/badphotos"
+expect_error "negatives" train gen.negatives=1.5 "${gen[@]}"
+expect_error "negatives" generate --out never --count 1 negatives=-0.1
+expect_error "--weights" eval --results obj.csv --negatives "$TMP/nophotos"
+
 # ---- real data: a BOP folder as the training source; validation and eval --weights give the same figures --------
 "$YK6D" train imgsz=64 batch=2 epochs=1 epoch_images=2 data=bop:data/train_synt val_data=bop:data/train_synt bg_replace=0.5 \
   project=runs/train name=bop "${gen[@]}" >out 2>err

@@ -25,7 +25,7 @@ std::string backgroundsFolder(const GeneratorConfig& cfg) {
 
 Result<std::vector<std::string>> listImages(const std::string& folder) {
   std::error_code ec;
-  if (!fs::is_directory(folder, ec)) return makeError(folder, "background folder does not exist");
+  if (!fs::is_directory(folder, ec)) return makeError(folder, "folder does not exist");
   static const std::set<std::string> exts = {".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp"};
   std::vector<std::string> files;
   for (auto it = fs::recursive_directory_iterator(folder, fs::directory_options::skip_permission_denied, ec);
@@ -36,7 +36,7 @@ Result<std::vector<std::string>> listImages(const std::string& folder) {
     std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
     if (exts.count(ext)) files.push_back(it->path().string());
   }
-  if (files.empty()) return makeError(folder, "background folder has no images (jpg, png, bmp, tif, webp)");
+  if (files.empty()) return makeError(folder, "folder has no images (jpg, png, bmp, tif, webp)");
   std::sort(files.begin(), files.end());
   return files;
 }
