@@ -5,6 +5,7 @@
 #include <fstream>
 
 #include "commands.hpp"
+#include "yk6d/generator/backgrounds.hpp"
 #include "yk6d/generator/bop.hpp"
 #include "yk6d/generator/bop_source.hpp"
 #include "yk6d/trainer/evaluate.hpp"
@@ -47,19 +48,24 @@ void registerEval(CLI::App& app) {
   cmd->add_option("--overlays", o->overlays, "With --weights: images drawn with predicted (magenta) and GT (green) boxes")->capture_default_str();
   cmd->add_option("--project", o->project, "With --weights: output project folder")->capture_default_str();
   cmd->add_option("--name", o->name, "With --weights: run name")->capture_default_str();
-  cmd->add_option("--fp-conf", o->fp_conf,
+  auto* fp_opt = cmd->add_option("--fp-conf", o->fp_conf,
                   "Score from which a detection counts as one (false positives, --negatives; default: the checkpoint's calibrated threshold, else 0.25)");
   cmd->add_option("--negatives", o->negatives, "With --weights: also score a folder of photos that show none of the objects (images with a detection)");
   cmd->add_option("--data", o->data, "BOP dataset folder (with models/); optional with --negatives");
-  cmd->add_option("--split", o->split, "Split folder (default: the only one with scenes)");
-  cmd->add_option("--visib-min", o->visib_min, "Skip GT instances with a smaller visib_fract")->capture_default_str();
+  auto* split_opt = cmd->add_option("--split", o->split, "Split folder (default: the only one with scenes)");
+  auto* visib_opt = cmd->add_option("--visib-min", o->visib_min, "Skip GT instances with a smaller visib_fract")->capture_default_str();
   cmd->add_option("--json", o->json, "Also write the figures as JSON to this file");
-  cmd->add_option("--targets", o->targets, "Score only these images: BOP test_targets_bop19.json or 'scene_id im_id' lines");
-  cmd->callback([o]() {
+  auto* targets_opt = cmd->add_option("--targets", o->targets, "Score only these images: BOP test_targets_bop19.json or 'scene_id im_id' lines");
+  cmd->callback([o, fp_opt, split_opt, visib_opt, targets_opt]() {
     if (o->results.empty() == o->weights.empty()) throw Failure("eval: give --results R.csv or --weights W");
     if (!o->negatives.empty() && o->weights.empty()) throw Failure("eval: --negatives needs --weights (the network is run on the photos)");
     if (o->data.empty() && o->negatives.empty()) throw Failure("eval: --data DIR is required (a BOP dataset)");
-    if (o->fp_conf > 1) throw Failure("eval: --fp-conf must be in [0, 1]");
+    if (fp_opt->count() && !(o->fp_conf >= 0 && o->fp_conf <= 1)) throw Failure("eval: --fp-conf must be in [0, 1]");
+    if (o->data.empty() && (split_opt->count() || visib_opt->count() || targets_opt->count()))
+      throw Failure("eval: --split, --visib-min and --targets apply to --data, which is not given");
+    // A bad photo folder fails now, not after the dataset has been run.
+    if (!o->negatives.empty())
+      if (auto photos = generator::listImages(o->negatives); !photos) throw Failure("--negatives " + photos.error());
     const double fp_conf = o->weights.empty() ? (o->fp_conf >= 0 ? o->fp_conf : 0.25) : checkpointConf(o->weights, o->fp_conf);
     trainer::EvalReport r;
     if (o->data.empty()) {  // only the photos

@@ -10,6 +10,7 @@ names: {}                      # obj_id: display name (overlays, reports); defau
 symmetric: []                  # obj_ids that must have symmetries in models_info.json (a check for recipes)
 images: ""                     # BOP sources: file of "scene_id im_id" lines to train on ("" = every image showing an object)
 bg_replace: 0.0                # BOP sources: probability of replacing the pixels outside the objects' visible masks with a photo from gen.backgrounds
+bop_negatives: false           # BOP sources: also train on their images that show none of the learnt objects (negatives); only for splits that annotate every object they show (LINEMOD's test does not)
 d_min: 0                       # depth range of sigma, metres (0 and 0: from the sources: the stream's gen.d_min/d_max, a BOP split's GT depths)
 d_max: 0
 rot_frame: camera              # rotation head's frame: camera (the paper's R_m2c) or ray (relative to the ray through the object's centre, allocentric)

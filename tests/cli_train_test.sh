@@ -91,13 +91,21 @@ grep -q "object-free images" out && pass || fail "eval --negatives printed no su
 # Without --conf, predict takes the checkpoint's calibrated threshold.
 "$YK6D" predict --weights runs/train/neg/weights/best.pt --camera data/camera.json --source $photos --project runs/predict --name cal \
   >/dev/null 2>err || fail "predict without --conf: $(cat err)"
-grep -q "the checkpoint's calibrated threshold" err && pass || fail "predict did not use the calibrated threshold: $(cat err)"
+# (A one-epoch run may have found nothing to calibrate on: then it says so and takes 0.25.)
+if grep -q "the checkpoint's calibrated threshold" err; then
+  score=$(grep -o "detections from score [0-9.]*" err | awk '{print $4}')
+  in_range "$score" 0.000001 1 && pass || fail "predict's calibrated threshold is $score"
+else
+  grep -q "detections from score 0.250 (the checkpoint has no calibrated threshold)" err && pass || fail "predict's threshold: $(cat err)"
+fi
 mkdir -p nophotos badphotos && printf 'not a jpeg' >badphotos/a.jpg
 expect_error "nophotos" eval --weights runs/train/tiny/weights/best.pt --negatives "$TMP/nophotos"
 expect_error "badphotos/a.jpg" eval --weights runs/train/tiny/weights/best.pt --negatives "$TMP/badphotos"
 expect_error "negatives" train gen.negatives=1.5 "${gen[@]}"
 expect_error "negatives" generate --out never --count 1 negatives=-0.1
 expect_error "--weights" eval --results obj.csv --negatives "$TMP/nophotos"
+expect_error "--fp-conf" eval --weights runs/train/tiny/weights/best.pt --negatives $photos --fp-conf -0.5
+expect_error "--data" eval --weights runs/train/tiny/weights/best.pt --negatives $photos --split test
 
 # ---- real data: a BOP folder as the training source; validation and eval --weights give the same figures --------
 "$YK6D" train imgsz=64 batch=2 epochs=1 epoch_images=2 data=bop:data/train_synt val_data=bop:data/train_synt bg_replace=0.5 \

@@ -256,14 +256,27 @@ TEST(FalsePositives, CalibrationKeepsTheAskedShareOfTrueDetections) {
     if (i % 10 == 0) ests.push_back(FpScene::est(i, 1, 0.3, 0.15, 0.1));
     images.emplace_back(0, i);
   }
-  const auto c99 = trainer::calibrateScores(gts, ests, images, s.models, 0.99);
+  const auto c99 = trainer::calibrateScores(gts, gts, ests, images, s.models, 0.99);
   EXPECT_EQ(c99.true_detections, 100);
   EXPECT_DOUBLE_EQ(c99.threshold, 0.02);  // 99 of the 100 scores are >= 0.02
   EXPECT_EQ(c99.at_threshold.false_positives, 10);
-  const auto c50 = trainer::calibrateScores(gts, ests, images, s.models, 0.5);
+  const auto c50 = trainer::calibrateScores(gts, gts, ests, images, s.models, 0.5);
   EXPECT_DOUBLE_EQ(c50.threshold, 0.51);  // 50 scores are >= 0.51
   EXPECT_EQ(c50.at_threshold.false_positives, 0);
   EXPECT_EQ(c50.at_threshold.detections, 50);
+  // Two estimates on one GT: the higher score is the true detection, the other a false positive.
+  const std::vector<trainer::PoseEstimate> dup = {FpScene::est(0, 1, 0.8, 0.004, 0), FpScene::est(0, 1, 0.9, 0, 0.004)};
+  const auto cd = trainer::calibrateScores({gts[0]}, {gts[0]}, dup, {{0, 0}}, s.models, 1.0);
+  EXPECT_EQ(cd.true_detections, 1);
+  EXPECT_DOUBLE_EQ(cd.threshold, 0.9);
+  EXPECT_EQ(cd.at_threshold.false_positives, 0);  // the 0.8 one is below the threshold
+  EXPECT_EQ(trainer::countFalsePositives({gts[0]}, dup, {{0, 0}}, s.models, 0.5).false_positives, 1);
+  // A barely visible instance (not to be kept found) does not lower the threshold, and finding it is no false positive.
+  const std::vector<trainer::GtPose> two = {s.gt(0, 1, 0, 0), s.gt(0, 1, 0.15, 0)};
+  const std::vector<trainer::PoseEstimate> found = {FpScene::est(0, 1, 0.9, 0, 0), FpScene::est(0, 1, 0.2, 0.15, 0)};
+  const auto cv = trainer::calibrateScores({two[0]}, two, found, {{0, 0}}, s.models, 1.0);
+  EXPECT_DOUBLE_EQ(cv.threshold, 0.9);
+  EXPECT_EQ(trainer::countFalsePositives(two, found, {{0, 0}}, s.models, 0.1).false_positives, 0);
 }
 
 TEST(FalsePositives, NegativeFractionIsTheHandCount) {

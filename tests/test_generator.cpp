@@ -476,12 +476,13 @@ TEST(BopSource, GivesTheStreamsTargetsWithAndWithoutKeypointFiles) {
 }
 
 TEST(BopSource, ImagesWithoutTheObjectsAreNegatives) {
-  // A dataset written with negatives: its object-free images are kept (as negatives) unless asked otherwise.
+  // A dataset written with negatives: its object-free images are kept (as negatives) when asked, else left out.
   const fs::path dir = tempDir("negatives");
   ASSERT_EQ(runCli(generateArgs(dir, {"negatives=0.5", "renderers=1"})), 0);
   const json gt = json::parse(readFile(dir / "train_synt" / "000000" / "scene_gt.json"));
   ASSERT_FALSE(gt.empty());
   generator::BopSourceOptions o;
+  o.negatives = true;
   const auto all = generator::BopSource::open((dir / "train_synt").string(), o).take();
   EXPECT_EQ(all.size(), static_cast<size_t>(kCount));
   size_t empty = 0;

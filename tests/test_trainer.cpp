@@ -2,11 +2,13 @@
 // against Ultralytics' numbers, checkpoint/resume, overfitting a fixed set, and bad input.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <random>
+#include <sstream>
 
 #include <opencv2/core.hpp>
 
@@ -504,6 +506,22 @@ TEST(Train, OverfitsAFixedSet) {
   EXPECT_LT(r.epoch_losses.back(), r.epoch_losses.front() / 10.0) << r.epoch_losses.front() << " -> " << r.epoch_losses.back();
   EXPECT_GE(r.add_s_01d, 0.75);          // 3 of the 4 poses within 0.1 d
   EXPECT_LT(r.rot_err_med_deg, 10.0);
+  // best.pt records the calibrated score of its epoch's validation (results.csv's conf99 of that row).
+  const CheckpointMeta best = readCheckpointMeta((fs::path(r.run_dir) / "weights" / "best.pt").string()).take();
+  ASSERT_GT(best.score_threshold, 0.0);
+  EXPECT_LE(best.score_threshold, 1.0);
+  std::ifstream csv(fs::path(r.run_dir) / "results.csv");
+  std::string line;
+  std::getline(csv, line);
+  const auto col = std::count(line.begin(), line.begin() + static_cast<std::ptrdiff_t>(line.find("metrics/conf99")), ',');
+  bool found = false;
+  while (std::getline(csv, line)) {
+    std::stringstream ss(line);
+    std::string cell;
+    for (int c = 0; c <= col; ++c) std::getline(ss, cell, ',');
+    found = found || std::abs(std::stod(cell) - best.score_threshold) < 1e-5;
+  }
+  EXPECT_TRUE(found) << "best.pt's score_threshold " << best.score_threshold << " is no epoch's conf99";
 }
 
 TEST(Train, NonFiniteLossStopsWithACheckpoint) {

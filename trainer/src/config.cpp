@@ -188,7 +188,7 @@ Field f(std::vector<std::string>& v) {  // gen: a list of KEY=value
 std::vector<std::pair<std::string, Field>> fields(TrainConfig& c) {
   return {
       {"model", f(c.model)}, {"data", f(c.data)}, {"generate", f(c.generate)}, {"objects", f(c.objects)}, {"names", f(c.names)},
-      {"symmetric", f(c.symmetric)}, {"images", f(c.images)}, {"bg_replace", f(c.bg_replace)}, {"d_min", f(c.d_min)}, {"d_max", f(c.d_max)},
+      {"symmetric", f(c.symmetric)}, {"images", f(c.images)}, {"bg_replace", f(c.bg_replace)}, {"bop_negatives", f(c.bop_negatives)}, {"d_min", f(c.d_min)}, {"d_max", f(c.d_max)},
       {"rot_frame", f(c.rot_frame)}, {"depth_norm", f(c.depth_norm)}, {"f_ref", f(c.f_ref)},
       {"train_images", f(c.train_images)}, {"val_images", f(c.val_images)}, {"val_set", f(c.val_set)}, {"val_data", f(c.val_data)},
       {"val_list", f(c.val_list)}, {"imgsz", f(c.imgsz)}, {"visib_min", f(c.visib_min)}, {"kpt", f(c.kpt)}, {"weights", f(c.weights)},

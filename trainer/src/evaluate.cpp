@@ -352,7 +352,8 @@ FalsePositiveStats countFalsePositives(const std::vector<GtPose>& gts, const std
   return st;
 }
 
-ScoreCalibration calibrateScores(const std::vector<GtPose>& gts, const std::vector<PoseEstimate>& estimates,
+ScoreCalibration calibrateScores(const std::vector<GtPose>& gts, const std::vector<GtPose>& gts_any_visib,
+                                 const std::vector<PoseEstimate>& estimates,
                                  const std::vector<std::pair<int, int>>& images,
                                  const std::map<int, const ScoringModel*>& models, double keep) {
   ScoreCalibration c;
@@ -370,7 +371,7 @@ ScoreCalibration calibrateScores(const std::vector<GtPose>& gts, const std::vect
     const size_t need = static_cast<size_t>(std::ceil(keep * static_cast<double>(scores.size()) - 1e-9));
     c.threshold = scores[std::clamp<size_t>(need, 1, scores.size()) - 1];
   }
-  c.at_threshold = countFalsePositives(gts, estimates, images, models, c.threshold);
+  c.at_threshold = countFalsePositives(gts_any_visib, estimates, images, models, c.threshold);
   return c;
 }
 
@@ -434,10 +435,9 @@ Result<EvalReport> evaluate(const std::string& dataset_dir, const std::vector<Po
     if (!infos->count(g.obj_id)) return makeError(models_dir, "models_info.json has no object " + std::to_string(g.obj_id));
     if (auto ok = load(g.obj_id); !ok) return Error{ok.error()};
   }
-  // Objects seen only barely count for false positives; they may lack a model (then nothing matches them).
+  // Objects seen only barely count for false positives; without a loadable model nothing matches them.
   for (const auto& g : gts_any_visib)
-    if (opts.fp_conf >= 0 && infos->count(g.obj_id))
-      if (auto ok = load(g.obj_id); !ok) return Error{ok.error()};
+    if (opts.fp_conf >= 0 && infos->count(g.obj_id)) (void)load(g.obj_id);
   std::map<int, const ScoringModel*> scored;
   for (const auto& g : gts) scored[g.obj_id] = ptrs.at(g.obj_id);
   auto r = scorePoses(gts, estimates, scored);
@@ -455,12 +455,12 @@ std::string formatNegatives(const NegativeStats& n) {
   std::vector<double> s = n.max_scores;
   std::sort(s.begin(), s.end());
   const double p90 = s.empty() ? 0.0 : s[std::min(s.size() - 1, static_cast<size_t>(0.9 * static_cast<double>(s.size())))];
-  char line[512];
+  char line[256];
   std::snprintf(line, sizeof line,
-                "negatives %s: %d of %d object-free images (%.1f%%) with a detection at score >= %.3f; highest score per image: median %.3f, "
+                ": %d of %d object-free images (%.1f%%) with a detection at score >= %.3f; highest score per image: median %.3f, "
                 "p90 %.3f, max %.3f\n",
-                n.folder.c_str(), n.images_with_detection, n.images, 100.0 * n.fraction(), n.conf, median(s), p90, s.empty() ? 0.0 : s.back());
-  return line;
+                n.images_with_detection, n.images, 100.0 * n.fraction(), n.conf, median(s), p90, s.empty() ? 0.0 : s.back());
+  return "negatives " + n.folder + line;
 }
 
 std::string formatReport(const EvalReport& r) {

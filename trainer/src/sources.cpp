@@ -25,6 +25,7 @@ std::vector<MixPart> openSources(const TrainConfig& cfg, const generator::Genera
       o.objects = spec.objects.empty() ? cfg.objects : spec.objects;
       o.images = spec.images.empty() ? cfg.images : spec.images;
       o.visib_tolerance = gen.visib_tolerance;
+      o.negatives = cfg.bop_negatives;
       part.bop = std::make_shared<const generator::BopSource>(generator::BopSource::open(spec.path, o).take());
     }
     parts.push_back(std::move(part));

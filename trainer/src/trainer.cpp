@@ -113,6 +113,38 @@ const char* kResultsHeader =
     "metrics/add_s_01d,metrics/proj2d_5px,metrics/cm5deg5,metrics/rot_err_med_deg,metrics/trans_err_med_mm,metrics/det_iou50,"
     "metrics/mssd_ar,metrics/mspd_ar,metrics/kp_err_med_px,metrics/conf99,metrics/fp_per_img,lr\n";
 
+// results.csv of a run from an older version, in today's columns (by name; a column it lacks is 0, conf99 -1), so
+// that a resumed run appends rows of the same width.
+std::string migrateResultsCsv(const std::string& csv) {
+  std::istringstream in(csv);
+  std::string header;
+  std::getline(in, header);
+  if (header + "\n" == kResultsHeader) return csv;
+  auto split = [](const std::string& line) {
+    std::vector<std::string> cells;
+    std::stringstream ss(line);
+    std::string c;
+    while (std::getline(ss, c, ',')) cells.push_back(c);
+    return cells;
+  };
+  const std::vector<std::string> old_cols = split(header);
+  std::string want = kResultsHeader;
+  want.pop_back();
+  const std::vector<std::string> new_cols = split(want);
+  std::string out = kResultsHeader, line;
+  while (std::getline(in, line)) {
+    if (line.empty()) continue;
+    const auto cells = split(line);
+    for (size_t c = 0; c < new_cols.size(); ++c) {
+      const auto it = std::find(old_cols.begin(), old_cols.end(), new_cols[c]);
+      const size_t k = static_cast<size_t>(it - old_cols.begin());
+      out += (c ? "," : "") + (it != old_cols.end() && k < cells.size() ? cells[k] : new_cols[c] == "metrics/conf99" ? "-1" : "0");
+    }
+    out += "\n";
+  }
+  return out;
+}
+
 class Trainer {
  public:
   Trainer(TrainConfig cfg, std::string resume_from) : cfg_(std::move(cfg)), resume_from_(std::move(resume_from)) {}
@@ -160,6 +192,8 @@ class Trainer {
     // lavapipe starts a thread per core by default; the network needs the cores and the renderer keeps ahead on one.
     ::setenv("LP_NUM_THREADS", "1", /*overwrite=*/0);
     gen_cfg_ = generator::loadConfig(cfg_.generate, cfg_.gen_overrides).take();
+    if (cfg_.usesStream() && gen_cfg_.negatives >= 1)
+      throw Failure("train config: gen.negatives must be < 1 on the stream (its images would never show an object)");
     if (gen_cfg_.renderers > 1) gen_cfg_.renderers = 1;  // the network takes the cores; one renderer keeps ahead of it
     setupSources();
     setupObjects();
@@ -366,8 +400,7 @@ class Trainer {
       meta_.iteration = old.iteration;
       meta_.ema_updates = old.ema_updates;
       meta_.best_fitness = old.best_fitness;
-      meta_.score_threshold = old.score_threshold;
-      meta_.results_csv = old.results_csv;
+      meta_.results_csv = migrateResultsCsv(old.results_csv);
       meta_.run_dir = old.run_dir;
       ema_.updates = old.ema_updates;
       // The time column continues: the last row's time_s.
@@ -512,22 +545,25 @@ class Trainer {
 
   // ------------------------------------------------------------------------------------------ save
   void save(const EpochStats& st, const EvalReport& val, double elapsed) {
+    // This epoch's calibrated threshold goes with the weights it was measured on (the EMA ones best.pt keeps):
+    // predict's default --conf. -1 without a true detection to calibrate on.
+    const double threshold = val.calibration && val.calibration->true_detections > 0 ? val.calibration->threshold : -1.0;
     std::ostringstream row;
     row << std::setprecision(6) << meta_.epoch << "," << elapsed;
     for (double s : st.parts) row << "," << s;
     const auto& m = val.mean;
     row << "," << st.loss << "," << m.add_s_01d << "," << m.proj2d_5px << "," << m.cm5deg5 << "," << m.rot_err_med_deg << ","
         << (std::isfinite(m.trans_err_med_mm) ? m.trans_err_med_mm : 1e9) << "," << std::max(0.0, m.det_iou50) << "," << m.mssd_recall << ","
-        << m.mspd_recall << "," << val.kp_err_med_px << "," << (val.calibration ? val.calibration->threshold : 0.0) << ","
+        << m.mspd_recall << "," << val.kp_err_med_px << "," << threshold << ","
         << (val.calibration ? val.calibration->at_threshold.perImage() : 0.0) << "," << lrAt(meta_.iteration) << "\n";
-    // This epoch's calibrated threshold goes with its weights: predict's default --conf.
-    meta_.score_threshold = val.calibration ? val.calibration->threshold : -1.0;
     meta_.results_csv += row.str();
     const double fit = fitness(val);
     const bool best = validator_->empty() || fit > meta_.best_fitness;  // without validation, best = last
     if (best) meta_.best_fitness = fit;
     writeTextAtomic(run_ / "results.csv", meta_.results_csv).take();
+    meta_.score_threshold = cfg_.ema ? -1.0 : threshold;  // last.pt's "model" is the raw network, not the validated EMA
     saveCheckpoint((run_ / "weights" / "last.pt").string(), meta_, net_, &ema_.net, opt_.get()).take();
+    meta_.score_threshold = threshold;
     if (best) saveCheckpoint((run_ / "weights" / "best.pt").string(), meta_, cfg_.ema ? ema_.net : net_, nullptr, nullptr).take();
     std::vector<viz::Series> series;
     std::string err;

@@ -147,7 +147,7 @@ Result<EvalReport> Validator::run(Yk6dNet& net, const torch::Device& device, con
   if (gts.empty()) return makeError("validation: no ground-truth instance of the learnt objects is visible enough (visib_min) in " + data_.name);
   auto report = scorePoses(gts, ests, ptrs);
   if (report && !kp_errors.empty()) report->kp_err_med_px = median(kp_errors);
-  if (report) report->calibration = calibrateScores(gts_any_visib, ests, images, ptrs, /*keep=*/0.99);
+  if (report) report->calibration = calibrateScores(gts, gts_any_visib, ests, images, ptrs, /*keep=*/0.99);
   return report;
 }
 

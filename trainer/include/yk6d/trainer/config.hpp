@@ -33,6 +33,7 @@ struct TrainConfig {
   std::vector<int> symmetric;           // obj_ids that must have symmetries in models_info.json (a check)
   std::string images;                   // image list for the BOP sources that have none of their own
   double bg_replace = 0;
+  bool bop_negatives = false;  // BOP sources: also train on their images that show none of the learnt objects
   double d_min = 0, d_max = 0;          // metres; 0 = from the sources
   std::string rot_frame = "camera";     // camera | ray (PoseCoding)
   std::string depth_norm = "none";      // none | focal

@@ -96,8 +96,8 @@ struct FalsePositiveStats {
   double perImage() const { return images ? static_cast<double>(false_positives) / images : 0.0; }
 };
 
-// Score calibration on labelled images: the threshold that keeps `keep` of the true detections (the estimates
-// matched as above, each GT instance's best), and the false positives at that threshold.
+// Score calibration on labelled images: the threshold that keeps `keep` of the true detections (each scored GT
+// instance's best estimate matched as above), and the false positives at that threshold (against every instance).
 struct ScoreCalibration {
   double keep = 0.99;           // fraction of true detections kept
   double threshold = 0;         // score threshold (0 when nothing was detected)
@@ -152,8 +152,10 @@ Result<EvalReport> scorePoses(const std::vector<GtPose>& gts, const std::vector<
 FalsePositiveStats countFalsePositives(const std::vector<GtPose>& gts, const std::vector<PoseEstimate>& estimates,
                                        const std::vector<std::pair<int, int>>& images,
                                        const std::map<int, const ScoringModel*>& models, double conf);
-// The calibration of ScoreCalibration on the same inputs.
-ScoreCalibration calibrateScores(const std::vector<GtPose>& gts, const std::vector<PoseEstimate>& estimates,
+// The calibration of ScoreCalibration: `gts` the instances to keep found (visible enough), `gts_any_visib` every
+// instance of the images (for the false positives).
+ScoreCalibration calibrateScores(const std::vector<GtPose>& gts, const std::vector<GtPose>& gts_any_visib,
+                                 const std::vector<PoseEstimate>& estimates,
                                  const std::vector<std::pair<int, int>>& images,
                                  const std::map<int, const ScoringModel*>& models, double keep = 0.99);
 // The fraction and distribution of NegativeStats from per-image highest scores.
