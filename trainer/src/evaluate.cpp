@@ -447,6 +447,7 @@ Result<EvalReport> evaluate(const std::string& dataset_dir, const std::vector<Po
     for (const auto& e : estimates)
       if (learnt(e.obj_id)) learnt_estimates.push_back(e);
     r->false_positives = countFalsePositives(gts_any_visib, learnt_estimates, scored_images, ptrs, opts.fp_conf);
+    r->calibration = calibrateScores(gts, gts_any_visib, learnt_estimates, scored_images, ptrs, /*keep=*/0.99);
   }
   return r;
 }
@@ -483,6 +484,12 @@ std::string formatReport(const EvalReport& r) {
                   f.false_positives, f.detections, f.perImage(), f.images_with_fp, f.images);
     os << line;
   }
+  if (r.calibration) {
+    const auto& c = *r.calibration;
+    std::snprintf(line, sizeof line, "score keeping %.0f%% of the %d true detections (of %d instances): %.3f, with %d false positives (%.3f per image)\n",
+                  100.0 * c.keep, c.true_detections, c.gt_instances, c.threshold, c.at_threshold.false_positives, c.at_threshold.perImage());
+    os << line;
+  }
   if (r.negatives) os << formatNegatives(*r.negatives);
   return os.str();
 }
@@ -512,7 +519,7 @@ std::string reportJson(const EvalReport& r) {
     j["objects"].push_back(e);
   }
   if (!r.objects.empty()) j["mean"] = metrics(r.mean);
-  if (r.false_positives || r.negatives) {
+  if (r.false_positives || r.calibration || r.negatives) {
     nlohmann::ordered_json fp;
     if (r.false_positives) {
       const auto& f = *r.false_positives;
@@ -522,6 +529,15 @@ std::string reportJson(const EvalReport& r) {
       fp["false_positives"] = f.false_positives;
       fp["per_image"] = f.perImage();
       fp["images_with_fp"] = f.images_with_fp;
+    }
+    if (r.calibration) {
+      const auto& c = *r.calibration;
+      fp["calibration"] = {{"keep", c.keep},
+                           {"threshold", c.threshold},
+                           {"true_detections", c.true_detections},
+                           {"gt_instances", c.gt_instances},
+                           {"false_positives", c.at_threshold.false_positives},
+                           {"per_image", c.at_threshold.perImage()}};
     }
     if (r.negatives) {
       const auto& n = *r.negatives;

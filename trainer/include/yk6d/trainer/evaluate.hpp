@@ -122,7 +122,7 @@ struct EvalReport {
   int missing = 0;              // GT instances without an estimate (scored as wrong)
   double kp_err_med_px = -1;    // validation only: the keypoint head's median 2D error against the canonical keypoints
   std::optional<FalsePositiveStats> false_positives;  // on the scored images, when counted
-  std::optional<ScoreCalibration> calibration;        // validation: the 99% threshold
+  std::optional<ScoreCalibration> calibration;        // the 99% threshold (validation; eval with fp_conf)
   std::optional<NegativeStats> negatives;             // eval --negatives
 };
 
@@ -162,7 +162,8 @@ ScoreCalibration calibrateScores(const std::vector<GtPose>& gts, const std::vect
 NegativeStats negativeStats(std::string folder, std::vector<double> max_scores, double conf);
 
 // Scores estimates against the split's ground truth with scorePoses (models from DATASET/models), and, with
-// fp_conf >= 0, counts false positives from that score on every scored image.
+// fp_conf >= 0, counts false positives from that score on every scored image and calibrates the scores
+// (EvalReport::calibration).
 Result<EvalReport> evaluate(const std::string& dataset_dir, const std::vector<PoseEstimate>& estimates,
                             const EvalOptions& opts = {});
 
@@ -182,6 +183,7 @@ std::string formatNegatives(const NegativeStats& n);
 // {"objects": [{obj_id, name, count, add_s_01d, proj2d_5px, cm5deg5, rot_err_med_deg, trans_err_med_mm}, ...],
 //  "mean": {same metric keys},
 //  "false_positives": {conf, images, detections, false_positives, per_image, images_with_fp,
+//                      "calibration": {keep, threshold, true_detections, gt_instances, false_positives, per_image},
 //                      "negatives": {folder, conf, images, images_with_detection, fraction, max_score_median, max_score_max,
 //                                    max_score_histogram (10 bins of 0.1)}}}  (each part when measured)
 std::string reportJson(const EvalReport& r);
