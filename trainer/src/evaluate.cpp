@@ -401,7 +401,7 @@ Result<EvalReport> evaluate(const std::string& dataset_dir, const std::vector<Po
       return makeError(models_dir, "models_info.json has no object " + std::to_string(e.obj_id) + " (obj_id of an estimate for scene " +
                                        std::to_string(e.scene_id) + ", image " + std::to_string(e.im_id) + ")");
   const auto learnt = [&](int obj_id) { return opts.objects.empty() || std::find(opts.objects.begin(), opts.objects.end(), obj_id) != opts.objects.end(); };
-  std::vector<GtPose> gts, gts_any_visib;  // scored instances; every instance (false positives)
+  std::vector<GtPose> gts, gts_calib, gts_any_visib;  // scored instances; to keep found; every instance (false positives)
   std::vector<std::pair<int, int>> scored_images;
   for (int scene_id : reader->sceneIds()) {
     auto images = reader->scene(scene_id);
@@ -419,6 +419,7 @@ Result<EvalReport> evaluate(const std::string& dataset_dir, const std::vector<Po
         gp.camera = img.camera;
         gts_any_visib.push_back(gp);
         if (!(g.visib_fract && *g.visib_fract < opts.visib_min)) gts.push_back(gp);
+        if (!(g.visib_fract && *g.visib_fract < std::max(opts.visib_min, opts.calib_visib))) gts_calib.push_back(gp);
       }
     }
   }
@@ -447,7 +448,7 @@ Result<EvalReport> evaluate(const std::string& dataset_dir, const std::vector<Po
     for (const auto& e : estimates)
       if (learnt(e.obj_id)) learnt_estimates.push_back(e);
     r->false_positives = countFalsePositives(gts_any_visib, learnt_estimates, scored_images, ptrs, opts.fp_conf);
-    r->calibration = calibrateScores(gts, gts_any_visib, learnt_estimates, scored_images, ptrs, /*keep=*/0.99);
+    r->calibration = calibrateScores(gts_calib, gts_any_visib, learnt_estimates, scored_images, ptrs, /*keep=*/0.99);
   }
   return r;
 }

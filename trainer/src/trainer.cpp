@@ -307,6 +307,7 @@ class Trainer {
     ValOptions vo;
     vo.imgsz = cfg_.imgsz;
     vo.visib_min = cfg_.visib_min;
+    vo.calib_visib = cfg_.calib_visib;
     vo.decode.conf = 0.0;  // the best-scoring detection per object (LINEMOD's protocol), however unsure
     vo.decode.iou = cfg_.iou;
     vo.decode.max_det = cfg_.max_det;

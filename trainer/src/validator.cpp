@@ -86,7 +86,7 @@ cv::Mat mosaic(const std::vector<cv::Mat>& tiles) {
 Result<EvalReport> Validator::run(Yk6dNet& net, const torch::Device& device, const std::string& mosaic_path) {
   net->eval();
   torch::NoGradGuard ng;
-  std::vector<GtPose> gts, gts_any_visib;  // scored instances; every instance (false positives)
+  std::vector<GtPose> gts, gts_calib, gts_any_visib;  // scored instances; to keep found; every instance (false positives)
   std::vector<std::pair<int, int>> images;
   std::vector<PoseEstimate> ests;
   std::vector<cv::Mat> tiles;
@@ -116,6 +116,7 @@ Result<EvalReport> Validator::run(Yk6dNet& net, const torch::Device& device, con
     auto dets = decode(net->forward(b.images.to(device)), b.letterbox, b.cameras, objects_, opts_.decode);
     for (size_t j = 0; j < ptrs.size(); ++j) {
       for (auto& g : groundTruth(*ptrs[j], objects_, opts_.visib_min)) gts.push_back(g);
+      for (auto& g : groundTruth(*ptrs[j], objects_, std::max(opts_.visib_min, opts_.calib_visib))) gts_calib.push_back(g);
       for (auto& g : groundTruth(*ptrs[j], objects_, /*visib_min=*/0.0)) gts_any_visib.push_back(g);
       images.emplace_back(ptrs[j]->scene_id, ptrs[j]->im_id);
       // The keypoint head's own error: the best detection of the object against its canonical keypoints.
@@ -147,7 +148,7 @@ Result<EvalReport> Validator::run(Yk6dNet& net, const torch::Device& device, con
   if (gts.empty()) return makeError("validation: no ground-truth instance of the learnt objects is visible enough (visib_min) in " + data_.name);
   auto report = scorePoses(gts, ests, ptrs);
   if (report && !kp_errors.empty()) report->kp_err_med_px = median(kp_errors);
-  if (report) report->calibration = calibrateScores(gts, gts_any_visib, ests, images, ptrs, /*keep=*/0.99);
+  if (report) report->calibration = calibrateScores(gts_calib, gts_any_visib, ests, images, ptrs, /*keep=*/0.99);
   return report;
 }
 

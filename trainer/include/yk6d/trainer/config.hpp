@@ -45,6 +45,7 @@ struct TrainConfig {
   std::string val_list;
   int imgsz = 640;
   double visib_min = 0.1;
+  double calib_visib = 0.5;  // score calibration: the true detections to keep are of instances at least this visible
   bool kpt = true;
   std::string weights;
   bool weights_strict = true;

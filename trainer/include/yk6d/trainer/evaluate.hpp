@@ -132,6 +132,7 @@ struct EvalOptions {
   std::vector<int> objects;     // obj_ids to score; empty = every object with GT
   std::vector<std::pair<int, int>> images;  // (scene_id, im_id) to score; empty = every image
   double fp_conf = -1;          // >= 0: also count false positives from this score (EvalReport::false_positives)
+  double calib_visib = 0.5;     // the calibration keeps 99% of the detections of instances at least this visible
 };
 
 // The one scoring protocol (LINEMOD's), shared by `yk6d eval` and validation during training. Per image and
