@@ -312,3 +312,44 @@ TEST(FalsePositives, EvaluateCountsThemOnASplit) {
   // Without fp_conf nothing is counted and the JSON is as before.
   EXPECT_FALSE(trainer::evaluate(data().dir.string(), exact).take().false_positives.has_value());
 }
+
+TEST(FalsePositives, EvaluateCalibratesOnInstancesVisibleEnough) {
+  // Exact estimates scored by their instance's visib_fract: the 99% score is the lowest visib_fract among the
+  // instances the calibration keeps found (fewer than 100 here), i.e. among those at least calib_visib visible.
+  const fs::path dir = tempDir("occluded");
+  const std::string cmd = std::string(YK6D_BINARY) + " generate --out " + dir.string() +
+                          " --count 8 --seed 3 width=160 height=120 fx=143 fy=143 cx=80 cy=60 targets_per_image=3"
+                          " distractors_per_image=3 d_min=0.5 d_max=0.6 renderers=1 > /dev/null 2>&1";
+  ASSERT_EQ(std::system(cmd.c_str()), 0);
+  const json gt = json::parse(readFile(dir / "train_synt" / "000000" / "scene_gt.json"));
+  const json info = json::parse(readFile(dir / "train_synt" / "000000" / "scene_gt_info.json"));
+  std::vector<trainer::PoseEstimate> estimates;
+  std::vector<double> visib;
+  for (const auto& [im, list] : gt.items())
+    for (size_t k = 0; k < list.size(); ++k) {
+      trainer::PoseEstimate e;
+      e.im_id = std::stoi(im);
+      e.obj_id = list[k]["obj_id"];
+      for (int i = 0; i < 9; ++i) e.pose.R_m2c(i / 3, i % 3) = list[k]["cam_R_m2c"][i];
+      for (int i = 0; i < 3; ++i) e.pose.t_m2c[i] = list[k]["cam_t_m2c"][i].get<double>() * 1e-3;
+      e.score = info[im][k]["visib_fract"];
+      visib.push_back(e.score);
+      estimates.push_back(e);
+    }
+  auto lowestFrom = [&](double v_min) {
+    double lo = 2;
+    for (double v : visib)
+      if (v >= v_min) lo = std::min(lo, v);
+    return lo;
+  };
+  ASSERT_LT(lowestFrom(0.0), 0.5) << "no instance under half visible: the test would not tell the settings apart";
+  trainer::EvalOptions eo;
+  eo.fp_conf = 0.25;
+  for (double cv : {0.0, 0.5}) {
+    eo.calib_visib = cv;
+    const auto r = trainer::evaluate(dir.string(), estimates, eo).take();
+    ASSERT_TRUE(r.calibration.has_value());
+    EXPECT_NEAR(r.calibration->threshold, lowestFrom(cv), 1e-9) << "calib_visib " << cv;
+  }
+  fs::remove_all(dir);
+}
