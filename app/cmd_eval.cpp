@@ -33,6 +33,7 @@ void registerEval(CLI::App& app) {
     std::vector<int> objects;
     double conf = 0.0;  // the best detection per object is scored, however unsure (LINEMOD protocol)
     double fp_conf = -1;  // false positives from: the checkpoint's calibrated threshold, else 0.25
+    double calib_visib = 0.5;
     int imgsz = 0, overlays = 16;
   };
   auto o = std::make_shared<Opts>();
@@ -50,6 +51,9 @@ void registerEval(CLI::App& app) {
   cmd->add_option("--name", o->name, "With --weights: run name")->capture_default_str();
   auto* fp_opt = cmd->add_option("--fp-conf", o->fp_conf,
                   "Score from which a detection counts as one (false positives, --negatives; default: the checkpoint's calibrated threshold, else 0.25)");
+  cmd->add_option("--calib-visib", o->calib_visib, "The 99% score calibration keeps the detections of instances at least this visible (train's calib_visib)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0));
   cmd->add_option("--negatives", o->negatives, "With --weights: also score a folder of photos that show none of the objects (images with a detection)");
   cmd->add_option("--data", o->data, "BOP dataset folder (with models/); optional with --negatives");
   auto* split_opt = cmd->add_option("--split", o->split, "Split folder (default: the only one with scenes)");
@@ -91,6 +95,7 @@ void registerEval(CLI::App& app) {
     eo.objects = o->objects;
     eo.images = images;  // with --weights: the objects the network knows (as validation scores them)
     eo.fp_conf = fp_conf;
+    eo.calib_visib = o->calib_visib;
     r = trainer::evaluate(o->data, estimates, eo).take();
     if (!o->negatives.empty())
       r.negatives = trainer::negativeStats(o->negatives, negativeMaxScores(o->weights, o->negatives, o->model, o->imgsz), fp_conf);

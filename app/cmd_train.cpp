@@ -350,7 +350,7 @@ void registerPredict(CLI::App& app) {
     trainer::LoadedNet ln = trainer::loadNet(o->weights, o->model).take();
     trainer::InferOptions io;
     io.decode.conf = defaultConf(o->conf, ln.meta);
-    std::fprintf(stderr, "predict: detections from score %.3f%s\n", io.decode.conf,
+    std::fprintf(stderr, "predict: detections from score %.4g%s\n", io.decode.conf,
                  o->conf >= 0 ? "" : ln.meta.score_threshold >= 0 ? " (the checkpoint's calibrated threshold)" : " (the checkpoint has no calibrated threshold)");
     io.decode.pose = trainer::parsePoseSource(o->pose).take();
     io.imgsz = o->imgsz;

@@ -23,7 +23,7 @@ val_data: ""                   # bop:SPLIT_DIR: validate on a BOP split instead 
 val_list: ""                   # with val_data: file of "scene_id im_id" lines to validate on ("" = every image showing an object)
 imgsz: 640                     # network input side, pixels (multiple of 32); images are letterboxed
 visib_min: 0.1                 # instances less visible than this are neither targets nor scored
-calib_visib: 0.5               # score calibration (predict's default conf): keep 99% of the detections of instances at least this visible
+calib_visib: 0.5               # score calibration (predict's default conf): keep 99% of the detections of instances at least this visible (and visib_min)
 kpt: true                      # keypoint head (false = the paper's ablation without it)
 weights: ""                    # start from this checkpoint's weights (fine-tuning); classes matched by obj_id
 weights_strict: true           # false: layers whose shape differs (another scale or class set) start afresh instead of failing

@@ -70,8 +70,15 @@ rc=$?
 "$YK6D" train imgsz=64 batch=2 epochs=1 epoch_images=4 val_images=2 project=runs/train name=neg gen.negatives=0.5 "${gen[@]}" >out 2>err
 rc=$?
 [[ $rc -eq 0 ]] && pass || fail "train with gen.negatives=0.5 exited $rc: $(tail -3 err)"
-grep -q "score keeping 99% of" err && pass || fail "validation printed no calibrated score: $(grep 'val:' err | head -2)"
 head -n1 runs/train/neg/results.csv | grep -q "metrics/conf99,metrics/fp_per_img" && pass || fail "results.csv has no conf99 / fp_per_img"
+# conf99 (column 20): the printed calibrated score, or -1 when validation found nothing to calibrate on.
+conf99=$(tail -n1 runs/train/neg/results.csv | cut -d, -f20)
+if grep -q "score keeping 99% of" err; then
+  printed=$(grep -o "true detections [0-9.]*" err | tail -n1 | awk '{print $3}')
+  awk -v a="$conf99" -v b="$printed" 'BEGIN { d = a - b; exit !(d < 0.0006 && d > -0.0006) }' && pass || fail "conf99 $conf99 but printed $printed"
+else
+  [[ "$conf99" == "-1" ]] && pass || fail "nothing calibrated, yet conf99 is $conf99"
+fi
 "$YK6D" eval --weights runs/train/tiny/weights/best.pt --data data --overlays 0 --project runs/eval --name fp --json fp.json >out 2>err
 grep -q '"false_positives"' fp.json && grep -q "false positives at score" out && pass || fail "eval --weights reports no false positives: $(cat out)"
 # --negatives: the fraction of photos with a detection equals the count of photos predict finds something on, at
@@ -93,10 +100,10 @@ grep -q "object-free images" out && pass || fail "eval --negatives printed no su
   >/dev/null 2>err || fail "predict without --conf: $(cat err)"
 # (A one-epoch run may have found nothing to calibrate on: then it says so and takes 0.25.)
 if grep -q "the checkpoint's calibrated threshold" err; then
-  score=$(grep -o "detections from score [0-9.]*" err | awk '{print $4}')
-  in_range "$score" 0.000001 1 && pass || fail "predict's calibrated threshold is $score"
+  score=$(grep -o "detections from score [0-9.e-]*" err | awk '{print $4}')
+  in_range "$score" 0 1 && pass || fail "predict's calibrated threshold is $score"
 else
-  grep -q "detections from score 0.250 (the checkpoint has no calibrated threshold)" err && pass || fail "predict's threshold: $(cat err)"
+  grep -q "detections from score 0.25 (the checkpoint has no calibrated threshold)" err && pass || fail "predict's threshold: $(cat err)"
 fi
 mkdir -p nophotos badphotos && printf 'not a jpeg' >badphotos/a.jpg
 expect_error "nophotos" eval --weights runs/train/tiny/weights/best.pt --negatives "$TMP/nophotos"

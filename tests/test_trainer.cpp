@@ -513,6 +513,7 @@ TEST(Train, OverfitsAFixedSet) {
   std::ifstream csv(fs::path(r.run_dir) / "results.csv");
   std::string line;
   std::getline(csv, line);
+  ASSERT_NE(line.find("metrics/conf99"), std::string::npos) << line;
   const auto col = std::count(line.begin(), line.begin() + static_cast<std::ptrdiff_t>(line.find("metrics/conf99")), ',');
   bool found = false;
   while (std::getline(csv, line)) {

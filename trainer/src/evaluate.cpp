@@ -448,7 +448,8 @@ Result<EvalReport> evaluate(const std::string& dataset_dir, const std::vector<Po
     for (const auto& e : estimates)
       if (learnt(e.obj_id)) learnt_estimates.push_back(e);
     r->false_positives = countFalsePositives(gts_any_visib, learnt_estimates, scored_images, ptrs, opts.fp_conf);
-    r->calibration = calibrateScores(gts_calib, gts_any_visib, learnt_estimates, scored_images, ptrs, /*keep=*/0.99);
+    const auto calibration = calibrateScores(gts_calib, gts_any_visib, learnt_estimates, scored_images, ptrs, /*keep=*/0.99);
+    if (calibration.true_detections > 0) r->calibration = calibration;  // nothing found: nothing to calibrate
   }
   return r;
 }

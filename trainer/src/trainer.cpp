@@ -113,7 +113,7 @@ const char* kResultsHeader =
     "metrics/add_s_01d,metrics/proj2d_5px,metrics/cm5deg5,metrics/rot_err_med_deg,metrics/trans_err_med_mm,metrics/det_iou50,"
     "metrics/mssd_ar,metrics/mspd_ar,metrics/kp_err_med_px,metrics/conf99,metrics/fp_per_img,lr\n";
 
-// results.csv of a run from an older version, in today's columns (by name; a column it lacks is 0, conf99 -1), so
+// results.csv of a run from an older version, in today's columns (by name; a column it lacks is -1, unknown), so
 // that a resumed run appends rows of the same width.
 std::string migrateResultsCsv(const std::string& csv) {
   std::istringstream in(csv);
@@ -138,7 +138,7 @@ std::string migrateResultsCsv(const std::string& csv) {
     for (size_t c = 0; c < new_cols.size(); ++c) {
       const auto it = std::find(old_cols.begin(), old_cols.end(), new_cols[c]);
       const size_t k = static_cast<size_t>(it - old_cols.begin());
-      out += (c ? "," : "") + (it != old_cols.end() && k < cells.size() ? cells[k] : new_cols[c] == "metrics/conf99" ? "-1" : "0");
+      out += (c ? "," : "") + (it != old_cols.end() && k < cells.size() ? cells[k] : std::string("-1"));
     }
     out += "\n";
   }
@@ -536,7 +536,7 @@ class Trainer {
                  m.add_s_01d, m.proj2d_5px, m.cm5deg5, m.rot_err_med_deg,
                  std::isfinite(m.trans_err_med_mm) ? std::to_string(static_cast<int>(std::lround(m.trans_err_med_mm))).c_str() : "inf",
                  m.mssd_recall, m.mspd_recall, r.kp_err_med_px, std::max(0.0, m.det_iou50), m.count);
-    if (r.calibration) {
+    if (r.calibration && r.calibration->true_detections > 0) {
       const auto& c = *r.calibration;
       std::fprintf(stderr, "  val: score keeping 99%% of %d true detections %.3f: %d false positives in %d images (%.3f per image)\n",
                    c.true_detections, c.threshold, c.at_threshold.false_positives, c.at_threshold.images, c.at_threshold.perImage());
@@ -556,7 +556,7 @@ class Trainer {
     row << "," << st.loss << "," << m.add_s_01d << "," << m.proj2d_5px << "," << m.cm5deg5 << "," << m.rot_err_med_deg << ","
         << (std::isfinite(m.trans_err_med_mm) ? m.trans_err_med_mm : 1e9) << "," << std::max(0.0, m.det_iou50) << "," << m.mssd_recall << ","
         << m.mspd_recall << "," << val.kp_err_med_px << "," << threshold << ","
-        << (val.calibration ? val.calibration->at_threshold.perImage() : 0.0) << "," << lrAt(meta_.iteration) << "\n";
+        << (threshold >= 0 ? val.calibration->at_threshold.perImage() : -1.0) << "," << lrAt(meta_.iteration) << "\n";
     meta_.results_csv += row.str();
     const double fit = fitness(val);
     const bool best = validator_->empty() || fit > meta_.best_fitness;  // without validation, best = last
@@ -566,6 +566,7 @@ class Trainer {
     saveCheckpoint((run_ / "weights" / "last.pt").string(), meta_, net_, &ema_.net, opt_.get()).take();
     meta_.score_threshold = threshold;
     if (best) saveCheckpoint((run_ / "weights" / "best.pt").string(), meta_, cfg_.ema ? ema_.net : net_, nullptr, nullptr).take();
+    meta_.score_threshold = cfg_.ema ? -1.0 : threshold;  // what a last.pt written before the next save carries
     std::vector<viz::Series> series;
     std::string err;
     if (viz::readCsvSeries((run_ / "results.csv").string(), series, err)) {
