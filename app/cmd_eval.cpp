@@ -3,6 +3,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 
 #include "commands.hpp"
 #include "yk6d/generator/backgrounds.hpp"
@@ -67,13 +68,17 @@ void registerEval(CLI::App& app) {
     if (fp_opt->count() && !(o->fp_conf >= 0 && o->fp_conf <= 1)) throw Failure("eval: --fp-conf must be in [0, 1]");
     if (o->data.empty() && (split_opt->count() || visib_opt->count() || targets_opt->count()))
       throw Failure("eval: --split, --visib-min and --targets apply to --data, which is not given");
-    // A bad photo folder fails now, not after the dataset has been run.
-    if (!o->negatives.empty())
-      if (auto photos = generator::listImages(o->negatives); !photos) throw Failure("--negatives " + photos.error());
     const double fp_conf = o->weights.empty() ? (o->fp_conf >= 0 ? o->fp_conf : 0.25) : checkpointConf(o->weights, o->fp_conf);
+    // The photos first: a bad folder fails before the dataset is run.
+    std::optional<trainer::NegativeStats> negatives;
+    if (!o->negatives.empty()) {
+      auto photos = generator::listImages(o->negatives);
+      if (!photos) throw Failure("--negatives " + photos.error());
+      negatives = trainer::negativeStats(o->negatives, negativeMaxScores(o->weights, photos.value(), o->model, o->imgsz), fp_conf);
+    }
     trainer::EvalReport r;
+    r.negatives = negatives;
     if (o->data.empty()) {  // only the photos
-      r.negatives = trainer::negativeStats(o->negatives, negativeMaxScores(o->weights, o->negatives, o->model, o->imgsz), fp_conf);
       std::fputs(trainer::formatNegatives(*r.negatives).c_str(), stdout);
       writeJson(o->json, trainer::reportJson(r));
       return;
@@ -97,8 +102,7 @@ void registerEval(CLI::App& app) {
     eo.fp_conf = fp_conf;
     eo.calib_visib = o->calib_visib;
     r = trainer::evaluate(o->data, estimates, eo).take();
-    if (!o->negatives.empty())
-      r.negatives = trainer::negativeStats(o->negatives, negativeMaxScores(o->weights, o->negatives, o->model, o->imgsz), fp_conf);
+    r.negatives = negatives;
     std::fputs(trainer::formatReport(r).c_str(), stdout);
     writeJson(o->json, trainer::reportJson(r));
   });

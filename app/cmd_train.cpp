@@ -111,11 +111,7 @@ double checkpointConf(const std::string& weights, double conf) {
   return defaultConf(conf, trainer::readCheckpointMeta(weights).take());
 }
 
-std::vector<double> negativeMaxScores(const std::string& weights, const std::string& folder, const std::string& model_cfg, int imgsz) {
-  std::error_code ec;
-  if (!fs::is_directory(folder, ec)) throw Failure(folder + ": --negatives needs a folder of photos");
-  auto images = generator::listImages(folder);
-  if (!images) throw Failure("--negatives " + images.error());
+std::vector<double> negativeMaxScores(const std::string& weights, const std::vector<std::string>& images, const std::string& model_cfg, int imgsz) {
   trainer::setTorchThreads(0);
   trainer::LoadedNet ln = trainer::loadNet(weights, model_cfg).take();
   trainer::InferOptions io;
@@ -123,7 +119,7 @@ std::vector<double> negativeMaxScores(const std::string& weights, const std::str
   io.decode.max_det = 1;
   io.imgsz = imgsz;
   // Scores do not depend on K: any camera will do (predictImages scales it to each image).
-  const auto dets = trainer::predictImages(ln, images.value(), geometry::PinholeCamera::fromIntrinsics(500, 500, 319.5, 239.5, 640, 480), io).take();
+  const auto dets = trainer::predictImages(ln, images, geometry::PinholeCamera::fromIntrinsics(500, 500, 319.5, 239.5, 640, 480), io).take();
   std::vector<double> max_scores;
   for (const auto& d : dets) {
     double m = 0;

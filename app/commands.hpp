@@ -28,8 +28,8 @@ std::string predictToCsv(const std::string& weights, const std::string& data, co
                          std::vector<int>* obj_ids, const std::string& pose = "head");
 // The detection threshold when --conf is not given (conf < 0): the checkpoint's calibrated one, else 0.25.
 double checkpointConf(const std::string& weights, double conf);
-// `yk6d eval --negatives DIR`: the highest detection score on each photo of DIR (0 without any).
-std::vector<double> negativeMaxScores(const std::string& weights, const std::string& folder, const std::string& model_cfg, int imgsz);
+// `yk6d eval --negatives DIR`: the highest detection score on each of DIR's photos (0 without any).
+std::vector<double> negativeMaxScores(const std::string& weights, const std::vector<std::string>& images, const std::string& model_cfg, int imgsz);
 
 // Thrown by a subcommand that ran to the end but whose verdict is negative (check-labels found bad labels):
 // main() exits with `code` and prints nothing more (the command has printed its report).

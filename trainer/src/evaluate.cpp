@@ -120,21 +120,14 @@ Result<std::vector<PoseEstimate>> readBopResultsCsv(const std::string& path) {
 ScoringModel::ScoringModel(std::string name, std::vector<Eigen::Vector3d> pts_model, double diameter, geometry::Symmetries symmetries)
     : name_(std::move(name)), pts_(std::move(pts_model)), diameter_(diameter), sym_(std::move(symmetries)) {
   transforms_ = sym_.transforms(0.5 * diameter_, 0.01 * diameter_);
-  box_min_ = box_max_ = Eigen::Vector3d::Zero();
-  if (!pts_.empty()) box_min_ = box_max_ = pts_.front();
-  for (const auto& p : pts_) {
-    box_min_ = box_min_.cwiseMin(p);
-    box_max_ = box_max_.cwiseMax(p);
-  }
+  box_ = geometry::Box3::fromPoints(pts_);
   if (!sym_.empty()) adds_ = std::make_shared<geometry::AddSScorer>(pts_);
 }
 
 Eigen::Vector4d ScoringModel::projectedBox(const geometry::Pose& pose, const geometry::PinholeCamera& camera) const {
   Eigen::Vector4d b(INFINITY, INFINITY, -INFINITY, -INFINITY);
-  for (int c = 0; c < 8; ++c) {
-    const Eigen::Vector3d p_model((c & 1) ? box_max_.x() : box_min_.x(), (c & 2) ? box_max_.y() : box_min_.y(),
-                                  (c & 4) ? box_max_.z() : box_min_.z());
-    const Eigen::Vector3d p_cam = pose.R_m2c * p_model + pose.t_m2c;
+  for (const Eigen::Vector3d& p_model : box_.corners()) {
+    const Eigen::Vector3d p_cam = pose.apply(p_model);
     if (p_cam.z() <= 1e-6) continue;  // a corner behind the camera: the box is what lies in front
     const Eigen::Vector2d uv = camera.project(p_cam);
     b = Eigen::Vector4d(std::min(b[0], uv.x()), std::min(b[1], uv.y()), std::max(b[2], uv.x()), std::max(b[3], uv.y()));
@@ -454,15 +447,28 @@ Result<EvalReport> evaluate(const std::string& dataset_dir, const std::vector<Po
   return r;
 }
 
-std::string formatNegatives(const NegativeStats& n) {
+namespace {
+
+// The photos' highest scores, for the text and the JSON.
+struct MaxScoreSummary {
+  double median = 0, p90 = 0, max = 0;
+};
+MaxScoreSummary summarize(const NegativeStats& n) {
   std::vector<double> s = n.max_scores;
+  if (s.empty()) return {};
   std::sort(s.begin(), s.end());
-  const double p90 = s.empty() ? 0.0 : s[std::min(s.size() - 1, static_cast<size_t>(0.9 * static_cast<double>(s.size())))];
+  return {median(s), s[std::min(s.size() - 1, static_cast<size_t>(0.9 * static_cast<double>(s.size())))], s.back()};
+}
+
+}  // namespace
+
+std::string formatNegatives(const NegativeStats& n) {
+  const MaxScoreSummary m = summarize(n);
   char line[256];
   std::snprintf(line, sizeof line,
                 ": %d of %d object-free images (%.1f%%) with a detection at score >= %.3f; highest score per image: median %.3f, "
                 "p90 %.3f, max %.3f\n",
-                n.images_with_detection, n.images, 100.0 * n.fraction(), n.conf, median(s), p90, s.empty() ? 0.0 : s.back());
+                n.images_with_detection, n.images, 100.0 * n.fraction(), n.conf, m.median, m.p90, m.max);
   return "negatives " + n.folder + line;
 }
 
@@ -543,17 +549,16 @@ std::string reportJson(const EvalReport& r) {
     }
     if (r.negatives) {
       const auto& n = *r.negatives;
-      std::vector<double> s = n.max_scores;
-      std::sort(s.begin(), s.end());
+      const MaxScoreSummary m = summarize(n);
       std::vector<int> hist(10, 0);  // highest score per image in bins of 0.1
-      for (double x : s) ++hist[static_cast<size_t>(std::clamp(static_cast<int>(x * 10.0), 0, 9))];
+      for (double x : n.max_scores) ++hist[static_cast<size_t>(std::clamp(static_cast<int>(x * 10.0), 0, 9))];
       fp["negatives"] = {{"folder", n.folder},
                          {"conf", n.conf},
                          {"images", n.images},
                          {"images_with_detection", n.images_with_detection},
                          {"fraction", n.fraction()},
-                         {"max_score_median", median(s)},
-                         {"max_score_max", s.empty() ? 0.0 : s.back()},
+                         {"max_score_median", m.median},
+                         {"max_score_max", m.max},
                          {"max_score_histogram", hist}};
     }
     j["false_positives"] = fp;

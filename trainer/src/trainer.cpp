@@ -562,11 +562,15 @@ class Trainer {
     const bool best = validator_->empty() || fit > meta_.best_fitness;  // without validation, best = last
     if (best) meta_.best_fitness = fit;
     writeTextAtomic(run_ / "results.csv", meta_.results_csv).take();
-    meta_.score_threshold = cfg_.ema ? -1.0 : threshold;  // last.pt's "model" is the raw network, not the validated EMA
+    // meta_ is what last.pt carries (also when a non-finite loss writes it before the next save): no threshold with
+    // EMA, since last.pt's "model" is the raw network; best.pt holds the validated weights and their threshold.
+    meta_.score_threshold = cfg_.ema ? -1.0 : threshold;
     saveCheckpoint((run_ / "weights" / "last.pt").string(), meta_, net_, &ema_.net, opt_.get()).take();
-    meta_.score_threshold = threshold;
-    if (best) saveCheckpoint((run_ / "weights" / "best.pt").string(), meta_, cfg_.ema ? ema_.net : net_, nullptr, nullptr).take();
-    meta_.score_threshold = cfg_.ema ? -1.0 : threshold;  // what a last.pt written before the next save carries
+    if (best) {
+      CheckpointMeta best_meta = meta_;
+      best_meta.score_threshold = threshold;
+      saveCheckpoint((run_ / "weights" / "best.pt").string(), best_meta, cfg_.ema ? ema_.net : net_, nullptr, nullptr).take();
+    }
     std::vector<viz::Series> series;
     std::string err;
     if (viz::readCsvSeries((run_ / "results.csv").string(), series, err)) {

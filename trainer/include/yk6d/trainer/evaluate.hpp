@@ -13,6 +13,7 @@
 
 #include "yk6d/core/result.hpp"
 #include "yk6d/generator/bop.hpp"
+#include "yk6d/geometry/box.hpp"
 #include "yk6d/geometry/camera.hpp"
 #include "yk6d/geometry/metrics.hpp"
 #include "yk6d/geometry/pose.hpp"
@@ -61,7 +62,7 @@ class ScoringModel {
   double diameter_;
   geometry::Symmetries sym_;
   std::vector<geometry::Pose> transforms_;
-  Eigen::Vector3d box_min_, box_max_;  // model frame, metres
+  geometry::Box3 box_;  // of the points, model frame, metres
   std::shared_ptr<geometry::AddSScorer> adds_;
 };
 
