@@ -23,6 +23,8 @@ add_test(NAME cli_test COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh $<TA
 
 yk6d_add_test(test_renderer test_renderer.cpp)
 target_link_libraries(test_renderer PRIVATE yk6d_renderer yk6d_model yk6d_geometry nanoflann::nanoflann)
+# The renderer's private headers: device_selector.hpp is unit-tested without Vulkan.
+target_include_directories(test_renderer PRIVATE ${PROJECT_SOURCE_DIR}/renderer/src)
 
 # BOP reader and check-labels on small datasets the test writes itself (renders on lavapipe).
 yk6d_add_test(test_bop test_bop.cpp)

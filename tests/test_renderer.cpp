@@ -12,6 +12,8 @@
 #include "yk6d/renderer/projection.hpp"
 #include "yk6d/renderer/renderer.hpp"
 
+#include "device_selector.hpp"  // renderer/src: the device choice as a pure function
+
 using namespace yk6d;
 using geometry::PinholeCamera;
 using geometry::Pose;
@@ -501,4 +503,81 @@ TEST_F(RendererTest, BackgroundsLandPixelExact) {
   }
   // Both paths give the same frame.
   EXPECT_EQ(out[0].ids, out[1].ids);
+}
+
+// The device selector is a pure function over plain descriptions: the preference rules without Vulkan.
+TEST(DeviceSelector, PreferencePicksTheExpectedCandidate) {
+  using renderer::DeviceCandidate;
+  const std::uint32_t v12 = renderer::kRequiredApiVersion, v13 = v12 + (1u << 12);
+  const std::vector<DeviceCandidate> all = {{"llvmpipe (LLVM 15.0.6, 256 bits)", "cpu", v13, true},
+                                            {"Intel(R) UHD Graphics 770", "integrated-gpu", v13, true},
+                                            {"NVIDIA GeForce RTX 4090", "discrete-gpu", v12, true},
+                                            {"Virtio GPU", "virtual-gpu", v13, true}};
+  auto pick = [](const std::vector<DeviceCandidate>& c, const std::string& pref) {
+    auto r = renderer::selectDevice(c, pref);
+    EXPECT_TRUE(r.ok()) << pref << ": " << (r.ok() ? "" : r.error());
+    return r.ok() ? static_cast<int>(r.value()) : -1;
+  };
+  EXPECT_EQ(pick(all, "cpu"), 0);
+  EXPECT_EQ(pick(all, "gpu"), 2);   // discrete first
+  EXPECT_EQ(pick(all, "auto"), 2);  // discrete > integrated > virtual > cpu
+  EXPECT_EQ(pick(all, ""), 2);      // same as auto
+  EXPECT_EQ(pick(all, "UHD"), 1);   // a substring of the name
+  EXPECT_EQ(pick(all, "llvmpipe"), 0);
+  EXPECT_EQ(pick(all, "Virtio"), 3);
+
+  // Without a discrete GPU: "gpu" takes the first GPU listed, "auto" ranks integrated over virtual.
+  const std::vector<DeviceCandidate> no_discrete = {all[0], all[3], all[1]};
+  EXPECT_EQ(pick(no_discrete, "gpu"), 1);
+  EXPECT_EQ(pick(no_discrete, "auto"), 2);
+  // Only the CPU driver: "auto" falls back to it.
+  EXPECT_EQ(pick({all[0]}, "auto"), 0);
+  // Two names that match ("Graphics", "llvmpipe"): the first one listed.
+  EXPECT_EQ(pick({all[2], all[1], all[0]}, "i"), 1);
+
+  // Candidates below Vulkan 1.2 or without a graphics queue never qualify, whatever they would score.
+  std::vector<DeviceCandidate> unfit = all;
+  unfit[2].api_version = renderer::kRequiredApiVersion - (1u << 12);  // 1.1
+  EXPECT_EQ(pick(unfit, "auto"), 1);
+  unfit[1].has_graphics_queue = false;
+  EXPECT_EQ(pick(unfit, "auto"), 3);
+  EXPECT_EQ(pick(unfit, "gpu"), 3);
+  EXPECT_FALSE(renderer::selectDevice(unfit, "NVIDIA").ok());
+}
+
+TEST(DeviceSelector, NoMatchIsAClearError) {
+  const std::vector<renderer::DeviceCandidate> cpu_only = {{"llvmpipe (LLVM 15.0.6, 256 bits)", "cpu", renderer::kRequiredApiVersion, true}};
+  for (const std::string pref : {"gpu", "no-such-device-xyz"}) {
+    auto r = renderer::selectDevice(cpu_only, pref);
+    ASSERT_FALSE(r.ok()) << pref;
+    EXPECT_NE(r.error().find("no device matches '" + pref + "'"), std::string::npos) << r.error();
+    EXPECT_NE(r.error().find("llvmpipe (LLVM 15.0.6, 256 bits)"), std::string::npos) << "names the devices: " << r.error();
+  }
+  auto none = renderer::selectDevice({}, "auto");
+  ASSERT_FALSE(none.ok());
+  EXPECT_NE(none.error().find("no device found"), std::string::npos) << none.error();
+}
+
+// Each renderer counts its own validation messages (the messenger's pUserData), so one renderer's mistake
+// does not show up in another's count. A DrawData[] range above the device's maxStorageBufferRange (2^27 bytes
+// on lavapipe) makes the layer complain while the noisy renderer is built; that message on stderr is expected.
+TEST_F(RendererTest, ValidationMessagesArePerRenderer) {
+  auto quiet = renderer::RendererBuilder().validation(true).maxFramesInFlight(1).build();
+  ASSERT_TRUE(quiet.ok()) << quiet.error();
+  constexpr int kTooManyDraws = 1 << 20;  // 160 MB of DrawData
+  auto noisy = renderer::RendererBuilder().validation(true).maxFramesInFlight(1).maxDrawsPerFrame(kTooManyDraws).build();
+  ASSERT_TRUE(noisy.ok()) << noisy.error();
+  if (noisy->validationMessages() == 0) GTEST_SKIP() << "this device accepts a 160 MB storage buffer range: nothing to provoke";
+  model::Mesh tri;
+  tri.positions = {{-0.1f, -0.1f, 0.0f}, {0.1f, -0.1f, 0.0f}, {0.0f, 0.1f, 0.0f}};
+  tri.indices = {0, 1, 2};
+  renderer::Frame f = makeFrame(PinholeCamera::fromIntrinsics(100, 100, 31.5, 23.5, 64, 48));
+  renderer::Instance inst;
+  inst.mesh = quiet->addMesh(tri).take();
+  inst.pose.t_m2c = {0, 0, 1};
+  f.instances.push_back(inst);
+  const auto out = quiet->render({f}).take();
+  EXPECT_EQ(out[0].idAt(32, 24), 1) << "the quiet renderer still draws";
+  EXPECT_EQ(quiet->validationMessages(), 0) << "the other renderer's messages leaked into this count";
+  // TearDown checks that the suite's shared renderer stayed at 0 as well.
 }
