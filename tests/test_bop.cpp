@@ -168,8 +168,9 @@ json readJson(const fs::path& p) {
 }
 
 json boxJson(const cv::Mat& mask) {
+  // bop_toolkit's calc_2d_bbox: w = x_max - x_min over the pixels, one less than cv::Rect's width.
   const cv::Rect r = cv::boundingRect(mask);
-  return r.width > 0 ? json{r.x, r.y, r.width, r.height} : json{-1, -1, -1, -1};
+  return r.width > 0 ? json{r.x, r.y, r.width - 1, r.height - 1} : json{-1, -1, -1, -1};
 }
 
 struct Built {
@@ -467,8 +468,8 @@ TEST(BopReader, RoundTripsWhatWasWritten) {
         const cv::Rect r = cv::boundingRect(mask);
         EXPECT_EQ(g.bbox_obj->x, r.x);
         EXPECT_EQ(g.bbox_obj->y, r.y);
-        EXPECT_EQ(g.bbox_obj->w, r.width);
-        EXPECT_EQ(g.bbox_obj->h, r.height);
+        EXPECT_EQ(g.bbox_obj->w, r.width - 1);
+        EXPECT_EQ(g.bbox_obj->h, r.height - 1);
         const geometry::Keypoints2 uv =
             geometry::projectKeypoints(geometry::modelKeypoints(b.models.at(g.obj_id).box), w.gt[k].pose, w.cam);
         for (int j = 0; j < geometry::kNumKeypoints; ++j) EXPECT_NEAR(((*g.keypoints)[j].uv - uv[j]).norm(), 0.0, 1e-9);
@@ -634,19 +635,19 @@ TEST(CheckLabels, PassesOnCleanData) {
   EXPECT_EQ(rep.instances, 10);
   EXPECT_EQ(rep.failed_instances, 0) << text(rep);
   EXPECT_TRUE(rep.problems.empty()) << text(rep);
-  EXPECT_NEAR(rep.depth_ratio, 1.0, 1e-3);
+  EXPECT_NEAR(rep.depth_ratio.value(), 1.0, 1e-3);
   EXPECT_GT(rep.median_translation_mm, 300);
   ASSERT_EQ(rep.objects.size(), 2u);
   for (const auto& o : rep.objects) {
     SCOPED_TRACE("object " + std::to_string(o.obj_id));
     EXPECT_EQ(o.mask_scored, o.instances);
-    EXPECT_GT(o.iou_mask_min, 0.999);
+    EXPECT_GT(o.iou_mask_min.value(), 0.999);
     EXPECT_GT(o.visib_scored, 0);
-    EXPECT_GT(o.iou_visib_min, 0.99);  // with an unlabelled occluder in front, seen through the depth image
-    EXPECT_EQ(o.px_count_max_error, 0);
-    EXPECT_LT(o.visib_fract_max_error, 1e-9);
-    EXPECT_GE(o.keypoint_max_error_px, 0.0);
-    EXPECT_LT(o.keypoint_max_error_px, 1e-4);  // float32 mesh box (keypoints written) vs models_info.json
+    EXPECT_GT(o.iou_visib_min.value(), 0.99);  // with an unlabelled occluder in front, seen through the depth image
+    EXPECT_EQ(o.px_count_max_error.value(), 0);
+    EXPECT_LT(o.visib_fract_max_error.value(), 1e-9);
+    EXPECT_GE(o.keypoint_max_error_px.value(), 0.0);
+    EXPECT_LT(o.keypoint_max_error_px.value(), 1e-4);  // float32 mesh box (keypoints written) vs models_info.json
   }
   // Scene 1 has no depth and no scene_gt_kp.json: said, not failed.
   const std::string t = text(rep);
@@ -704,8 +705,8 @@ TEST(CheckLabels, FailsWhenPosesMoveBy5mm) {
   EXPECT_EQ(rep.failed_instances, rep.instances) << text(rep);
   for (const auto& o : rep.objects) {
     SCOPED_TRACE("object " + std::to_string(o.obj_id));
-    EXPECT_LT(o.iou_mask_min, 0.95);        // the masks alone show it (scene 1 has no keypoints)
-    EXPECT_GT(o.keypoint_max_error_px, 1);  // and the keypoints
+    EXPECT_LT(o.iou_mask_min.value(), 0.95);        // the masks alone show it (scene 1 has no keypoints)
+    EXPECT_GT(o.keypoint_max_error_px.value(), 1);  // and the keypoints
   }
 }
 
@@ -714,8 +715,8 @@ TEST(CheckLabels, FailsWhenPosesTurnBy2Degrees) {
   const fs::path dir = perturbedCopy("turn", [&](Pose& p) { p.R_m2c = Rz * p.R_m2c; });
   const generator::CheckLabelsReport rep = check(dir);
   EXPECT_FALSE(rep.passed) << text(rep);
-  EXPECT_LT(object(rep, 1).iou_mask_min, 0.95) << text(rep);  // the 12 cm bar shows a 2 degree turn in its mask
-  for (const auto& o : rep.objects) EXPECT_GT(o.keypoint_max_error_px, 0.5) << "object " << o.obj_id;
+  EXPECT_LT(object(rep, 1).iou_mask_min.value(), 0.95) << text(rep);  // the 12 cm bar shows a 2 degree turn in its mask
+  for (const auto& o : rep.objects) EXPECT_GT(o.keypoint_max_error_px.value(), 0.5) << "object " << o.obj_id;
 }
 
 TEST(CheckLabels, FailsWhenTranslationsAreInMetres) {
@@ -725,6 +726,32 @@ TEST(CheckLabels, FailsWhenTranslationsAreInMetres) {
   ASSERT_FALSE(rep.problems.empty());
   EXPECT_NE(rep.problems[0].find("look like metres"), std::string::npos) << text(rep);
   EXPECT_EQ(rep.failed_instances, rep.instances);
+}
+
+TEST(CheckLabels, BoxesMatchExactlyInBopToolkitsConvention) {
+  // The writer's boxes follow bop_toolkit (w = x_max - x_min), and so does the check: with no tolerance at all
+  // the clean data passes, and a box one pixel too wide fails.
+  generator::CheckLabelsOptions exact;
+  exact.max_bbox_error_px = 0;
+  const generator::CheckLabelsReport clean = check(dataset().root, exact);
+  EXPECT_TRUE(clean.passed) << text(clean);
+  EXPECT_EQ(clean.failed_instances, 0) << text(clean);
+
+  const fs::path dir = copyOf("box_wide");
+  const fs::path p = dir / "test" / "000000" / "scene_gt_info.json";
+  json info = readJson(p);
+  int widened = 0;
+  for (auto& [key, list] : info.items())
+    for (auto& e : list) {
+      if (e["bbox_visib"][2].get<int>() < 0) continue;  // nothing visible: no box
+      e["bbox_visib"][2] = e["bbox_visib"][2].get<int>() + 1;
+      ++widened;
+    }
+  writeJson(p, info);
+  const generator::CheckLabelsReport rep = check(dir, exact);
+  EXPECT_EQ(rep.failed_instances, widened) << text(rep);
+  EXPECT_TRUE(anyExampleHas(rep, "bbox_visib does not bound mask_visib/")) << text(rep);
+  EXPECT_EQ(check(dir).failed_instances, 0) << "1 px is within the default tolerance";
 }
 
 TEST(CheckLabels, FailsWhenModelsInfoIsInMetres) {
@@ -750,7 +777,7 @@ TEST(CheckLabels, FailsWhenDepthScaleIsWrong) {
   writeJson(p, cam);
   const generator::CheckLabelsReport rep = check(dir);
   EXPECT_FALSE(rep.passed);
-  EXPECT_NEAR(rep.depth_ratio, 10.0, 0.01);
+  EXPECT_NEAR(rep.depth_ratio.value(), 10.0, 0.01);
   ASSERT_EQ(rep.problems.size(), 1u) << text(rep);
   EXPECT_NE(rep.problems[0].find("depth_scale"), std::string::npos);
 }
@@ -792,7 +819,7 @@ TEST(CheckLabels, FailsWhenInfoOrKeypointsDisagree) {
   EXPECT_TRUE(anyExampleHas(rep, "image 1 gt 0 (obj 1): visib_fract off by 0.050")) << text(rep);
   EXPECT_TRUE(anyExampleHas(rep, "image 1 gt 1 (obj 2): keypoints off by 0.05 px")) << text(rep);
   EXPECT_TRUE(anyExampleHas(rep, "image 2 gt 1 (obj 2): 1 keypoint visibility flags wrong")) << text(rep);
-  EXPECT_GT(object(rep, 1).iou_mask_min, 0.999);  // the masks still agree
+  EXPECT_GT(object(rep, 1).iou_mask_min.value(), 0.999);  // the masks still agree
 }
 
 TEST(CheckLabels, BadInputIsAnError) {

@@ -13,6 +13,7 @@
 #include <map>
 #include <optional>
 
+#include "yk6d/core/stats.hpp"
 #include "yk6d/generator/bop.hpp"
 #include "yk6d/geometry/keypoints.hpp"
 #include "yk6d/model/model.hpp"
@@ -37,11 +38,26 @@ struct ObjectAcc {
   double iou_mask_sum = 0, iou_visib_sum = 0;
 };
 
-double median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
-  std::nth_element(v.begin(), mid, v.end());
-  return *mid;
+struct LoadedModel {
+  bop::ModelInfo info;
+  renderer::MeshHandle mesh = 0;
+};
+
+struct SceneImages {
+  std::string split;
+  std::string dir;
+  std::vector<bop::ImageGt> images;
+};
+
+using ImageRef = std::pair<std::size_t, std::size_t>;  // (scene, image) in the scene list
+
+// Failures of one instance, each a short reason ("mask IoU 0.912").
+using Reasons = std::vector<std::string>;
+
+// The largest of the values seen so far, unknown until the first.
+template <typename T>
+void keepMax(std::optional<T>& m, T v) {
+  m = m ? std::max(*m, v) : v;
 }
 
 bool hasSceneFolder(const fs::path& dir) {
@@ -67,12 +83,13 @@ double iou(const cv::Mat& a, const cv::Mat& b) {
   return uni > 0 ? static_cast<double>(cv::countNonZero(a & b)) / uni : 1.0;
 }
 
-// Our boxes are inclusive (w = max - min + 1); bop_toolkit writes w = max - min. Both pass with tolerance 1.
+// The stored box against the mask's own, both as bop_toolkit writes them (w = x_max - x_min), so a correct box
+// matches exactly and the tolerance is real slack.
 bool boxMatches(const BoxXywh& stored, const cv::Mat& mask, int tol) {
-  const cv::Rect r = cv::boundingRect(mask);
-  if (r.width <= 0) return stored.empty();
-  return std::abs(stored.x - r.x) <= tol && std::abs(stored.y - r.y) <= tol && std::abs(stored.w - r.width) <= tol &&
-         std::abs(stored.h - r.height) <= tol;
+  const BoxXywh r = maskBox(mask);
+  if (r.empty()) return stored.empty();
+  return std::abs(stored.x - r.x) <= tol && std::abs(stored.y - r.y) <= tol && std::abs(stored.w - r.w) <= tol &&
+         std::abs(stored.h - r.h) <= tol;
 }
 
 bool touchesBorder(const cv::Mat& mask) {
@@ -105,10 +122,350 @@ bool occlusionFlagContradicted(const Keypoint& kp, double z, const cv::Mat& dept
   return false;
 }
 
-struct LoadedModel {
-  bop::ModelInfo info;
-  renderer::MeshHandle mesh = 0;
+// ------------------------------------------------------------------------------------------- steps
+
+// The split folders: as given, else every folder with scene folders (test, train_pbr, ...).
+Result<std::vector<std::string>> findSplits(const fs::path& root, const std::vector<std::string>& given) {
+  if (!given.empty()) return given;
+  std::error_code ec;
+  std::vector<std::string> splits;
+  for (const auto& e : fs::directory_iterator(root, ec))
+    if (e.is_directory(ec) && hasSceneFolder(e.path())) splits.push_back(e.path().filename().string());
+  std::sort(splits.begin(), splits.end());
+  if (splits.empty()) return makeError(root.string(), "no split folder with scenes (SPLIT/000000/scene_gt.json)");
+  return splits;
+}
+
+// Every scene's GT. An object without a models_info.json entry is an error; a scene without its own
+// scene_camera.json is a problem (the reader falls back on camera.json's K, the trainer refuses it).
+Result<std::vector<SceneImages>> readScenes(const fs::path& root, const std::vector<std::string>& splits,
+                                            const std::map<int, bop::ModelInfo>& infos, const std::string& infos_path,
+                                            CheckLabelsReport& rep) {
+  std::error_code ec;
+  std::vector<SceneImages> scenes;
+  for (const std::string& split : splits) {
+    auto reader = bop::Reader::open((root / split).string());
+    if (!reader) return Error{reader.error()};
+    for (int scene_id : reader->sceneIds()) {
+      auto images = reader->scene(scene_id);
+      if (!images) return Error{images.error()};
+      for (const auto& im : *images)
+        for (const auto& g : im.instances)
+          if (!infos.count(g.obj_id))
+            return makeError(infos_path, "no object " + std::to_string(g.obj_id) + " (used in " + reader->sceneDir(scene_id) +
+                                             "/scene_gt.json)");
+      rep.images_total += static_cast<int>(images->size());
+      const fs::path cam = fs::path(reader->sceneDir(scene_id)) / "scene_camera.json";
+      if (!fs::exists(cam, ec)) rep.problems.push_back(cam.string() + ": missing (every BOP scene has one: K of each image)");
+      scenes.push_back({split, reader->sceneDir(scene_id), std::move(images).value()});
+    }
+  }
+  return scenes;
+}
+
+// Units of the translations: BOP wants mm, and objects nearer than 1 cm to the lens do not occur in practice.
+Reasons checkTranslationUnits(const std::vector<SceneImages>& scenes, double& median_mm) {
+  std::vector<double> t_norms_m;
+  for (const auto& sc : scenes)
+    for (const auto& im : sc.images)
+      for (const auto& g : im.instances) t_norms_m.push_back(g.pose.t_m2c.norm());
+  median_mm = median(t_norms_m) * geometry::kMillimetresPerMetre;
+  if (t_norms_m.empty()) return {};
+  const double largest_m = *std::max_element(t_norms_m.begin(), t_norms_m.end());
+  if (largest_m >= kMetresSuspicion_m) return {};
+  return {"cam_t_m2c: every translation is below 10 (largest " + fmt("%.4g", largest_m * 1e3) +
+          "): the poses look like metres, BOP wants millimetres"};
+}
+
+// All images, or max_images of them spread evenly.
+std::vector<ImageRef> pickImages(const std::vector<SceneImages>& scenes, int max_images) {
+  std::vector<ImageRef> todo;
+  for (std::size_t s = 0; s < scenes.size(); ++s)
+    for (std::size_t i = 0; i < scenes[s].images.size(); ++i) todo.emplace_back(s, i);
+  if (max_images <= 0 || static_cast<std::size_t>(max_images) >= todo.size()) return todo;
+  std::vector<ImageRef> picked;
+  for (int k = 0; k < max_images; ++k) picked.push_back(todo[k * todo.size() / max_images]);
+  return picked;
+}
+
+// models_info.json against the PLY: a unit slip shows as a factor 1000 (or 10) in the diameter.
+Reasons checkModelInfo(int obj_id, const bop::ModelInfo& info, const model::Model& ply, const std::string& ply_name,
+                       const CheckLabelsOptions& opts) {
+  Reasons why;
+  const double d_info = info.diameter, d_ply = ply.diameter;
+  const std::string obj = "object " + std::to_string(obj_id);
+  if (d_info < 1e-3)
+    why.push_back("models_info.json: " + obj + " diameter " + fmt("%.4g", d_info * 1e3) + ": looks like metres, BOP wants millimetres");
+  if (std::abs(d_info - d_ply) > opts.max_model_rel_error * d_ply) {
+    why.push_back("models_info.json: " + obj + " diameter " + fmt("%.4g", d_info * 1e3) + " mm but " + ply_name +
+                  " (read as mm) gives " + fmt("%.4g", d_ply * 1e3) + " mm (ratio " + fmt("%.4g", d_info / d_ply) + ")");
+  } else {
+    const double box_err = std::max((info.box.min - ply.box.min).cwiseAbs().maxCoeff(), (info.box.max - ply.box.max).cwiseAbs().maxCoeff());
+    if (box_err > opts.max_model_rel_error * d_ply)
+      why.push_back("models_info.json: " + obj + " min_*/size_* differ from " + ply_name + "'s box by " + fmt("%.3g", box_err * 1e3) + " mm");
+  }
+  return why;
+}
+
+// The models the chosen images use, on the renderer (built on first need), each checked against its
+// models_info.json entry. Read as the poses refer to them: the PLY's own frame in mm (no re-centring), like
+// bop_toolkit.
+Result<std::map<int, LoadedModel>> loadModels(const fs::path& models_dir, const std::map<int, bop::ModelInfo>& infos,
+                                              const std::vector<SceneImages>& scenes, const std::vector<ImageRef>& todo,
+                                              const CheckLabelsOptions& opts, std::optional<renderer::Renderer>& ren,
+                                              std::vector<std::string>& problems) {
+  std::map<int, LoadedModel> models;
+  for (const auto& [s, i] : todo)
+    for (const auto& g : scenes[s].images[i].instances) {
+      if (models.count(g.obj_id)) continue;
+      if (!ren) {
+        renderer::RendererBuilder builder;
+        if (!opts.device.empty()) builder.device(opts.device);
+        auto r = builder.build();
+        if (!r) return Error{r.error()};
+        ren.emplace(std::move(r).value());
+      }
+      char name[32];
+      std::snprintf(name, sizeof name, "obj_%06d.ply", g.obj_id);
+      model::LoadOptions lo;
+      lo.unit = model::Unit::Millimetre;
+      lo.recentre = false;
+      lo.load_textures = false;
+      auto m = model::loadModel((models_dir / name).string(), lo);
+      if (!m) return Error{m.error()};
+      LoadedModel lm;
+      lm.info = infos.at(g.obj_id);
+      auto h = ren->addMesh(m->mesh);
+      if (!h) return Error{h.error()};
+      lm.mesh = *h;
+      for (auto& why : checkModelInfo(g.obj_id, lm.info, *m, name, opts)) problems.push_back(std::move(why));
+      models[g.obj_id] = lm;
+    }
+  return models;
+}
+
+// Each instance alone (amodal), then, with several, all together with ids k + 1 (visible): n or n + 1 results.
+Result<std::vector<renderer::FrameResult>> renderImage(renderer::Renderer& ren, const bop::ImageGt& im,
+                                                       const std::map<int, LoadedModel>& models) {
+  std::vector<renderer::FrameResult> results;
+  const int n = static_cast<int>(im.instances.size());
+  if (n == 0) return results;
+  double far_m = 1.0, nearest_m = 1e9;
+  for (const auto& g : im.instances) {
+    const double d = models.at(g.obj_id).info.diameter;
+    far_m = std::max(far_m, 2.0 * (g.pose.t_m2c.z() + d));
+    nearest_m = std::min(nearest_m, g.pose.t_m2c.z() - d / 2);
+  }
+  std::vector<renderer::Frame> frames;
+  renderer::Frame all;
+  all.camera = im.camera;
+  all.near_m = std::clamp(0.5 * nearest_m, 0.001, 0.05);
+  all.far_m = far_m;
+  for (int k = 0; k < n; ++k) {
+    renderer::Instance inst;
+    inst.mesh = models.at(im.instances[k].obj_id).mesh;
+    inst.pose = im.instances[k].pose;
+    inst.id = static_cast<std::uint16_t>(k + 1);
+    all.instances.push_back(inst);
+    renderer::Frame alone = all;
+    alone.instances = {inst};
+    alone.instances[0].id = 1;
+    frames.push_back(std::move(alone));
+  }
+  if (n > 1) frames.push_back(std::move(all));
+  auto ok = ren.render(frames, results);
+  if (!ok) return Error{ok.error()};
+  return results;
+}
+
+// The image's depth in metres (0 = no measurement); empty when the dataset has none or its size is wrong (a
+// problem, reported once: usually every image of a dataset is affected).
+Result<cv::Mat> readDepth(const bop::ImageGt& im, int& bad_size_images, std::vector<std::string>& problems) {
+  cv::Mat depth_m;
+  if (im.depth_path.empty()) return depth_m;
+  const cv::Mat raw = cv::imread(im.depth_path, cv::IMREAD_ANYDEPTH);
+  if (raw.empty()) return makeError(im.depth_path, "cannot decode depth image");
+  const int W = im.camera.width, H = im.camera.height;
+  if (raw.cols != W || raw.rows != H) {
+    if (bad_size_images++ == 0)
+      problems.push_back(im.depth_path + ": " + std::to_string(raw.cols) + "x" + std::to_string(raw.rows) +
+                         " but the image is " + std::to_string(W) + "x" + std::to_string(H));
+    return depth_m;
+  }
+  raw.convertTo(depth_m, CV_32F, im.depth_scale * geometry::kMetresPerMillimetre);
+  return depth_m;
+}
+
+// What the render says about one instance: its amodal and visible silhouettes, the visible pixels the depth
+// image cannot call (not scored), and the depth image / rendered depth ratio over its visible pixels.
+struct RenderedInstance {
+  cv::Mat amodal, visible, unsure;
+  std::optional<double> depth_ratio;
 };
+
+RenderedInstance renderedInstance(const std::vector<renderer::FrameResult>& results, int n, int k, const cv::Mat& depth_m,
+                                  int W, int H, const CheckLabelsOptions& opts) {
+  const renderer::FrameResult& alone = results[static_cast<size_t>(k)];
+  const renderer::FrameResult& together = results[static_cast<size_t>(n > 1 ? n : 0)];
+  const cv::Mat ids_alone(H, W, CV_16U, const_cast<std::uint16_t*>(alone.ids.data()));
+  const cv::Mat ids_all(H, W, CV_16U, const_cast<std::uint16_t*>(together.ids.data()));
+  const cv::Mat depth_alone(H, W, CV_32F, const_cast<float*>(alone.depth.data()));
+  RenderedInstance r;
+  r.amodal = ids_alone != 0;
+  r.visible = ids_all == (k + 1);
+  if (depth_m.empty()) return r;
+  // Scale check on what only GT objects would hide; then clutter the labels do not know about. Nearer than the
+  // model by more than visib_depth_tolerance_m is occluded (bop_toolkit's rule for sensor depth); by less than
+  // visib_depth_certain_m is the model itself (rendered depth, quantised); in between is a real occluder close
+  // to the surface or sensor noise, and the two rules disagree there.
+  const cv::Mat sample = r.visible & (depth_m > 0);
+  std::vector<double> ratios;
+  for (int v = 0; v < H; ++v)
+    for (int u = 0; u < W; ++u)
+      if (sample.at<std::uint8_t>(v, u)) ratios.push_back(depth_m.at<float>(v, u) / depth_alone.at<float>(v, u));
+  if (!ratios.empty()) r.depth_ratio = median(std::move(ratios));
+  const cv::Mat occluded_below = depth_alone - opts.visib_depth_tolerance_m;
+  const cv::Mat visible_above = depth_alone - opts.visib_depth_certain_m;
+  const cv::Mat occluded = sample & (depth_m < occluded_below);
+  r.unsure = sample & (depth_m < visible_above) & ~occluded;
+  r.visible.setTo(0, occluded);
+  return r;
+}
+
+// Which of a scene's files exist: what the scene's instances can be checked against.
+struct SceneFiles {
+  bool mask = false, mask_visib = false;
+};
+
+// The stored masks of one instance (empty when missing, unreadable or of the wrong size).
+struct StoredMasks {
+  cv::Mat mask, mask_visib;
+};
+
+// mask/ and mask_visib/ against the render, by IoU over the pixels both can call.
+Reasons checkMasks(const fs::path& scene_dir, const std::string& stem, const SceneFiles& files, const RenderedInstance& rendered,
+                   int W, int H, const CheckLabelsOptions& opts, ObjectAcc& a, StoredMasks& stored) {
+  Reasons why;
+  auto compare = [&](const char* folder, const cv::Mat& render, const cv::Mat& dont_care, cv::Mat& file_mask, int& scored,
+                     double& sum, std::optional<double>& mn) {
+    const fs::path p = scene_dir / folder / stem;
+    file_mask = readMask(p);
+    if (file_mask.empty()) {
+      why.push_back(p.string() + " missing or unreadable");
+      return;
+    }
+    if (file_mask.cols != W || file_mask.rows != H) {
+      why.push_back(p.string() + " is " + std::to_string(file_mask.cols) + "x" + std::to_string(file_mask.rows));
+      file_mask = cv::Mat();
+      return;
+    }
+    cv::Mat a_scored = file_mask.clone(), b_scored = render.clone();
+    if (!dont_care.empty()) {
+      a_scored.setTo(0, dont_care);
+      b_scored.setTo(0, dont_care);
+    }
+    if (std::max(cv::countNonZero(a_scored), cv::countNonZero(b_scored)) < opts.min_mask_px) return;
+    const double q = iou(a_scored, b_scored);
+    ++scored;
+    sum += q;
+    mn = mn ? std::min(*mn, q) : q;
+    if (q < opts.min_iou) why.push_back(std::string(folder) + " IoU " + fmt("%.3f", q));
+  };
+  if (files.mask) compare("mask", rendered.amodal, cv::Mat(), stored.mask, a.c.mask_scored, a.iou_mask_sum, a.c.iou_mask_min);
+  if (files.mask_visib)
+    compare("mask_visib", rendered.visible, rendered.unsure, stored.mask_visib, a.c.visib_scored, a.iou_visib_sum, a.c.iou_visib_min);
+  return why;
+}
+
+// scene_gt_info.json (pixel counts, visib_fract, boxes) against the stored masks.
+Reasons checkInfo(const bop::GtInstance& g, const StoredMasks& stored, const cv::Mat& depth_m, const CheckLabelsOptions& opts,
+                  ObjectCheck& c) {
+  Reasons why;
+  auto count_check = [&](const char* name, const std::optional<int>& stored_count, int counted) {
+    if (!stored_count) return;
+    const int err = std::abs(*stored_count - counted);
+    keepMax(c.px_count_max_error, err);
+    if (err > opts.max_px_count_error)
+      why.push_back(std::string(name) + " " + std::to_string(*stored_count) + " but the mask has " + std::to_string(counted));
+  };
+  if (!stored.mask.empty()) {
+    const int n_all = cv::countNonZero(stored.mask);
+    count_check("px_count_all", g.px_count_all, n_all);
+    if (!depth_m.empty()) count_check("px_count_valid", g.px_count_valid, cv::countNonZero(stored.mask & (depth_m > 0)));
+    // bop_toolkit's box is of the unclipped projection; only a mask inside the image bounds it.
+    if (g.bbox_obj && !touchesBorder(stored.mask) && !boxMatches(*g.bbox_obj, stored.mask, opts.max_bbox_error_px))
+      why.push_back("bbox_obj does not bound mask/");
+    if (!stored.mask_visib.empty()) {
+      const int n_vis = cv::countNonZero(stored.mask_visib);
+      count_check("px_count_visib", g.px_count_visib, n_vis);
+      if (g.visib_fract) {
+        const double err = std::abs(*g.visib_fract - (n_all > 0 ? static_cast<double>(n_vis) / n_all : 0.0));
+        keepMax(c.visib_fract_max_error, err);
+        if (err > opts.max_visib_fract_error) why.push_back("visib_fract off by " + fmt("%.3f", err));
+      }
+    }
+  }
+  if (!stored.mask_visib.empty() && g.bbox_visib && !boxMatches(*g.bbox_visib, stored.mask_visib, opts.max_bbox_error_px))
+    why.push_back("bbox_visib does not bound mask_visib/");
+  return why;
+}
+
+// scene_gt_kp.json: the 3D box corners + origin re-projected from the GT pose, and the visibility flags
+// against the image bounds and (with depth) the depth image.
+Reasons checkKeypoints(const bop::GtInstance& g, const geometry::Box3& box, const geometry::PinholeCamera& cam, const cv::Mat& depth_m,
+                       const CheckLabelsOptions& opts, ObjectCheck& c) {
+  if (!g.keypoints) return {};
+  const geometry::Keypoints3 kps_model = geometry::modelKeypoints(box);
+  double max_err = 0;
+  int bad_flags = 0;
+  for (int j = 0; j < geometry::kNumKeypoints; ++j) {
+    const Keypoint& kp = (*g.keypoints)[j];
+    const Eigen::Vector3d p_cam = g.pose.apply(kps_model[j]);
+    if (p_cam.z() <= 0) {  // behind the camera: no pixel, must be flagged outside
+      if (kp.visibility != KeypointVisibility::Outside) ++bad_flags;
+      continue;
+    }
+    max_err = std::max(max_err, (cam.project(p_cam) - kp.uv).norm());
+    const bool inside = cam.inImage(kp.uv);
+    if (inside != (kp.visibility != KeypointVisibility::Outside)) ++bad_flags;
+    else if (inside && !depth_m.empty() && occlusionFlagContradicted(kp, p_cam.z(), depth_m, opts.keypoint_occlusion_tolerance_m))
+      ++bad_flags;
+  }
+  keepMax(c.keypoint_max_error_px, max_err);
+  Reasons why;
+  if (max_err > opts.max_keypoint_error_px) why.push_back("keypoints off by " + fmt("%.3g", max_err) + " px");
+  if (bad_flags > 0) why.push_back(std::to_string(bad_flags) + " keypoint visibility flags wrong");
+  return why;
+}
+
+void append(Reasons& to, Reasons from) {
+  for (auto& r : from) to.push_back(std::move(r));
+}
+
+// What a scene lacks, counted once per scene from its first image; and what is therefore not checked.
+void countMissing(const fs::path& scene_dir, const bop::ImageGt& first, SceneFiles& files, std::map<std::string, int>& missing) {
+  std::error_code ec;
+  files.mask = fs::is_directory(scene_dir / "mask", ec);
+  files.mask_visib = fs::is_directory(scene_dir / "mask_visib", ec);
+  if (!files.mask) ++missing["mask/"];
+  if (!files.mask_visib) ++missing["mask_visib/"];
+  if (!first.instances.empty() && !first.instances[0].keypoints) ++missing["scene_gt_kp.json"];
+  if (!first.instances.empty() && !first.instances[0].px_count_all && !first.instances[0].visib_fract) ++missing["scene_gt_info.json"];
+  if (first.depth_path.empty()) ++missing["depth/"];
+}
+
+std::vector<std::string> missingNotes(const std::map<std::string, int>& missing) {
+  static const std::map<std::string, std::string> consequence = {
+      {"mask/", "amodal masks not checked"},
+      {"mask_visib/", "visible masks not checked"},
+      {"scene_gt_info.json", "px_count_*, visib_fract and bboxes not checked"},
+      {"scene_gt_kp.json", "keypoints not checked"},
+      {"depth/", "occluders without labels not allowed for, depth scale not checked"}};
+  std::vector<std::string> notes;
+  for (const auto& [what, count] : missing)
+    notes.push_back("no " + what + " in " + std::to_string(count) + " scene(s): " + consequence.at(what));
+  return notes;
+}
 
 }  // namespace
 
@@ -119,340 +476,82 @@ Result<CheckLabelsReport> checkLabels(const std::string& dataset_dir, const Chec
   const fs::path root(dataset_dir);
   if (!fs::is_directory(root, ec)) return makeError(dataset_dir, "no such folder (expected a BOP dataset root)");
   const fs::path models_dir = root / "models";
-  auto infos = bop::readModelsInfo((models_dir / "models_info.json").string());
+  const std::string infos_path = (models_dir / "models_info.json").string();
+  auto infos = bop::readModelsInfo(infos_path);
   if (!infos) return Error{infos.error()};
-
-  // Splits: as given, else every folder with scene folders (test, train_pbr, ...).
-  rep.splits = opts.splits;
-  if (rep.splits.empty()) {
-    for (const auto& e : fs::directory_iterator(root, ec))
-      if (e.is_directory(ec) && hasSceneFolder(e.path())) rep.splits.push_back(e.path().filename().string());
-    std::sort(rep.splits.begin(), rep.splits.end());
-    if (rep.splits.empty()) return makeError(dataset_dir, "no split folder with scenes (SPLIT/000000/scene_gt.json)");
-  }
-
-  struct SceneImages {
-    std::string split;
-    std::string dir;
-    std::vector<bop::ImageGt> images;
-  };
-  std::vector<SceneImages> scenes;
-  std::vector<double> t_norms_m;
-  for (const std::string& split : rep.splits) {
-    auto reader = bop::Reader::open((root / split).string());
-    if (!reader) return Error{reader.error()};
-    for (int scene_id : reader->sceneIds()) {
-      auto images = reader->scene(scene_id);
-      if (!images) return Error{images.error()};
-      for (const auto& im : *images)
-        for (const auto& g : im.instances) {
-          t_norms_m.push_back(g.pose.t_m2c.norm());
-          if (!infos->count(g.obj_id))
-            return makeError((models_dir / "models_info.json").string(),
-                             "no object " + std::to_string(g.obj_id) + " (used in " + reader->sceneDir(scene_id) +
-                                 "/scene_gt.json)");
-        }
-      rep.images_total += static_cast<int>(images->size());
-      // The reader falls back on camera.json's K; a BOP scene still needs its own (the trainer refuses it).
-      const fs::path cam = fs::path(reader->sceneDir(scene_id)) / "scene_camera.json";
-      if (!fs::exists(cam, ec)) rep.problems.push_back(cam.string() + ": missing (every BOP scene has one: K of each image)");
-      scenes.push_back({split, reader->sceneDir(scene_id), std::move(images).value()});
-    }
-  }
-
-  // Units of the translations: BOP wants mm. Objects nearer than 1 cm to the lens do not occur in practice.
-  rep.median_translation_mm = median(t_norms_m) * geometry::kMillimetresPerMetre;
-  if (!t_norms_m.empty() && *std::max_element(t_norms_m.begin(), t_norms_m.end()) < kMetresSuspicion_m)
-    rep.problems.push_back("cam_t_m2c: every translation is below 10 (largest " +
-                           fmt("%.4g", *std::max_element(t_norms_m.begin(), t_norms_m.end()) * 1e3) +
-                           "): the poses look like metres, BOP wants millimetres");
-
-  // Which images: all, or max_images spread evenly.
-  std::vector<std::pair<std::size_t, std::size_t>> todo;  // (scene, image)
-  for (std::size_t s = 0; s < scenes.size(); ++s)
-    for (std::size_t i = 0; i < scenes[s].images.size(); ++i) todo.emplace_back(s, i);
-  if (opts.max_images > 0 && static_cast<std::size_t>(opts.max_images) < todo.size()) {
-    std::vector<std::pair<std::size_t, std::size_t>> picked;
-    for (int k = 0; k < opts.max_images; ++k) picked.push_back(todo[k * todo.size() / opts.max_images]);
-    todo = std::move(picked);
-  }
-
-  // Renderer and the models the chosen images use. Models are read as the poses refer to them: the PLY's own
-  // frame in mm (no re-centring), like bop_toolkit.
-  renderer::RendererBuilder builder;
-  if (!opts.device.empty()) builder.device(opts.device);
+  auto splits = findSplits(root, opts.splits);
+  if (!splits) return Error{splits.error()};
+  rep.splits = *splits;
+  auto scenes = readScenes(root, rep.splits, *infos, infos_path, rep);
+  if (!scenes) return Error{scenes.error()};
+  append(rep.problems, checkTranslationUnits(*scenes, rep.median_translation_mm));
+  const std::vector<ImageRef> todo = pickImages(*scenes, opts.max_images);
   std::optional<renderer::Renderer> ren;
-  std::map<int, LoadedModel> models;
-  for (const auto& [s, i] : todo)
-    for (const auto& g : scenes[s].images[i].instances) {
-      if (models.count(g.obj_id)) continue;
-      if (!ren) {
-        auto r = builder.build();
-        if (!r) return Error{r.error()};
-        ren.emplace(std::move(r).value());
-      }
-      char name[32];
-      std::snprintf(name, sizeof name, "obj_%06d.ply", g.obj_id);
-      const std::string ply = (models_dir / name).string();
-      model::LoadOptions lo;
-      lo.unit = model::Unit::Millimetre;
-      lo.recentre = false;
-      lo.load_textures = false;
-      auto m = model::loadModel(ply, lo);
-      if (!m) return Error{m.error()};
-      LoadedModel lm;
-      lm.info = infos->at(g.obj_id);
-      auto h = ren->addMesh(m->mesh);
-      if (!h) return Error{h.error()};
-      lm.mesh = *h;
-      // models_info.json vs the PLY: a unit slip shows as a factor 1000 (or 10) in the diameter.
-      const double d_info = lm.info.diameter, d_ply = m->diameter;
-      const std::string obj = "object " + std::to_string(g.obj_id);
-      if (d_info < 1e-3)
-        rep.problems.push_back("models_info.json: " + obj + " diameter " + fmt("%.4g", d_info * 1e3) +
-                               ": looks like metres, BOP wants millimetres");
-      if (std::abs(d_info - d_ply) > opts.max_model_rel_error * d_ply) {
-        rep.problems.push_back("models_info.json: " + obj + " diameter " + fmt("%.4g", d_info * 1e3) + " mm but " +
-                               name + " (read as mm) gives " + fmt("%.4g", d_ply * 1e3) + " mm (ratio " +
-                               fmt("%.4g", d_info / d_ply) + ")");
-      } else {
-        const double box_err = std::max((lm.info.box.min - m->box.min).cwiseAbs().maxCoeff(),
-                                        (lm.info.box.max - m->box.max).cwiseAbs().maxCoeff());
-        if (box_err > opts.max_model_rel_error * d_ply)
-          rep.problems.push_back("models_info.json: " + obj + " min_*/size_* differ from " + name + "'s box by " +
-                                 fmt("%.3g", box_err * 1e3) + " mm");
-      }
-      models[g.obj_id] = lm;
-    }
+  auto models = loadModels(models_dir, *infos, *scenes, todo, opts, ren, rep.problems);
+  if (!models) return Error{models.error()};
 
   if (opts.progress) opts.progress(0, static_cast<int>(todo.size()));
   std::map<int, ObjectAcc> acc;
   std::map<std::string, int> missing;  // "what is missing" -> scenes
   std::vector<double> depth_ratios;
   bool any_geometry_check = false;
-  int bad_depth_images = 0;
-  std::vector<renderer::FrameResult> results;
-  int done = 0;
+  int bad_depth_images = 0, done = 0;
   std::size_t last_scene = static_cast<std::size_t>(-1);
-  bool has_mask = false, has_visib = false;
+  SceneFiles files;
   for (const auto& [s, i] : todo) {
-    const SceneImages& sc = scenes[s];
+    const SceneImages& sc = (*scenes)[s];
     const bop::ImageGt& im = sc.images[i];
     const fs::path scene_dir(sc.dir);
-    if (s != last_scene) {
-      last_scene = s;
-      has_mask = fs::is_directory(scene_dir / "mask", ec);
-      has_visib = fs::is_directory(scene_dir / "mask_visib", ec);
-      if (!has_mask) ++missing["mask/"];
-      if (!has_visib) ++missing["mask_visib/"];
-      if (!im.instances.empty() && !im.instances[0].keypoints) ++missing["scene_gt_kp.json"];
-      if (!im.instances.empty() && !im.instances[0].px_count_all && !im.instances[0].visib_fract)
-        ++missing["scene_gt_info.json"];
-      if (im.depth_path.empty()) ++missing["depth/"];
-    }
-    const int n = static_cast<int>(im.instances.size());
-    const geometry::PinholeCamera& cam = im.camera;
-    const int W = cam.width, H = cam.height;
+    if (s != last_scene) countMissing(scene_dir, im, files, missing);
+    last_scene = s;
+    const int W = im.camera.width, H = im.camera.height;
+    auto results = renderImage(*ren, im, *models);
+    if (!results) return Error{results.error()};
+    auto depth_m = readDepth(im, bad_depth_images, rep.problems);
+    if (!depth_m) return Error{depth_m.error()};
 
-    // Frames: each instance alone (amodal), then all together with ids k + 1 (visible).
-    double far_m = 1.0, nearest_m = 1e9;
-    for (const auto& g : im.instances) {
-      const double d = models.at(g.obj_id).info.diameter;
-      far_m = std::max(far_m, 2.0 * (g.pose.t_m2c.z() + d));
-      nearest_m = std::min(nearest_m, g.pose.t_m2c.z() - d / 2);
-    }
-    std::vector<renderer::Frame> frames;
-    renderer::Frame all;
-    all.camera = cam;
-    all.near_m = std::clamp(0.5 * nearest_m, 0.001, 0.05);
-    all.far_m = far_m;
-    for (int k = 0; k < n; ++k) {
-      renderer::Instance inst;
-      inst.mesh = models.at(im.instances[k].obj_id).mesh;
-      inst.pose = im.instances[k].pose;
-      inst.id = static_cast<std::uint16_t>(k + 1);
-      all.instances.push_back(inst);
-      renderer::Frame alone = all;
-      alone.instances = {inst};
-      alone.instances[0].id = 1;
-      frames.push_back(std::move(alone));
-    }
-    if (n > 1) frames.push_back(std::move(all));
-    if (n > 0) {
-      auto ok = ren->render(frames, results);
-      if (!ok) return Error{ok.error()};
-    }
-
-    // Depth image in metres (0 = no measurement), when the dataset has one.
-    cv::Mat depth_m;
-    if (!im.depth_path.empty()) {
-      const cv::Mat raw = cv::imread(im.depth_path, cv::IMREAD_ANYDEPTH);
-      if (raw.empty()) return makeError(im.depth_path, "cannot decode depth image");
-      if (raw.cols != W || raw.rows != H) {
-        if (bad_depth_images++ == 0)  // reported once: usually every image of a dataset is affected
-          rep.problems.push_back(im.depth_path + ": " + std::to_string(raw.cols) + "x" + std::to_string(raw.rows) +
-                                 " but the image is " + std::to_string(W) + "x" + std::to_string(H));
-      } else {
-        raw.convertTo(depth_m, CV_32F, im.depth_scale * geometry::kMetresPerMillimetre);
-      }
-    }
-
-    for (int k = 0; k < n; ++k) {
-      const bop::GtInstance& g = im.instances[k];
+    for (int k = 0; k < static_cast<int>(im.instances.size()); ++k) {
+      const bop::GtInstance& g = im.instances[static_cast<size_t>(k)];
       ObjectAcc& a = acc[g.obj_id];
       a.c.obj_id = g.obj_id;
       ++a.c.instances;
       ++rep.instances;
-      std::vector<std::string> why;
+      Reasons why;
       if (g.pose.t_m2c.z() <= 0) why.push_back("behind the camera (t_z " + fmt("%.4g", g.pose.t_m2c.z() * 1e3) + " mm)");
-
-      const renderer::FrameResult& alone = results[k];
-      const renderer::FrameResult& together = results[n > 1 ? n : 0];
-      const cv::Mat ids_alone(H, W, CV_16U, const_cast<std::uint16_t*>(alone.ids.data()));
-      const cv::Mat ids_all(H, W, CV_16U, const_cast<std::uint16_t*>(together.ids.data()));
-      const cv::Mat depth_alone(H, W, CV_32F, const_cast<float*>(alone.depth.data()));
-      const cv::Mat amodal = ids_alone != 0;
-      cv::Mat visible = ids_all == (k + 1);
-      cv::Mat unsure;  // pixels the depth image cannot call: not scored
-      if (!depth_m.empty()) {
-        // Scale check on what only GT objects would hide; then clutter the labels do not know about. Nearer
-        // than the model by more than visib_depth_tolerance_m is occluded (bop_toolkit's rule for sensor
-        // depth); by less than visib_depth_certain_m is the model itself (rendered depth, quantised); in
-        // between is a real occluder close to the surface or sensor noise, and the two rules disagree there.
-        const cv::Mat sample = visible & (depth_m > 0);
-        std::vector<double> ratios;
-        for (int v = 0; v < H; ++v)
-          for (int u = 0; u < W; ++u)
-            if (sample.at<std::uint8_t>(v, u)) ratios.push_back(depth_m.at<float>(v, u) / depth_alone.at<float>(v, u));
-        if (!ratios.empty()) depth_ratios.push_back(median(std::move(ratios)));
-        const cv::Mat occluded_below = depth_alone - opts.visib_depth_tolerance_m;
-        const cv::Mat visible_above = depth_alone - opts.visib_depth_certain_m;
-        const cv::Mat occluded = sample & (depth_m < occluded_below);
-        unsure = sample & (depth_m < visible_above) & ~occluded;
-        visible.setTo(0, occluded);
-      }
-
-      const std::string stem = bop::maskName(im.im_id, k);
-      cv::Mat mask, mask_visib;
-      auto compare = [&](const char* folder, const cv::Mat& rendered, const cv::Mat& dont_care, cv::Mat& stored,
-                         int& scored, double& sum, double& mn) {
-        const fs::path p = scene_dir / folder / stem;
-        stored = readMask(p);
-        if (stored.empty()) {
-          why.push_back(p.string() + " missing or unreadable");
-          return;
-        }
-        if (stored.cols != W || stored.rows != H) {
-          why.push_back(p.string() + " is " + std::to_string(stored.cols) + "x" + std::to_string(stored.rows));
-          stored = cv::Mat();
-          return;
-        }
-        any_geometry_check = true;
-        cv::Mat a_scored = stored.clone(), b_scored = rendered.clone();
-        if (!dont_care.empty()) {
-          a_scored.setTo(0, dont_care);
-          b_scored.setTo(0, dont_care);
-        }
-        if (std::max(cv::countNonZero(a_scored), cv::countNonZero(b_scored)) < opts.min_mask_px) return;
-        const double q = iou(a_scored, b_scored);
-        ++scored;
-        sum += q;
-        mn = std::min(mn, q);
-        if (q < opts.min_iou) why.push_back(std::string(folder) + " IoU " + fmt("%.3f", q));
-      };
-      if (has_mask) compare("mask", amodal, cv::Mat(), mask, a.c.mask_scored, a.iou_mask_sum, a.c.iou_mask_min);
-      if (has_visib)
-        compare("mask_visib", visible, unsure, mask_visib, a.c.visib_scored, a.iou_visib_sum, a.c.iou_visib_min);
-
-      // scene_gt_info.json against the mask files.
-      auto count_check = [&](const char* name, const std::optional<int>& stored_count, int counted) {
-        if (!stored_count) return;
-        const int err = std::abs(*stored_count - counted);
-        a.c.px_count_max_error = std::max(a.c.px_count_max_error, err);
-        if (err > opts.max_px_count_error)
-          why.push_back(std::string(name) + " " + std::to_string(*stored_count) + " but the mask has " +
-                        std::to_string(counted));
-      };
-      if (!mask.empty()) {
-        const int n_all = cv::countNonZero(mask);
-        count_check("px_count_all", g.px_count_all, n_all);
-        if (!depth_m.empty()) count_check("px_count_valid", g.px_count_valid, cv::countNonZero(mask & (depth_m > 0)));
-        if (g.bbox_obj && !touchesBorder(mask) && !boxMatches(*g.bbox_obj, mask, opts.max_bbox_error_px))
-          why.push_back("bbox_obj does not bound mask/");
-        if (!mask_visib.empty()) {
-          const int n_vis = cv::countNonZero(mask_visib);
-          count_check("px_count_visib", g.px_count_visib, n_vis);
-          if (g.visib_fract) {
-            const double err = std::abs(*g.visib_fract - (n_all > 0 ? static_cast<double>(n_vis) / n_all : 0.0));
-            a.c.visib_fract_max_error = std::max(a.c.visib_fract_max_error, err);
-            if (err > opts.max_visib_fract_error) why.push_back("visib_fract off by " + fmt("%.3f", err));
-          }
-        }
-      }
-      if (!mask_visib.empty() && g.bbox_visib && !boxMatches(*g.bbox_visib, mask_visib, opts.max_bbox_error_px))
-        why.push_back("bbox_visib does not bound mask_visib/");
-
-      // scene_gt_kp.json: 3D box corners + origin, re-projected.
-      if (g.keypoints) {
-        any_geometry_check = true;
-        const geometry::Keypoints3 kps_model = geometry::modelKeypoints(models.at(g.obj_id).info.box);
-        double max_err = 0;
-        int bad_flags = 0;
-        for (int j = 0; j < geometry::kNumKeypoints; ++j) {
-          const Keypoint& kp = (*g.keypoints)[j];
-          const Eigen::Vector3d p_cam = g.pose.apply(kps_model[j]);
-          if (p_cam.z() <= 0) {  // behind the camera: no pixel, must be flagged outside
-            if (kp.visibility != KeypointVisibility::Outside) ++bad_flags;
-            continue;
-          }
-          max_err = std::max(max_err, (cam.project(p_cam) - kp.uv).norm());
-          const bool inside = cam.inImage(kp.uv);
-          if (inside != (kp.visibility != KeypointVisibility::Outside)) ++bad_flags;
-          else if (inside && !depth_m.empty() &&
-                   occlusionFlagContradicted(kp, p_cam.z(), depth_m, opts.keypoint_occlusion_tolerance_m))
-            ++bad_flags;
-        }
-        a.c.keypoint_max_error_px = std::max(a.c.keypoint_max_error_px, max_err);
-        if (max_err > opts.max_keypoint_error_px) why.push_back("keypoints off by " + fmt("%.3g", max_err) + " px");
-        if (bad_flags > 0) why.push_back(std::to_string(bad_flags) + " keypoint visibility flags wrong");
-      }
-
-      if (!why.empty()) {
-        ++a.c.failures;
-        ++rep.failed_instances;
-        if (static_cast<int>(rep.examples.size()) < kMaxExamples) {
-          std::string line = sc.split + "/" + bop::sceneDirName(im.scene_id) + " image " + std::to_string(im.im_id) +
-                             " gt " + std::to_string(k) + " (obj " + std::to_string(g.obj_id) + "):";
-          for (std::size_t w = 0; w < why.size(); ++w) line += (w ? "; " : " ") + why[w];
-          rep.examples.push_back(line);
-        }
+      const RenderedInstance rendered = renderedInstance(*results, static_cast<int>(im.instances.size()), k, *depth_m, W, H, opts);
+      if (rendered.depth_ratio) depth_ratios.push_back(*rendered.depth_ratio);
+      StoredMasks stored;
+      append(why, checkMasks(scene_dir, bop::maskName(im.im_id, k), files, rendered, W, H, opts, a, stored));
+      append(why, checkInfo(g, stored, *depth_m, opts, a.c));
+      append(why, checkKeypoints(g, models->at(g.obj_id).info.box, im.camera, *depth_m, opts, a.c));
+      any_geometry_check |= !stored.mask.empty() || !stored.mask_visib.empty() || g.keypoints.has_value();
+      if (why.empty()) continue;
+      ++a.c.failures;
+      ++rep.failed_instances;
+      if (static_cast<int>(rep.examples.size()) < kMaxExamples) {
+        std::string line = sc.split + "/" + bop::sceneDirName(im.scene_id) + " image " + std::to_string(im.im_id) + " gt " +
+                           std::to_string(k) + " (obj " + std::to_string(g.obj_id) + "):";
+        for (std::size_t w = 0; w < why.size(); ++w) line += (w ? "; " : " ") + why[w];
+        rep.examples.push_back(line);
       }
     }
     ++rep.images;
     if (opts.progress) opts.progress(++done, static_cast<int>(todo.size()));
   }
 
-  // What a scene lacks -> what was therefore not checked.
-  const std::map<std::string, std::string> consequence = {
-      {"mask/", "amodal masks not checked"},
-      {"mask_visib/", "visible masks not checked"},
-      {"scene_gt_info.json", "px_count_*, visib_fract and bboxes not checked"},
-      {"scene_gt_kp.json", "keypoints not checked"},
-      {"depth/", "occluders without labels not allowed for, depth scale not checked"}};
-  for (const auto& [what, count] : missing)
-    rep.notes.push_back("no " + what + " in " + std::to_string(count) + " scene(s): " + consequence.at(what));
+  rep.notes = missingNotes(missing);
   if (!depth_ratios.empty()) {
     rep.depth_ratio = median(depth_ratios);
-    if (std::abs(rep.depth_ratio - 1.0) > opts.max_depth_scale_error)
-      rep.problems.push_back("depth: depth image x depth_scale is " + fmt("%.4g", rep.depth_ratio) +
+    if (std::abs(*rep.depth_ratio - 1.0) > opts.max_depth_scale_error)
+      rep.problems.push_back("depth: depth image x depth_scale is " + fmt("%.4g", *rep.depth_ratio) +
                              " x the rendered depth (median over visible pixels): depth_scale or units wrong");
   }
   if (rep.instances == 0) rep.problems.push_back("no GT instances to check");
   else if (!any_geometry_check) rep.problems.push_back("no mask/, mask_visib/ or scene_gt_kp.json: poses cannot be checked");
 
   for (auto& [obj_id, a] : acc) {
-    a.c.iou_mask_mean = a.c.mask_scored ? a.iou_mask_sum / a.c.mask_scored : 0;
-    a.c.iou_visib_mean = a.c.visib_scored ? a.iou_visib_sum / a.c.visib_scored : 0;
+    if (a.c.mask_scored) a.c.iou_mask_mean = a.iou_mask_sum / a.c.mask_scored;
+    if (a.c.visib_scored) a.c.iou_visib_mean = a.iou_visib_sum / a.c.visib_scored;
     rep.objects.push_back(a.c);
   }
   const double pass_fraction = rep.instances ? 1.0 - static_cast<double>(rep.failed_instances) / rep.instances : 0.0;
@@ -464,7 +563,8 @@ Result<CheckLabelsReport> checkLabels(const std::string& dataset_dir, const Chec
 
 namespace {
 
-std::string cell(double v, bool known, const char* f) { return known ? fmt(f, v) : std::string("-"); }
+template <typename T>
+std::string cell(const std::optional<T>& v, const char* f) { return v ? fmt(f, static_cast<double>(*v)) : std::string("-"); }
 
 }  // namespace
 
@@ -480,17 +580,14 @@ std::string formatReport(const CheckLabelsReport& rep, const CheckLabelsOptions&
                 "IoU visib mean/min", "visib_fract", "kp err px", "failures");
   out += line;
   for (const auto& o : rep.objects) {
-    const std::string m =
-        cell(o.iou_mask_mean, o.mask_scored > 0, "%.4f") + "/" + cell(o.iou_mask_min, o.mask_scored > 0, "%.4f");
-    const std::string v =
-        cell(o.iou_visib_mean, o.visib_scored > 0, "%.4f") + "/" + cell(o.iou_visib_min, o.visib_scored > 0, "%.4f");
+    const std::string m = cell(o.iou_mask_mean, "%.4f") + "/" + cell(o.iou_mask_min, "%.4f");
+    const std::string v = cell(o.iou_visib_mean, "%.4f") + "/" + cell(o.iou_visib_min, "%.4f");
     std::snprintf(line, sizeof line, "%6d %9d %18s %18s %11s %10s %9d\n", o.obj_id, o.instances, m.c_str(), v.c_str(),
-                  cell(o.visib_fract_max_error, o.visib_fract_max_error >= 0, "%.4f").c_str(),
-                  cell(o.keypoint_max_error_px, o.keypoint_max_error_px >= 0, "%.4f").c_str(), o.failures);
+                  cell(o.visib_fract_max_error, "%.4f").c_str(), cell(o.keypoint_max_error_px, "%.4f").c_str(), o.failures);
     out += line;
   }
   std::snprintf(line, sizeof line, "units: median |cam_t_m2c| %.1f mm; depth/rendered %s\n", rep.median_translation_mm,
-                rep.depth_ratio > 0 ? fmt("%.4f", rep.depth_ratio).c_str() : "-");
+                cell(rep.depth_ratio, "%.4f").c_str());
   out += line;
   for (const auto& n : rep.notes) out += "note: " + n + "\n";
   for (const auto& p : rep.problems) out += "FAIL: " + p + "\n";
@@ -506,7 +603,7 @@ std::string formatReport(const CheckLabelsReport& rep, const CheckLabelsOptions&
 }
 
 std::string reportJson(const CheckLabelsReport& rep, const CheckLabelsOptions& opts) {
-  auto opt = [](double v, bool known) { return known ? json(v) : json(nullptr); };
+  auto opt = [](const auto& v) { return v ? json(*v) : json(nullptr); };
   json j;
   j["dataset"] = rep.dataset_dir;
   j["splits"] = rep.splits;
@@ -516,7 +613,7 @@ std::string reportJson(const CheckLabelsReport& rep, const CheckLabelsOptions& o
   j["instances"] = rep.instances;
   j["failed_instances"] = rep.failed_instances;
   j["median_translation_mm"] = rep.median_translation_mm;
-  j["depth_ratio"] = opt(rep.depth_ratio, rep.depth_ratio > 0);
+  j["depth_ratio"] = opt(rep.depth_ratio);
   j["thresholds"] = {{"min_iou", opts.min_iou},
                      {"min_pass_fraction", opts.min_pass_fraction},
                      {"min_mask_px", opts.min_mask_px},
@@ -534,14 +631,14 @@ std::string reportJson(const CheckLabelsReport& rep, const CheckLabelsOptions& o
     j["objects"].push_back({{"obj_id", o.obj_id},
                             {"instances", o.instances},
                             {"mask_scored", o.mask_scored},
-                            {"iou_mask_mean", opt(o.iou_mask_mean, o.mask_scored > 0)},
-                            {"iou_mask_min", opt(o.iou_mask_min, o.mask_scored > 0)},
+                            {"iou_mask_mean", opt(o.iou_mask_mean)},
+                            {"iou_mask_min", opt(o.iou_mask_min)},
                             {"visib_scored", o.visib_scored},
-                            {"iou_visib_mean", opt(o.iou_visib_mean, o.visib_scored > 0)},
-                            {"iou_visib_min", opt(o.iou_visib_min, o.visib_scored > 0)},
-                            {"visib_fract_max_error", opt(o.visib_fract_max_error, o.visib_fract_max_error >= 0)},
-                            {"px_count_max_error", opt(o.px_count_max_error, o.px_count_max_error >= 0)},
-                            {"keypoint_max_error_px", opt(o.keypoint_max_error_px, o.keypoint_max_error_px >= 0)},
+                            {"iou_visib_mean", opt(o.iou_visib_mean)},
+                            {"iou_visib_min", opt(o.iou_visib_min)},
+                            {"visib_fract_max_error", opt(o.visib_fract_max_error)},
+                            {"px_count_max_error", opt(o.px_count_max_error)},
+                            {"keypoint_max_error_px", opt(o.keypoint_max_error_px)},
                             {"failures", o.failures}});
   j["problems"] = rep.problems;
   j["examples"] = rep.examples;

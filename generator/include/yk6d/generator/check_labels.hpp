@@ -15,6 +15,7 @@
 #pragma once
 
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -33,7 +34,7 @@ struct CheckLabelsOptions {
   int min_mask_px = 50;                   // IoU scored only when one of the two masks has this many pixels
   int max_px_count_error = 0;             // scene_gt_info.json px_count_* vs the mask files (pixels)
   double max_visib_fract_error = 0.01;    // visib_fract vs mask_visib / mask pixel counts
-  int max_bbox_error_px = 1;              // bbox_* vs the masks' boxes (bop_toolkit's width is one less than ours)
+  int max_bbox_error_px = 1;              // bbox_* vs the masks' boxes, both in bop_toolkit's convention (pixels)
   double max_keypoint_error_px = 0.01;    // scene_gt_kp.json vs re-projection
   double visib_depth_tolerance_m = 0.015; // BOP's delta: depth image nearer than the model by more = occluded
   double visib_depth_certain_m = 0.001;   // nearer by less = the model itself (exceeds depth PNG quantisation)
@@ -49,11 +50,13 @@ struct ObjectCheck {
   int obj_id = 0;
   int instances = 0;
   int mask_scored = 0, visib_scored = 0;    // instances whose IoU was scored (see min_mask_px)
-  double iou_mask_mean = 0, iou_mask_min = 1;
-  double iou_visib_mean = 0, iou_visib_min = 1;
-  double visib_fract_max_error = -1;        // -1 when nothing to compare (no scene_gt_info.json or masks)
-  int px_count_max_error = -1;              // -1 likewise
-  double keypoint_max_error_px = -1;        // -1 when no scene_gt_kp.json
+  // Unknown (nullopt) when there was nothing to compare: no mask scored, no scene_gt_info.json or masks, no
+  // scene_gt_kp.json.
+  std::optional<double> iou_mask_mean, iou_mask_min;
+  std::optional<double> iou_visib_mean, iou_visib_min;
+  std::optional<double> visib_fract_max_error;
+  std::optional<int> px_count_max_error;
+  std::optional<double> keypoint_max_error_px;
   int failures = 0;                         // instances that failed any check
 };
 
@@ -67,7 +70,7 @@ struct CheckLabelsReport {
   std::vector<std::string> examples;        // the first failing instances, and why
   std::vector<std::string> notes;           // what could not be checked, and why
   double median_translation_mm = 0;         // of |cam_t_m2c| over all instances, as in the files
-  double depth_ratio = 0;                   // median depth image / rendered depth over visible pixels; 0 = no depth
+  std::optional<double> depth_ratio;        // median depth image / rendered depth over visible pixels; none without depth
   bool passed = false;
 };
 
