@@ -60,7 +60,7 @@ geometry::PinholeCamera parseCamera(const std::string& s) {
 }  // namespace
 
 void printNetworkInfo(const std::string& cfg, int imgsz, int nc, bool json) {
-  if (imgsz < 32 || imgsz % 32) throw Failure("--imgsz must be a positive multiple of 32");
+  if (imgsz < 32 || imgsz % trainer::kMaxStride) throw Failure("--imgsz must be a positive multiple of 32");
   if (nc < 1) throw Failure("--nc must be at least 1");
   const trainer::ModelSpec spec = trainer::loadModelSpec(cfg, nc).take();
   trainer::Yk6dNet net(spec);
@@ -145,7 +145,7 @@ void registerBenchNetwork(CLI::App& bench) {
   cmd->add_option("--device", o->device, "auto (CUDA if available), cpu or cuda")->capture_default_str()->check(CLI::IsMember({"auto", "cpu", "cuda"}));
   cmd->add_flag("--json", o->json, "Print JSON only");
   cmd->callback([o]() {
-    if (o->imgsz < 64 || o->imgsz % 32) throw Failure("--imgsz must be a multiple of 32, at least 64");
+    if (o->imgsz < 64 || o->imgsz % trainer::kMaxStride) throw Failure("--imgsz must be a multiple of 32, at least 64");
     trainer::setTorchThreads(o->threads);
     trainer::Yk6dNet net(trainer::loadModelSpec(o->model, 1).take());
     const bool cuda = o->device == "cuda" || (o->device == "auto" && torch::cuda::is_available());
@@ -197,7 +197,7 @@ void registerBenchData(CLI::App& bench) {
   cmd->add_option("--bg-replace", o->bg_replace, "BOP: background replacement probability")->capture_default_str();
   cmd->add_flag("--json", o->json, "Print JSON only");
   cmd->callback([o]() {
-    if (o->imgsz < 64 || o->imgsz % 32) throw Failure("--imgsz must be a multiple of 32, at least 64");
+    if (o->imgsz < 64 || o->imgsz % trainer::kMaxStride) throw Failure("--imgsz must be a multiple of 32, at least 64");
     trainer::setTorchThreads(0);
     ::setenv("LP_NUM_THREADS", "1", /*overwrite=*/0);  // as training: the renderer on one thread
     // The trainer's own source, object and loader setup, from the same keys.

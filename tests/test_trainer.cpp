@@ -315,6 +315,159 @@ TEST(Loss, NegativesOnlyBatchTrainsOnlyTheClassTerm) {
   EXPECT_GT(both.positives, 0);
 }
 
+TEST(Batch, HandMadeSamplesGiveTheirTargets) {
+  // Two objects: 1 plain, 2 with a 180 degree turn about z (two symmetry rotations).
+  ObjectTable objects;
+  for (int id : {1, 2}) {
+    ObjectInfo info;
+    info.obj_id = id;
+    info.box.min = Eigen::Vector3d::Constant(-0.05);
+    info.box.max = Eigen::Vector3d::Constant(0.05);
+    info.diameter = 0.17;
+    if (id == 2) info.symmetries.discrete.push_back(geometry::Pose{geometry::rotZ<double>(M_PI), Eigen::Vector3d::Zero()});
+    expandSymmetries(info);
+    objects.objects.push_back(info);
+  }
+  ASSERT_EQ(objects.objects[1].sym_rotations.size(), 2u);
+
+  // Image 0 (200 x 100, BGR 10 20 30): one target, and three instances that are not (unknown object, too
+  // little visible, no visible box). Image 1: one instance of object 2. Image 2: none (a negative).
+  std::vector<generator::Sample> samples(3);
+  for (auto& s : samples) {
+    s.camera = geometry::PinholeCamera::fromIntrinsics(100, 100, 99.5, 49.5, 200, 100);
+    s.rgb = cv::Mat(100, 200, CV_8UC3, cv::Scalar(10, 20, 30));
+  }
+  generator::InstanceLabel a;
+  a.obj_id = 1;
+  a.pose.R_m2c = geometry::rotationFromAxisAngle<double>(Eigen::Vector3d::UnitX(), 0.4);
+  a.pose.t_m2c = {0.01, -0.02, 0.8};
+  a.bbox_visib = {10, 20, 29, 9};  // pixels 10..39 x 20..29
+  a.visib_fract = 0.8;
+  for (int k = 0; k < geometry::kNumKeypoints; ++k) {
+    a.keypoints[static_cast<size_t>(k)].uv = {50.0 + k, 40.0};
+    a.keypoints[static_cast<size_t>(k)].visibility = static_cast<generator::KeypointVisibility>(k % 3);
+  }
+  generator::InstanceLabel unknown = a, hidden = a, boxless = a;
+  unknown.obj_id = 7;
+  hidden.visib_fract = 0.05;
+  boxless.obj_id = 2;
+  boxless.bbox_visib = {};
+  samples[0].instances = {unknown, a, hidden, boxless};
+  generator::InstanceLabel b = a;
+  b.obj_id = 2;
+  b.pose.t_m2c = {0, 0, 1.2};
+  samples[1].instances = {b};
+
+  BatchOptions bo;
+  bo.imgsz = 64;
+  bo.visib_min = 0.1;
+  bo.sym_canonical = false;  // raw poses: R targets are the labels' own
+  bo.coding.depth = {0.4, 1.2};
+  const Batch batch = makeBatch({&samples[0], &samples[1], &samples[2]}, objects, bo);
+  const Targets& t = batch.targets;
+  ASSERT_EQ(t.boxes.sizes(), (std::vector<int64_t>{3, 1, 4}));
+  ASSERT_EQ(t.sym.sizes(), (std::vector<int64_t>{3, 1, 2, 3, 3}));
+  EXPECT_EQ(batch.images.sizes(), (std::vector<int64_t>{3, 3, 64, 64}));
+
+  // Letterbox 200 x 100 -> 64: scale 0.32, 64 x 32, 16 rows of padding on top. A pixel edge e (continuous
+  // coordinate e) maps to (e + 0.5) 0.32 - 0.5 (+ 16 in y): box edges 9.5, 19.5, 39.5, 29.5 by hand.
+  const std::vector<float> box_px = {10 * 0.32f - 0.5f, 20 * 0.32f - 0.5f + 16, 40 * 0.32f - 0.5f, 30 * 0.32f - 0.5f + 16};
+  for (int j = 0; j < 4; ++j) EXPECT_NEAR(t.boxes[0][0][j].item<float>(), box_px[static_cast<size_t>(j)], 1e-5) << "side " << j;
+  EXPECT_EQ(t.labels[0][0][0].item<int64_t>(), 0);
+  EXPECT_EQ(t.labels[1][0][0].item<int64_t>(), 1);
+  EXPECT_EQ(t.mask[0][0][0].item<float>(), 1.0f);
+  EXPECT_EQ(t.mask[1][0][0].item<float>(), 1.0f);
+  EXPECT_EQ(t.mask[2][0][0].item<float>(), 0.0f);  // the negative: padding only
+  for (int k = 0; k < geometry::kNumKeypoints; ++k) {
+    EXPECT_NEAR(t.kp[0][0][k][0].item<float>(), (50.5 + k) * 0.32 - 0.5, 1e-4);
+    EXPECT_NEAR(t.kp[0][0][k][1].item<float>(), 40.5 * 0.32 - 0.5 + 16, 1e-4);
+    EXPECT_EQ(t.kp[0][0][k][2].item<float>(), static_cast<float>(k % 3));
+  }
+  EXPECT_LT((toEigen(t.R[0][0]) - a.pose.R_m2c).norm(), 1e-6);
+  EXPECT_NEAR(t.sigma[0][0][0].item<float>(), 0.5, 1e-6);  // (0.8 - 0.4) / (1.2 - 0.4)
+  EXPECT_NEAR(t.sigma[1][0][0].item<float>(), 1.0, 1e-6);
+  // Symmetry rotations: object 2's two; object 1's one, padded with the identity.
+  EXPECT_LT((toEigen(t.sym[1][0][1]) - geometry::rotZ<double>(M_PI)).norm(), 1e-6);
+  EXPECT_LT((toEigen(t.sym[0][0][0]) - Eigen::Matrix3d::Identity()).norm(), 1e-6);
+  EXPECT_LT((toEigen(t.sym[0][0][1]) - Eigen::Matrix3d::Identity()).norm(), 1e-6);
+  // The image: RGB in [0, 1] inside, grey 114 in the padding.
+  EXPECT_NEAR(batch.images[0][0][32][32].item<float>(), 30 / 255.0, 1e-6);
+  EXPECT_NEAR(batch.images[0][2][32][32].item<float>(), 10 / 255.0, 1e-6);
+  EXPECT_NEAR(batch.images[0][1][2][32].item<float>(), 114 / 255.0, 1e-6);
+  EXPECT_EQ(batch.letterbox[0].pad_top, 16);
+}
+
+TEST(Loss, OneAnchorOneGtMatchesHandComputedTerms) {
+  // One anchor (cell centre 2.5, 2.5 on stride 8) and one GT box [0.5, 0.5, 4.5, 6.5] in grid units. The head
+  // says: box sides 2 grid units each (DFL logits one-hot at bin 2), class logit 1, rotation Rz(0.3), sigma
+  // logit 0, keypoints at the cell's corner (2, 2) with visibility logits 2 (first) and 0.
+  const int reg_max = 16;
+  const double stride = 8, big = 30;
+  auto f64 = torch::TensorOptions().dtype(torch::kDouble);
+  HeadOutput out;
+  out.anchors = torch::tensor({2.5, 2.5}, f64).view({1, 2});
+  out.strides = torch::full({1, 1}, stride, f64);
+  out.box = torch::zeros({1, 1, 4 * reg_max}, f64);
+  for (int side = 0; side < 4; ++side) out.box[0][0][side * reg_max + 2] = big;
+  out.cls = torch::ones({1, 1, 1}, f64);
+  out.rot = toTensor(geometry::rotZ<double>(0.3)).reshape({1, 1, 9});
+  out.depth = torch::zeros({1, 1, 1}, f64);
+  out.kp = torch::zeros({1, 1, 27}, f64);
+  out.kp[0][0][2] = 2.0;
+
+  Targets t;
+  t.labels = torch::zeros({1, 1, 1}, torch::kLong);
+  t.boxes = torch::tensor({0.5, 0.5, 4.5, 6.5}, f64).view({1, 1, 4}) * stride;
+  t.mask = torch::ones({1, 1, 1}, f64);
+  t.R = torch::eye(3, f64).view({1, 1, 3, 3});
+  t.sigma = torch::full({1, 1, 1}, 0.8, f64);
+  t.sym = torch::eye(3, f64).view({1, 1, 1, 3, 3});
+  t.kp = torch::zeros({1, 1, 9, 3}, f64);
+  // Keypoint 0 at grid (5, 6), visible: 5 grid units from the prediction (3, 4, 5). Keypoint 1 at (2.6, 2.8),
+  // occluded: 1 unit away. The rest outside the image (anywhere: they do not count).
+  t.kp[0][0][0][0] = 5 * stride;
+  t.kp[0][0][0][1] = 6 * stride;
+  t.kp[0][0][0][2] = 2;
+  t.kp[0][0][1][0] = 2.6 * stride;
+  t.kp[0][0][1][1] = 2.8 * stride;
+  t.kp[0][0][1][2] = 1;
+  for (int k = 2; k < 9; ++k) t.kp[0][0][k][0] = 1000;
+
+  LossOptions lo;
+  const LossResult r = computeLoss(out, t, lo);
+  ASSERT_EQ(r.positives, 1);
+
+  // CIoU of the predicted box [0.5, 0.5, 4.5, 4.5] (4 x 4) and the GT (4 x 6), from the CIoU paper's formula.
+  const double iou = 16.0 / (16 + 24 - 16);
+  const double rho2 = 1.0, c2 = 4 * 4 + 6 * 6;                     // centres 1 apart; enclosing box 4 x 6
+  const double v = 4 / (M_PI * M_PI) * std::pow(std::atan(4.0 / 6.0) - std::atan(1.0), 2);
+  const double ciou_hand = iou - (rho2 / c2 + v * v / (v - iou + 1));
+  // The anchor's class target is its IoU (the best anchor of its GT); the target scores sum to < 1, so the
+  // normaliser is 1.
+  const double score = ciou_hand;
+  const double lse = std::log(std::exp(big) + (reg_max - 1));     // log-sum-exp of one side's DFL logits
+  const double ce_bin2 = lse - big, ce_bin4 = lse;                 // sides l, t, r aim at 2; side b at 4
+  const std::array<double, 7> want = {
+      /*box=*/(1 - ciou_hand) * score,
+      /*cls=*/std::log1p(std::exp(1.0)) - score * 1.0,            // BCE with logits at x = 1, target = score
+      /*dfl=*/(3 * ce_bin2 + ce_bin4) / 4 * score,
+      /*rot=*/0.3,                                                  // geodesic angle of Rz(0.3) from I
+      /*depth=*/0.5 * 0.3 * 0.3,                                    // SmoothL1, beta 1: sigmoid(0) = 0.5 vs 0.8
+      /*kp=*/9.0 / 2 * (5.0 + 1.0) / std::sqrt(4.0 * 6.0),          // (N_kp / sum v) sum v |d| / sqrt(area)
+      /*kobj=*/(std::log1p(std::exp(-2.0)) + 8 * std::log(2.0)) / 9};  // BCE: only keypoint 0 is visible
+  double total = 0;
+  const std::array<double, 7> w = {lo.box, lo.cls, lo.dfl, lo.rot, lo.depth, lo.kp, lo.kobj};
+  for (size_t i = 0; i < want.size(); ++i) {
+    EXPECT_NEAR(r.parts[i], want[i], 1e-6 * std::max(1.0, want[i])) << kLossNames[i];
+    total += w[i] * want[i];
+  }
+  EXPECT_NEAR(r.total.item<double>(), total, 1e-6 * total);  // times the batch size, 1
+
+  // The paper's v (visible only): keypoint 1 drops out, N_kp / sum v = 9.
+  lo.kp_inside = false;
+  EXPECT_NEAR(computeLoss(out, t, lo).parts[5], 9.0 * 5.0 / std::sqrt(24.0), 1e-6);
+}
+
 // ------------------------------------------------------------------------------------------------ decoding
 
 TEST(Decode, PoseIsInvariantUnderLetterboxAndResize) {

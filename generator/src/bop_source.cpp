@@ -199,7 +199,6 @@ Result<Sample> BopSource::load(size_t i) const {
     InstanceLabel l;
     l.obj_id = g.obj_id;
     l.pose = g.pose;
-    l.sigma = opts_.depth.sigma(g.pose.t_m2c.z());
     const std::string name = bop::maskName(im.im_id, static_cast<int>(k));
     auto visib = readMask(scene_dir / "mask_visib" / name, size);
     if (!visib) return Error{visib.error()};

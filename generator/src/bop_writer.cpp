@@ -185,7 +185,7 @@ Result<bool> Writer::write(const Sample& s) const {
                     {"px_count_valid", l.px_count_valid}, {"px_count_visib", l.px_count_visib}, {"visib_fract", l.visib_fract}});
     ojson pts = ojson::array();
     for (const auto& k : l.keypoints) pts.push_back({k.uv.x(), k.uv.y(), static_cast<int>(k.visibility)});
-    kp.push_back({{"obj_id", l.obj_id}, {"kp", pts}, {"sigma", l.sigma}});
+    kp.push_back({{"obj_id", l.obj_id}, {"kp", pts}});
   }
   ojson record = {{"camera", {{"cam_K", matJson(s.camera.K)}, {"depth_scale", opts_.depth_scale}}},
                   {"gt", gt}, {"gt_info", info}, {"gt_kp", kp}};

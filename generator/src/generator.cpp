@@ -66,7 +66,6 @@ struct Generator::Impl {
   std::vector<renderer::MeshHandle> target_meshes, distractor_meshes;
   std::unique_ptr<SceneSampler> sampler;
   std::vector<geometry::Keypoints3> target_kps;  // model frame
-  geometry::DepthRange depth_range;
   GeneratorStats stats;
 
   cv::Mat backgroundRgba(const SceneSpec& s) {
@@ -135,7 +134,6 @@ Result<Generator> Generator::create(const GeneratorConfig& cfg, std::uint64_t se
   for (const auto& m : impl->distractors) distractor_diameters.push_back(m.diameter);
   impl->sampler = std::make_unique<SceneSampler>(cfg, static_cast<int>(impl->targets.size()),
                                                  static_cast<int>(impl->backgrounds->files().size()), distractor_diameters);
-  impl->depth_range = {cfg.d_min, cfg.d_max};
   return Generator(std::move(impl));
 }
 
@@ -245,7 +243,6 @@ Sample Generator::finish(RenderedImage&& r) const {
     InstanceLabel l;
     l.obj_id = g.obj_ids[o.object];
     l.pose = o.pose;
-    l.sigma = g.depth_range.sigma(o.pose.t_m2c.z());
     l.mask = std::move(r.amodal[t]);
     l.mask_visib = (r.ids == static_cast<int>(t + 1));
     const auto kps_cam = geometry::keypointsInCamera(g.target_kps[o.object], o.pose);

@@ -10,6 +10,7 @@
 
 #include "train_yaml.hpp"
 #include "yk6d/trainer/pose_coding.hpp"
+#include "yk6d/trainer/strides.hpp"
 
 namespace yk6d::trainer {
 
@@ -257,7 +258,7 @@ Result<bool> applyOverride(TrainConfig& cfg, const std::string& o, bool resume) 
 
 Result<bool> check(const TrainConfig& c) {
   auto bad = [](const std::string& why) -> Result<bool> { return makeError("train config: " + why); };
-  if (c.imgsz < 64 || c.imgsz % 32 != 0) return bad("imgsz must be a multiple of 32, at least 64 (got " + std::to_string(c.imgsz) + ")");
+  if (c.imgsz < 64 || c.imgsz % kMaxStride != 0) return bad("imgsz must be a multiple of 32, at least 64 (got " + std::to_string(c.imgsz) + ")");
   if (c.batch < 1) return bad("batch must be at least 1");
   if (c.epochs < 1) return bad("epochs must be at least 1");
   if (c.epoch_images < 1) return bad("epoch_images must be at least 1");

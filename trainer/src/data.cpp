@@ -98,9 +98,8 @@ Batch makeBatch(const std::vector<const generator::Sample*>& samples, const Obje
       const int c = objects.classOf(inst.obj_id);
       labels[static_cast<long>(i)][static_cast<long>(m)][0] = c;
       mask[static_cast<long>(i)][static_cast<long>(m)][0] = 1;
-      // bop box (w = x_max - x_min over pixels) -> continuous pixel edges -> letterboxed.
-      const Eigen::Vector2d p0 = lb.forward({inst.bbox_visib.x - 0.5, inst.bbox_visib.y - 0.5});
-      const Eigen::Vector2d p1 = lb.forward({inst.bbox_visib.x + inst.bbox_visib.w + 0.5, inst.bbox_visib.y + inst.bbox_visib.h + 0.5});
+      const Eigen::Vector4d edges = inst.bbox_visib.edges();  // pixel edges in the image, then letterboxed
+      const Eigen::Vector2d p0 = lb.forward(edges.head<2>()), p1 = lb.forward(edges.tail<2>());
       boxes[static_cast<long>(i)][static_cast<long>(m)][0] = static_cast<float>(p0.x());
       boxes[static_cast<long>(i)][static_cast<long>(m)][1] = static_cast<float>(p0.y());
       boxes[static_cast<long>(i)][static_cast<long>(m)][2] = static_cast<float>(p1.x());

@@ -3,7 +3,6 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
-#include <charconv>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -13,6 +12,8 @@
 #include <set>
 #include <sstream>
 
+#include "yk6d/core/csv.hpp"
+#include "yk6d/core/stats.hpp"
 #include "yk6d/generator/bop.hpp"
 #include "yk6d/geometry/metrics.hpp"
 #include "yk6d/geometry/so3.hpp"
@@ -25,47 +26,20 @@ namespace bop = generator::bop;
 
 namespace {
 
-std::string trim(const std::string& s) {
-  const auto a = s.find_first_not_of(" \t\r\n"), b = s.find_last_not_of(" \t\r\n");
-  return a == std::string::npos ? std::string() : s.substr(a, b - a + 1);
-}
-
-bool parseDouble(const std::string& s, double& out) {
-  const std::string t = trim(s);
-  if (t.empty()) return false;
-  const auto r = std::from_chars(t.data(), t.data() + t.size(), out);
-  return r.ec == std::errc() && r.ptr == t.data() + t.size() && std::isfinite(out);
-}
-
-bool parseInt(const std::string& s, int& out) {
-  const std::string t = trim(s);
-  if (t.empty()) return false;
-  const auto r = std::from_chars(t.data(), t.data() + t.size(), out);
-  return r.ec == std::errc() && r.ptr == t.data() + t.size();
-}
-
+// Space-separated numbers (the R and t cells of a BOP results CSV), exactly n of them, all finite.
 bool parseNumbers(const std::string& s, size_t n, std::vector<double>& out) {
   std::istringstream in(s);
   std::string tok;
   out.clear();
   while (in >> tok) {
     double v;
-    if (!parseDouble(tok, v)) return false;
+    if (!csv::parseNumber(tok, v) || !std::isfinite(v)) return false;
     out.push_back(v);
   }
   return out.size() == n;
 }
 
 }  // namespace
-
-double median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  const size_t m = v.size() / 2;
-  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(m), v.end());
-  const double hi = v[m];
-  if (v.size() % 2) return hi;
-  return 0.5 * (hi + *std::max_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(m)));
-}
 
 // The split to score: the named one, or the only folder of the dataset that holds scene folders.
 Result<std::string> findSplit(const std::string& dataset_dir, const std::string& split) {
@@ -87,31 +61,24 @@ Result<std::string> findSplit(const std::string& dataset_dir, const std::string&
 }
 
 Result<std::vector<PoseEstimate>> readBopResultsCsv(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) return makeError(path, "cannot open results file");
+  auto rows = csv::readFile(path);
+  if (!rows) return makeError(path, "cannot open results file");
   std::vector<PoseEstimate> out;
-  std::string line;
-  int line_no = 0;
   std::vector<double> nums;
-  while (std::getline(in, line)) {
-    ++line_no;
-    if (trim(line).empty()) continue;
-    std::vector<std::string> f;
-    std::stringstream ss(line);
-    std::string field;
-    while (std::getline(ss, field, ',')) f.push_back(field);
-    if (line_no == 1 && !f.empty() && trim(f[0]) == "scene_id") continue;  // header
-    auto bad = [&](const std::string& why) { return makeError(path + ":" + std::to_string(line_no), why); };
+  for (const csv::Row& row : *rows) {
+    const auto& f = row.cells;
+    if (row.line_no == 1 && f[0] == "scene_id") continue;  // header
+    auto bad = [&](const std::string& why) { return makeError(path + ":" + std::to_string(row.line_no), why); };
     if (f.size() != 7) return bad("expected 7 fields scene_id,im_id,obj_id,score,R,t,time, got " + std::to_string(f.size()));
     PoseEstimate e;
-    if (!parseInt(f[0], e.scene_id) || !parseInt(f[1], e.im_id) || !parseInt(f[2], e.obj_id))
+    if (!csv::parseInt(f[0], e.scene_id) || !csv::parseInt(f[1], e.im_id) || !csv::parseInt(f[2], e.obj_id))
       return bad("scene_id, im_id and obj_id must be integers");
-    if (!parseDouble(f[3], e.score)) return bad("score is not a finite number");
+    if (!csv::parseNumber(f[3], e.score) || !std::isfinite(e.score)) return bad("score is not a finite number");
     if (!parseNumbers(f[4], 9, nums)) return bad("R must be 9 numbers separated by spaces (row-major)");
     for (int i = 0; i < 9; ++i) e.pose.R_m2c(i / 3, i % 3) = nums[static_cast<size_t>(i)];
     if (!parseNumbers(f[5], 3, nums)) return bad("t must be 3 numbers separated by spaces (mm)");
     e.pose.t_m2c = Eigen::Vector3d(nums[0], nums[1], nums[2]) * 1e-3;
-    if (!parseDouble(f[6], e.time_s)) return bad("time is not a number");
+    if (!csv::parseNumber(f[6], e.time_s) || !std::isfinite(e.time_s)) return bad("time is not a number");
     out.push_back(e);
   }
   return out;

@@ -192,7 +192,7 @@ namespace {
 // Input size and decoding settings for a run; creates its overlay folder.
 Result<std::pair<int, DecodeOptions>> prepareRun(const LoadedNet& net, const InferOptions& opts) {
   const int imgsz = opts.imgsz > 0 ? opts.imgsz : net.meta.imgsz;
-  if (imgsz % 32 != 0 || imgsz < 64) return makeError("--imgsz must be a multiple of 32, at least 64");
+  if (imgsz % kMaxStride != 0 || imgsz < 64) return makeError("--imgsz must be a multiple of 32, at least 64");
   DecodeOptions dopts = opts.decode;
   dopts.coding = net.meta.coding;
   if (!opts.overlay_dir.empty()) {

@@ -251,7 +251,6 @@ class Pose6DHead : public LayerImpl {
     const int c_kp = std::max(ch[0] / 4, 27);
     const int c_rot = std::max(ch[0] / 4, 9);
     const int c_depth = std::max(ch[0] / 4, 1);
-    const std::vector<int> strides{8, 16, 32};
     for (size_t l = 0; l < ch.size(); ++l) {
       const int x = ch[l];
       const std::string s = std::to_string(l);
@@ -264,7 +263,7 @@ class Pose6DHead : public LayerImpl {
       // Ultralytics' bias init: box sides start at 1 grid unit, objects are rare; rotation starts at identity.
       torch::NoGradGuard ng;
       lastConv(box_.back())->conv->bias.fill_(1.0);
-      lastConv(cls_.back())->conv->bias.fill_(std::log(5.0 / nc / std::pow(640.0 / strides[l], 2)));
+      lastConv(cls_.back())->conv->bias.fill_(std::log(5.0 / nc / std::pow(640.0 / kStrides[l], 2)));
       auto rb = lastConv(rot_.back())->conv->bias;
       rb.zero_();
       rb.index_put_({torch::tensor({0, 4, 8})}, 1.0);
@@ -277,7 +276,6 @@ class Pose6DHead : public LayerImpl {
 
   HeadOutput run(const std::vector<torch::Tensor>& xs) {
     std::vector<torch::Tensor> box, cls, rot, depth, kp, anchors, strides;
-    static const int kStrides[3] = {8, 16, 32};
     for (size_t l = 0; l < xs.size(); ++l) {
       const auto B = xs[l].size(0), H = xs[l].size(2), W = xs[l].size(3);
       auto flat = [&](torch::nn::Sequential& s) { return s->forward(xs[l]).view({B, -1, H * W}); };

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <iomanip>
 #include <set>
@@ -16,6 +17,7 @@
 
 #include "validator.hpp"
 #include "yk6d/core/atomic_file.hpp"
+#include "yk6d/core/csv.hpp"
 #include "yk6d/core/progress.hpp"
 #include "yk6d/generator/generator.hpp"
 #include "yk6d/model/assets.hpp"
@@ -115,26 +117,15 @@ const char* kResultsHeader =
 
 // results.csv of a run from an older version, in today's columns (by name; a column it lacks is -1, unknown), so
 // that a resumed run appends rows of the same width.
-std::string migrateResultsCsv(const std::string& csv) {
-  std::istringstream in(csv);
-  std::string header;
-  std::getline(in, header);
-  if (header + "\n" == kResultsHeader) return csv;
-  auto split = [](const std::string& line) {
-    std::vector<std::string> cells;
-    std::stringstream ss(line);
-    std::string c;
-    while (std::getline(ss, c, ',')) cells.push_back(c);
-    return cells;
-  };
-  const std::vector<std::string> old_cols = split(header);
-  std::string want = kResultsHeader;
-  want.pop_back();
-  const std::vector<std::string> new_cols = split(want);
-  std::string out = kResultsHeader, line;
-  while (std::getline(in, line)) {
-    if (line.empty()) continue;
-    const auto cells = split(line);
+std::string migrateResultsCsv(const std::string& text) {
+  if (text.compare(0, std::strlen(kResultsHeader), kResultsHeader) == 0) return text;
+  const std::vector<csv::Row> rows = csv::parse(text);
+  if (rows.empty()) return kResultsHeader;
+  const std::vector<std::string>& old_cols = rows.front().cells;
+  const std::vector<std::string> new_cols = csv::splitLine(std::string_view(kResultsHeader, std::strlen(kResultsHeader) - 1));
+  std::string out = kResultsHeader;
+  for (size_t r = 1; r < rows.size(); ++r) {
+    const auto& cells = rows[r].cells;
     for (size_t c = 0; c < new_cols.size(); ++c) {
       const auto it = std::find(old_cols.begin(), old_cols.end(), new_cols[c]);
       const size_t k = static_cast<size_t>(it - old_cols.begin());
@@ -263,7 +254,6 @@ class Trainer {
       for (const auto& info : objects_.objects) o.objects.push_back(info.obj_id);
       o.images = cfg_.val_list;
       o.visib_tolerance = gen_cfg_.visib_tolerance;
-      o.depth = coding_.depth;
       auto src = generator::BopSource::open(dir, o);
       if (!src) throw Failure("val_data: " + src.error());
       vd.bop = std::make_shared<const generator::BopSource>(std::move(src).value());
@@ -405,12 +395,8 @@ class Trainer {
       meta_.run_dir = old.run_dir;
       ema_.updates = old.ema_updates;
       // The time column continues: the last row's time_s.
-      const auto last_nl = old.results_csv.find_last_of('\n', old.results_csv.size() >= 2 ? old.results_csv.size() - 2 : 0);
-      if (last_nl != std::string::npos && old.epoch > 0) {
-        std::stringstream row(old.results_csv.substr(last_nl + 1));
-        std::string epoch, t;
-        if (std::getline(row, epoch, ',') && std::getline(row, t, ',')) elapsed_before_ = std::atof(t.c_str());
-      }
+      const std::vector<csv::Row> rows = csv::parse(meta_.results_csv);
+      if (rows.size() >= 2 && old.epoch > 0 && rows.back().cells.size() >= 2) csv::parseNumber(rows.back().cells[1], elapsed_before_);
     } else {
       meta_.run_dir = newRunDir(cfg_.project, cfg_.name, cfg_.exist_ok);
       meta_.results_csv = kResultsHeader;

@@ -5,6 +5,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "yk6d/core/stats.hpp"
 #include "yk6d/viz/overlay.hpp"
 
 namespace yk6d::trainer {
@@ -19,8 +20,7 @@ std::vector<GtPose> groundTruth(const generator::Sample& s, const ObjectTable& o
     g.obj_id = gt.obj_id;
     g.pose = gt.pose;
     g.camera = s.camera;
-    const auto& vb = gt.bbox_visib;  // BOP box -> continuous pixel edges
-    if (!vb.empty()) g.box_visib = Eigen::Vector4d(vb.x - 0.5, vb.y - 0.5, vb.x + vb.w + 0.5, vb.y + vb.h + 0.5);
+    if (!gt.bbox_visib.empty()) g.box_visib = gt.bbox_visib.edges();
     out.push_back(g);
   }
   return out;

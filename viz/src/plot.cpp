@@ -1,12 +1,11 @@
 #include "yk6d/viz/plot.hpp"
 
 #include <algorithm>
-#include <charconv>
 #include <cmath>
 #include <cstdio>
-#include <fstream>
 #include <opencv2/imgproc.hpp>
-#include <system_error>
+
+#include "yk6d/core/csv.hpp"
 
 namespace yk6d::viz {
 
@@ -179,42 +178,6 @@ void drawPanel(cv::Mat& img, const cv::Rect& panel, const Series& s) {
   }
 }
 
-std::string trim(const std::string& s) {
-  const auto blank = [](char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\n'; };
-  size_t b = 0, e = s.size();
-  while (b < e && blank(s[b])) ++b;
-  while (e > b && blank(s[e - 1])) --e;
-  std::string t = s.substr(b, e - b);
-  if (t.size() >= 2 && t.front() == '"' && t.back() == '"') t = trim(t.substr(1, t.size() - 2));
-  return t;
-}
-
-std::vector<std::string> splitCells(const std::string& line) {
-  std::vector<std::string> cells;
-  size_t start = 0;
-  for (;;) {
-    const size_t comma = line.find(',', start);
-    cells.push_back(trim(line.substr(start, comma == std::string::npos ? std::string::npos : comma - start)));
-    if (comma == std::string::npos) break;
-    start = comma + 1;
-  }
-  return cells;
-}
-
-bool parseNumber(const std::string& cell, double& v) {
-  const char* b = cell.data();
-  const char* e = b + cell.size();
-  if (b != e && *b == '+') ++b;
-  if (b == e) return false;
-  const auto [ptr, ec] = std::from_chars(b, e, v);
-  // Out-of-range values ("1e999") come back as result_out_of_range; read them as the infinity they stand for.
-  if (ec == std::errc::result_out_of_range && ptr == e) {
-    v = std::strtod(cell.c_str(), nullptr);
-    return true;
-  }
-  return ec == std::errc() && ptr == e;
-}
-
 }  // namespace
 
 cv::Mat plotGrid(const std::vector<Series>& series, int cols, int panel_w, int panel_h) {
@@ -229,52 +192,38 @@ cv::Mat plotGrid(const std::vector<Series>& series, int cols, int panel_w, int p
 }
 
 bool readCsvSeries(const std::string& path, std::vector<Series>& out, std::string& error) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) {
-    error = path + ": cannot open file";
+  auto rows = csv::readFile(path);
+  if (!rows) {
+    error = rows.error();
     return false;
   }
+  if (rows->empty()) {
+    error = path + ": no header row (empty file)";
+    return false;
+  }
+  const std::vector<std::string>& header = rows->front().cells;
+  const size_t n_cells = header.size();
   std::vector<Series> series;
-  size_t n_cells = 0;
-  bool have_header = false;
-  std::string line;
-  for (size_t line_no = 1; std::getline(in, line); ++line_no) {
-    if (line_no == 1 && line.compare(0, 3, "\xEF\xBB\xBF") == 0) line.erase(0, 3);  // UTF-8 byte-order mark
-    if (trim(line).empty()) continue;
-    const std::vector<std::string> cells = splitCells(line);
-    const std::string where = path + ":" + std::to_string(line_no) + ": ";
-    if (!have_header) {
-      have_header = true;
-      n_cells = cells.size();
-      for (size_t c = 1; c < n_cells; ++c)
-        series.push_back({cells[c].empty() ? "column " + std::to_string(c + 1) : cells[c], {}, {}});
-      continue;
-    }
-    if (cells.size() != n_cells) {
-      error = where + "expected " + std::to_string(n_cells) + " cells (as in the header), found " +
-              std::to_string(cells.size());
+  for (size_t c = 1; c < n_cells; ++c) series.push_back({header[c].empty() ? "column " + std::to_string(c + 1) : header[c], {}, {}});
+  for (size_t r = 1; r < rows->size(); ++r) {
+    const csv::Row& row = (*rows)[r];
+    const std::string where = path + ":" + std::to_string(row.line_no) + ": ";
+    if (row.cells.size() != n_cells) {
+      error = where + "expected " + std::to_string(n_cells) + " cells (as in the header), found " + std::to_string(row.cells.size());
       return false;
     }
     std::vector<double> values(n_cells);
     for (size_t c = 0; c < n_cells; ++c)
-      if (!parseNumber(cells[c], values[c])) {
+      if (!csv::parseNumber(row.cells[c], values[c])) {
         const std::string col = c == 0 ? std::string("x") : "'" + series[c - 1].name + "'";
         error = where + "column " + std::to_string(c + 1) + " (" + col + "): " +
-                (cells[c].empty() ? std::string("empty cell") : "'" + cells[c] + "' is not a number");
+                (row.cells[c].empty() ? std::string("empty cell") : "'" + row.cells[c] + "' is not a number");
         return false;
       }
     for (size_t c = 1; c < n_cells; ++c) {
       series[c - 1].x.push_back(values[0]);
       series[c - 1].y.push_back(values[c]);
     }
-  }
-  if (in.bad()) {
-    error = path + ": read error";
-    return false;
-  }
-  if (!have_header) {
-    error = path + ": no header row (empty file)";
-    return false;
   }
   out = std::move(series);
   return true;

@@ -14,9 +14,9 @@
 //     scene_gt.json                  {"<im_id>": [{cam_R_m2c (9, row-major), cam_t_m2c (3, mm), obj_id}, ...]}
 //     scene_gt_info.json             {"<im_id>": [{bbox_obj, bbox_visib, px_count_all, px_count_valid,
 //                                                  px_count_visib, visib_fract}, ...]}
-//     scene_gt_kp.json               yk6d addition: {"<im_id>": [{obj_id, kp: [[u, v, vis] x 9], sigma}, ...]},
-//                                    same keys and list order as scene_gt.json; keypoint order in geometry/;
-//                                    sigma = (t_z - d_min) / (d_max - d_min) for the config's depth range.
+//     scene_gt_kp.json               yk6d addition: {"<im_id>": [{obj_id, kp: [[u, v, vis] x 9]}, ...]},
+//                                    same keys and list order as scene_gt.json; keypoint order in geometry/.
+//                                    (No sigma: the trainer encodes depth under its own coding, pose_coding.hpp.)
 #pragma once
 
 #include <map>

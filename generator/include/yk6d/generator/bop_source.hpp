@@ -30,7 +30,6 @@ struct BopSourceOptions {
   std::string images;                  // file of "scene_id im_id" lines; "" = every image (see negatives)
   bool negatives = false;              // with images "": also keep the images that show none of `objects` (negatives);
                                        // only for splits that annotate every object they show (not LINEMOD's test)
-  geometry::DepthRange depth{0.4, 1.2};  // for sigma (metres)
   double visib_tolerance = 0.01;       // metres, the generator's occlusion rule
 };
 

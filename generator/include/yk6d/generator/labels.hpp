@@ -30,6 +30,9 @@ struct Keypoint {
 struct BoxXywh {
   int x = -1, y = -1, w = -1, h = -1;
   bool empty() const { return w < 0 || h < 0; }
+  // The box's continuous pixel edges (x0, y0, x1, y1): pixel centres sit at integers, so the first pixel starts
+  // at x - 0.5 and the last (x + w) ends at x + w + 0.5.
+  Eigen::Vector4d edges() const { return {x - 0.5, y - 0.5, x + w + 0.5, y + h + 0.5}; }
 };
 
 struct InstanceLabel {
@@ -41,7 +44,6 @@ struct InstanceLabel {
   int px_count_valid = 0;         // amodal pixels with valid depth (= px_count_all for synthetic data)
   int px_count_visib = 0;         // visible mask pixels
   double visib_fract = 0.0;       // px_count_visib / px_count_all (0 when px_count_all is 0)
-  double sigma = 0.0;             // normalised depth (t_z - d_min) / (d_max - d_min)
   std::array<Keypoint, geometry::kNumKeypoints> keypoints;
   cv::Mat mask;                   // CV_8U 0/255, amodal
   cv::Mat mask_visib;             // CV_8U 0/255, visible

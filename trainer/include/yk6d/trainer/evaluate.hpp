@@ -173,9 +173,6 @@ Result<EvalReport> evaluate(const std::string& dataset_dir, const std::vector<Po
 // symmetries (its entry of DIR/models_info.json).
 Result<ScoringModel> loadScoringModel(const std::string& models_dir, int obj_id, const generator::bop::ModelInfo& info);
 
-// Median (mean of the two middle values for an even count; 0 for none).
-double median(std::vector<double> values);
-
 // The split folder: DATASET/split, or (split empty) the only folder of the dataset holding scene folders.
 Result<std::string> findSplit(const std::string& dataset_dir, const std::string& split);
 

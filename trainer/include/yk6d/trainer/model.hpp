@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "yk6d/core/result.hpp"
+#include "yk6d/trainer/strides.hpp"
 
 namespace yk6d::trainer {
 
@@ -55,7 +56,6 @@ class Yk6dNetImpl : public torch::nn::Module {
   explicit Yk6dNetImpl(const ModelSpec& spec);
   HeadOutput forward(const torch::Tensor& images);
   const ModelSpec& spec() const { return spec_; }
-  std::vector<int> strides() const { return {8, 16, 32}; }
   // One line per layer: index, from, repeats, params, module, args (as Ultralytics prints it).
   std::string describe() const;
 
