@@ -2,6 +2,8 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <cctype>
+#include <csignal>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -10,9 +12,13 @@
 
 #include <unistd.h>
 
+#include <opencv2/core.hpp>
+
 #include "commands.hpp"
+#include "yk6d/core/atomic_file.hpp"
 #include "yk6d/generator/bop.hpp"
 #include "yk6d/generator/generator.hpp"
+#include "yk6d/trainer/export.hpp"
 #include "yk6d/trainer/infer.hpp"
 #include "yk6d/trainer/model.hpp"
 #include "yk6d/trainer/sources.hpp"
@@ -129,50 +135,182 @@ std::vector<double> negativeMaxScores(const std::string& weights, const std::vec
   return max_scores;
 }
 
+// yk6d bench infer: per input size, preprocess (letterbox + tensor), network and postprocess (DFL, SVD, sigma -> t,
+// NMS) ms on a 640 x 480 image, and the same network exported to ONNX in OpenCV DNN.
 void registerBenchNetwork(CLI::App& bench) {
-  auto* cmd = bench.add_subcommand("infer", "Network forward pass (inference) ms and images/s on the CPU");
+  auto* cmd = bench.add_subcommand("infer", "Inference ms per image: preprocess, network, postprocess; LibTorch against OpenCV DNN (ONNX)");
   struct Opts {
-    std::string model = "yk6d11n", device = "auto";
-    int imgsz = 640, batch = 1, iters = 20, threads = 0;
-    bool json = false;
+    std::string model = "yk6d11n", weights, device = "auto";
+    std::vector<int> imgsz{640, 320};
+    int batch = 1, iters = 20, threads = 0;
+    bool json = false, onnx = true, fuse = true;
   };
   auto o = std::make_shared<Opts>();
-  cmd->add_option("--model", o->model, "Network config")->capture_default_str();
-  cmd->add_option("--imgsz", o->imgsz, "Input side")->capture_default_str();
+  cmd->add_option("--model", o->model, "Network config (untrained, one class) when no --weights")->capture_default_str();
+  cmd->add_option("--weights", o->weights, "Checkpoint to time instead (its objects and pose coding)");
+  cmd->add_option("--imgsz", o->imgsz, "Input sides")->capture_default_str()->expected(1, 8);
   cmd->add_option("--batch", o->batch, "Images per forward pass")->capture_default_str()->check(CLI::Range(1, 256));
   cmd->add_option("--iters", o->iters, "Timed passes (after 3 warm-up passes)")->capture_default_str()->check(CLI::Range(1, 100000));
   cmd->add_option("--threads", o->threads, "LibTorch threads (0 = cores)")->capture_default_str();
   cmd->add_option("--device", o->device, "auto (CUDA if available), cpu or cuda")->capture_default_str()->check(CLI::IsMember({"auto", "cpu", "cuda"}));
+  cmd->add_flag("!--no-onnx", o->onnx, "Skip the ONNX / OpenCV DNN timing");
+  cmd->add_flag("!--no-fuse", o->fuse, "Keep BatchNorm separate from the convolutions (as in training)");
   cmd->add_flag("--json", o->json, "Print JSON only");
   cmd->callback([o]() {
-    if (o->imgsz < 64 || o->imgsz % trainer::kMaxStride) throw Failure("--imgsz must be a multiple of 32, at least 64");
+    for (int s : o->imgsz)
+      if (s < 64 || s % trainer::kMaxStride) throw Failure("--imgsz " + std::to_string(s) + ": must be a multiple of 32, at least 64");
     trainer::setTorchThreads(o->threads);
-    trainer::Yk6dNet net(trainer::loadModelSpec(o->model, 1).take());
+    trainer::LoadedNet ln;
+    if (!o->weights.empty()) {
+      if (fs::path(o->weights).extension() == ".onnx") throw Failure(o->weights + ": bench infer times a .pt checkpoint (it exports the ONNX itself)");
+      ln = trainer::loadNet(o->weights).take();
+    } else {
+      const trainer::ModelSpec spec = trainer::loadModelSpec(o->model, 1).take();
+      ln.net = trainer::Yk6dNet(spec);
+      ln.meta.model_name = spec.name;
+      ln.meta.model_yaml = spec.yaml_text;
+      ln.meta.scale = spec.scale;
+      ln.meta.keypoints = spec.keypoints;
+      trainer::ObjectInfo obj;  // a 10 cm cube
+      obj.obj_id = 1;
+      obj.name = "cube";
+      obj.box.min = Eigen::Vector3d::Constant(-0.05);
+      obj.box.max = Eigen::Vector3d::Constant(0.05);
+      obj.diameter = 0.1 * std::sqrt(3.0);
+      trainer::expandSymmetries(obj);
+      ln.meta.objects.objects = {obj};
+      ln.meta.coding.depth = {0.3, 1.5};
+    }
     const bool cuda = o->device == "cuda" || (o->device == "auto" && torch::cuda::is_available());
     if (cuda && !torch::cuda::is_available()) throw Failure("--device cuda: this LibTorch has no CUDA or no GPU is visible");
     const torch::Device device = cuda ? torch::Device(torch::kCUDA) : torch::Device(torch::kCPU);
-    net->to(device);
-    net->eval();
-    torch::NoGradGuard ng;
-    const auto x = torch::rand({o->batch, 3, o->imgsz, o->imgsz}, torch::TensorOptions().device(device));
-    for (int i = 0; i < 3; ++i) net->forward(x);
-    std::vector<double> ms;
-    for (int i = 0; i < o->iters; ++i) {
-      const auto t0 = std::chrono::steady_clock::now();
-      const auto out = net->forward(x);
-      (void)out.box.sum().item<float>();
-      ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    ln.net->to(device);
+    ln.net->eval();
+    if (o->fuse) ln.net->fuse();  // after the move: the folded weights live on the device
+    torch::InferenceMode im;
+
+    cv::Mat bgr(480, 640, CV_8UC3);
+    cv::theRNG().state = 1;
+    cv::randu(bgr, cv::Scalar::all(0), cv::Scalar::all(255));
+    const auto cam = geometry::PinholeCamera::fromIntrinsics(572.4, 573.6, 325.3, 242.0, 640, 480);
+    trainer::DecodeOptions dopts;
+    dopts.coding = ln.meta.coding;
+    auto median = [](std::vector<double> v) {
+      std::sort(v.begin(), v.end());
+      return v[v.size() / 2];
+    };
+    using Clock = std::chrono::steady_clock;
+    auto ms_since = [](Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); };
+
+    nlohmann::ordered_json runs = nlohmann::ordered_json::array();
+    for (int imgsz : o->imgsz) {
+      std::vector<double> pre, net, post, onnx_net;
+      for (int i = 0; i < 3 + o->iters; ++i) {
+        auto t0 = Clock::now();
+        std::vector<torch::Tensor> images;
+        std::vector<geometry::Letterbox> lbs;
+        std::vector<geometry::PinholeCamera> cams;
+        for (int b = 0; b < o->batch; ++b) {
+          lbs.push_back(geometry::Letterbox::compute(bgr.cols, bgr.rows, imgsz, imgsz));
+          cams.push_back(cam);
+          images.push_back(trainer::imageTensor(bgr, lbs.back()));
+        }
+        const torch::Tensor x = torch::stack(images);
+        const double t_pre = ms_since(t0);
+        t0 = Clock::now();
+        const trainer::HeadOutput out = ln.forward(x);
+        (void)out.box.sum().item<float>();  // waits for the device
+        const double t_net = ms_since(t0);
+        t0 = Clock::now();
+        const auto dets = trainer::decode(out, lbs, cams, ln.meta.objects, dopts);
+        const double t_post = ms_since(t0);
+        if (i >= 3) {
+          pre.push_back(t_pre / o->batch);
+          net.push_back(t_net / o->batch);
+          post.push_back(t_post / o->batch);
+        }
+      }
+      nlohmann::ordered_json r;
+      r["imgsz"] = imgsz;
+      r["preprocess_ms"] = median(pre);
+      r["network_ms"] = median(net);
+      r["postprocess_ms"] = median(post);
+      r["total_ms"] = median(pre) + median(net) + median(post);
+      if (o->onnx) {
+        const fs::path tmp = fs::temp_directory_path() / ("yk6d_bench_" + std::to_string(::getpid()) + "_" + std::to_string(imgsz) + ".onnx");
+        trainer::exportOnnx(ln, tmp.string(), imgsz).take();
+        auto dnn = trainer::OnnxNet::load(tmp.string());
+        fs::remove(tmp);
+        if (!dnn) throw Failure(dnn.error());
+        const torch::Tensor x = torch::stack({trainer::imageTensor(bgr, geometry::Letterbox::compute(bgr.cols, bgr.rows, imgsz, imgsz))});
+        for (int i = 0; i < 3 + o->iters; ++i) {
+          const auto t0 = Clock::now();
+          (void)dnn.value().forward(x);
+          if (i >= 3) onnx_net.push_back(ms_since(t0));
+        }
+        r["opencv_dnn_network_ms"] = median(onnx_net);
+        r["libtorch_over_opencv_dnn"] = median(net) / median(onnx_net);
+      }
+      runs.push_back(r);
     }
-    std::sort(ms.begin(), ms.end());
-    const double med = ms[ms.size() / 2];
-    nlohmann::json j{{"model", o->model}, {"imgsz", o->imgsz}, {"batch", o->batch}, {"device", device.str()}, {"threads", at::get_num_threads()},
-                     {"ms_per_pass_median", med}, {"ms_per_pass_min", ms.front()}, {"images_per_s", 1000.0 * o->batch / med}};
+    nlohmann::ordered_json j;
+    j["bench"] = "infer";
+    j["model"] = o->weights.empty() ? o->model : o->weights;
+    j["batch"] = o->batch;
+    j["device"] = device.str();
+    j["threads"] = at::get_num_threads();
+    j["batchnorm_folded"] = o->fuse;
+    j["opencv_threads"] = cv::getNumThreads();
+    j["image"] = "640x480";
+    j["runs"] = runs;
     if (o->json) {
       std::cout << j.dump(2) << "\n";
       return;
     }
-    std::printf("infer %s %dx%d batch %d on %s (%d threads): %.1f ms per pass (median of %d), %.1f images/s\n", o->model.c_str(), o->imgsz, o->imgsz,
-                o->batch, device.str().c_str(), at::get_num_threads(), med, o->iters, 1000.0 * o->batch / med);
+    for (const auto& r : runs) {
+      std::printf("infer %s %dx%d on %s (%d threads): preprocess %.2f + network %.1f + postprocess %.2f = %.1f ms per image",
+                  j["model"].get<std::string>().c_str(), r["imgsz"].get<int>(), r["imgsz"].get<int>(), device.str().c_str(), at::get_num_threads(),
+                  r["preprocess_ms"].get<double>(), r["network_ms"].get<double>(), r["postprocess_ms"].get<double>(), r["total_ms"].get<double>());
+      if (r.contains("opencv_dnn_network_ms"))
+        std::printf("; OpenCV DNN network %.1f ms (LibTorch / DNN %.2f)", r["opencv_dnn_network_ms"].get<double>(),
+                    r["libtorch_over_opencv_dnn"].get<double>());
+      std::printf("\n");
+    }
+  });
+}
+
+void registerExport(CLI::App& app) {
+  auto* cmd = app.add_subcommand("export", "Export a checkpoint for deployment: ONNX, up to the raw head outputs (docs/deploy.md)");
+  struct Opts {
+    std::string weights, format = "onnx", out;
+    int imgsz = 0;
+  };
+  auto o = std::make_shared<Opts>();
+  cmd->add_option("--weights", o->weights, "Checkpoint (weights/best.pt)")->required();
+  cmd->add_option("--format", o->format, "Export format")->capture_default_str()->check(CLI::IsMember({"onnx"}));
+  cmd->add_option("--imgsz", o->imgsz, "Static input side (default: the training one)");
+  cmd->add_option("--out", o->out, "Output file (default: the weights' path with .onnx)");
+  cmd->callback([o]() {
+    trainer::LoadedNet ln = trainer::loadNet(o->weights).take();
+    const std::string out = o->out.empty() ? trainer::defaultOnnxPath(o->weights) : o->out;
+    trainer::exportOnnx(ln, out, o->imgsz).take();
+    // Read back through OpenCV DNN and compared with LibTorch on one input: an export that runs differently
+    // is an error, not a file.
+    trainer::LoadedNet back = trainer::loadNet(out).take();
+    torch::NoGradGuard ng;
+    const int s = back.meta.imgsz;
+    const torch::Tensor x = torch::rand({1, 3, s, s}, torch::TensorOptions().dtype(torch::kFloat));
+    const trainer::HeadOutput a = ln.forward(x), b = back.forward(x);
+    double max_diff = 0;
+    const std::vector<std::pair<torch::Tensor, torch::Tensor>> pairs{{a.box, b.box}, {a.cls, b.cls}, {a.rot, b.rot}, {a.depth, b.depth}, {a.kp, b.kp}};
+    for (const auto& [ta, tb] : pairs)
+      if (ta.defined()) max_diff = std::max(max_diff, (ta - tb).abs().max().item<double>());
+    if (!(max_diff < 1e-2)) {
+      fs::remove(out);
+      throw Failure(out + ": OpenCV DNN's outputs differ from LibTorch's by " + std::to_string(max_diff) + " (removed)");
+    }
+    std::printf("export: %s (imgsz %d, %lld bytes); OpenCV DNN matches LibTorch to %.2g\n", out.c_str(), s,
+                static_cast<long long>(fs::file_size(out)), max_diff);
   });
 }
 
@@ -308,17 +446,25 @@ void registerTrain(CLI::App& app) {
   });
 }
 
+volatile std::sig_atomic_t g_interrupted = 0;
+bool isCameraIndex(const std::string& s) {
+  return !s.empty() && std::all_of(s.begin(), s.end(), [](unsigned char c) { return std::isdigit(c) != 0; });
+}
+extern "C" void onInterrupt(int) { g_interrupted = 1; }
+
 void registerPredict(CLI::App& app) {
-  auto* cmd = app.add_subcommand("predict", "Estimate 6D poses on images and draw their 3D boxes (runs/predict/<name>/)");
+  auto* cmd = app.add_subcommand("predict", "Estimate 6D poses on images, videos or a camera and draw their 3D boxes (runs/predict/<name>/)");
   struct Opts {
     std::string weights, camera, model, project = "runs/predict", name = "exp", pose = "head";
     std::vector<std::string> sources;
     double conf = -1;  // the checkpoint's calibrated threshold, else 0.25
     int imgsz = 0;
+    std::int64_t max_frames = 0;
+    bool save_csv = false;
   };
   auto o = std::make_shared<Opts>();
   cmd->add_option("--weights", o->weights, "Checkpoint (weights/best.pt)")->required();
-  cmd->add_option("--source", o->sources, "Image files or folders")->required();
+  cmd->add_option("--source", o->sources, "Image files or folders, video files (.mp4, .avi, ...) or a camera index (0)")->required();
   cmd->add_option("--camera", o->camera, "Intrinsics: fx,fy,cx,cy,width,height or a BOP camera.json")->required();
   cmd->add_option("--model", o->model, "Network config to rebuild (default: the one in the checkpoint)");
   cmd->add_option("--conf", o->conf, "Minimum detection score (default: the checkpoint's calibrated one, which keeps 99% of validation's true detections; else 0.25)");
@@ -326,16 +472,23 @@ void registerPredict(CLI::App& app) {
   cmd->add_option("--pose", o->pose, "Pose from the head (the paper), pnp (solvePnP on the keypoints) or fused (PnP from the head's pose)")
       ->capture_default_str()
       ->check(CLI::IsMember({"head", "pnp", "fused"}));
+  cmd->add_option("--max-frames", o->max_frames, "Videos and cameras: stop after this many frames (0 = the whole video; a camera until Ctrl-C)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_flag("--save-csv", o->save_csv, "Also write results.csv (BOP results: images are scene 0 with im_id their index, the k-th video scene k, im_id its frame)");
   cmd->add_option("--project", o->project, "Output project folder")->capture_default_str();
   cmd->add_option("--name", o->name, "Run name")->capture_default_str();
   cmd->callback([o]() {
     const geometry::PinholeCamera cam = parseCamera(o->camera);
-    std::vector<std::string> images;
+    std::vector<std::string> images, streams;
     for (const auto& s : o->sources) {
       if (fs::is_directory(s)) {
         auto list = generator::listImages(s).take();
         if (list.empty()) throw Failure(s + ": no images in this folder");
         images.insert(images.end(), list.begin(), list.end());
+      } else if (trainer::isVideoSource(s)) {
+        if (!isCameraIndex(s) && !fs::exists(s)) throw Failure(s + ": no such video file");
+        streams.push_back(s);
       } else if (fs::exists(s)) {
         images.push_back(s);
       } else {
@@ -344,6 +497,9 @@ void registerPredict(CLI::App& app) {
     }
     trainer::setTorchThreads(0);
     trainer::LoadedNet ln = trainer::loadNet(o->weights, o->model).take();
+    if (ln.onnx && o->imgsz > 0 && o->imgsz != ln.meta.imgsz)
+      throw Failure("--imgsz " + std::to_string(o->imgsz) + ": this ONNX export has a static input of " + std::to_string(ln.meta.imgsz) +
+                    " (export again with --imgsz)");
     trainer::InferOptions io;
     io.decode.conf = defaultConf(o->conf, ln.meta);
     std::fprintf(stderr, "predict: detections from score %.4g%s\n", io.decode.conf,
@@ -351,22 +507,63 @@ void registerPredict(CLI::App& app) {
     io.decode.pose = trainer::parsePoseSource(o->pose).take();
     io.imgsz = o->imgsz;
     io.overlay_dir = trainer::newRunDir(o->project, o->name);
-    const auto dets = trainer::predictImages(ln, images, cam, io).take();
-    nlohmann::json j = nlohmann::json::array();
-    for (size_t i = 0; i < images.size(); ++i) {
-      for (const auto& d : dets[i]) {
-        nlohmann::json R = nlohmann::json::array(), t = nlohmann::json::array();
-        for (int k = 0; k < 9; ++k) R.push_back(d.pose.R_m2c(k / 3, k % 3));
-        for (int k = 0; k < 3; ++k) t.push_back(d.pose.t_m2c[k]);
-        j.push_back({{"image", images[i]}, {"obj_id", d.obj_id}, {"score", d.score}, {"R_m2c", R}, {"t_m2c", t},
-                     {"box_xyxy", {d.box[0], d.box[1], d.box[2], d.box[3]}}});
+    std::vector<trainer::PoseEstimate> rows;  // --save-csv
+    auto addRows = [&](int scene_id, std::int64_t im_id, const std::vector<trainer::Detection>& dets, double secs) {
+      for (const auto& d : dets) {
+        trainer::PoseEstimate e;
+        e.scene_id = scene_id;
+        e.im_id = static_cast<int>(im_id);
+        e.obj_id = d.obj_id;
+        e.score = d.score;
+        e.pose = d.pose;
+        e.time_s = secs;
+        rows.push_back(e);
       }
-      std::printf("%s: %zu object(s)\n", images[i].c_str(), dets[i].size());
+    };
+
+    if (!images.empty()) {
+      const auto dets = trainer::predictImages(ln, images, cam, io).take();
+      nlohmann::json j = nlohmann::json::array();
+      for (size_t i = 0; i < images.size(); ++i) {
+        for (const auto& d : dets[i]) {
+          nlohmann::json R = nlohmann::json::array(), t = nlohmann::json::array();
+          for (int k = 0; k < 9; ++k) R.push_back(d.pose.R_m2c(k / 3, k % 3));
+          for (int k = 0; k < 3; ++k) t.push_back(d.pose.t_m2c[k]);
+          j.push_back({{"image", images[i]}, {"obj_id", d.obj_id}, {"score", d.score}, {"R_m2c", R}, {"t_m2c", t},
+                       {"box_xyxy", {d.box[0], d.box[1], d.box[2], d.box[3]}}});
+        }
+        addRows(0, static_cast<std::int64_t>(i), dets[i], -1);
+        std::printf("%s: %zu object(s)\n", images[i].c_str(), dets[i].size());
+      }
+      writeTextAtomic((fs::path(io.overlay_dir) / "predictions.json").string(), j.dump(2) + "\n").take();
+      std::printf("predict: overlays and predictions.json (t in metres) in %s\n", io.overlay_dir.c_str());
     }
-    std::ofstream out(fs::path(io.overlay_dir) / "predictions.json");
-    out << j.dump(2) << "\n";
-    if (!out) throw Failure(io.overlay_dir + "/predictions.json: cannot write");
-    std::printf("predict: overlays and predictions.json (t in metres) in %s\n", io.overlay_dir.c_str());
+
+    std::signal(SIGINT, onInterrupt);  // a camera runs until Ctrl-C: finish the files cleanly
+    for (size_t k = 0; k < streams.size(); ++k) {
+      const std::string& s = streams[k];
+      const std::string stem = isCameraIndex(s) ? "camera" + s : fs::path(s).stem().string();
+      trainer::StreamOptions so;
+      so.video_out = (fs::path(io.overlay_dir) / (stem + ".mp4")).string();
+      so.jsonl_out = (fs::path(io.overlay_dir) / (stem + ".jsonl")).string();
+      so.max_frames = o->max_frames;
+      so.stop = [] { return g_interrupted != 0; };
+      double secs = 0;
+      const std::int64_t n = trainer::predictStream(ln, s, cam, io, so, [&](const trainer::StreamFrame& f) {
+                               addRows(static_cast<int>(k + 1), f.index, f.dets, f.seconds);
+                               secs += f.seconds;
+                               if (f.index % 30 == 29) std::fprintf(stderr, "predict: %s frame %lld, %.1f ms per frame\n", s.c_str(),
+                                                                    static_cast<long long>(f.index + 1), 1000 * secs / static_cast<double>(f.index + 1));
+                             }).take();
+      std::printf("%s: %lld frame(s), %.1f ms per frame -> %s, %s\n", s.c_str(), static_cast<long long>(n), 1000 * secs / static_cast<double>(n),
+                  so.video_out.c_str(), so.jsonl_out.c_str());
+    }
+    std::signal(SIGINT, SIG_DFL);
+    if (o->save_csv) {
+      const std::string csv = (fs::path(io.overlay_dir) / "results.csv").string();
+      trainer::writeBopResultsCsv(csv, rows).take();
+      std::printf("predict: %zu pose(s) in %s (BOP results)\n", rows.size(), csv.c_str());
+    }
   });
 }
 

@@ -14,6 +14,7 @@ void registerCheckLabels(CLI::App& app);
 void registerEval(CLI::App& app);
 void registerTrain(CLI::App& app);
 void registerPredict(CLI::App& app);
+void registerExport(CLI::App& app);  // cmd_train.cpp
 
 // `yk6d bench infer`: network forward latency and images/s (cmd_train.cpp).
 void registerBenchNetwork(CLI::App& bench);

@@ -24,7 +24,8 @@ packages=(
   libopencv-dev                             # images, reference projections in tests
   nlohmann-json3-dev libcli11-dev libyaml-cpp-dev  # JSON, CLI, configs
   libvulkan-dev mesa-vulkan-drivers glslang-tools vulkan-validationlayers  # renderer (lavapipe on CPU)
-  libtorch-dev                              # trainer (LibTorch, CPU)
+  libtorch-dev libopenblas0-pthread         # trainer (LibTorch, CPU; OpenBLAS instead of the reference BLAS: 2x faster inference)
+  libonnx-dev                               # ONNX export (ModelProto, checker)
   libgtest-dev                              # tests
 )
 

@@ -54,3 +54,12 @@ yk6d_add_test(test_trainer test_trainer.cpp)
 target_link_libraries(test_trainer PRIVATE yk6d_trainer yk6d_geometry)
 add_test(NAME cli_train_test COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_train_test.sh $<TARGET_FILE:yk6d>)
 set_tests_properties(cli_train_test PROPERTIES TIMEOUT 600)
+
+# Deployment: the embedding API (libyk6d.so, yk6d/yk6d.hpp) against the CLI's predict, videos in predict, and the
+# installed package used from a standalone project (examples/estimate_pose).
+yk6d_add_test(test_deploy test_deploy.cpp)
+target_link_libraries(test_deploy PRIVATE yk6d::yk6d yk6d_core opencv_imgcodecs opencv_imgproc opencv_videoio nlohmann_json::nlohmann_json)
+target_compile_definitions(test_deploy PRIVATE YK6D_BINARY="$<TARGET_FILE:yk6d>")
+add_dependencies(test_deploy yk6d)
+add_test(NAME install_test COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install_test.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR} $<TARGET_FILE:yk6d>)
+set_tests_properties(install_test PROPERTIES TIMEOUT 600)

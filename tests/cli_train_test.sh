@@ -66,6 +66,28 @@ rc=$?
 [[ $rc -eq 0 ]] && pass || fail "predict exited $rc: $(cat err)"
 [[ -s runs/predict/p/predictions.json && $(ls runs/predict/p/*.jpg | wc -l) -eq 3 ]] && pass || fail "predict outputs missing"
 
+# ---- export: ONNX next to the weights, and predict through OpenCV DNN with the same decoding ---------------
+"$YK6D" export --weights runs/train/tiny/weights/best.pt >out 2>err || fail "export: $(cat err)"
+[[ -s runs/train/tiny/weights/best.onnx ]] && pass || fail "export wrote no best.onnx next to the weights"
+grep -q "OpenCV DNN matches LibTorch" out && pass || fail "export did not check its file: $(cat out)"
+"$YK6D" export --weights runs/train/tiny/weights/best.pt --imgsz 96 --out tiny96.onnx >/dev/null 2>err && [[ -s tiny96.onnx ]] && pass ||
+  fail "export --imgsz 96 --out: $(cat err)"
+for w in best.pt best.onnx; do
+  "$YK6D" predict --weights runs/train/tiny/weights/$w --camera data/camera.json --source data/train_synt/000000/rgb --conf 0 \
+    --save-csv --project runs/predict --name "x_$w" >/dev/null 2>err || fail "predict --weights $w: $(cat err)"
+done
+# The same best pose per image from both (score to 1e-4, t to 0.1 mm): BOP CSV columns 4 (score) and 6 (t, mm).
+# Only the best: an untrained net's near-tied low scores may order (and NMS) differently at float precision.
+best() { awk -F, 'NR > 1 && !seen[$1 "," $2]++ { print $4, $6 }' "$1"; }
+paste -d' ' <(best runs/predict/x_best.pt/results.csv) <(best runs/predict/x_best.onnx/results.csv) | awk '
+  function d(a, b) { return a > b ? a - b : b - a }
+  NF != 8 { bad++ } NF == 8 && (d($1, $5) > 1e-4 || d($2, $6) > 0.1 || d($3, $7) > 0.1 || d($4, $8) > 0.1) { bad++ }
+  END { exit !(NR > 0 && bad == 0) }' && pass || fail "predict through ONNX differs from LibTorch"
+expect_error "static input of 96" predict --weights tiny96.onnx --imgsz 64 --camera data/camera.json --source data/train_synt/000000/rgb
+expect_error "$TMP/none.pt" export --weights "$TMP/none.pt"
+printf 'not onnx' >junk.onnx
+expect_error "junk.onnx" predict --weights junk.onnx --camera data/camera.json --source data/train_synt/000000/rgb
+
 # ---- negatives: object-free stream images in training, false positives and object-free photos in eval ---------
 "$YK6D" train imgsz=64 batch=2 epochs=1 epoch_images=4 val_images=2 project=runs/train name=neg gen.negatives=0.5 "${gen[@]}" >out 2>err
 rc=$?

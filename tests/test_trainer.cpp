@@ -10,6 +10,8 @@
 #include <random>
 #include <sstream>
 
+#include <unistd.h>
+
 #include <opencv2/core.hpp>
 
 #include "yk6d/geometry/camera.hpp"
@@ -18,6 +20,7 @@
 #include "yk6d/trainer/assigner.hpp"
 #include "yk6d/trainer/checkpoint.hpp"
 #include "yk6d/trainer/decode.hpp"
+#include "yk6d/trainer/export.hpp"
 #include "yk6d/trainer/loss.hpp"
 #include "yk6d/trainer/model.hpp"
 #include "yk6d/trainer/so3.hpp"
@@ -600,6 +603,70 @@ TEST(Network, MatchesUltralyticsYolo11Counts) {
   Yk6dNet nokp(loadModelSpec("yk6d11n", 1, "", /*keypoints=*/0).take());
   EXPECT_FALSE(nokp->forward(torch::zeros({1, 3, 64, 64})).kp.defined());
   EXPECT_LT(summarize(nokp, 64).parameters, s.parameters);
+}
+
+// The ONNX export against LibTorch: the graph (BatchNorm folded, attention, upsampling, the head) run by OpenCV
+// DNN gives the same raw outputs and the same decoded poses, and carries the meta decoding needs.
+TEST(Export, OnnxInOpenCvDnnMatchesLibTorch) {
+  torch::manual_seed(3);
+  LoadedNet ln;
+  const ModelSpec spec = loadModelSpec("yk6d11n", /*nc=*/2).take();
+  ln.net = Yk6dNet(spec);
+  {
+    torch::NoGradGuard ng;  // BatchNorm statistics far from (0, 1), so folding them matters
+    for (auto& b : ln.net->named_buffers()) {
+      if (b.key().find("running_mean") != std::string::npos) b.value().copy_(torch::randn_like(b.value()) * 0.2);
+      if (b.key().find("running_var") != std::string::npos) b.value().copy_(torch::rand_like(b.value()) + 0.5);
+    }
+    for (auto& p : ln.net->named_parameters())
+      if (p.key().find("bn.") != std::string::npos) p.value().add_(torch::randn_like(p.value()) * 0.1);
+  }
+  ln.net->eval();
+  ln.meta.model_name = spec.name;
+  ln.meta.model_yaml = spec.yaml_text;
+  ln.meta.scale = spec.scale;
+  ln.meta.nc = 2;
+  ln.meta.imgsz = 128;
+  ln.meta.coding.depth = {0.3, 1.2};
+  ln.meta.coding.rot_frame = RotFrame::Ray;
+  for (int id : {4, 9}) {
+    ObjectInfo o;
+    o.obj_id = id;
+    o.name = "obj" + std::to_string(id);
+    o.box.min = Eigen::Vector3d(-0.04, -0.03, -0.02) * id;
+    o.box.max = -o.box.min;
+    o.diameter = 2 * o.box.max.norm();
+    expandSymmetries(o);
+    ln.meta.objects.objects.push_back(o);
+  }
+  const fs::path path = fs::temp_directory_path() / ("yk6d_test_export_" + std::to_string(::getpid()) + ".onnx");
+  ASSERT_TRUE(exportOnnx(ln, path.string()).ok());
+  auto back = loadNet(path.string());
+  ASSERT_TRUE(back.ok()) << back.error();
+  fs::remove(path);
+  EXPECT_TRUE(back.value().onnx != nullptr);
+  EXPECT_EQ(back.value().meta.imgsz, 128);
+  ASSERT_EQ(back.value().meta.objects.objects.size(), 2u);
+  EXPECT_EQ(back.value().meta.objects.objects[1].obj_id, 9);
+  EXPECT_EQ(back.value().meta.objects.objects[1].box.max, ln.meta.objects.objects[1].box.max);
+  EXPECT_EQ(back.value().meta.coding.rot_frame, RotFrame::Ray);
+  EXPECT_EQ(back.value().meta.coding.depth.d_max, 1.2);
+
+  torch::NoGradGuard ng;
+  const torch::Tensor x = torch::rand({2, 3, 128, 128});
+  const HeadOutput a = ln.forward(x), b = back.value().forward(x);
+  const std::vector<std::pair<torch::Tensor, torch::Tensor>> pairs{{a.box, b.box}, {a.cls, b.cls}, {a.rot, b.rot}, {a.depth, b.depth}, {a.kp, b.kp}};
+  for (const auto& [ta, tb] : pairs) {
+    ASSERT_EQ(ta.sizes(), tb.sizes());
+    EXPECT_LT((ta - tb).abs().max().item<double>(), 1e-3 * std::max(1.0, ta.abs().max().item<double>()));
+  }
+  EXPECT_TRUE(torch::equal(a.anchors, b.anchors));
+  EXPECT_TRUE(torch::equal(a.strides, b.strides));
+
+  // Exporting an ONNX file again, or at a size that is not a multiple of 32, is an error.
+  EXPECT_FALSE(exportOnnx(back.value(), path.string()).ok());
+  EXPECT_FALSE(exportOnnx(ln, path.string(), 100).ok());
+  EXPECT_FALSE(fs::exists(path));
 }
 
 TEST(Network, BadConfigsAreErrors) {

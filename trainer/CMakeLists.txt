@@ -16,8 +16,8 @@ set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${PROJECT_SOURCE_
 
 # Few, large translation units: each LibTorch include costs ~20 s on two cores.
 add_library(yk6d_trainer STATIC src/model.cpp src/loss.cpp src/data.cpp src/infer.cpp src/config.cpp src/sources.cpp
-                               src/checkpoint.cpp src/validator.cpp src/trainer.cpp src/pose_coding.cpp)
-target_include_directories(yk6d_trainer PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include PRIVATE ${generated})
+                               src/checkpoint.cpp src/validator.cpp src/trainer.cpp src/pose_coding.cpp src/export.cpp)
+target_include_directories(yk6d_trainer PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include PRIVATE ${generated} ${PROJECT_BINARY_DIR}/generated)
 target_link_libraries(yk6d_trainer
   PUBLIC yk6d_eval yk6d_generator yk6d_geometry yk6d_core ${TORCH_LIBRARIES} opencv_core
-  PRIVATE yk6d_viz yk6d_model opencv_imgproc opencv_imgcodecs opencv_calib3d yaml-cpp yk6d_warnings)
+  PRIVATE yk6d_viz yk6d_model opencv_imgproc opencv_imgcodecs opencv_calib3d opencv_videoio opencv_dnn onnx onnx_proto nlohmann_json::nlohmann_json yaml-cpp yk6d_warnings)

@@ -100,19 +100,24 @@ VkSampler createSampler(const DeviceContext& ctx, VkSamplerAddressMode address, 
   return s;
 }
 
-void flushBuffer(const DeviceContext& ctx, const Buffer& b) {
-  if (b.coherent) return;
+namespace {
+VkMappedMemoryRange wholeBuffer(const Buffer& b) {
   VkMappedMemoryRange r{VK_STRUCTURE_TYPE_MAPPED_MEMORY_RANGE};
   r.memory = b.memory;
   r.size = VK_WHOLE_SIZE;
+  return r;
+}
+}  // namespace
+
+void flushBuffer(const DeviceContext& ctx, const Buffer& b) {
+  if (b.coherent) return;
+  const VkMappedMemoryRange r = wholeBuffer(b);
   vkFlushMappedMemoryRanges(ctx.device, 1, &r);
 }
 
 void invalidateBuffer(const DeviceContext& ctx, const Buffer& b) {
   if (b.coherent) return;
-  VkMappedMemoryRange r{VK_STRUCTURE_TYPE_MAPPED_MEMORY_RANGE};
-  r.memory = b.memory;
-  r.size = VK_WHOLE_SIZE;
+  const VkMappedMemoryRange r = wholeBuffer(b);
   vkInvalidateMappedMemoryRanges(ctx.device, 1, &r);
 }
 

@@ -1,5 +1,6 @@
 // Checkpoints: metadata (YAML) + model / EMA / optimiser tensors in one LibTorch archive, written atomically.
 #include "yk6d/trainer/checkpoint.hpp"
+#include "yk6d/trainer/export.hpp"
 
 #include <yaml-cpp/yaml.h>
 
@@ -21,9 +22,7 @@ ModelSpec specOf(const CheckpointMeta& m) {
   return std::move(spec).take();
 }
 
-namespace {
-
-std::string metaYaml(const CheckpointMeta& m) {
+std::string checkpointMetaYaml(const CheckpointMeta& m) {
   YAML::Emitter e;
   e << YAML::BeginMap;
   e << YAML::Key << "model_name" << YAML::Value << m.model_name;
@@ -64,7 +63,7 @@ std::string metaYaml(const CheckpointMeta& m) {
   return e.c_str();
 }
 
-Result<CheckpointMeta> parseMeta(const std::string& text, const std::string& path) {
+Result<CheckpointMeta> parseCheckpointMeta(const std::string& text, const std::string& path) {
   CheckpointMeta m;
   try {
     const YAML::Node n = YAML::Load(text);
@@ -118,6 +117,8 @@ Result<CheckpointMeta> parseMeta(const std::string& text, const std::string& pat
   return m;
 }
 
+namespace {
+
 void writeState(torch::serialize::OutputArchive& ar, const std::string& prefix, Yk6dNet& net) {
   // CPU copies: a checkpoint written on a GPU loads anywhere.
   for (const auto& p : net->named_parameters()) ar.write(prefix + p.key(), p.value().detach().cpu());
@@ -131,7 +132,7 @@ Result<bool> saveCheckpoint(const std::string& path, const CheckpointMeta& meta,
   const std::string tmp = path + ".tmp";
   try {
     torch::serialize::OutputArchive ar;
-    ar.write("yk6d_meta", c10::IValue(metaYaml(meta)));
+    ar.write("yk6d_meta", c10::IValue(checkpointMetaYaml(meta)));
     writeState(ar, "model/", model);
     if (ema) writeState(ar, "ema/", *ema);
     if (optimizer) {
@@ -172,7 +173,7 @@ Result<CheckpointMeta> readCheckpointMeta(const std::string& path) {
   if (!ar) return Error{ar.error()};
   c10::IValue v;
   if (!ar.value().try_read("yk6d_meta", v) || !v.isString()) return makeError(path, "not a yk6d checkpoint (no metadata)");
-  return parseMeta(v.toStringRef(), path);
+  return parseCheckpointMeta(v.toStringRef(), path);
 }
 
 Result<bool> loadWeights(const std::string& path, Yk6dNet& net, const std::string& which) {
@@ -211,7 +212,28 @@ Result<bool> loadOptimizer(const std::string& path, torch::optim::Optimizer& opt
   return true;
 }
 
+HeadOutput LoadedNet::forward(const torch::Tensor& images) {
+  if (onnx) return onnx->forward(images);
+  const auto device = net->parameters().front().device();
+  HeadOutput out = net->forward(images.to(device));
+  if (device.is_cuda()) {  // decoding runs on the CPU
+    for (torch::Tensor* t : {&out.box, &out.cls, &out.rot, &out.depth, &out.kp, &out.anchors, &out.strides})
+      if (t->defined()) *t = t->cpu();
+  }
+  return out;
+}
+
 Result<LoadedNet> loadNet(const std::string& path, const std::string& model_cfg) {
+  if (fs::path(path).extension() == ".onnx") {
+    if (!model_cfg.empty()) return makeError(path, "--model cannot rebuild an ONNX export");
+    auto o = OnnxNet::load(path);
+    if (!o) return Error{o.error()};
+    LoadedNet ln;
+    ln.onnx = std::make_shared<OnnxNet>(std::move(o).take());
+    ln.meta = ln.onnx->meta();
+    ln.meta.imgsz = ln.onnx->imgsz();
+    return ln;
+  }
   auto meta = readCheckpointMeta(path);
   if (!meta) return Error{meta.error()};
   LoadedNet ln;
@@ -235,7 +257,7 @@ Result<LoadedNet> loadNet(const std::string& path, const std::string& model_cfg)
   }
   if (auto r = loadWeights(path, ln.net, "model"); !r) return Error{r.error()};
   if (torch::cuda::is_available()) ln.net->to(torch::kCUDA);  // inference on the GPU when this LibTorch has one
-  ln.net->eval();
+  ln.net->fuse();  // eval, BatchNorm folded into the convolutions
   return ln;
 }
 

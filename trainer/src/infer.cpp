@@ -2,6 +2,7 @@
 #include "yk6d/trainer/infer.hpp"
 
 #include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -13,6 +14,9 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <opencv2/core/utils/logger.hpp>
+#include <opencv2/videoio.hpp>
+#include <nlohmann/json.hpp>
 
 #include "yk6d/core/atomic_file.hpp"
 #include "yk6d/core/progress.hpp"
@@ -92,42 +96,44 @@ std::vector<std::vector<Detection>> decode(const HeadOutput& out, const std::vec
   torch::NoGradGuard ng;
   const auto B = out.box.size(0);
   const int reg_max = static_cast<int>(out.box.size(2) / 4);
-  const auto boxes = (distToBox(dflExpectation(out.box, reg_max), out.anchors.unsqueeze(0)) * out.strides).cpu().to(torch::kDouble).contiguous();
-  const auto scores = out.cls.sigmoid().cpu().to(torch::kDouble).contiguous();
-  const auto rot = out.rot.cpu().to(torch::kDouble).contiguous();
-  const auto sigma = out.depth.sigmoid().cpu().to(torch::kDouble).contiguous();
-  torch::Tensor kp;
-  if (out.kp.defined()) {
-    kp = decodeKeypoints(out.kp, out.anchors).to(torch::kDouble);
-    const auto xy = kp.index({"...", Slice(0, 2)}) * out.strides.to(torch::kDouble).view({1, -1, 1, 1});
-    kp = torch::cat({xy, kp.index({"...", Slice(2, 3)}).sigmoid()}, -1).cpu().contiguous();
-  }
-  const auto A = out.box.size(1), nc = out.cls.size(2);
   std::vector<std::vector<Detection>> result(static_cast<size_t>(B));
   for (std::int64_t b = 0; b < B; ++b) {
     const auto& lb = letterbox[static_cast<size_t>(b)];
     const geometry::PinholeCamera cam_lb = lb.apply(cameras[static_cast<size_t>(b)]);
-    const double* sc = scores[b].data_ptr<double>();
-    // Candidates above the threshold, best class per anchor.
-    std::vector<std::pair<double, std::int64_t>> cand;
-    std::vector<int> cls_of(static_cast<size_t>(A), 0);
-    for (std::int64_t a = 0; a < A; ++a) {
-      int best = 0;
-      for (int c = 1; c < nc; ++c)
-        if (sc[a * nc + c] > sc[a * nc + best]) best = c;
-      if (sc[a * nc + best] >= opts.conf) {
-        cand.push_back({sc[a * nc + best], a});
-        cls_of[static_cast<size_t>(a)] = best;
-      }
+    // Candidates: anchors whose best class scores at least conf, best first. Only they are decoded (DFL,
+    // keypoints, double precision): most of the A anchors are background.
+    const auto [best_logit, best_cls] = out.cls[b].max(-1);
+    const torch::Tensor score_all = best_logit.sigmoid();
+    torch::Tensor idx = torch::nonzero(score_all >= opts.conf).view(-1);
+    idx = idx.index({torch::argsort(score_all.index({idx}), /*dim=*/0, /*descending=*/true)});
+    const auto n_cand = idx.size(0);
+    if (n_cand == 0) continue;
+    const torch::Tensor anchors_c = out.anchors.index({idx}), strides_c = out.strides.index({idx});
+    const auto boxes = (distToBox(dflExpectation(out.box[b].index({idx}).unsqueeze(0), reg_max), anchors_c.unsqueeze(0)) * strides_c)
+                           .squeeze(0).cpu().to(torch::kDouble).contiguous();
+    const auto scores = score_all.index({idx}).cpu().to(torch::kDouble).contiguous();
+    const auto classes = best_cls.index({idx}).cpu().to(torch::kLong).contiguous();
+    const auto rot = out.rot[b].index({idx}).cpu().to(torch::kDouble).contiguous();
+    const auto sigma = out.depth[b].index({idx}).sigmoid().cpu().to(torch::kDouble).contiguous();
+    torch::Tensor kp;
+    if (out.kp.defined()) {
+      kp = decodeKeypoints(out.kp[b].index({idx}).unsqueeze(0), anchors_c).squeeze(0).to(torch::kDouble);  // (n, 9, 3) grid units
+      const auto xy = kp.index({"...", Slice(0, 2)}) * strides_c.to(torch::kDouble).view({-1, 1, 1});
+      kp = torch::cat({xy, kp.index({"...", Slice(2, 3)}).sigmoid()}, -1).cpu().contiguous();
     }
-    std::sort(cand.begin(), cand.end(), [](const auto& x, const auto& y) { return x.first > y.first; });
-    const double* bx = boxes[b].data_ptr<double>();
+    const double* bx = boxes.data_ptr<double>();
+    const double* sc = scores.data_ptr<double>();
+    const std::int64_t* cl = classes.data_ptr<std::int64_t>();
+    const double* rt = rot.data_ptr<double>();
+    const double* sg = sigma.data_ptr<double>();
+    const double* kpp = kp.defined() ? kp.data_ptr<double>() : nullptr;
     std::vector<Detection> kept;
     std::vector<Eigen::Vector4d> kept_boxes;
-    for (const auto& [score, a] : cand) {
+    for (std::int64_t a = 0; a < n_cand; ++a) {  // a: candidate index, best first
       if (static_cast<int>(kept.size()) >= opts.max_det) break;
+      const double score = sc[a];
       const Eigen::Vector4d box_lb(bx[a * 4], bx[a * 4 + 1], bx[a * 4 + 2], bx[a * 4 + 3]);
-      const int c = cls_of[static_cast<size_t>(a)];
+      const int c = static_cast<int>(cl[a]);
       bool suppressed = false;
       for (size_t k = 0; k < kept.size() && !suppressed; ++k)
         suppressed = kept[k].cls == c && boxIou(kept_boxes[k], box_lb) > opts.iou;
@@ -139,8 +145,8 @@ std::vector<std::vector<Detection>> decode(const HeadOutput& out, const std::vec
       const Eigen::Vector2d p0 = lb.inverse(box_lb.head<2>()), p1 = lb.inverse(box_lb.tail<2>());
       d.box << p0.x(), p0.y(), p1.x(), p1.y();
       Eigen::Vector2d centre_lb = 0.5 * (box_lb.head<2>() + box_lb.tail<2>());  // no keypoint head: box centre
-      if (kp.defined()) {
-        const double* k = kp[b][a].data_ptr<double>();
+      if (kpp) {
+        const double* k = kpp + a * 27;
         for (int i = 0; i < 9; ++i) {
           const Eigen::Vector2d uv = lb.inverse({k[i * 3], k[i * 3 + 1]});
           d.keypoints[static_cast<size_t>(i)] = {uv.x(), uv.y(), k[i * 3 + 2]};
@@ -148,12 +154,12 @@ std::vector<std::vector<Detection>> decode(const HeadOutput& out, const std::vec
         centre_lb = {k[geometry::kCentreKeypoint * 3], k[geometry::kCentreKeypoint * 3 + 1]};
       }
       Eigen::Matrix3d M;
-      const double* r = rot[b][a].data_ptr<double>();
+      const double* r = rt + a * 9;
       for (int i = 0; i < 9; ++i) M(i / 3, i % 3) = r[i];
-      d.sigma = sigma[b][a][0].item<double>();
+      d.sigma = sg[a];
       // Letterbox folded into K: t = t_z K_lb^-1 [o_lb, 1].
       d.pose = decodePose(M, d.sigma, centre_lb, cam_lb, opts.coding);
-      if (opts.pose != PoseSource::Head && kp.defined()) {
+      if (opts.pose != PoseSource::Head && kpp) {
         // PnP on the keypoints that fall in the original image (the head predicts all of them, hidden or not).
         const geometry::PinholeCamera& cam = cameras[static_cast<size_t>(b)];
         std::array<Eigen::Vector2d, 9> uv;
@@ -193,6 +199,9 @@ namespace {
 Result<std::pair<int, DecodeOptions>> prepareRun(const LoadedNet& net, const InferOptions& opts) {
   const int imgsz = opts.imgsz > 0 ? opts.imgsz : net.meta.imgsz;
   if (imgsz % kMaxStride != 0 || imgsz < 64) return makeError("--imgsz must be a multiple of 32, at least 64");
+  if (net.onnx && imgsz != net.meta.imgsz)
+    return makeError("--imgsz " + std::to_string(imgsz) + ": this ONNX export has a static input of " + std::to_string(net.meta.imgsz) +
+                     " (export again with --imgsz)");
   DecodeOptions dopts = opts.decode;
   dopts.coding = net.meta.coding;
   if (!opts.overlay_dir.empty()) {
@@ -237,8 +246,7 @@ std::vector<std::vector<Detection>> runGroup(LoadedNet& net, const std::vector<P
     images.push_back(imageTensor(p.bgr, lb));
   }
   torch::NoGradGuard ng;
-  const auto device = net.net->parameters().front().device();
-  auto dets = decode(net.net->forward(torch::stack(images).to(device)), lbs, cams, net.meta.objects, dopts);
+  auto dets = decode(net.forward(torch::stack(images)), lbs, cams, net.meta.objects, dopts);
   seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return dets;
 }
@@ -312,28 +320,151 @@ Result<std::vector<PoseEstimate>> predictBop(LoadedNet& net, const std::string& 
   return est;
 }
 
-Result<std::vector<std::vector<Detection>>> predictImages(LoadedNet& net, const std::vector<std::string>& images,
-                                                         const geometry::PinholeCamera& camera, const InferOptions& opts) {
+Result<std::vector<Detection>> predictImage(LoadedNet& net, const cv::Mat& bgr, const geometry::PinholeCamera& camera,
+                                            const InferOptions& opts, double* seconds) {
+  if (bgr.empty() || bgr.depth() != CV_8U || bgr.channels() != 3) return makeError("predict: need an 8-bit, 3-channel BGR image");
   auto run = prepareRun(net, opts);
   if (!run) return Error{run.error()};
   const auto [imgsz, dopts] = run.value();
+  Pending p;
+  p.bgr = bgr;
+  p.cam = (bgr.cols == camera.width && bgr.rows == camera.height) ? camera : camera.resized(bgr.cols, bgr.rows);
+  double secs = 0;
+  auto dets = runGroup(net, {p}, imgsz, dopts, secs);
+  if (seconds) *seconds = secs;
+  return std::move(dets[0]);
+}
+
+void drawPredictions(cv::Mat& bgr, const geometry::PinholeCamera& camera, const std::vector<Detection>& dets, const ObjectTable& objects) {
+  const geometry::PinholeCamera cam = (bgr.cols == camera.width && bgr.rows == camera.height) ? camera : camera.resized(bgr.cols, bgr.rows);
+  drawDetections(bgr, cam, dets, objects);
+}
+
+Result<std::vector<std::vector<Detection>>> predictImages(LoadedNet& net, const std::vector<std::string>& images,
+                                                         const geometry::PinholeCamera& camera, const InferOptions& opts) {
+  auto run = prepareRun(net, opts);  // checks the options and makes the overlay folder once
+  if (!run) return Error{run.error()};
   std::vector<std::vector<Detection>> all;
   for (const auto& path : images) {
-    Pending p;
-    p.bgr = cv::imread(path, cv::IMREAD_COLOR);
-    if (p.bgr.empty()) return makeError(path, "cannot read image");
-    p.cam = (p.bgr.cols == camera.width && p.bgr.rows == camera.height) ? camera : camera.resized(p.bgr.cols, p.bgr.rows);
-    double secs = 0;
-    auto dets = runGroup(net, {p}, imgsz, dopts, secs);
+    const cv::Mat bgr = cv::imread(path, cv::IMREAD_COLOR);
+    if (bgr.empty()) return makeError(path, "cannot read image");
+    auto dets = predictImage(net, bgr, camera, opts);
+    if (!dets) return makeError(path, dets.error());
     if (!opts.overlay_dir.empty()) {
-      cv::Mat img = p.bgr.clone();
-      drawDetections(img, p.cam, dets[0], net.meta.objects);
+      cv::Mat img = bgr.clone();
+      drawPredictions(img, camera, dets.value(), net.meta.objects);
       const std::string out = (fs::path(opts.overlay_dir) / (fs::path(path).stem().string() + ".jpg")).string();
       if (!cv::imwrite(out, img)) return makeError(out, "cannot write overlay");
     }
-    all.push_back(std::move(dets[0]));
+    all.push_back(std::move(dets.value()));
   }
   return all;
+}
+
+bool isVideoSource(const std::string& source) {
+  if (!source.empty() && std::all_of(source.begin(), source.end(), [](unsigned char c) { return std::isdigit(c); })) return true;
+  std::string ext = fs::path(source).extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  for (const char* e : {".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg", ".wmv"})
+    if (ext == e) return true;
+  return false;
+}
+
+namespace {
+
+nlohmann::ordered_json detectionJson(const Detection& d, const ObjectTable& objects) {
+  nlohmann::ordered_json R = nlohmann::ordered_json::array(), t = nlohmann::ordered_json::array();
+  for (int k = 0; k < 9; ++k) R.push_back(d.pose.R_m2c(k / 3, k % 3));
+  for (int k = 0; k < 3; ++k) t.push_back(d.pose.t_m2c[k]);
+  nlohmann::ordered_json j;
+  j["obj_id"] = d.obj_id;
+  j["name"] = objects.objects.at(static_cast<size_t>(d.cls)).name;
+  j["score"] = d.score;
+  j["R_m2c"] = R;
+  j["t_m2c"] = t;
+  j["box_xyxy"] = {d.box[0], d.box[1], d.box[2], d.box[3]};
+  return j;
+}
+
+}  // namespace
+
+Result<std::int64_t> predictStream(LoadedNet& net, const std::string& source, const geometry::PinholeCamera& camera,
+                                   const InferOptions& opts, const StreamOptions& stream,
+                                   const std::function<void(const StreamFrame&)>& on_frame) {
+  auto run = prepareRun(net, opts);
+  if (!run) return Error{run.error()};
+  const bool is_camera = std::all_of(source.begin(), source.end(), [](unsigned char c) { return std::isdigit(c); });
+  if (!is_camera && !fs::exists(source)) return makeError(source, "no such video file");
+  cv::VideoCapture cap;
+  {
+    // OpenCV logs every backend it tries on a bad file; the one-line error below says it.
+    const auto level = cv::utils::logging::setLogLevel(cv::utils::logging::LOG_LEVEL_SILENT);
+    if (is_camera) cap.open(std::stoi(source));
+    else cap.open(source, cv::CAP_FFMPEG);
+    cv::utils::logging::setLogLevel(level);
+  }
+  if (!cap.isOpened()) return makeError(source, is_camera ? "cannot open this camera" : "cannot open as a video (OpenCV VideoCapture)");
+
+  // The temporary video keeps its extension: OpenCV picks the container from it.
+  const fs::path vpath(stream.video_out);
+  const std::string video_tmp = (vpath.parent_path() / (vpath.stem().string() + ".partial" + vpath.extension().string())).string();
+  const std::string jsonl_tmp = stream.jsonl_out + ".partial";
+  std::ofstream jsonl;
+  if (!stream.jsonl_out.empty()) {
+    jsonl.open(jsonl_tmp);
+    if (!jsonl) return makeError(jsonl_tmp, "cannot write");
+  }
+  cv::VideoWriter writer;
+  double fps = cap.get(cv::CAP_PROP_FPS);
+  if (!(fps > 0 && fps < 1000)) fps = 30;  // cameras often report 0
+  std::int64_t n = 0;
+  cv::Mat frame;
+  while ((stream.max_frames <= 0 || n < stream.max_frames) && !(stream.stop && stream.stop())) {
+    if (!cap.read(frame) || frame.empty()) break;
+    if (frame.channels() != 3) cv::cvtColor(frame, frame, frame.channels() == 4 ? cv::COLOR_BGRA2BGR : cv::COLOR_GRAY2BGR);
+    StreamFrame f;
+    f.index = n;
+    auto dets = predictImage(net, frame, camera, opts, &f.seconds);
+    if (!dets) return makeError(source, "frame " + std::to_string(n) + ": " + dets.error());
+    f.dets = std::move(dets.value());
+    if (!stream.video_out.empty()) {
+      if (!writer.isOpened()) {
+        const bool mp4 = fs::path(stream.video_out).extension() == ".mp4";
+        const int fourcc = mp4 ? cv::VideoWriter::fourcc('m', 'p', '4', 'v') : cv::VideoWriter::fourcc('M', 'J', 'P', 'G');
+        if (!writer.open(video_tmp, fourcc, fps, frame.size()))
+          return makeError(stream.video_out, mp4 ? "cannot write an mp4v video (try a .avi name: MJPG)" : "cannot write an MJPG video here");
+      }
+      cv::Mat img = frame.clone();
+      drawPredictions(img, camera, detectionsToDraw(f.dets, opts.decode.conf), net.meta.objects);
+      writer.write(img);
+    }
+    if (jsonl.is_open()) {
+      nlohmann::ordered_json j;
+      j["frame"] = n;
+      j["time_s"] = f.seconds;
+      j["poses"] = nlohmann::ordered_json::array();
+      for (const auto& d : f.dets) j["poses"].push_back(detectionJson(d, net.meta.objects));
+      jsonl << j.dump() << "\n";
+      jsonl.flush();
+      if (!jsonl) return makeError(jsonl_tmp, "write failed");
+    }
+    if (on_frame) on_frame(f);
+    ++n;
+  }
+  if (n == 0) return makeError(source, "no frame could be read");
+  writer.release();
+  if (jsonl.is_open()) {
+    jsonl.close();
+    std::error_code ec;
+    fs::rename(jsonl_tmp, stream.jsonl_out, ec);
+    if (ec) return makeError(stream.jsonl_out, "cannot rename from .partial: " + ec.message());
+  }
+  if (!stream.video_out.empty()) {
+    std::error_code ec;
+    fs::rename(video_tmp, stream.video_out, ec);
+    if (ec) return makeError(stream.video_out, "cannot rename from .partial: " + ec.message());
+  }
+  return n;
 }
 
 Result<bool> writeBopResultsCsv(const std::string& path, const std::vector<PoseEstimate>& estimates) {

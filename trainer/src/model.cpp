@@ -24,7 +24,7 @@ int makeDivisible(double x, int divisor) { return static_cast<int>(std::ceil(x /
 
 // Conv2d + BatchNorm + SiLU (Ultralytics Conv); `plain` = a bare Conv2d with bias (the heads' last layers).
 struct ConvImpl : torch::nn::Module {
-  ConvImpl(int c1, int c2, int k = 1, int s = 1, int g = 1, bool act = true, bool plain = false) : act_(act && !plain) {
+  ConvImpl(int c1, int c2, int k = 1, int s = 1, int g = 1, bool act = true, bool plain = false) : act_(act && !plain), k_(k), s_(s), g_(g) {
     conv = register_module("conv", torch::nn::Conv2d(torch::nn::Conv2dOptions(c1, c2, k)
                                                          .stride(s)
                                                          .padding(k / 2)
@@ -33,6 +33,10 @@ struct ConvImpl : torch::nn::Module {
     if (!plain) bn = register_module("bn", torch::nn::BatchNorm2d(torch::nn::BatchNormOptions(c2).eps(1e-3).momentum(0.03)));
   }
   torch::Tensor forward(const torch::Tensor& x) {
+    if (fused_w_.defined()) {  // inference: BatchNorm folded in (fuse())
+      const torch::Tensor y = torch::conv2d(x, fused_w_, fused_b_, s_, k_ / 2, 1, g_);
+      return act_ ? torch::silu(y) : y;
+    }
     torch::Tensor y = conv->forward(x);
     if (g_macs) {
       const auto& w = conv->weight;
@@ -41,7 +45,34 @@ struct ConvImpl : torch::nn::Module {
     if (bn) y = bn->forward(y);
     return act_ ? torch::silu(y) : y;
   }
+  // The convolution with BatchNorm (eval statistics) folded in: w' = w g / sqrt(var + eps), b' = beta - mean g / sqrt(var + eps).
+  std::pair<torch::Tensor, torch::Tensor> folded() const {
+    torch::NoGradGuard ng;
+    torch::Tensor w = conv->weight.detach().to(torch::kCPU, torch::kDouble), b;
+    if (bn) {
+      const auto gain = bn->weight.detach().to(torch::kCPU, torch::kDouble) /
+                        torch::sqrt(bn->running_var.to(torch::kCPU, torch::kDouble) + bn->options.eps());
+      w = w * gain.view({-1, 1, 1, 1});
+      b = bn->bias.detach().to(torch::kCPU, torch::kDouble) - bn->running_mean.to(torch::kCPU, torch::kDouble) * gain;
+    } else {
+      b = conv->bias.detach().to(torch::kCPU, torch::kDouble);
+    }
+    return {w.to(torch::kFloat).contiguous(), b.to(torch::kFloat).contiguous()};
+  }
+  // Folds BatchNorm into the convolution for inference; the parameters (and checkpoints) stay as they are.
+  void fuse() {
+    const auto [w, b] = folded();
+    fused_w_ = w.to(conv->weight.options());
+    fused_b_ = b.to(conv->weight.options());
+  }
+  Value emit(GraphEmitter& g, const Value& x) const {
+    const auto [w, b] = folded();
+    const Value y = g.conv(x, w, b, s_, k_ / 2, g_);
+    return act_ ? g.silu(y) : y;
+  }
   bool act_;
+  int k_, s_, g_;
+  torch::Tensor fused_w_, fused_b_;  // set by fuse()
   torch::nn::Conv2d conv{nullptr};
   torch::nn::BatchNorm2d bn{nullptr};
 };
@@ -58,6 +89,10 @@ struct BottleneckImpl : torch::nn::Module {
   torch::Tensor forward(const torch::Tensor& x) {
     auto y = cv2->forward(cv1->forward(x));
     return add ? x + y : y;
+  }
+  Value emit(GraphEmitter& g, const Value& x) const {
+    const Value y = cv2->emit(g, cv1->emit(g, x));
+    return add ? g.add(x, y) : y;
   }
   bool add;
   Conv cv1{nullptr}, cv2{nullptr};
@@ -76,6 +111,11 @@ struct C3kImpl : torch::nn::Module {
   }
   torch::Tensor forward(const torch::Tensor& x) {
     return cv3->forward(torch::cat({m->forward(cv1->forward(x)), cv2->forward(x)}, 1));
+  }
+  Value emit(GraphEmitter& g, const Value& x) const {
+    Value y = cv1->emit(g, x);
+    for (const auto& block : *m) y = block.ptr()->as<BottleneckImpl>()->emit(g, y);  // Sequential: AnyModule
+    return cv3->emit(g, g.concat({y, cv2->emit(g, x)}, 1));
   }
   Conv cv1{nullptr}, cv2{nullptr}, cv3{nullptr};
   torch::nn::Sequential m{nullptr};
@@ -103,6 +143,14 @@ struct C3k2Impl : torch::nn::Module {
     }
     return cv2->forward(torch::cat(y, 1));
   }
+  Value emit(GraphEmitter& g, const Value& x) const {
+    std::vector<Value> y = g.split(cv1->emit(g, x), 1, {c, c});
+    for (const auto& block : *m) {
+      if (auto b = block->as<BottleneckImpl>()) y.push_back(b->emit(g, y.back()));
+      else y.push_back(block->as<C3kImpl>()->emit(g, y.back()));
+    }
+    return cv2->emit(g, g.concat(y, 1));
+  }
   int c = 0;
   Conv cv1{nullptr}, cv2{nullptr};
   torch::nn::ModuleList m{nullptr};
@@ -119,6 +167,11 @@ struct SPPFImpl : torch::nn::Module {
     std::vector<torch::Tensor> y{cv1->forward(x)};
     for (int i = 0; i < 3; ++i) y.push_back(F::max_pool2d(y.back(), F::MaxPool2dFuncOptions(k_).stride(1).padding(k_ / 2)));
     return cv2->forward(torch::cat(y, 1));
+  }
+  Value emit(GraphEmitter& g, const Value& x) const {
+    std::vector<Value> y{cv1->emit(g, x)};
+    for (int i = 0; i < 3; ++i) y.push_back(g.maxPool(y.back(), k_, 1, k_ / 2));
+    return cv2->emit(g, g.concat(y, 1));
   }
   int k_;
   Conv cv1{nullptr}, cv2{nullptr};
@@ -146,6 +199,14 @@ struct AttentionImpl : torch::nn::Module {
     auto y = torch::matmul(v, attn.transpose(-2, -1)).view({B, C, H, W}) + pe->forward(v.reshape({B, C, H, W}));
     return proj->forward(y);
   }
+  Value emit(GraphEmitter& g, const Value& x) const {
+    const std::int64_t C = x.shape[1], H = x.shape[2], W = x.shape[3], N = H * W;
+    const Value qkv_flat = g.reshape(qkv->emit(g, x), {1, heads, key_dim * 2 + head_dim, N});
+    const std::vector<Value> parts = g.split(qkv_flat, 2, {key_dim, key_dim, head_dim});
+    const Value attn = g.softmax(g.scale(g.matmul(g.transpose(parts[0], {0, 1, 3, 2}), parts[1]), scale));
+    const Value y = g.reshape(g.matmul(parts[2], g.transpose(attn, {0, 1, 3, 2})), {1, C, H, W});
+    return proj->emit(g, g.add(y, pe->emit(g, g.reshape(parts[2], {1, C, H, W}))));
+  }
   int heads, head_dim = 0, key_dim = 0;
   double scale = 1.0;
   Conv qkv{nullptr}, proj{nullptr}, pe{nullptr};
@@ -161,6 +222,10 @@ struct PSABlockImpl : torch::nn::Module {
   torch::Tensor forward(torch::Tensor x) {
     x = x + attn->forward(x);
     return x + ffn2->forward(ffn1->forward(x));
+  }
+  Value emit(GraphEmitter& g, const Value& x_in) const {
+    const Value x = g.add(x_in, attn->emit(g, x_in));
+    return g.add(x, ffn2->emit(g, ffn1->emit(g, x)));
   }
   Attention attn{nullptr};
   Conv ffn1{nullptr}, ffn2{nullptr};
@@ -181,6 +246,12 @@ struct C2PSAImpl : torch::nn::Module {
     auto b = ab[1];
     for (const auto& block : *m) b = block->as<PSABlockImpl>()->forward(b);
     return cv2->forward(torch::cat({ab[0], b}, 1));
+  }
+  Value emit(GraphEmitter& g, const Value& x) const {
+    const std::vector<Value> ab = g.split(cv1->emit(g, x), 1, {c, c});
+    Value b = ab[1];
+    for (const auto& block : *m) b = block->as<PSABlockImpl>()->emit(g, b);
+    return cv2->emit(g, g.concat({ab[0], b}, 1));
   }
   int c = 0;
   Conv cv1{nullptr}, cv2{nullptr};
@@ -204,6 +275,7 @@ class LayerImpl : public torch::nn::Module {
  public:
   virtual ~LayerImpl() = default;
   virtual torch::Tensor forward(const std::vector<torch::Tensor>& xs) = 0;
+  virtual Value emit(GraphEmitter& g, const std::vector<Value>& xs) const = 0;
 };
 
 namespace {
@@ -213,6 +285,7 @@ class Wrap : public LayerImpl {
  public:
   explicit Wrap(M m) : m_(register_module("m", m)) {}
   torch::Tensor forward(const std::vector<torch::Tensor>& xs) override { return m_->forward(xs.at(0)); }
+  Value emit(GraphEmitter& g, const std::vector<Value>& xs) const override { return m_->emit(g, xs.at(0)); }
 
  private:
   M m_;
@@ -222,6 +295,7 @@ class ConcatLayer : public LayerImpl {
  public:
   explicit ConcatLayer(int dim) : dim_(dim) {}
   torch::Tensor forward(const std::vector<torch::Tensor>& xs) override { return torch::cat(xs, dim_); }
+  Value emit(GraphEmitter& g, const std::vector<Value>& xs) const override { return g.concat(xs, dim_); }
 
  private:
   int dim_;
@@ -234,6 +308,10 @@ class UpsampleLayer : public LayerImpl {
     return F::interpolate(xs.at(0), F::InterpolateFuncOptions()
                                         .scale_factor(std::vector<double>{factor_, factor_})
                                         .mode(torch::kNearest));
+  }
+  Value emit(GraphEmitter& g, const std::vector<Value>& xs) const override {
+    if (factor_ != std::round(factor_) || factor_ < 1) throw Failure("export: Upsample needs an integer factor");
+    return g.upsampleNearest(xs.at(0), static_cast<int>(factor_));
   }
 
  private:
@@ -273,9 +351,30 @@ class Pose6DHead : public LayerImpl {
   }
 
   torch::Tensor forward(const std::vector<torch::Tensor>&) override { throw Failure("Pose6DHead: use run()"); }
+  Value emit(GraphEmitter&, const std::vector<Value>&) const override { throw Failure("Pose6DHead: use emitHead()"); }
+
+  // As run(): per kind, each level's (1, C, H W) concatenated over the anchors and transposed to (1, A, C).
+  HeadValues emitHead(GraphEmitter& g, const std::vector<Value>& xs) const {
+    auto kind = [&](const std::vector<torch::nn::Sequential>& seqs) {
+      std::vector<Value> flat;
+      for (size_t l = 0; l < xs.size(); ++l) {
+        Value y = xs[l];
+        for (const auto& m : *seqs[l]) y = m.ptr()->as<ConvImpl>()->emit(g, y);
+        flat.push_back(g.reshape(y, {1, y.shape[1], y.shape[2] * y.shape[3]}));
+      }
+      return g.transpose(g.concat(flat, 2), {0, 2, 1});
+    };
+    HeadValues h;
+    h.box = kind(box_);
+    h.cls = kind(cls_);
+    h.rot = kind(rot_);
+    h.depth = kind(depth_);
+    if (kp_) h.kp = kind(kpt_);
+    return h;
+  }
 
   HeadOutput run(const std::vector<torch::Tensor>& xs) {
-    std::vector<torch::Tensor> box, cls, rot, depth, kp, anchors, strides;
+    std::vector<torch::Tensor> box, cls, rot, depth, kp;
     for (size_t l = 0; l < xs.size(); ++l) {
       const auto B = xs[l].size(0), H = xs[l].size(2), W = xs[l].size(3);
       auto flat = [&](torch::nn::Sequential& s) { return s->forward(xs[l]).view({B, -1, H * W}); };
@@ -284,13 +383,10 @@ class Pose6DHead : public LayerImpl {
       rot.push_back(flat(rot_[l]));
       depth.push_back(flat(depth_[l]));
       if (kp_) kp.push_back(flat(kpt_[l]));
-      const auto opts = torch::TensorOptions().dtype(xs[l].dtype()).device(xs[l].device());
-      auto sx = torch::arange(W, opts) + 0.5;
-      auto sy = torch::arange(H, opts) + 0.5;
-      auto grid = torch::meshgrid({sy, sx}, "ij");
-      anchors.push_back(torch::stack({grid[1].reshape(-1), grid[0].reshape(-1)}, 1));
-      strides.push_back(torch::full({H * W, 1}, static_cast<double>(kStrides[l]), opts));
     }
+    std::vector<std::pair<std::int64_t, std::int64_t>> hw;
+    for (const auto& x : xs) hw.emplace_back(x.size(2), x.size(3));
+    auto [anchor_t, stride_t] = makeAnchors(hw, torch::TensorOptions().dtype(xs[0].dtype()).device(xs[0].device()));
     HeadOutput o;
     auto cat = [](std::vector<torch::Tensor>& v) { return torch::cat(v, 2).permute({0, 2, 1}).contiguous(); };
     o.box = cat(box);
@@ -298,8 +394,8 @@ class Pose6DHead : public LayerImpl {
     o.rot = cat(rot);
     o.depth = cat(depth);
     if (kp_) o.kp = cat(kp);
-    o.anchors = torch::cat(anchors, 0);
-    o.strides = torch::cat(strides, 0);
+    o.anchors = anchor_t;
+    o.strides = stride_t;
     return o;
   }
 
@@ -484,6 +580,38 @@ HeadOutput Yk6dNetImpl::forward(const torch::Tensor& images) {
   std::vector<torch::Tensor> levels;
   for (int f : info_.back().from) levels.push_back(outs[static_cast<size_t>(f)]);
   return std::static_pointer_cast<Pose6DHead>(layers_.back())->run(levels);
+}
+
+void Yk6dNetImpl::fuse() {
+  eval();
+  for (const auto& m : modules(/*include_self=*/false))
+    if (auto* c = m->as<ConvImpl>()) c->fuse();
+}
+
+HeadValues Yk6dNetImpl::emit(GraphEmitter& g, const Value& images) const {
+  std::vector<Value> outs(layers_.size());
+  for (size_t i = 0; i + 1 < layers_.size(); ++i) {
+    std::vector<Value> in;
+    for (int f : info_[i].from) in.push_back(i == 0 ? images : outs[static_cast<size_t>(f)]);
+    outs[i] = layers_[i]->emit(g, in);
+  }
+  std::vector<Value> levels;
+  for (int f : info_.back().from) levels.push_back(outs[static_cast<size_t>(f)]);
+  return std::static_pointer_cast<Pose6DHead>(layers_.back())->emitHead(g, levels);
+}
+
+std::pair<torch::Tensor, torch::Tensor> makeAnchors(const std::vector<std::pair<std::int64_t, std::int64_t>>& level_hw,
+                                                    const torch::TensorOptions& opts) {
+  std::vector<torch::Tensor> anchors, strides;
+  for (size_t l = 0; l < level_hw.size(); ++l) {
+    const auto [H, W] = level_hw[l];
+    auto sx = torch::arange(W, opts) + 0.5;
+    auto sy = torch::arange(H, opts) + 0.5;
+    auto grid = torch::meshgrid({sy, sx}, "ij");
+    anchors.push_back(torch::stack({grid[1].reshape(-1), grid[0].reshape(-1)}, 1));
+    strides.push_back(torch::full({H * W, 1}, static_cast<double>(kStrides[l]), opts));
+  }
+  return {torch::cat(anchors, 0), torch::cat(strides, 0)};
 }
 
 std::string Yk6dNetImpl::describe() const {

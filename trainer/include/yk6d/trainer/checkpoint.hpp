@@ -2,6 +2,7 @@
 // (model YAML, objects, depth range, input size). Written to a temporary file and renamed: never half-written.
 #pragma once
 
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -35,6 +36,10 @@ Result<bool> saveCheckpoint(const std::string& path, const CheckpointMeta& meta,
                             torch::optim::Optimizer* optimizer);
 
 Result<CheckpointMeta> readCheckpointMeta(const std::string& path);
+// The meta as the checkpoint stores it (YAML), and back; `path` names the source in errors. The ONNX export
+// carries the same text in its metadata.
+std::string checkpointMetaYaml(const CheckpointMeta& meta);
+Result<CheckpointMeta> parseCheckpointMeta(const std::string& text, const std::string& path);
 
 // Loads the "model" weights into `net`; an error names the first parameter whose name or shape differs.
 Result<bool> loadWeights(const std::string& path, Yk6dNet& net, const std::string& which = "model");
@@ -57,9 +62,14 @@ Result<WeightTransfer> loadWeightsForFineTuning(const std::string& path, Yk6dNet
 
 // A network ready for inference from a checkpoint (eval mode; on the GPU when this LibTorch has CUDA and one is visible). `model_cfg` non-empty rebuilds from that config
 // instead of the one stored (a mismatch is then an error).
+// A file ending in .onnx (yk6d export) runs in OpenCV DNN instead, with the same decoding.
+class OnnxNet;
 struct LoadedNet {
   CheckpointMeta meta;
-  Yk6dNet net{nullptr};
+  Yk6dNet net{nullptr};           // LibTorch (a .pt checkpoint)
+  std::shared_ptr<OnnxNet> onnx;  // or OpenCV DNN (an .onnx export); meta.imgsz is its static input size
+  // Raw head outputs for letterboxed images (B, 3, S, S) on the CPU.
+  HeadOutput forward(const torch::Tensor& images);
 };
 Result<LoadedNet> loadNet(const std::string& path, const std::string& model_cfg = "");
 

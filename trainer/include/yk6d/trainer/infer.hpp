@@ -1,8 +1,12 @@
 // Running a trained network: on a BOP split (for `yk6d eval --weights`) or on image files (`yk6d predict`).
 #pragma once
 
+#include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
+
+#include <opencv2/core.hpp>
 
 #include "yk6d/core/result.hpp"
 #include "yk6d/trainer/checkpoint.hpp"
@@ -24,10 +28,42 @@ struct InferOptions {
 Result<std::vector<PoseEstimate>> predictBop(LoadedNet& net, const std::string& dataset_dir, const std::string& split,
                                              const InferOptions& opts);
 
+// Detections on one BGR image (8-bit, 3 channels) with intrinsics `camera` (scaled to the image's size when it
+// is another); `seconds`: forward + decode time. No overlays (see drawPredictions).
+Result<std::vector<Detection>> predictImage(LoadedNet& net, const cv::Mat& bgr, const geometry::PinholeCamera& camera,
+                                            const InferOptions& opts, double* seconds = nullptr);
+
+// Draws detections (3D boxes, axes, names and scores) on the image predictImage ran on.
+void drawPredictions(cv::Mat& bgr, const geometry::PinholeCamera& camera, const std::vector<Detection>& dets, const ObjectTable& objects);
+
 // Detections on image files with intrinsics `camera` (its size is that of the images K belongs to; other image
 // sizes are handled by scaling K). Writes overlays to opts.overlay_dir when set.
 Result<std::vector<std::vector<Detection>>> predictImages(LoadedNet& net, const std::vector<std::string>& images,
                                                          const geometry::PinholeCamera& camera, const InferOptions& opts);
+
+// Video files and cameras (OpenCV VideoCapture): a camera index ("0") or a file with a video extension
+// (.mp4 .avi .mov .mkv .webm .m4v .mpg .mpeg .wmv, any case).
+bool isVideoSource(const std::string& source);
+
+struct StreamOptions {
+  std::string video_out;         // annotated video ("" = none): .mp4 is written as mp4v, anything else as MJPG
+  std::string jsonl_out;         // one JSON line per frame: frame, time_s, poses ("" = none)
+  std::int64_t max_frames = 0;   // 0 = until the source ends
+  std::function<bool()> stop;    // polled before each frame (Ctrl-C); may be empty
+};
+
+struct StreamFrame {
+  std::int64_t index = 0;        // 0-based frame number
+  double seconds = 0;            // forward + decode
+  std::vector<Detection> dets;
+};
+
+// Runs the network on every frame of `source` with intrinsics `camera` (scaled to the frames' size). The outputs
+// are written under a ".partial" name and renamed when the stream ends, so a killed run leaves no complete-looking file.
+// Returns the number of frames; `on_frame` (may be empty) sees each one.
+Result<std::int64_t> predictStream(LoadedNet& net, const std::string& source, const geometry::PinholeCamera& camera,
+                                   const InferOptions& opts, const StreamOptions& stream,
+                                   const std::function<void(const StreamFrame&)>& on_frame);
 
 // Writes estimates as a BOP results CSV (R row-major, t in mm).
 Result<bool> writeBopResultsCsv(const std::string& path, const std::vector<PoseEstimate>& estimates);

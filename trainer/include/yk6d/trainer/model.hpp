@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "yk6d/core/result.hpp"
+#include "yk6d/trainer/graph.hpp"
 #include "yk6d/trainer/strides.hpp"
 
 namespace yk6d::trainer {
@@ -51,10 +52,20 @@ struct HeadOutput {
 
 class LayerImpl;
 
+// Anchor centres (A, 2; grid units, x + 0.5, y + 0.5) and strides (A, 1) of levels with these (H, W), P3 first.
+std::pair<torch::Tensor, torch::Tensor> makeAnchors(const std::vector<std::pair<std::int64_t, std::int64_t>>& level_hw,
+                                                    const torch::TensorOptions& opts);
+
 class Yk6dNetImpl : public torch::nn::Module {
  public:
   explicit Yk6dNetImpl(const ModelSpec& spec);
   HeadOutput forward(const torch::Tensor& images);
+  // Inference only: eval mode, and every convolution runs with its BatchNorm folded in (the parameters, and
+  // so checkpoints, are left alone). Training after fuse() would not update what runs.
+  void fuse();
+  // The same network as plain operators (BatchNorm folded, eval statistics) for a static input `images`
+  // (1, 3, S, S): what the ONNX export writes.
+  HeadValues emit(GraphEmitter& g, const Value& images) const;
   const ModelSpec& spec() const { return spec_; }
   // One line per layer: index, from, repeats, params, module, args (as Ultralytics prints it).
   std::string describe() const;
