@@ -36,13 +36,16 @@ geometry::PinholeCamera parseCamera(const std::string& s) {
   if (fs::exists(s)) {
     nlohmann::json j;
     std::ifstream in(s);
+    geometry::PinholeCamera cam;
     try {
       in >> j;
-      return geometry::PinholeCamera::fromIntrinsics(j.at("fx").get<double>(), j.at("fy").get<double>(), j.at("cx").get<double>(),
-                                                     j.at("cy").get<double>(), j.at("width").get<int>(), j.at("height").get<int>());
+      cam = geometry::PinholeCamera::fromIntrinsics(j.at("fx").get<double>(), j.at("fy").get<double>(), j.at("cx").get<double>(),
+                                                    j.at("cy").get<double>(), j.at("width").get<int>(), j.at("height").get<int>());
     } catch (const std::exception& e) {
       throw Failure(s + ": not a camera.json with fx, fy, cx, cy, width, height (" + e.what() + ")");
     }
+    if (!cam.valid()) throw Failure(s + ": not a valid camera (fx, fy and the size must be positive and finite)");
+    return cam;
   }
   std::vector<double> v;
   std::string cur;

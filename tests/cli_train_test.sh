@@ -85,6 +85,16 @@ paste -d' ' <(best runs/predict/x_best.pt/results.csv) <(best runs/predict/x_bes
   END { exit !(NR > 0 && bad == 0) }' && pass || fail "predict through ONNX differs from LibTorch"
 expect_error "static input of 96" predict --weights tiny96.onnx --imgsz 64 --camera data/camera.json --source data/train_synt/000000/rgb
 expect_error "$TMP/none.pt" export --weights "$TMP/none.pt"
+head -c 4000 runs/train/tiny/weights/best.onnx >truncated.onnx
+expect_error "truncated.onnx" predict --weights truncated.onnx --camera data/camera.json --source data/train_synt/000000/rgb
+printf '{"fx": 0, "fy": 500, "cx": 80, "cy": 60, "width": 160, "height": 120}\n' >cam0.json
+expect_error "cam0.json" predict --weights runs/train/tiny/weights/best.onnx --camera cam0.json --source data/train_synt/000000/rgb
+expect_error "--camera" predict --weights runs/train/tiny/weights/best.onnx --camera -5,500,80,60,160,120 --source data/train_synt/000000/rgb
+# Debian's python3-onnx, where present, accepts the file too (skipped without it).
+if python3 -c "import onnx" 2>/dev/null; then
+  python3 -c "import onnx, sys; onnx.checker.check_model(onnx.load(sys.argv[1]))" runs/train/tiny/weights/best.onnx 2>err && pass ||
+    fail "python onnx.checker: $(cat err)"
+fi
 printf 'not onnx' >junk.onnx
 expect_error "junk.onnx" predict --weights junk.onnx --camera data/camera.json --source data/train_synt/000000/rgb
 

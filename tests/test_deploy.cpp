@@ -170,6 +170,10 @@ TEST_F(Deploy, BadInputIsAClearError) {
   EXPECT_EQ(run("predict --weights " + weights() + " --source " + junk.string() + " --camera " + kCamera, &err), 2);
   EXPECT_NE(err.find("junk.avi"), std::string::npos) << err;
   EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 2) << "the threshold line and one error line: " << err;
+  // A camera that does not exist.
+  EXPECT_EQ(run("predict --weights " + weights() + " --source 57 --camera " + kCamera, &err), 2);
+  EXPECT_NE(err.find("57: cannot open this camera"), std::string::npos) << err;
+  EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 2) << err;
 }
 
 TEST_F(Deploy, VideoGivesOneJsonLinePerFrameAndAnAnnotatedVideo) {

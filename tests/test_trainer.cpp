@@ -658,15 +658,54 @@ TEST(Export, OnnxInOpenCvDnnMatchesLibTorch) {
   const std::vector<std::pair<torch::Tensor, torch::Tensor>> pairs{{a.box, b.box}, {a.cls, b.cls}, {a.rot, b.rot}, {a.depth, b.depth}, {a.kp, b.kp}};
   for (const auto& [ta, tb] : pairs) {
     ASSERT_EQ(ta.sizes(), tb.sizes());
-    EXPECT_LT((ta - tb).abs().max().item<double>(), 1e-3 * std::max(1.0, ta.abs().max().item<double>()));
+    EXPECT_LT((ta - tb).abs().max().item<double>(), 1e-4 * std::max(1.0, ta.abs().max().item<double>()));
   }
   EXPECT_TRUE(torch::equal(a.anchors, b.anchors));
   EXPECT_TRUE(torch::equal(a.strides, b.strides));
+  // The poses decoded from either: the best detection of each image is the same one.
+  const auto cam = geometry::PinholeCamera::fromIntrinsics(150, 150, 63.5, 63.5, 128, 128);
+  const std::vector<geometry::Letterbox> lbs(2, geometry::Letterbox::compute(128, 128, 128, 128));
+  DecodeOptions dopts;
+  dopts.conf = 0;
+  dopts.coding = ln.meta.coding;
+  const auto da = decode(a, lbs, {cam, cam}, ln.meta.objects, dopts), db = decode(b, lbs, {cam, cam}, ln.meta.objects, dopts);
+  for (size_t i = 0; i < 2; ++i) {
+    ASSERT_FALSE(da[i].empty());
+    ASSERT_FALSE(db[i].empty());
+    EXPECT_EQ(da[i][0].obj_id, db[i][0].obj_id);
+    EXPECT_NEAR(da[i][0].score, db[i][0].score, 1e-5);
+    EXPECT_LT((da[i][0].pose.R_m2c - db[i][0].pose.R_m2c).norm(), 1e-4);
+    EXPECT_LT((da[i][0].pose.t_m2c - db[i][0].pose.t_m2c).norm(), 1e-4);
+  }
 
   // Exporting an ONNX file again, or at a size that is not a multiple of 32, is an error.
   EXPECT_FALSE(exportOnnx(back.value(), path.string()).ok());
   EXPECT_FALSE(exportOnnx(ln, path.string(), 100).ok());
   EXPECT_FALSE(fs::exists(path));
+}
+
+// fuse() folds every BatchNorm into its convolution: the same outputs as the unfolded network in eval mode.
+TEST(Network, FoldedBatchNormEqualsUnfolded) {
+  torch::manual_seed(5);
+  Yk6dNet net(loadModelSpec("yk6d11n", /*nc=*/3).take());
+  {
+    torch::NoGradGuard ng;
+    for (auto& b : net->named_buffers()) {
+      if (b.key().find("running_mean") != std::string::npos) b.value().copy_(torch::randn_like(b.value()) * 0.2);
+      if (b.key().find("running_var") != std::string::npos) b.value().copy_(torch::rand_like(b.value()) + 0.5);
+    }
+  }
+  net->eval();
+  torch::NoGradGuard ng;
+  const torch::Tensor x = torch::rand({1, 3, 96, 96});
+  const HeadOutput plain = net->forward(x);
+  net->fuse();
+  const HeadOutput fused = net->forward(x);
+  const std::vector<std::pair<torch::Tensor, torch::Tensor>> pairs{
+      {plain.box, fused.box}, {plain.cls, fused.cls}, {plain.rot, fused.rot}, {plain.depth, fused.depth}, {plain.kp, fused.kp}};
+  for (const auto& [p, f] : pairs) EXPECT_LT((p - f).abs().max().item<double>(), 1e-5 * std::max(1.0, p.abs().max().item<double>()));
+  // Not the same object: the folding really replaced the BatchNorm path.
+  EXPECT_GT((plain.box - fused.box).abs().max().item<double>(), 0.0);
 }
 
 TEST(Network, BadConfigsAreErrors) {

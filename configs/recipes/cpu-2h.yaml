@@ -1,12 +1,12 @@
 # cpu-2h: the demo's object and views (configs/demo/generate.yaml, woodToy) trained for 2 hours on 2 CPU cores.
-# The demo's recipe (configs/demo/train.yaml) run 5x longer: 100 epochs x 960 stream images, 47-66 s each on
-# 2 cores with validation, depending on the machine (docs/experiments.md, issue 10), so 80-110 minutes.
+# The demo's recipe (configs/demo/train.yaml) run 4.5x longer: 90 epochs x 960 stream images, 47-64 s each on
+# 2 cores with validation, depending on the machine (docs/experiments.md, issue 10), so 70-96 minutes.
 # time: 118 stops it after the epoch that passes 118 minutes on a slower machine. Keys as configs/train.yaml.
 model: yk6d11n
 generate: configs/demo/generate.yaml
 imgsz: 256
 batch: 16
-epochs: 100
+epochs: 90
 epoch_images: 960
 val_images: 64
 warmup_epochs: 0.5
