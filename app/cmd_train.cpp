@@ -146,7 +146,7 @@ void registerBenchNetwork(CLI::App& bench) {
     std::string model = "yk6d11n", weights, device = "auto";
     std::vector<int> imgsz{640, 320};
     int batch = 1, iters = 20, threads = 0;
-    bool json = false, onnx = true, fuse = true;
+    bool json = false, onnx = true, fuse = true, channels_last = false;
   };
   auto o = std::make_shared<Opts>();
   cmd->add_option("--model", o->model, "Network config (untrained, one class) when no --weights")->capture_default_str();
@@ -158,6 +158,7 @@ void registerBenchNetwork(CLI::App& bench) {
   cmd->add_option("--device", o->device, "auto (CUDA if available), cpu or cuda")->capture_default_str()->check(CLI::IsMember({"auto", "cpu", "cuda"}));
   cmd->add_flag("!--no-onnx", o->onnx, "Skip the ONNX / OpenCV DNN timing");
   cmd->add_flag("!--no-fuse", o->fuse, "Keep BatchNorm separate from the convolutions (as in training)");
+  cmd->add_flag("--channels-last", o->channels_last, "Weights and input in channels-last (NHWC) memory format");
   cmd->add_flag("--json", o->json, "Print JSON only");
   cmd->callback([o]() {
     for (int s : o->imgsz)
@@ -189,7 +190,13 @@ void registerBenchNetwork(CLI::App& bench) {
     const torch::Device device = cuda ? torch::Device(torch::kCUDA) : torch::Device(torch::kCPU);
     ln.net->to(device);
     ln.net->eval();
-    if (o->fuse) ln.net->fuse();  // after the move: the folded weights live on the device
+    const auto format = o->channels_last ? torch::MemoryFormat::ChannelsLast : torch::MemoryFormat::Contiguous;
+    {
+      torch::NoGradGuard ng;
+      for (auto& p : ln.net->parameters())
+        if (p.dim() == 4) p.set_data(p.contiguous(format));
+    }
+    if (o->fuse) ln.net->fuse();  // after the move and the format: the folded weights follow both
     torch::InferenceMode im;
 
     cv::Mat bgr(480, 640, CV_8UC3);
@@ -218,7 +225,7 @@ void registerBenchNetwork(CLI::App& bench) {
           cams.push_back(cam);
           images.push_back(trainer::imageTensor(bgr, lbs.back()));
         }
-        const torch::Tensor x = torch::stack(images);
+        const torch::Tensor x = torch::stack(images).contiguous(format);
         const double t_pre = ms_since(t0);
         t0 = Clock::now();
         const trainer::HeadOutput out = ln.forward(x);
@@ -263,6 +270,7 @@ void registerBenchNetwork(CLI::App& bench) {
     j["device"] = device.str();
     j["threads"] = at::get_num_threads();
     j["batchnorm_folded"] = o->fuse;
+    j["channels_last"] = o->channels_last;
     j["opencv_threads"] = cv::getNumThreads();
     j["image"] = "640x480";
     j["runs"] = runs;

@@ -62,7 +62,7 @@ struct ConvImpl : torch::nn::Module {
   // Folds BatchNorm into the convolution for inference; the parameters (and checkpoints) stay as they are.
   void fuse() {
     const auto [w, b] = folded();
-    fused_w_ = w.to(conv->weight.options());
+    fused_w_ = w.to(conv->weight.options()).contiguous(conv->weight.suggest_memory_format());  // keeps channels-last
     fused_b_ = b.to(conv->weight.options());
   }
   Value emit(GraphEmitter& g, const Value& x) const {
