@@ -14,6 +14,17 @@ endif()
 
 option(YK6D_BUILD_TESTS "Build the test suite" ON)
 option(YK6D_WERROR "Treat warnings as errors" OFF)
+set(YK6D_SANITIZE "" CACHE STRING "Sanitizers for every target, e.g. address,undefined (scripts/setup.sh --sanitize)")
+option(YK6D_FUZZ "Build the libFuzzer targets in fuzz/ (clang; scripts/fuzz.sh)" OFF)
+
+if(YK6D_SANITIZE)
+  # Frame pointers and line tables for readable reports; UBSan aborts so a finding fails its test.
+  add_compile_options(-fsanitize=${YK6D_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all -g1)
+  add_link_options(-fsanitize=${YK6D_SANITIZE})
+endif()
+if(YK6D_FUZZ)
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
 
 include(cmake/Warnings.cmake)
 
@@ -53,4 +64,7 @@ add_subdirectory(app)
 if(YK6D_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+endif()
+if(YK6D_FUZZ OR YK6D_BUILD_TESTS)
+  add_subdirectory(fuzz)  # libFuzzer targets, or (tests) replayers of their seeds and regression inputs
 endif()

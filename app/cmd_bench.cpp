@@ -13,6 +13,8 @@
 
 #include "commands.hpp"
 #include "scene_util.hpp"
+#include "yk6d/core/memory.hpp"
+#include "yk6d/core/progress.hpp"
 #include "yk6d/generator/bop.hpp"
 #include "yk6d/generator/pipeline.hpp"
 #include "yk6d/model/assets.hpp"
@@ -101,10 +103,39 @@ nlohmann::json benchRender(const BenchRenderOpts& o) {
 
 struct BenchGenerateOpts {
   std::int64_t count = 400;
+  std::int64_t frames = 0;  // > 0: a soak of this many streamed frames instead (resident memory)
   std::string config;
   std::vector<std::string> overrides;
   bool json = false;
 };
+
+// Streams `frames` images in memory, as training consumes them, and traces resident memory: a leak per image
+// shows as growth between the 1000th frame and the last.
+nlohmann::json soakGenerate(const BenchGenerateOpts& o, const generator::GeneratorConfig& cfg, std::shared_ptr<generator::Generator> gen) {
+  using Clock = std::chrono::steady_clock;
+  MemoryTrace mem;
+  nlohmann::json samples = nlohmann::json::array();
+  const std::int64_t every = std::max<std::int64_t>(1, o.frames / 20);
+  ProgressBar bar("soak", o.frames, "img");
+  const auto t0 = Clock::now();
+  std::int64_t done = 0;
+  {
+    generator::Stream stream(gen, 0, o.frames, cfg.threads);
+    while (stream.next()) {
+      ++done;
+      mem.sample(done);
+      if (done % every == 0 || done == 1000) samples.push_back({{"frames", done}, {"rss_mb", mem.rss_end / 1048576.0}});
+      bar.tick();
+    }
+  }
+  bar.finish();
+  const double s = std::chrono::duration<double>(Clock::now() - t0).count();
+  if (done != o.frames) throw Failure("bench generate: the stream ended after " + std::to_string(done) + " of " + std::to_string(o.frames) + " frames");
+  return {{"bench", "generate_soak"}, {"device", gen->deviceName()}, {"width", cfg.width}, {"height", cfg.height},
+          {"frames", done}, {"seconds", s}, {"fps", done / s}, {"rss_mb_at_1000", mem.rss_at_mark / 1048576.0},
+          {"rss_mb_end", mem.rss_end / 1048576.0}, {"rss_mb_peak", mem.rss_peak / 1048576.0}, {"growth", mem.growth()},
+          {"samples", samples}};
+}
 
 nlohmann::json benchGenerate(const BenchGenerateOpts& o) {
   const unsigned cores = std::max(1u, std::thread::hardware_concurrency());
@@ -114,6 +145,7 @@ nlohmann::json benchGenerate(const BenchGenerateOpts& o) {
   using Clock = std::chrono::steady_clock;
   auto secs = [](Clock::time_point a) { return std::chrono::duration<double>(Clock::now() - a).count(); };
   gen->generate({0}).take();  // warm-up: shader JIT, background decode
+  if (o.frames > 0) return soakGenerate(o, cfg, gen);
   // 1. In-memory stream, as the trainer consumes it.
   auto t0 = Clock::now();
   {
@@ -182,6 +214,8 @@ void registerBench(CLI::App& app) {
   auto* gen = bench->add_subcommand("generate", "Generator images/s: in-memory stream and BOP writing (temporary folder)");
   auto og = std::make_shared<BenchGenerateOpts>();
   gen->add_option("--count", og->count, "Images per measurement")->capture_default_str()->check(CLI::PositiveNumber);
+  gen->add_option("--frames", og->frames, "Soak instead: stream this many frames and report resident memory at 1000 and at the end")
+      ->check(CLI::PositiveNumber);
   gen->add_option("--config", og->config, "Generator YAML (default: configs/generate.yaml)");
   gen->add_option("overrides", og->overrides, "key=value config overrides");
   gen->add_flag("--json", og->json, "Print JSON only");
@@ -189,6 +223,12 @@ void registerBench(CLI::App& app) {
     const nlohmann::json j = benchGenerate(*og);
     if (og->json) {
       std::cout << j.dump(2) << "\n";
+      return;
+    }
+    if (og->frames > 0) {
+      std::printf("soak: %lld frames at %.1f img/s; resident memory %.0f MB at 1000 frames, %.0f MB at the end (%+.2f%%), peak %.0f MB\n",
+                  static_cast<long long>(j["frames"].get<std::int64_t>()), j["fps"].get<double>(), j["rss_mb_at_1000"].get<double>(),
+                  j["rss_mb_end"].get<double>(), 100 * j["growth"].get<double>(), j["rss_mb_peak"].get<double>());
       return;
     }
     std::printf("generate %dx%d, %d target + %d distractors, on %s (%u cores): stream %.1f img/s, BOP writing %.1f img/s\n",

@@ -4,6 +4,7 @@
 #include <memory>
 
 #include "commands.hpp"
+#include "yk6d/core/atomic_file.hpp"
 #include "yk6d/core/progress.hpp"
 #include "yk6d/generator/check_labels.hpp"
 #include "yk6d/geometry/conventions.hpp"
@@ -65,9 +66,7 @@ void registerCheckLabels(CLI::App& app) {
     const generator::CheckLabelsReport rep = generator::checkLabels(o->dir, c).take();
     std::fputs(generator::formatReport(rep, c).c_str(), stdout);
     if (!o->json.empty()) {
-      std::ofstream out(o->json);
-      out << generator::reportJson(rep, c) << "\n";
-      if (!out) throw Failure(o->json + ": cannot write");
+      writeTextAtomic(o->json, generator::reportJson(rep, c) + "\n").take();
     }
     std::fflush(stdout);
     if (!rep.passed) throw ExitCode{1};

@@ -6,6 +6,7 @@
 #include <optional>
 
 #include "commands.hpp"
+#include "yk6d/core/atomic_file.hpp"
 #include "yk6d/generator/backgrounds.hpp"
 #include "yk6d/generator/bop.hpp"
 #include "yk6d/generator/bop_source.hpp"
@@ -18,10 +19,7 @@ namespace {
 
 void writeJson(const std::string& path, const std::string& text) {
   if (path.empty()) return;
-  std::ofstream out(path);
-  out << text;
-  out.close();
-  if (!out) throw Failure(path + ": cannot write");
+  writeTextAtomic(path, text).take();
 }
 
 }  // namespace

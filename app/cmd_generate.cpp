@@ -7,6 +7,8 @@
 #include <unistd.h>
 
 #include "commands.hpp"
+#include "yk6d/core/atomic_file.hpp"
+#include "yk6d/core/file_lock.hpp"
 #include "yk6d/core/progress.hpp"
 #include "yk6d/generator/bop.hpp"
 #include "yk6d/generator/pipeline.hpp"
@@ -59,6 +61,19 @@ void registerGenerate(CLI::App& app) {
              << "\n" << generator::toYaml(cfg);
     const fs::path settings_path = fs::path(o->out) / "yk6d_generate.yaml";
     std::error_code ec;
+    // One writer per folder: a whole run excludes every other; shards share the folder but not their shard.
+    fs::create_directories(o->out, ec);
+    if (ec) throw Failure(o->out + ": cannot create the dataset folder (" + ec.message() + ")");
+    const std::string who = "yk6d generate --shard " + o->shard;
+    const FileLock folder_lock = FileLock::acquire(fs::path(o->out) / ".yk6d_generate.lock",
+                                                   shard.count == 1 ? FileLock::Mode::kExclusive : FileLock::Mode::kShared, who)
+                                     .take();
+    FileLock shard_lock;
+    if (shard.count > 1)
+      shard_lock = FileLock::acquire(fs::path(o->out) / (".yk6d_generate.shard-" + std::to_string(shard.index) + "-of-" +
+                                                         std::to_string(shard.count) + ".lock"),
+                                     FileLock::Mode::kExclusive, who)
+                       .take();
     if (fs::exists(settings_path, ec)) {
       std::ifstream in(settings_path);
       std::stringstream prev;
@@ -68,16 +83,8 @@ void registerGenerate(CLI::App& app) {
     }
     auto gen = std::make_shared<generator::Generator>(generator::Generator::create(cfg, o->seed).take());
     const generator::bop::Writer writer = gen->createWriter(o->out).take();
-    {
-      // Shards may start together into one folder: unique temporary name, then rename.
-      const std::string tmp = settings_path.string() + ".tmp." + std::to_string(::getpid());
-      std::ofstream out(tmp);
-      out << settings.str();
-      out.close();
-      if (!out) throw Failure(settings_path.string() + ": cannot write");
-      fs::rename(tmp, settings_path, ec);
-      if (ec) throw Failure(settings_path.string() + ": cannot write (" + ec.message() + ")");
-    }
+    // Shards may start together into one folder: a unique temporary name, then rename.
+    writeTextAtomic(settings_path, settings.str()).take();
 
     const std::int64_t S = cfg.images_per_scene;
     const std::int64_t n_scenes = (o->count + S - 1) / S;

@@ -32,39 +32,7 @@ namespace yk6d::app {
 namespace {
 
 // fx,fy,cx,cy,width,height or a BOP camera.json.
-geometry::PinholeCamera parseCamera(const std::string& s) {
-  if (fs::exists(s)) {
-    nlohmann::json j;
-    std::ifstream in(s);
-    geometry::PinholeCamera cam;
-    try {
-      in >> j;
-      cam = geometry::PinholeCamera::fromIntrinsics(j.at("fx").get<double>(), j.at("fy").get<double>(), j.at("cx").get<double>(),
-                                                    j.at("cy").get<double>(), j.at("width").get<int>(), j.at("height").get<int>());
-    } catch (const std::exception& e) {
-      throw Failure(s + ": not a camera.json with fx, fy, cx, cy, width, height (" + e.what() + ")");
-    }
-    if (!cam.valid()) throw Failure(s + ": not a valid camera (fx, fy and the size must be positive and finite)");
-    return cam;
-  }
-  std::vector<double> v;
-  std::string cur;
-  for (char c : s + ",") {
-    if (c == ',') {
-      char* end = nullptr;
-      const double d = std::strtod(cur.c_str(), &end);
-      if (cur.empty() || *end) throw Failure("--camera '" + s + "': expected fx,fy,cx,cy,width,height or a camera.json file");
-      v.push_back(d);
-      cur.clear();
-    } else {
-      cur += c;
-    }
-  }
-  if (v.size() != 6) throw Failure("--camera '" + s + "': expected fx,fy,cx,cy,width,height or a camera.json file");
-  auto cam = geometry::PinholeCamera::fromIntrinsics(v[0], v[1], v[2], v[3], static_cast<int>(v[4]), static_cast<int>(v[5]));
-  if (!cam.valid()) throw Failure("--camera '" + s + "': not a valid camera");
-  return cam;
-}
+geometry::PinholeCamera parseCamera(const std::string& s) { return generator::bop::parseCameraSpec(s).take(); }
 
 }  // namespace
 
@@ -420,6 +388,9 @@ void registerBenchTrain(CLI::App& bench) {
                      {"share", {{"data", t.data / total}, {"targets", t.targets / total}, {"forward", t.forward / total},
                                 {"assignment", t.assignment / total}, {"loss", (t.loss - t.assignment) / total}, {"backward", t.backward / total}}},
                      {"outside_forward_backward", outside / total}};
+    const MemoryTrace& mem = r->memory;
+    j["memory"] = {{"rss_mb_after_1000_images", mem.rss_at_mark / 1048576.0}, {"rss_mb_end", mem.rss_end / 1048576.0},
+                   {"rss_mb_peak", mem.rss_peak / 1048576.0}, {"growth", mem.growth()}};
     if (o->json) {
       std::cout << j.dump(2) << "\n";
       return;
@@ -428,6 +399,9 @@ void registerBenchTrain(CLI::App& bench) {
                 "backward %.1f%% (outside forward + backward: %.1f%%)\n",
                 cfg.model.c_str(), cfg.imgsz, cfg.batch, t.images / total, 100 * t.data / total, 100 * t.targets / total, 100 * t.forward / total,
                 100 * t.assignment / total, 100 * (t.loss - t.assignment) / total, 100 * t.backward / total, 100 * outside / total);
+    if (mem.rss_at_mark > 0)
+      std::printf("resident memory: %.0f MB after 1000 images, %.0f MB at the end (%+.1f%%)\n", mem.rss_at_mark / 1048576.0,
+                  mem.rss_end / 1048576.0, 100 * mem.growth());
   });
 }
 
@@ -458,9 +432,6 @@ void registerTrain(CLI::App& app) {
 }
 
 volatile std::sig_atomic_t g_interrupted = 0;
-bool isCameraIndex(const std::string& s) {
-  return !s.empty() && std::all_of(s.begin(), s.end(), [](unsigned char c) { return std::isdigit(c) != 0; });
-}
 extern "C" void onInterrupt(int) { g_interrupted = 1; }
 
 void registerPredict(CLI::App& app) {
@@ -498,7 +469,7 @@ void registerPredict(CLI::App& app) {
         if (list.empty()) throw Failure(s + ": no images in this folder");
         images.insert(images.end(), list.begin(), list.end());
       } else if (trainer::isVideoSource(s)) {
-        if (!isCameraIndex(s) && !fs::exists(s)) throw Failure(s + ": no such video file");
+        if (!trainer::isCameraIndex(s) && !fs::exists(s)) throw Failure(s + ": no such video file");
         streams.push_back(s);
       } else if (fs::exists(s)) {
         images.push_back(s);
@@ -553,7 +524,7 @@ void registerPredict(CLI::App& app) {
     std::signal(SIGINT, onInterrupt);  // a camera runs until Ctrl-C: finish the files cleanly
     for (size_t k = 0; k < streams.size(); ++k) {
       const std::string& s = streams[k];
-      const std::string stem = isCameraIndex(s) ? "camera" + s : fs::path(s).stem().string();
+      const std::string stem = trainer::isCameraIndex(s) ? "camera" + s : fs::path(s).stem().string();
       trainer::StreamOptions so;
       so.video_out = (fs::path(io.overlay_dir) / (stem + ".mp4")).string();
       so.jsonl_out = (fs::path(io.overlay_dir) / (stem + ".jsonl")).string();

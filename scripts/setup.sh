@@ -1,20 +1,25 @@
 #!/usr/bin/env bash
 # yk6d setup: installs the Debian packages the project needs (only those missing), configures and builds.
-#   scripts/setup.sh            install + build
-#   scripts/setup.sh --demo     install + build + run the end-to-end demo (scripts/demo.sh)
-#   scripts/setup.sh --test     install + build + run the test suite (ctest)
-# Environment: BUILD_DIR (default build), BUILD_TYPE (default Release), JOBS (default nproc).
+#   scripts/setup.sh                    install + build
+#   scripts/setup.sh --demo             install + build + run the end-to-end demo (scripts/demo.sh)
+#   scripts/setup.sh --test             install + build + run the test suite (ctest)
+#   scripts/setup.sh --sanitize         install + build with ASan + UBSan (+ LSan) into build-asan/, run the unit suite there
+#   scripts/setup.sh --test --sanitize  both suites, the normal one first (what CI runs)
+# Environment: BUILD_DIR (default build), ASAN_BUILD_DIR (default build-asan), BUILD_TYPE (default Release),
+# JOBS (default nproc).
 set -euo pipefail
 
 cd "$(dirname "$0")/.."
-mode=build
-case "${1:-}" in
-  "") ;;
-  --demo) mode=demo ;;
-  --test) mode=test ;;
-  -h|--help) sed -n '2,6p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
-  *) echo "setup.sh: unknown option '$1' (use --demo, --test or --help)" >&2; exit 2 ;;
-esac
+demo=0 test=0 sanitize=0
+for arg in "$@"; do
+  case "$arg" in
+    --demo) demo=1 ;;
+    --test) test=1 ;;
+    --sanitize) sanitize=1 ;;
+    -h|--help) sed -n '2,9p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    *) echo "setup.sh: unknown option '$arg' (use --demo, --test, --sanitize or --help)" >&2; exit 2 ;;
+  esac
+done
 
 # One line per package; keep in step with the find_package calls in CMakeLists.txt.
 packages=(
@@ -47,12 +52,30 @@ fi
 
 build_dir=${BUILD_DIR:-build}
 jobs=${JOBS:-$(nproc)}
-if [[ ! -f $build_dir/CMakeCache.txt ]]; then
-  cmake -S . -B "$build_dir" -DCMAKE_BUILD_TYPE="${BUILD_TYPE:-Release}" >/dev/null
+if ((demo || test || !sanitize)); then
+  if [[ ! -f $build_dir/CMakeCache.txt ]]; then
+    cmake -S . -B "$build_dir" -DCMAKE_BUILD_TYPE="${BUILD_TYPE:-Release}" >/dev/null
+  fi
+  cmake --build "$build_dir" -j "$jobs"
 fi
-cmake --build "$build_dir" -j "$jobs"
+if ((demo)); then BUILD_DIR=$build_dir scripts/demo.sh; fi
+if ((test)); then ctest --test-dir "$build_dir" --output-on-failure -j "$jobs"; fi
 
-case $mode in
-  demo) BUILD_DIR=$build_dir scripts/demo.sh ;;
-  test) ctest --test-dir "$build_dir" --output-on-failure -j "$jobs" ;;
-esac
+if ((sanitize)); then
+  # The unit suite (ctest label "unit": every gtest and the fuzz replays) under AddressSanitizer, UBSan and
+  # LeakSanitizer. Findings abort the test that triggers them. The suppressions name only other projects'
+  # libraries (tests/sanitizers/), whose leaks at exit are theirs.
+  asan_dir=${ASAN_BUILD_DIR:-build-asan}
+  if [[ ! -f $asan_dir/CMakeCache.txt ]]; then
+    cmake -S . -B "$asan_dir" -DCMAKE_BUILD_TYPE="${BUILD_TYPE:-Release}" -DYK6D_SANITIZE=address,undefined >/dev/null
+  fi
+  cmake --build "$asan_dir" -j "$jobs"
+  supp=$PWD/tests/sanitizers
+  # No container-overflow or ODR checks: libstdc++'s annotations exist only in instrumented code, so vectors passed
+  # to and from LibTorch and OpenCV would read as overflows, and the static libraries inside libyk6d.so are also
+  # linked into the test programs that use it (the same globals twice, by design).
+  export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1:detect_odr_violation=0:detect_container_overflow=0}
+  export LSAN_OPTIONS=${LSAN_OPTIONS:-suppressions=$supp/lsan.supp:print_suppressions=0}
+  export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1:suppressions=$supp/ubsan.supp}
+  ctest --test-dir "$asan_dir" -L unit --output-on-failure -j "$jobs"
+fi

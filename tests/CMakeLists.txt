@@ -7,7 +7,8 @@ function(yk6d_add_test name)
   target_link_libraries(${name} PRIVATE GTest::gtest GTest::gtest_main yk6d_warnings)
   target_compile_definitions(${name} PRIVATE YK6D_ASSETS_DIR="${PROJECT_SOURCE_DIR}/assets"
                                              YK6D_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
-  gtest_discover_tests(${name} TEST_PREFIX "${name}." DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+  # Label "unit": the suite the sanitizer build runs (scripts/setup.sh --sanitize); the CLI scripts are "cli".
+  gtest_discover_tests(${name} TEST_PREFIX "${name}." DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 900 LABELS unit)
 endfunction()
 
 yk6d_add_test(test_geometry test_geometry.cpp)

@@ -52,5 +52,24 @@ expect_error "unwritable output" "file" generate --out "$TMP/file/sub" "${small[
 ) || failures=$((failures + 1))
 checks=$((checks + 1))
 
+# One writer per folder: while a run writes, a second run into the same --out is refused and names the first; a
+# shard of it too. After the first is SIGKILLed its lock is stale, and the next run takes over and finishes.
+lockrun=(--out "$TMP/lock" --count 600 width=160 height=120 fx=150 fy=150 cx=80 cy=60 distractors_per_image=0)
+"$YK6D" generate "${lockrun[@]}" >/dev/null 2>&1 &
+first=$!
+for _ in $(seq 200); do [[ -f $TMP/lock/.yk6d_generate.lock ]] && break; sleep 0.05; done
+expect_error "second writer" "lock: in use by pid $first on .* \\(yk6d generate --shard 0/1\\)" generate "${lockrun[@]}"
+expect_error "shard beside a whole run" "in use by pid $first" generate "${lockrun[@]}" --shard 1/2
+kill -9 "$first" 2>/dev/null
+wait "$first" 2>/dev/null
+checks=$((checks + 1))
+if ! "$YK6D" generate "${lockrun[@]}" >/dev/null 2>"$TMP/err"; then
+  echo "FAIL: a stale lock blocked the next run: $(tail -1 "$TMP/err")" >&2
+  failures=$((failures + 1))
+elif [[ $(find "$TMP/lock/train_synt" -path '*/rgb/*' -type f | wc -l) -ne 600 || -e $TMP/lock/.yk6d_generate.lock ]]; then
+  echo "FAIL: the run after the stale lock left $(find "$TMP/lock/train_synt" -path '*/rgb/*' -type f | wc -l) of 600 images (or its lock)" >&2
+  failures=$((failures + 1))
+fi
+
 echo "cli_generate_test: $((checks - failures)) passed, $failures failed"
 [[ $failures -eq 0 ]]

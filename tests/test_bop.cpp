@@ -18,6 +18,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include "yk6d/core/file_lock.hpp"
 #include "yk6d/generator/bop.hpp"
 #include "yk6d/generator/check_labels.hpp"
 #include "yk6d/geometry/keypoints.hpp"
@@ -792,6 +793,57 @@ TEST(CheckLabels, FailsWhenSceneCameraIsMissing) {
   EXPECT_NE(rep.problems[0].find("000000/scene_camera.json: missing"), std::string::npos) << text(rep);
 }
 
+TEST(BopReader, CameraFallbackIsFlaggedAndWarned) {
+  // Without scene_camera.json the reader takes camera.json's K (it has one), and says so through the flag and
+  // the one-line warning that eval and predict print.
+  const fs::path dir = copyOf("fallback_camera");
+  const std::string split = (dir / "test").string();
+  const auto before = generator::bop::Reader::open(split).take().scene(0).take();
+  for (const auto& im : before) EXPECT_FALSE(im.K_from_camera_json);
+  EXPECT_EQ(generator::bop::cameraFallbackWarning(split, before), "");
+  fs::remove(dir / "test" / "000000" / "scene_camera.json");
+  const auto after = generator::bop::Reader::open(split).take().scene(0).take();
+  ASSERT_EQ(after.size(), before.size());
+  for (const auto& im : after) EXPECT_TRUE(im.K_from_camera_json);
+  const std::string w = generator::bop::cameraFallbackWarning(split, after);
+  EXPECT_EQ(w, "warning: " + split + ": " + std::to_string(after.size()) + " of " + std::to_string(after.size()) +
+                   " images (in 1 scene(s)) have no scene_camera.json entry; their K is camera.json's");
+}
+
+TEST(BopReader, CameraSpecStringsAndFiles) {
+  const auto cam = generator::bop::parseCameraSpec("500,510.5,320,240,640,480").take();
+  EXPECT_EQ(cam.fx(), 500);
+  EXPECT_EQ(cam.fy(), 510.5);
+  EXPECT_EQ(cam.cx(), 320);
+  EXPECT_EQ(cam.cy(), 240);
+  EXPECT_EQ(cam.width, 640);
+  EXPECT_EQ(cam.height, 480);
+  // Each bad form is a one-line error that quotes what was given.
+  for (const std::string bad : {"500,500,320,240,640", "500,500,320,240,640,480,1", "500,500,320,240,640.5,480",
+                                "500,500,320,240,1e300,480", "500,500,320,240,-640,480", "0,500,320,240,640,480",
+                                "nan,500,320,240,640,480", "500,,320,240,640,480", "", "fx=500"}) {
+    auto r = generator::bop::parseCameraSpec(bad);
+    ASSERT_FALSE(r) << bad;
+    EXPECT_NE(r.error().find("'" + bad + "'"), std::string::npos) << r.error();
+    EXPECT_EQ(r.error().find('\n'), std::string::npos);
+  }
+  const fs::path dir = fs::temp_directory_path() / ("yk6d_camera_spec_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  std::ofstream(dir / "camera.json") << R"({"fx": 600, "fy": 601, "cx": 300, "cy": 200, "width": 640, "height": 400, "depth_scale": 0.1})";
+  const auto from_file = generator::bop::parseCameraSpec((dir / "camera.json").string()).take();
+  EXPECT_EQ(from_file.fy(), 601);
+  EXPECT_EQ(from_file.height, 400);
+  std::ofstream(dir / "no_k.json") << R"({"width": 640, "height": 400})";
+  auto r = generator::bop::parseCameraSpec((dir / "no_k.json").string());
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.error().find("no_k.json: not a camera.json"), std::string::npos) << r.error();
+  std::ofstream(dir / "huge.json") << R"({"fx": 600, "fy": 601, "cx": 300, "cy": 200, "width": 1000000, "height": 400})";
+  r = generator::bop::parseCameraSpec((dir / "huge.json").string());
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.error().find("huge.json"), std::string::npos) << r.error();
+  fs::remove_all(dir);
+}
+
 TEST(CheckLabels, FailsWhenInfoOrKeypointsDisagree) {
   const fs::path dir = copyOf("edited");
   const fs::path scene = dir / "test" / "000000";
@@ -905,4 +957,67 @@ TEST(CheckLabelsCli, ExitCodes) {
   r = runCli("check-labels " + root.string() + " --split val");
   EXPECT_EQ(r.code, 2);
   EXPECT_EQ(r.err, "error: " + (root / "val").string() + ": no such folder\n");
+}
+
+// ---------------------------------------------------------------------------------------------- one writer per folder
+
+TEST(FileLock, SecondWriterIsRefusedAndNamesTheFirst) {
+  const fs::path dir = fs::temp_directory_path() / ("yk6d_lock_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  const fs::path p = dir / ".lock";
+  {
+    auto first = FileLock::acquire(p, FileLock::Mode::kExclusive, "first writer").take();
+    // flock(2) locks belong to an open file, so a second open in this process conflicts as another process would.
+    auto second = FileLock::acquire(p, FileLock::Mode::kExclusive, "second writer");
+    ASSERT_FALSE(second);
+    EXPECT_NE(second.error().find("in use by pid " + std::to_string(::getpid())), std::string::npos) << second.error();
+    EXPECT_NE(second.error().find("(first writer)"), std::string::npos) << second.error();
+    EXPECT_FALSE(FileLock::acquire(p, FileLock::Mode::kShared, "a shard"));
+  }
+  EXPECT_FALSE(fs::exists(p)) << "a released lock removes its file";
+  {
+    // Shards share the folder lock; a whole run is refused while any shard holds it.
+    auto a = FileLock::acquire(p, FileLock::Mode::kShared, "shard 0").take();
+    auto b = FileLock::acquire(p, FileLock::Mode::kShared, "shard 1").take();
+    auto whole = FileLock::acquire(p, FileLock::Mode::kExclusive, "whole");
+    ASSERT_FALSE(whole);
+    a.release();
+    EXPECT_TRUE(fs::exists(p)) << "shard 1 still holds it";
+    EXPECT_FALSE(FileLock::acquire(p, FileLock::Mode::kExclusive, "whole"));
+  }
+  EXPECT_FALSE(fs::exists(p));
+  EXPECT_TRUE(FileLock::acquire(p, FileLock::Mode::kExclusive, "after").take().held());
+  fs::remove_all(dir);
+}
+
+TEST(FileLock, StaleLockOfAKilledWriterIsTakenOver) {
+  const fs::path dir = fs::temp_directory_path() / ("yk6d_lock_kill_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  const fs::path p = dir / ".lock";
+  int ready[2];
+  ASSERT_EQ(::pipe(ready), 0);
+  const pid_t child = ::fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    auto lock = FileLock::acquire(p, FileLock::Mode::kExclusive, "child");
+    const char c = lock ? 'y' : 'n';
+    if (::write(ready[1], &c, 1) != 1) ::_exit(3);
+    ::pause();
+    ::_exit(0);
+  }
+  char c = 0;
+  ASSERT_EQ(::read(ready[0], &c, 1), 1);
+  ASSERT_EQ(c, 'y');
+  auto busy = FileLock::acquire(p, FileLock::Mode::kExclusive, "parent");
+  ASSERT_FALSE(busy);
+  EXPECT_NE(busy.error().find("pid " + std::to_string(child)), std::string::npos) << busy.error();
+  ::kill(child, SIGKILL);
+  int status = 0;
+  ::waitpid(child, &status, 0);
+  EXPECT_TRUE(fs::exists(p)) << "SIGKILL leaves the file behind";
+  auto taken = FileLock::acquire(p, FileLock::Mode::kExclusive, "parent");
+  EXPECT_TRUE(taken) << (taken ? "" : taken.error());
+  ::close(ready[0]);
+  ::close(ready[1]);
+  fs::remove_all(dir);
 }

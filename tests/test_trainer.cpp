@@ -822,6 +822,69 @@ TEST(Train, CheckpointsRecordThePoseCoding) {
   EXPECT_FALSE(loadTrainConfig("", {"depth_norm=yes"}).ok());
 }
 
+TEST(Train, CheckpointsFromANewerYk6dAreRefused) {
+  const fs::path dir = tempDir("format");
+  const auto r = train(smallConfig(dir, {"epochs=1", "epoch_images=4", "name=f"})).take();
+  const std::string last = (fs::path(r.run_dir) / "weights" / "last.pt").string();
+  const CheckpointMeta meta = readCheckpointMeta(last).take();
+  EXPECT_EQ(meta.format, kCheckpointFormat);
+  EXPECT_FALSE(meta.yk6d_version.empty());
+  // The same metadata from a later yk6d whose layout this one cannot read, in a real archive.
+  std::string text = checkpointMetaYaml(meta);
+  const std::string ours = "format: " + std::to_string(kCheckpointFormat);
+  ASSERT_NE(text.find(ours), std::string::npos) << text.substr(0, 200);
+  text.replace(text.find(ours), ours.size(), "format: " + std::to_string(kCheckpointFormat + 1));
+  text.replace(text.find("yk6d_version: " + meta.yk6d_version), 14 + meta.yk6d_version.size(), "yk6d_version: 9.9.9");
+  const std::string future = (dir / "future.pt").string();
+  {
+    torch::serialize::OutputArchive ar;
+    ar.write("yk6d_meta", c10::IValue(text));
+    ar.save_to(future);
+  }
+  for (const auto& err : {readCheckpointMeta(future).ok() ? std::string() : readCheckpointMeta(future).error(),
+                          loadNet(future).ok() ? std::string() : loadNet(future).error()}) {
+    EXPECT_NE(err.find(future + ": written by yk6d 9.9.9 in checkpoint format " + std::to_string(kCheckpointFormat + 1)), std::string::npos) << err;
+    EXPECT_NE(err.find("reads format " + std::to_string(kCheckpointFormat)), std::string::npos) << err;
+  }
+  // Checkpoints from before the field read as format 1.
+  std::string old_text = checkpointMetaYaml(meta);
+  old_text.erase(old_text.find(ours), ours.size() + 1);
+  EXPECT_EQ(parseCheckpointMeta(old_text, "old.pt").take().format, 1);
+}
+
+TEST(Network, ModelYamlOutOfBoundsIsAnError) {
+  std::ifstream in(std::string(YK6D_ASSETS_DIR) + "/../configs/models/yk6d11.yaml");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  const std::string yaml = ss.str();
+  ASSERT_TRUE(parseModelSpec(yaml, "yk6d11", "n").ok());
+  auto replaced = [&](const std::string& from, const std::string& to) {
+    std::string t = yaml;
+    const size_t at = t.find(from);
+    EXPECT_NE(at, std::string::npos) << from;
+    return at == std::string::npos ? t : t.replace(at, from.size(), to);
+  };
+  const std::string n_scale = yaml.substr(yaml.find("  n: "), yaml.find('\n', yaml.find("  n: ")) - yaml.find("  n: "));
+  for (const auto& [text, what] : std::vector<std::pair<std::string, std::string>>{
+           {replaced(n_scale, "  n: [0.50, 0.25, 1.0e12]"), "max_channels must be in 8..4096"},
+           {replaced(n_scale, "  n: [-1, 0.25, 1024]"), "multiples must be in (0, 4]"},
+           {replaced(n_scale, "  n: [0.5, .nan, 1024]"), "multiples must be in (0, 4]"},
+           {"nc: 100000\n" + yaml, "nc must be in 1..1000"}}) {
+    auto r = parseModelSpec(text, "yk6d11", "n");
+    ASSERT_FALSE(r.ok()) << what;
+    EXPECT_NE(r.error().find(what), std::string::npos) << r.error();
+  }
+  // Layer arguments are checked before anything is allocated: one line naming the layer.
+  auto spec = parseModelSpec(yaml, "yk6d11", "n").take();
+  spec.yaml_text = replaced("[-1, 1, Conv, [64, 3, 2]]", "[-1, 1, Conv, [64, 3000000, 2]]");
+  try {
+    Yk6dNet net(spec);
+    ADD_FAILURE() << "a 3000000-wide kernel was built";
+  } catch (const Failure& e) {
+    EXPECT_NE(std::string(e.what()).find("layer 0: kernel must be in 1..15"), std::string::npos) << e.what();
+  }
+}
+
 TEST(Train, WeightsThatDoNotMatchTheConfigAreAnError) {
   const fs::path dir = tempDir("mismatch");
   const auto r = train(smallConfig(dir, {"epochs=1", "epoch_images=4", "name=m"})).take();

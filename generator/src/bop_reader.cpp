@@ -5,9 +5,12 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <map>
+#include <set>
 #include <stdexcept>
 
 #include "yk6d/core/json_file.hpp"
@@ -19,6 +22,9 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 
 namespace {
+
+// Image sizes beyond this are a typo, not a camera (and would overflow pixel counts).
+constexpr int kMaxImageSide = 1 << 16;
 
 // Thrown by the field readers below; the caller prefixes the file name (one-line errors, core/result.hpp).
 struct BadField : std::runtime_error {
@@ -67,7 +73,7 @@ int idKey(const std::string& key, const char* what) {
 BoxXywh box(const json& j, const std::string& what) {
   const std::vector<double> b = numbers(j, 4, what);
   for (double v : b)
-    if (v != std::floor(v)) throw BadField(what + " must hold integers");
+    if (v != std::floor(v) || std::abs(v) > std::numeric_limits<int>::max()) throw BadField(what + " must hold integers");
   return {static_cast<int>(b[0]), static_cast<int>(b[1]), static_cast<int>(b[2]), static_cast<int>(b[3])};
 }
 
@@ -121,7 +127,8 @@ Result<DatasetCamera> readDatasetCamera(const fs::path& p) {
     if (j.contains("width") || j.contains("height")) {
       c.width = integer(field(j, "width", "camera"), "width");
       c.height = integer(field(j, "height", "camera"), "height");
-      if (c.width <= 0 || c.height <= 0) throw BadField("width and height must be positive");
+      if (c.width <= 0 || c.height <= 0 || c.width > kMaxImageSide || c.height > kMaxImageSide)
+        throw BadField("width and height must be positive (and at most " + std::to_string(kMaxImageSide) + ")");
     }
     if (j.contains("fx")) {
       Eigen::Matrix3d K = Eigen::Matrix3d::Identity();
@@ -242,6 +249,67 @@ std::string Reader::sceneDir(int scene_id) const { return (fs::path(split_dir_) 
 
 std::string Reader::modelsDir() const { return (fs::path(split_dir_).parent_path() / "models").string(); }
 
+namespace {
+
+// The argument as an error quotes it: one line (control characters shown as spaces), at most 80 characters.
+std::string quotedArg(const std::string& s) {
+  std::string q = s.size() > 80 ? s.substr(0, 77) + "..." : s;
+  for (char& c : q)
+    if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) c = ' ';
+  return "--camera '" + q + "'";
+}
+
+}  // namespace
+
+Result<geometry::PinholeCamera> parseCameraSpec(const std::string& spec) {
+  const std::string usage = "expected fx,fy,cx,cy,width,height or a camera.json file";
+  std::error_code ec;
+  if (fs::is_regular_file(spec, ec)) {
+    auto dcam = readDatasetCamera(spec);
+    if (!dcam) return Error{dcam.error()};
+    if (!dcam->K || dcam->width == 0) return makeError(spec, "not a camera.json with fx, fy, cx, cy, width, height");
+    geometry::PinholeCamera cam;
+    cam.K = *dcam->K;
+    cam.width = dcam->width;
+    cam.height = dcam->height;
+    if (!cam.valid()) return makeError(spec, "not a valid camera (fx, fy and the size must be positive and finite)");
+    return cam;
+  }
+  std::vector<double> v;
+  std::string cur;
+  for (char c : spec + ",") {
+    if (c != ',') {
+      cur += c;
+      continue;
+    }
+    char* end = nullptr;
+    const double d = std::strtod(cur.c_str(), &end);
+    if (cur.empty() || *end || !std::isfinite(d)) return makeError(quotedArg(spec), usage);
+    v.push_back(d);
+    cur.clear();
+  }
+  if (v.size() != 6) return makeError(quotedArg(spec), usage);
+  for (int i : {4, 5})
+    if (v[i] != std::floor(v[i]) || v[i] < 1 || v[i] > kMaxImageSide)
+      return makeError(quotedArg(spec), "width and height must be whole numbers in 1.." + std::to_string(kMaxImageSide));
+  const auto cam = geometry::PinholeCamera::fromIntrinsics(v[0], v[1], v[2], v[3], static_cast<int>(v[4]), static_cast<int>(v[5]));
+  if (!cam.valid()) return makeError(quotedArg(spec), "not a valid camera (fx and fy must be positive)");
+  return cam;
+}
+
+std::string cameraFallbackWarning(const std::string& split_dir, const std::vector<ImageGt>& images) {
+  std::set<int> scenes;
+  int n = 0;
+  for (const auto& im : images)
+    if (im.K_from_camera_json) {
+      ++n;
+      scenes.insert(im.scene_id);
+    }
+  if (n == 0) return "";
+  return "warning: " + split_dir + ": " + std::to_string(n) + " of " + std::to_string(images.size()) + " images (in " +
+         std::to_string(scenes.size()) + " scene(s)) have no scene_camera.json entry; their K is camera.json's";
+}
+
 Result<std::vector<ImageGt>> Reader::scene(int scene_id) const {
   std::error_code ec;
   const fs::path dir = sceneDir(scene_id);
@@ -308,6 +376,7 @@ Result<std::vector<ImageGt>> Reader::scene(int scene_id) const {
       return makeError(cam_path.string(), fs::exists(cam_path, ec) ? "no cam_K for image " + std::to_string(im_id)
                                                                      : "missing, and camera.json has no fx, fy, cx, cy");
     im.camera.K = *dcam.K;
+    im.K_from_camera_json = true;
     if (dcam.depth_scale) im.depth_scale = *dcam.depth_scale;
   }
 

@@ -5,6 +5,7 @@
 #include <nlohmann/json.hpp>
 
 #include <cstdlib>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <regex>
@@ -139,6 +140,9 @@ FileMetadata metadataBeside(const std::string& path) {
     auto j = readJsonFile(dir / "models_info.json");
     const std::string key = match[1].str();
     if (j && j->is_object() && j->contains(key)) meta.symmetries = bopSymmetries((*j)[key]);
+    else  // no silent fallback: the model loads, but without the symmetries its entry would give
+      std::fprintf(stderr, "warning: %s; %s loads without symmetries\n",
+                   (!j ? j.error() : (dir / "models_info.json").string() + ": no entry for object " + key).c_str(), path.c_str());
     return meta;
   }
   // Asset pack: a models.json listing this file.
@@ -148,7 +152,10 @@ FileMetadata metadataBeside(const std::string& path) {
     std::error_code ec;
     if (!fs::exists(cand, ec)) continue;
     auto entries = parseModelsJson(cand);
-    if (!entries) continue;
+    if (!entries) {
+      std::fprintf(stderr, "warning: %s (ignored for %s)\n", entries.error().c_str(), path.c_str());
+      continue;
+    }
     for (const auto& e : *entries) {
       if (e.path == me) {
         meta.name = e.name;

@@ -1,6 +1,8 @@
 // Checkpoints: metadata (YAML) + model / EMA / optimiser tensors in one LibTorch archive, written atomically.
 #include "yk6d/trainer/checkpoint.hpp"
 #include "yk6d/trainer/export.hpp"
+#include "yk6d/core/atomic_file.hpp"
+#include "yk6d_version.hpp"
 
 #include <yaml-cpp/yaml.h>
 
@@ -25,6 +27,8 @@ ModelSpec specOf(const CheckpointMeta& m) {
 std::string checkpointMetaYaml(const CheckpointMeta& m) {
   YAML::Emitter e;
   e << YAML::BeginMap;
+  e << YAML::Key << "format" << YAML::Value << kCheckpointFormat;
+  e << YAML::Key << "yk6d_version" << YAML::Value << kYk6dVersion;
   e << YAML::Key << "model_name" << YAML::Value << m.model_name;
   e << YAML::Key << "scale" << YAML::Value << m.scale;
   e << YAML::Key << "model_yaml" << YAML::Value << YAML::Literal << m.model_yaml;
@@ -67,6 +71,14 @@ Result<CheckpointMeta> parseCheckpointMeta(const std::string& text, const std::s
   CheckpointMeta m;
   try {
     const YAML::Node n = YAML::Load(text);
+    if (!n.IsMap()) return makeError(path, "not a yk6d checkpoint (metadata is not a map)");
+    // The version first: a newer layout may lack what the rest of this function reads.
+    m.format = n["format"] ? n["format"].as<int>() : 1;  // checkpoints before the field: format 1
+    m.yk6d_version = n["yk6d_version"] ? n["yk6d_version"].as<std::string>() : "";
+    if (m.format > kCheckpointFormat || m.format < 1)
+      return makeError(path, "written by yk6d " + (m.yk6d_version.empty() ? std::string("(unknown version)") : m.yk6d_version) +
+                                 " in checkpoint format " + std::to_string(m.format) + "; this yk6d (" + kYk6dVersion +
+                                 ") reads format " + std::to_string(kCheckpointFormat) + ": use a matching yk6d, or export to ONNX with it");
     m.model_name = n["model_name"].as<std::string>();
     m.scale = n["scale"].as<std::string>();
     m.model_yaml = n["model_yaml"].as<std::string>();
@@ -129,27 +141,23 @@ void writeState(torch::serialize::OutputArchive& ar, const std::string& prefix, 
 
 Result<bool> saveCheckpoint(const std::string& path, const CheckpointMeta& meta, Yk6dNet& model, Yk6dNet* ema,
                             torch::optim::Optimizer* optimizer) {
-  const std::string tmp = path + ".tmp";
-  try {
-    torch::serialize::OutputArchive ar;
-    ar.write("yk6d_meta", c10::IValue(checkpointMetaYaml(meta)));
-    writeState(ar, "model/", model);
-    if (ema) writeState(ar, "ema/", *ema);
-    if (optimizer) {
-      torch::serialize::OutputArchive oa;
-      optimizer->save(oa);
-      ar.write("optimizer", oa);
+  return writeAtomicWith(path, [&](const std::string& tmp) -> Result<bool> {
+    try {
+      torch::serialize::OutputArchive ar;
+      ar.write("yk6d_meta", c10::IValue(checkpointMetaYaml(meta)));
+      writeState(ar, "model/", model);
+      if (ema) writeState(ar, "ema/", *ema);
+      if (optimizer) {
+        torch::serialize::OutputArchive oa;
+        optimizer->save(oa);
+        ar.write("optimizer", oa);
+      }
+      ar.save_to(tmp);
+    } catch (const c10::Error& e) {
+      return makeError(path, std::string("cannot write checkpoint: ") + e.what_without_backtrace());
     }
-    ar.save_to(tmp);
-  } catch (const c10::Error& e) {
-    std::error_code ec;
-    fs::remove(tmp, ec);
-    return makeError(path, std::string("cannot write checkpoint: ") + e.what_without_backtrace());
-  }
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) return makeError(path, "cannot write checkpoint: " + ec.message());
-  return true;
+    return true;
+  });
 }
 
 namespace {

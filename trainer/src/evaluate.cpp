@@ -3,6 +3,7 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <cstdio>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -363,14 +364,18 @@ Result<EvalReport> evaluate(const std::string& dataset_dir, const std::vector<Po
   const auto learnt = [&](int obj_id) { return opts.objects.empty() || std::find(opts.objects.begin(), opts.objects.end(), obj_id) != opts.objects.end(); };
   std::vector<GtPose> gts, gts_calib, gts_any_visib;  // scored instances; to keep found; every instance (false positives)
   std::vector<std::pair<int, int>> scored_images;
+  std::vector<bop::ImageGt> used;  // for the fallback warnings
+  int no_visib_fract = 0;
   for (int scene_id : reader->sceneIds()) {
     auto images = reader->scene(scene_id);
     if (!images) return Error{images.error()};
     for (const auto& img : images.value()) {
       if (!opts.images.empty() && std::find(opts.images.begin(), opts.images.end(), std::make_pair(scene_id, img.im_id)) == opts.images.end()) continue;
       scored_images.emplace_back(scene_id, img.im_id);
+      used.push_back(img);
       for (const auto& g : img.instances) {
         if (!learnt(g.obj_id)) continue;
+        if (!g.visib_fract) ++no_visib_fract;
         GtPose gp;
         gp.scene_id = scene_id;
         gp.im_id = img.im_id;
@@ -383,6 +388,10 @@ Result<EvalReport> evaluate(const std::string& dataset_dir, const std::vector<Po
       }
     }
   }
+  if (const std::string w = bop::cameraFallbackWarning(split.value(), used); !w.empty()) std::fprintf(stderr, "%s\n", w.c_str());
+  if (no_visib_fract > 0 && (opts.visib_min > 0 || (opts.fp_conf >= 0 && opts.calib_visib > 0)))
+    std::fprintf(stderr, "warning: %s: %d instance(s) have no visib_fract (no scene_gt_info.json), so the visibility filter keeps them\n",
+                 split.value().c_str(), no_visib_fract);
   std::map<int, ScoringModel> models;
   std::map<int, const ScoringModel*> ptrs;
   auto load = [&](int obj_id) -> Result<bool> {

@@ -5,6 +5,7 @@
 #include <cctype>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
@@ -271,6 +272,7 @@ Result<std::vector<PoseEstimate>> predictBop(LoadedNet& net, const std::string& 
         all.push_back(std::move(im));
   }
   if (all.empty()) return makeError(split_dir.value(), "none of the listed images is in this split");
+  if (const std::string w = generator::bop::cameraFallbackWarning(split_dir.value(), all); !w.empty()) std::fprintf(stderr, "%s\n", w.c_str());
   std::vector<PoseEstimate> est;
   ProgressBar bar("predict", static_cast<std::int64_t>(all.size()), "img");
   int overlays = 0;
@@ -320,12 +322,13 @@ Result<std::vector<PoseEstimate>> predictBop(LoadedNet& net, const std::string& 
   return est;
 }
 
-Result<std::vector<Detection>> predictImage(LoadedNet& net, const cv::Mat& bgr, const geometry::PinholeCamera& camera,
-                                            const InferOptions& opts, double* seconds) {
+namespace {
+
+// One image with a run's settings already checked (prepareRun): what predictImage, predictImages and
+// predictStream share, so a video does not re-check its options on every frame.
+Result<std::vector<Detection>> predictPrepared(LoadedNet& net, const cv::Mat& bgr, const geometry::PinholeCamera& camera, int imgsz,
+                                               const DecodeOptions& dopts, double* seconds) {
   if (bgr.empty() || bgr.depth() != CV_8U || bgr.channels() != 3) return makeError("predict: need an 8-bit, 3-channel BGR image");
-  auto run = prepareRun(net, opts);
-  if (!run) return Error{run.error()};
-  const auto [imgsz, dopts] = run.value();
   Pending p;
   p.bgr = bgr;
   p.cam = (bgr.cols == camera.width && bgr.rows == camera.height) ? camera : camera.resized(bgr.cols, bgr.rows);
@@ -333,6 +336,15 @@ Result<std::vector<Detection>> predictImage(LoadedNet& net, const cv::Mat& bgr, 
   auto dets = runGroup(net, {p}, imgsz, dopts, secs);
   if (seconds) *seconds = secs;
   return std::move(dets[0]);
+}
+
+}  // namespace
+
+Result<std::vector<Detection>> predictImage(LoadedNet& net, const cv::Mat& bgr, const geometry::PinholeCamera& camera,
+                                            const InferOptions& opts, double* seconds) {
+  auto run = prepareRun(net, opts);
+  if (!run) return Error{run.error()};
+  return predictPrepared(net, bgr, camera, run->first, run->second, seconds);
 }
 
 void drawPredictions(cv::Mat& bgr, const geometry::PinholeCamera& camera, const std::vector<Detection>& dets, const ObjectTable& objects) {
@@ -348,7 +360,7 @@ Result<std::vector<std::vector<Detection>>> predictImages(LoadedNet& net, const 
   for (const auto& path : images) {
     const cv::Mat bgr = cv::imread(path, cv::IMREAD_COLOR);
     if (bgr.empty()) return makeError(path, "cannot read image");
-    auto dets = predictImage(net, bgr, camera, opts);
+    auto dets = predictPrepared(net, bgr, camera, run->first, run->second, nullptr);
     if (!dets) return makeError(path, dets.error());
     if (!opts.overlay_dir.empty()) {
       cv::Mat img = bgr.clone();
@@ -361,8 +373,13 @@ Result<std::vector<std::vector<Detection>>> predictImages(LoadedNet& net, const 
   return all;
 }
 
+bool isCameraIndex(const std::string& source) {
+  return !source.empty() && source.size() <= 4 &&
+         std::all_of(source.begin(), source.end(), [](unsigned char c) { return std::isdigit(c) != 0; });
+}
+
 bool isVideoSource(const std::string& source) {
-  if (!source.empty() && std::all_of(source.begin(), source.end(), [](unsigned char c) { return std::isdigit(c); })) return true;
+  if (isCameraIndex(source)) return true;
   std::string ext = fs::path(source).extension().string();
   std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
   for (const char* e : {".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg", ".wmv"})
@@ -393,7 +410,7 @@ Result<std::int64_t> predictStream(LoadedNet& net, const std::string& source, co
                                    const std::function<void(const StreamFrame&)>& on_frame) {
   auto run = prepareRun(net, opts);
   if (!run) return Error{run.error()};
-  const bool is_camera = std::all_of(source.begin(), source.end(), [](unsigned char c) { return std::isdigit(c); });
+  const bool is_camera = isCameraIndex(source);
   if (!is_camera && !fs::exists(source)) return makeError(source, "no such video file");
   cv::VideoCapture cap;
   {
@@ -424,7 +441,7 @@ Result<std::int64_t> predictStream(LoadedNet& net, const std::string& source, co
     if (frame.channels() != 3) cv::cvtColor(frame, frame, frame.channels() == 4 ? cv::COLOR_BGRA2BGR : cv::COLOR_GRAY2BGR);
     StreamFrame f;
     f.index = n;
-    auto dets = predictImage(net, frame, camera, opts, &f.seconds);
+    auto dets = predictPrepared(net, frame, camera, run->first, run->second, &f.seconds);
     if (!dets) return makeError(source, "frame " + std::to_string(n) + ": " + dets.error());
     f.dets = std::move(dets.value());
     if (!stream.video_out.empty()) {

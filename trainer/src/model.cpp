@@ -17,6 +17,8 @@ namespace F = torch::nn::functional;
 
 namespace {
 
+constexpr int kMaxClasses = 1000;  // objects per network
+
 // Multiply-adds of convolutions are summed here while summarize() runs a forward pass.
 thread_local double* g_macs = nullptr;
 
@@ -433,13 +435,20 @@ Result<ModelSpec> parseModelSpec(const std::string& yaml_text, const std::string
       if (v.size() != 3) return makeError(name + ": scale '" + scale + "' must be [depth, width, max_channels]");
       spec.depth_multiple = v[0];
       spec.width_multiple = v[1];
+      if (!(v[2] >= 8 && v[2] <= 4096)) return makeError(name + ": scale '" + scale + "': max_channels must be in 8..4096");
       spec.max_channels = static_cast<int>(v[2]);
     }
     spec.scale = scale;
   } catch (const YAML::Exception& e) {
     return makeError(name + ": " + e.what());
   }
-  if (spec.nc < 1) return makeError(name + ": nc must be at least 1");
+  // Bounds that keep a typo from building a network no machine can hold.
+  if (spec.nc < 1 || spec.nc > kMaxClasses) return makeError(name + ": nc must be in 1.." + std::to_string(kMaxClasses));
+  if (spec.reg_max < 1 || spec.reg_max > 64) return makeError(name + ": reg_max must be in 1..64");
+  if (!(spec.depth_multiple > 0 && spec.depth_multiple <= 4) || !(spec.width_multiple > 0 && spec.width_multiple <= 4))
+    return makeError(name + ": scale '" + spec.scale + "': depth and width multiples must be in (0, 4]");
+  if (spec.max_channels < 8 || spec.max_channels > 4096)
+    return makeError(name + ": scale '" + spec.scale + "': max_channels must be in 8..4096");
   return spec;
 }
 
@@ -494,6 +503,13 @@ void Yk6dNetImpl::build() {
   std::vector<int> ch;  // output channels of each layer
   const std::string where = spec.source.empty() ? spec.name : spec.source;
   auto fail = [&](size_t i, const std::string& what) { throw Failure(where + ": layer " + std::to_string(i) + ": " + what); };
+  if (rows.size() > 256) throw Failure(where + ": more than 256 layers");
+  // An integer argument within [lo, hi], or a one-line error naming the layer.
+  auto intArg = [&](size_t i, const YAML::Node& args, size_t k, int fallback, int lo, int hi, const char* what) {
+    const int v = args.size() > k ? args[k].as<int>() : fallback;
+    if (v < lo || v > hi) fail(i, std::string(what) + " must be in " + std::to_string(lo) + ".." + std::to_string(hi));
+    return v;
+  };
   for (size_t i = 0; i < rows.size(); ++i) {
     const YAML::Node& row = rows[i];
     if (!row.IsSequence() || row.size() != 4) fail(i, "expected [from, repeats, module, args]");
@@ -510,11 +526,13 @@ void Yk6dNetImpl::build() {
       if (f < 0 || f >= static_cast<int>(i)) fail(i, "bad 'from' index");
     }
     int n = row[1].as<int>();
+    if (n < 1 || n > 64) fail(i, "repeats must be in 1..64");
     if (n > 1) n = std::max(static_cast<int>(std::lround(n * spec.depth_multiple)), 1);
     li.repeats = n;
     li.module = row[2].as<std::string>();
     if (li.module.rfind("nn.", 0) == 0) li.module = li.module.substr(3);
     const YAML::Node args = row[3];
+    if (!args.IsSequence()) fail(i, "args must be a list");
     std::stringstream as;
     as << YAML::Dump(args);
     li.args = as.str();
@@ -524,31 +542,37 @@ void Yk6dNetImpl::build() {
     const bool big = spec.scale == "m" || spec.scale == "l" || spec.scale == "x";
     std::shared_ptr<LayerImpl> layer;
     int c2 = 0;
+    auto channels = [&]() { return width(intArg(i, args, 0, 0, 1, 1 << 16, "channels")); };
     if (li.module == "Conv") {
-      c2 = width(args[0].as<int>());
-      const int k = args.size() > 1 ? args[1].as<int>() : 1;
-      const int s = args.size() > 2 ? args[2].as<int>() : 1;
+      c2 = channels();
+      const int k = intArg(i, args, 1, 1, 1, 15, "kernel");
+      const int s = intArg(i, args, 2, 1, 1, 4, "stride");
       layer = std::make_shared<Wrap<Conv>>(Conv(c_in(0), c2, k, s));
     } else if (li.module == "C3k2") {
-      c2 = width(args[0].as<int>());
+      c2 = channels();
       bool c3k = args.size() > 1 ? args[1].as<bool>() : false;
       if (big) c3k = true;
       const double e = args.size() > 2 ? args[2].as<double>() : 0.5;
+      if (!(e > 0 && e <= 1) || static_cast<int>(c2 * e) < 2) fail(i, "expansion must be in (0, 1] and leave two channels");
       layer = std::make_shared<Wrap<C3k2>>(C3k2(c_in(0), c2, n, c3k, e));
     } else if (li.module == "SPPF") {
-      c2 = width(args[0].as<int>());
-      const int k = args.size() > 1 ? args[1].as<int>() : 5;
+      c2 = channels();
+      const int k = intArg(i, args, 1, 5, 1, 15, "kernel");
+      if (k % 2 == 0) fail(i, "SPPF kernel must be odd");
       layer = std::make_shared<Wrap<SPPF>>(SPPF(c_in(0), c2, k));
     } else if (li.module == "C2PSA") {
-      c2 = width(args[0].as<int>());
+      c2 = channels();
       layer = std::make_shared<Wrap<C2PSA>>(C2PSA(c_in(0), c2, n));
     } else if (li.module == "Upsample") {
       c2 = c_in(0);
-      layer = std::make_shared<UpsampleLayer>(args[1].as<double>());
+      const double scale = args.size() > 1 ? args[1].as<double>() : 0.0;
+      if (!(scale == 2 || scale == 4)) fail(i, "Upsample scale must be 2 or 4");
+      layer = std::make_shared<UpsampleLayer>(scale);
     } else if (li.module == "Concat") {
       c2 = 0;
       for (size_t k = 0; k < li.from.size(); ++k) c2 += c_in(static_cast<int>(k));
-      layer = std::make_shared<ConcatLayer>(args.size() > 0 ? args[0].as<int>() : 1);
+      if (intArg(i, args, 0, 1, 1, 1, "Concat dimension") != 1) fail(i, "Concat joins channels (dimension 1)");
+      layer = std::make_shared<ConcatLayer>(1);
     } else if (li.module == "Pose6D") {
       if (li.from.size() != 3) fail(i, "Pose6D takes three levels (P3, P4, P5)");
       std::vector<int> chs;

@@ -491,6 +491,7 @@ class Trainer {
       tm.backward += sw.lap();
       ++tm.steps;
       tm.images += cfg_.batch;
+      result.memory.sample(result.times.images + untimed.images);
       ++meta_.iteration;
       for (size_t i = 0; i < sums.size(); ++i) sums[i] += loss.parts[i];
       total_sum += lt / cfg_.batch;
@@ -561,7 +562,8 @@ class Trainer {
     std::string err;
     if (viz::readCsvSeries((run_ / "results.csv").string(), series, err)) {
       series.erase(std::remove_if(series.begin(), series.end(), [](const viz::Series& s) { return s.name == "time_s" || s.name == "lr"; }), series.end());
-      cv::imwrite((run_ / "results.png").string(), viz::plotGrid(series, 5));
+      std::vector<unsigned char> png;
+      if (cv::imencode(".png", viz::plotGrid(series, 5), png)) writeFileAtomic(run_ / "results.png", png.data(), png.size()).take();
     }
   }
 

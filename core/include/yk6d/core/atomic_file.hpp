@@ -44,4 +44,27 @@ inline Result<bool> writeTextAtomic(const std::filesystem::path& path, const std
   return writeFileAtomic(path, text.data(), text.size());
 }
 
+// For writers that need a file name (LibTorch archives, video): write(tmp) fills a unique temporary beside
+// `path` and returns Result<bool>; on success it is renamed into place, on failure (or a throw) removed.
+template <class WriteFn>
+Result<bool> writeAtomicWith(const std::filesystem::path& path, WriteFn&& write) {
+  const std::string tmp = atomicTempName(path);
+  Result<bool> r = makeError(path.string(), "not written");
+  try {
+    r = write(tmp);
+  } catch (...) {
+    std::remove(tmp.c_str());
+    throw;
+  }
+  if (!r) {
+    std::remove(tmp.c_str());
+    return r;
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    std::remove(tmp.c_str());
+    return makeError(path.string(), std::string("cannot rename into place (") + std::strerror(errno) + ")");
+  }
+  return true;
+}
+
 }  // namespace yk6d

@@ -62,7 +62,11 @@ struct ImageGt {
   double depth_scale = 1.0;        // mm per depth PNG unit
   std::string rgb_path, depth_path;
   std::vector<GtInstance> instances;
+  bool K_from_camera_json = false;  // no scene_camera.json entry: K is camera.json's (a fallback; say so when used)
 };
+
+// One warning line for images whose K came from camera.json, or "" when none did.
+std::string cameraFallbackWarning(const std::string& split_dir, const std::vector<ImageGt>& images);
 
 // ---------------------------------------------------------------------------------------------- writer
 
@@ -100,6 +104,10 @@ class Writer {
 Result<bool> writePlyMillimetres(const std::string& path, const model::Mesh& mesh_metres);
 
 // ---------------------------------------------------------------------------------------------- reader
+
+// A camera given on a command line: "fx,fy,cx,cy,width,height" (pixels) or the path of a BOP camera.json with
+// those keys.
+Result<geometry::PinholeCamera> parseCameraSpec(const std::string& spec);
 
 // Reads models_info.json (mm -> m).
 Result<std::map<int, ModelInfo>> readModelsInfo(const std::string& models_info_json);

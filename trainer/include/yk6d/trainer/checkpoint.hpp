@@ -12,7 +12,13 @@
 
 namespace yk6d::trainer {
 
+// The checkpoint layout this yk6d writes. Bump it when a change means an older yk6d would misread a new file;
+// a file with a higher format is refused with both versions named rather than loaded wrongly.
+constexpr int kCheckpointFormat = 1;
+
 struct CheckpointMeta {
+  int format = kCheckpointFormat;
+  std::string yk6d_version;  // the writer's; set when saved (checkpoints before 0.1.0 carry none)
   std::string model_name, model_yaml, scale;
   int nc = 1;
   bool keypoints = true;

@@ -44,6 +44,8 @@ Result<std::vector<std::vector<Detection>>> predictImages(LoadedNet& net, const 
 // Video files and cameras (OpenCV VideoCapture): a camera index ("0") or a file with a video extension
 // (.mp4 .avi .mov .mkv .webm .m4v .mpg .mpeg .wmv, any case).
 bool isVideoSource(const std::string& source);
+// A camera index: one or more digits ("0"), as VideoCapture(int) takes; anything else names a file.
+bool isCameraIndex(const std::string& source);
 
 struct StreamOptions {
   std::string video_out;         // annotated video ("" = none): .mp4 is written as mp4v, anything else as MJPG

@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "yk6d/core/memory.hpp"
 #include "yk6d/core/result.hpp"
 #include "yk6d/trainer/config.hpp"
 #include "yk6d/trainer/evaluate.hpp"
@@ -29,6 +30,7 @@ struct TrainResult {
     std::int64_t steps = 0, images = 0;
     double total() const { return data + targets + forward + loss + backward; }
   } times;
+  MemoryTrace memory;  // resident memory after 1000 training images and at the end (soak: bench train)
 };
 
 Result<TrainResult> train(const TrainConfig& cfg);

@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# docs/experiments.md, symmetric objects with today's demo recipe (three instances per image, ray-frame rotation):
+# canonical, canonical without sym_min, raw. mamadeira, demo budget, seed 0.
+set -u
+cd "$(dirname "$0")/../.."
+Y=build/app/yk6d
+D="distractors=[tetrapak,iphone,kalender,teddyBear,kitchenaid,desklamp,woodToy]"
+[ -f runs/exp/mama_test/test/scene_gt.json ] || [ -d runs/exp/mama_test/test ] || \
+  $Y generate --config configs/demo/generate.yaml --out runs/exp/mama_test --count 200 --seed 1000 split=test \
+    objects=[mamadeira] "$D" hsv_h=0 hsv_s=0 hsv_v=0 blur_prob=0 noise_std=0 > runs/exp/mama_test.log 2>&1
+run() {  # NAME OVERRIDES...
+  local n=$1; shift
+  /usr/bin/time -f "%e s" $Y train --config configs/demo/train.yaml gen.objects=[mamadeira] "gen.$D" time=0 "$@" \
+    project=runs/exp name=$n exist_ok=true > runs/exp/$n.log 2>&1
+  for p in head pnp; do
+    $Y eval --weights runs/exp/$n/weights/best.pt --data runs/exp/mama_test --project runs/exp --name eval_${n}_$p \
+      --pose $p --json runs/exp/eval_${n}_$p.json > runs/exp/eval_${n}_$p.txt 2>&1
+  done
+}
+run mama3_canonical sym_targets=canonical
+run mama3_canonical_nosymmin sym_targets=canonical sym_min=false
+run mama3_raw sym_targets=raw
+echo done > runs/exp/sym3.done
