@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # scripts/fuzz.sh SECONDS [TARGET...]: builds the libFuzzer targets (fuzz/) with clang, ASan and UBSan into
-# build-fuzz/ and runs each for SECONDS (default: all targets, one after another), seeded with the repo's own
-# files (configs, models, fuzz/seeds, tests/data/fuzz). Crashing inputs land in build-fuzz/crashes/TARGET/; each one
-# becomes a regression input in tests/data/fuzz/TARGET/ with its fix (ctest replays those). A summary with the
-# executions and crashes per target goes to build-fuzz/summary.txt.
+# build-fuzz/ and runs each for SECONDS (default: all targets, one after another; FUZZ_PARALLEL=2 runs two at a
+# time), seeded with the repo's own files (configs, models, fuzz/seeds, tests/data/fuzz). Crashing inputs land in
+# build-fuzz/crashes/TARGET/; each one becomes a regression input in tests/data/fuzz/TARGET/ with its fix (ctest
+# replays those). A summary with the executions and crashes per target goes to build-fuzz/summary.txt.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 secs=${1:?usage: scripts/fuzz.sh SECONDS [TARGET...]}
@@ -51,10 +51,11 @@ for t in "${all[@]}"; do [[ -d tests/data/fuzz/$t ]] && seed "$t" tests/data/fuz
 
 summary=$dir/summary.txt
 : > "$summary"
-status=0
-for t in "${targets[@]}"; do
+# One target per core at a time (FUZZ_PARALLEL, default 1): each target's line lands in the summary in order.
+parallel=${FUZZ_PARALLEL:-1}
+run_target() {  # TARGET: fuzz it, write its summary line to $dir/summary_TARGET.txt, return non-zero on a finding
+  local t=$1 log=$dir/fuzz_$1.log rc execs crashes
   mkdir -p "$dir/crashes/$t"
-  log=$dir/fuzz_$t.log
   echo "fuzz: $t for $secs s"
   set +e
   "$dir/fuzz/fuzz_$t" "$dir/corpus/$t" -max_total_time="$secs" -timeout=30 -rss_limit_mb=4096 -max_len=131072 \
@@ -63,8 +64,20 @@ for t in "${targets[@]}"; do
   set -e
   execs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' | tail -1)
   crashes=$(find "$dir/crashes/$t" -type f | wc -l)
-  line="$t: ${execs:-?} executions in $secs s, corpus $(find "$dir/corpus/$t" -type f | wc -l) inputs, $crashes crashing input(s), exit $rc"
-  echo "$line" | tee -a "$summary"
-  [[ $rc -eq 0 && $crashes -eq 0 ]] || status=1
+  echo "$t: ${execs:-?} executions in $secs s, corpus $(find "$dir/corpus/$t" -type f | wc -l) inputs, $crashes crashing input(s), exit $rc" \
+    > "$dir/summary_$t.txt"
+  [[ $rc -eq 0 && $crashes -eq 0 ]]
+}
+status=0
+pids=()
+for t in "${targets[@]}"; do
+  run_target "$t" &
+  pids+=($!)
+  if ((${#pids[@]} >= parallel)); then
+    wait "${pids[0]}" || status=1
+    pids=("${pids[@]:1}")
+  fi
 done
+for p in "${pids[@]}"; do wait "$p" || status=1; done
+for t in "${targets[@]}"; do cat "$dir/summary_$t.txt" | tee -a "$summary"; done
 exit $status

@@ -67,9 +67,13 @@ if ((sanitize)); then
   # libraries (tests/sanitizers/), whose leaks at exit are theirs.
   asan_dir=${ASAN_BUILD_DIR:-build-asan}
   if [[ ! -f $asan_dir/CMakeCache.txt ]]; then
-    cmake -S . -B "$asan_dir" -DCMAKE_BUILD_TYPE="${BUILD_TYPE:-Release}" -DYK6D_SANITIZE=address,undefined >/dev/null
+    # -O1: a third less compile time than -O3 on 2 cores; the tests' time is mostly in uninstrumented libraries.
+    cmake -S . -B "$asan_dir" -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_FLAGS_RELEASE="-O1 -DNDEBUG" \
+      -DYK6D_SANITIZE=address,undefined >/dev/null
   fi
+  SECONDS=0
   cmake --build "$asan_dir" -j "$jobs"
+  echo "setup: sanitizer build took ${SECONDS} s"
   supp=$PWD/tests/sanitizers
   # No container-overflow or ODR checks: libstdc++'s annotations exist only in instrumented code, so vectors passed
   # to and from LibTorch and OpenCV would read as overflows, and the static libraries inside libyk6d.so are also

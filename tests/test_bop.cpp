@@ -15,9 +15,12 @@
 #include <fstream>
 #include <functional>
 #include <iterator>
+#include <csignal>
+#include <thread>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include "yk6d/core/atomic_file.hpp"
 #include "yk6d/core/file_lock.hpp"
 #include "yk6d/generator/bop.hpp"
 #include "yk6d/generator/check_labels.hpp"
@@ -957,6 +960,76 @@ TEST(CheckLabelsCli, ExitCodes) {
   r = runCli("check-labels " + root.string() + " --split val");
   EXPECT_EQ(r.code, 2);
   EXPECT_EQ(r.err, "error: " + (root / "val").string() + ": no such folder\n");
+}
+
+// ---------------------------------------------------------------------------------------------- atomic writes
+
+namespace {
+size_t filesIn(const fs::path& dir) {
+  return static_cast<size_t>(std::distance(fs::directory_iterator(dir), fs::directory_iterator()));
+}
+}  // namespace
+
+TEST(AtomicFile, FailedOrThrowingWritersLeaveTheOldFileAndNoTemporary) {
+  const fs::path dir = fs::temp_directory_path() / ("yk6d_atomic_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const fs::path p = dir / "report.json";
+  ASSERT_TRUE(yk6d::writeTextAtomic(p, "old"));
+  ASSERT_TRUE(yk6d::writeTextAtomic(p, "new"));
+  EXPECT_EQ(slurp(p), "new");
+  EXPECT_EQ(filesIn(dir), 1u) << "no temporary stays behind after a success";
+
+  auto failed = yk6d::writeAtomicWith(p, [](const std::string& tmp) -> yk6d::Result<bool> {
+    std::ofstream(tmp) << "half";
+    return yk6d::makeError(tmp, "disk full");
+  });
+  EXPECT_FALSE(failed);
+  EXPECT_EQ(slurp(p), "new");
+  EXPECT_EQ(filesIn(dir), 1u);
+  EXPECT_THROW(yk6d::writeAtomicWith(p, [](const std::string& tmp) -> yk6d::Result<bool> {
+                 std::ofstream(tmp) << "half";
+                 throw std::runtime_error("serialiser threw");
+               }),
+               std::runtime_error);
+  EXPECT_EQ(slurp(p), "new");
+  EXPECT_EQ(filesIn(dir), 1u);
+
+  // A folder that does not exist: an error naming the target.
+  auto nowhere = yk6d::writeTextAtomic(dir / "missing" / "x.json", "x");
+  ASSERT_FALSE(nowhere);
+  EXPECT_NE(nowhere.error().find((dir / "missing" / "x.json").string()), std::string::npos) << nowhere.error();
+  fs::remove_all(dir);
+}
+
+TEST(AtomicFile, AWriterKilledMidWriteLeavesTheOldFileWhole) {
+  const fs::path dir = fs::temp_directory_path() / ("yk6d_atomic_kill_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const fs::path p = dir / "last.pt";
+  ASSERT_TRUE(yk6d::writeTextAtomic(p, "complete checkpoint"));
+  const pid_t child = ::fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    (void)yk6d::writeAtomicWith(p, [](const std::string& tmp) -> yk6d::Result<bool> {
+      std::ofstream f(tmp);
+      f << "half a chec" << std::flush;
+      ::raise(SIGKILL);
+      return true;
+    });
+    ::_exit(0);
+  }
+  int status = 0;
+  ::waitpid(child, &status, 0);
+  ASSERT_TRUE(WIFSIGNALED(status));
+  EXPECT_EQ(slurp(p), "complete checkpoint");
+  // Two processes (or threads) never share a temporary name.
+  std::string other_thread;
+  std::thread([&] { other_thread = yk6d::atomicTempName(p); }).join();
+  EXPECT_NE(yk6d::atomicTempName(p), other_thread);
+  EXPECT_NE(yk6d::atomicTempName(p).find(".tmp." + std::to_string(::getpid()) + "."), std::string::npos);
+  EXPECT_EQ(fs::path(yk6d::atomicTempName(p)).parent_path(), dir) << "beside the target, so rename is atomic";
+  fs::remove_all(dir);
 }
 
 // ---------------------------------------------------------------------------------------------- one writer per folder

@@ -1,6 +1,7 @@
 #include "validator.hpp"
 
 #include <algorithm>
+#include <limits>
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -119,15 +120,25 @@ Result<EvalReport> Validator::run(Yk6dNet& net, const torch::Device& device, con
       for (auto& g : groundTruth(*ptrs[j], objects_, std::max(opts_.visib_min, opts_.calib_visib))) gts_calib.push_back(g);
       for (auto& g : groundTruth(*ptrs[j], objects_, /*visib_min=*/0.0)) gts_any_visib.push_back(g);
       images.emplace_back(ptrs[j]->scene_id, ptrs[j]->im_id);
-      // The keypoint head's own error: the best detection of the object against its canonical keypoints.
+      // The keypoint head's own error against each instance's canonical keypoints, from the detection of its
+      // object whose centre keypoint is nearest (an image may hold several instances of one object).
       for (const auto& inst : ptrs[j]->instances) {
         const int c = objects_.classOf(inst.obj_id);
         if (c < 0 || inst.visib_fract < opts_.visib_min) continue;
-        const auto det = std::find_if(dets[j].begin(), dets[j].end(), [c](const Detection& d) { return d.cls == c; });
-        if (det == dets[j].end()) continue;
         BatchOptions canon = bo;
         canon.sym_canonical = true;
         const InstanceTarget t = instanceTarget(*ptrs[j], inst, objects_.objects[static_cast<size_t>(c)], canon);
+        const Eigen::Vector2d centre = t.keypoints[geometry::kCentreKeypoint].uv;
+        const Detection* det = nullptr;
+        double nearest = std::numeric_limits<double>::infinity();
+        for (const auto& d : dets[j]) {
+          const double dist = (d.keypoints[geometry::kCentreKeypoint].head<2>() - centre).norm();
+          if (d.cls == c && dist < nearest) {
+            nearest = dist;
+            det = &d;
+          }
+        }
+        if (!det) continue;
         double sum = 0;
         int inside = 0;
         for (size_t q = 0; q < geometry::kNumKeypoints; ++q) {
