@@ -9,6 +9,10 @@ set(yk6d_fuzz_libs_bop_json yk6d_generator)
 set(yk6d_fuzz_libs_results_csv yk6d_eval)
 set(yk6d_fuzz_libs_camera_spec yk6d_generator)
 set(yk6d_fuzz_libs_obj_model yk6d_model)
+set(yk6d_fuzz_repo_seeds_generator_config ${PROJECT_SOURCE_DIR}/configs/generate.yaml ${PROJECT_SOURCE_DIR}/configs/demo/generate.yaml)
+set(yk6d_fuzz_repo_seeds_train_config ${PROJECT_SOURCE_DIR}/configs/train.yaml ${PROJECT_SOURCE_DIR}/configs/demo/train.yaml)
+set(yk6d_fuzz_repo_seeds_model_yaml ${PROJECT_SOURCE_DIR}/configs/models/yk6d11.yaml)
+set(YK6D_FUZZ_SMOKE_MUTANTS 300 CACHE STRING "Seeded mutants of each input that the fuzz_replay_* tests run")
 
 foreach(t ${yk6d_fuzz_targets})
   if(YK6D_FUZZ)
@@ -19,7 +23,10 @@ foreach(t ${yk6d_fuzz_targets})
   endif()
   target_link_libraries(fuzz_${t} PRIVATE ${yk6d_fuzz_libs_${t}} yk6d_core yk6d_warnings)
   if(NOT YK6D_FUZZ AND YK6D_BUILD_TESTS)
-    add_test(NAME fuzz_replay_${t} COMMAND fuzz_${t} ${CMAKE_CURRENT_SOURCE_DIR}/seeds/${t} ${PROJECT_SOURCE_DIR}/tests/data/fuzz/${t})
+    # The seeds, the repo's own files of that kind, every crasher found so far, and a few hundred seeded mutants
+    # of each (a search of a few seconds that needs no clang: fuzz/replay_main.cpp).
+    add_test(NAME fuzz_replay_${t} COMMAND fuzz_${t} --mutate ${YK6D_FUZZ_SMOKE_MUTANTS} ${CMAKE_CURRENT_SOURCE_DIR}/seeds/${t}
+                                           ${yk6d_fuzz_repo_seeds_${t}} ${PROJECT_SOURCE_DIR}/tests/data/fuzz/${t})
     set_tests_properties(fuzz_replay_${t} PROPERTIES LABELS "unit;fuzz" TIMEOUT 300)
   endif()
 endforeach()

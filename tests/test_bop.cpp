@@ -369,7 +369,7 @@ class BopEnvironment : public ::testing::Environment {
 };
 const auto* const kEnv = ::testing::AddGlobalTestEnvironment(new BopEnvironment);
 
-std::string oneLine(const std::string& s) { return s.find('\n') == std::string::npos ? "one line" : "several lines: " + s; }
+std::string lineCount(const std::string& s) { return s.find('\n') == std::string::npos ? "one line" : "several lines: " + s; }
 
 }  // namespace
 
@@ -571,7 +571,7 @@ TEST(BopReader, BadInputNamesTheFileAndTheProblem) {
     ASSERT_FALSE(err.empty()) << "no error";
     EXPECT_NE(err.find((bad.scene / c.file).string()), std::string::npos) << err;
     EXPECT_NE(err.find(c.needle), std::string::npos) << err;
-    EXPECT_EQ(oneLine(err), "one line");
+    EXPECT_EQ(lineCount(err), "one line");
   }
   // The good instance itself reads (so each case above fails for its own reason), in metres.
   const BadScene good(gt_ok);
@@ -893,7 +893,7 @@ TEST(CheckLabels, BadInputIsAnError) {
   r = generator::checkLabels(dir.string());
   ASSERT_FALSE(r);
   EXPECT_NE(r.error().find("obj_000002.ply"), std::string::npos) << r.error();
-  EXPECT_EQ(oneLine(r.error()), "one line");
+  EXPECT_EQ(lineCount(r.error()), "one line");
 }
 
 // ---------------------------------------------------------------------------------------------- CLI
@@ -960,6 +960,17 @@ TEST(CheckLabelsCli, ExitCodes) {
   r = runCli("check-labels " + root.string() + " --split val");
   EXPECT_EQ(r.code, 2);
   EXPECT_EQ(r.err, "error: " + (root / "val").string() + ": no such folder\n");
+}
+
+TEST(Errors, ControlCharactersInQuotedInputStayOnOneLine) {
+  // A key, a value or a parser's complaint may carry a newline; an error is still one line (fuzz_*_config found it).
+  EXPECT_EQ(makeError("scene\n1.json", "unknown key 'a\r\nb\tc'").message, "scene 1.json: unknown key 'a  b c'");
+  EXPECT_STREQ(Failure("line one\nline two").what(), "line one line two");
+  Result<int> r = Error{"bad\x7f\x01" "byte"};
+  EXPECT_EQ(r.error(), "bad  byte");
+  EXPECT_EQ(clipped(std::string(200, 'k')).size(), 80u);
+  EXPECT_EQ(clipped(std::string(200, 'k')).substr(77), "...");
+  EXPECT_EQ(clipped("short"), "short");
 }
 
 // ---------------------------------------------------------------------------------------------- atomic writes

@@ -733,6 +733,30 @@ TEST(BadFiles, ObjTextureMissingOrCorrupt) {
   }
 }
 
+TEST(BadFiles, MtlStatementBeforeAnyNewmtl) {
+  // assimp 5.2 dereferences a null material here (found by fuzz_obj_model): each statement kind that it reads
+  // into the current material, placed before the first newmtl, is an error naming the MTL and its line.
+  TempDir dir;
+  for (const std::string stmt : {"map_Kd tex.png", "Kd 1 0 0", "d 0.5", "Ns 10", "illum 2", "bump b.png", "Tr 0.1"}) {
+    SCOPED_TRACE(stmt);
+    const std::string mtl = dir.write("early.mtl", "# exported\n\n" + stmt + "\nnewmtl m\nKd 1 1 1\n");
+    const std::string p = dir.write("early.obj", objCube("early.mtl", "m"));
+    const auto r = loadNoThrow(p);
+    expectCleanError(r, mtl);
+    if (!r.ok()) {
+      const std::string word = stmt.substr(0, stmt.find(' '));
+      EXPECT_NE(r.error().find("line 3: '" + word + "' comes before any 'newmtl'"), std::string::npos) << r.error();
+    }
+  }
+  // Comments, blank lines and a byte-order mark before newmtl are fine; so is an MTL the OBJ does not name.
+  dir.write("fine.mtl", "\xEF\xBB\xBF# exported\n  \n\tnewmtl m\nKd 1 1 1\n");
+  const auto ok = m::loadModel(dir.write("fine.obj", objCube("fine.mtl", "m")));
+  EXPECT_TRUE(ok.ok()) << ok.error();
+  dir.write("unused.mtl", "Kd 1 0 0\n");
+  const auto unused = m::loadModel(dir.write("other.obj", objCube("fine.mtl", "m")));
+  EXPECT_TRUE(unused.ok()) << unused.error();
+}
+
 TEST(BadFiles, GltfStructuralErrors) {
   TempDir dir;
   const std::string uri = "data:application/octet-stream;base64," + base64(cubeBuffer());

@@ -251,13 +251,8 @@ std::string Reader::modelsDir() const { return (fs::path(split_dir_).parent_path
 
 namespace {
 
-// The argument as an error quotes it: one line (control characters shown as spaces), at most 80 characters.
-std::string quotedArg(const std::string& s) {
-  std::string q = s.size() > 80 ? s.substr(0, 77) + "..." : s;
-  for (char& c : q)
-    if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) c = ' ';
-  return "--camera '" + q + "'";
-}
+// The argument as an error quotes it: at most 80 characters (Error makes it one line).
+std::string quotedArg(const std::string& s) { return "--camera '" + clipped(s) + "'"; }
 
 }  // namespace
 

@@ -87,7 +87,7 @@ Result<bool> apply(GeneratorConfig& c, const YAML::Node& root, const std::string
   for (const auto& kv : root) {
     const std::string key = kv.first.as<std::string>();
     auto it = table.find(key);
-    if (it == table.end()) return makeError(where, "unknown key '" + key + "'");
+    if (it == table.end()) return makeError(where, "unknown key '" + clipped(key) + "'");
     try {
       it->second.set(kv.second);
     } catch (const YAML::Exception& e) {

@@ -4,8 +4,13 @@
 #include <assimp/postprocess.h>
 #include <assimp/scene.h>
 
+#include <algorithm>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <map>
+#include <string>
+#include <vector>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -56,9 +61,75 @@ Eigen::Vector3f colorOr(const aiMaterial* mat, const char* key, unsigned type, u
   return def;
 }
 
+// Splits text into lines as assimp's OBJ and MTL readers do: at '\n', '\r', '\f' and NUL.
+std::vector<std::string> assimpLines(const std::string& text) {
+  std::vector<std::string> lines(1);
+  for (const char ch : text) {
+    if (ch == '\n' || ch == '\r' || ch == '\f' || ch == '\0') lines.emplace_back();
+    else lines.back().push_back(ch);
+  }
+  return lines;
+}
+
+std::string trimmed(const std::string& s) {
+  const size_t b = s.find_first_not_of(" \t\v");
+  if (b == std::string::npos) return {};
+  return s.substr(b, s.find_last_not_of(" \t\v") - b + 1);
+}
+
+bool readText(const fs::path& p, std::string& out) {
+  std::ifstream in(p, std::ios::binary);
+  if (!in) return false;
+  out.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  return true;
+}
+
+// assimp 5.2 (Debian 12) dereferences a null material for any MTL statement before the first newmtl
+// (oss-fuzz 24688, 52900; found here by fuzz_obj_model). Such a file is refused, naming its line, before assimp
+// reads it. The MTLs checked are those assimp opens: each mtllib (relative to the OBJ), else NAME.mtl beside it.
+Result<bool> checkMaterialLibraries(const fs::path& obj_path) {
+  std::string obj;
+  if (!readText(obj_path, obj)) return true;  // assimp reports it
+  std::vector<fs::path> libs;
+  for (const std::string& raw : assimpLines(obj)) {
+    const std::string line = trimmed(raw);
+    if (line.rfind("mtllib", 0) != 0 || line.size() < 7 || (line[6] != ' ' && line[6] != '\t')) continue;
+    const std::string name = trimmed(line.substr(6));
+    if (name.empty()) continue;
+    std::error_code ec;
+    fs::path lib = obj_path.parent_path() / name;
+    if (!fs::is_regular_file(lib, ec)) lib = fs::path(obj_path).replace_extension(".mtl");
+    if (fs::is_regular_file(lib, ec)) libs.push_back(lib);
+  }
+  for (const fs::path& lib : libs) {
+    std::string mtl;
+    if (!readText(lib, mtl)) continue;
+    if (mtl.rfind("\xEF\xBB\xBF", 0) == 0) mtl.erase(0, 3);  // a UTF-8 byte-order mark
+    const std::vector<std::string> lines = assimpLines(mtl);
+    for (size_t i = 0; i < lines.size(); ++i) {
+      const std::string line = trimmed(lines[i]);
+      if (line.empty() || line[0] == '#') continue;
+      if (line.rfind("newmtl", 0) == 0) break;
+      std::string word = line.substr(0, line.find_first_of(" \t"));
+      if (word.size() > 32) word = word.substr(0, 32) + "...";
+      for (char& ch : word)
+        if (static_cast<unsigned char>(ch) < 0x20 || static_cast<unsigned char>(ch) >= 0x7f) ch = '?';
+      return makeError(lib.string(), "line " + std::to_string(i + 1) + ": '" + word +
+                                         "' comes before any 'newmtl' (a material statement needs a material)");
+    }
+  }
+  return true;
+}
+
 }  // namespace
 
 Result<Model> loadAssimp(const std::string& path, const LoadOptions& opts) {
+  std::string ext = fs::path(path).extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char ch) { return std::tolower(ch); });
+  if (ext == ".obj") {
+    auto mtl_ok = checkMaterialLibraries(path);
+    if (!mtl_ok) return makeError(mtl_ok.error());
+  }
   Assimp::Importer importer;
   importer.SetPropertyInteger(AI_CONFIG_PP_SBP_REMOVE, aiPrimitiveType_LINE | aiPrimitiveType_POINT);
   importer.SetPropertyFloat(AI_CONFIG_PP_GSN_MAX_SMOOTHING_ANGLE, 60.0f);  // keep hard edges hard

@@ -221,11 +221,11 @@ Result<bool> mergeYaml(TrainConfig& cfg, const std::string& text, const std::str
     for (const auto& kv : root) {
       const std::string key = kv.first.as<std::string>();
       Field* fld = find(table, key);
-      if (!fld) return makeError(where + ": unknown key '" + key + "' (see configs/train.yaml)");
+      if (!fld) return makeError(where + ": unknown key '" + clipped(key) + "' (see configs/train.yaml)");
       try {
         fld->set(kv.second);
       } catch (const BadValue& e) {
-        return makeError(where + ": " + key + ": " + e.what());
+        return makeError(where + ": " + clipped(key) + ": " + e.what());
       }
     }
   } catch (const YAML::Exception& e) {
@@ -236,7 +236,7 @@ Result<bool> mergeYaml(TrainConfig& cfg, const std::string& text, const std::str
 
 Result<bool> applyOverride(TrainConfig& cfg, const std::string& o, bool resume) {
   const auto eq = o.find('=');
-  if (eq == std::string::npos || eq == 0) return makeError("override '" + o + "': expected key=value");
+  if (eq == std::string::npos || eq == 0) return makeError("override '" + clipped(o) + "': expected key=value");
   const std::string key = o.substr(0, eq), value = o.substr(eq + 1);
   if (resume && key != "epochs" && key != "time") return makeError("--resume: only epochs= and time= may change (got '" + o + "')");
   if (key.rfind("gen.", 0) == 0) {
@@ -245,13 +245,13 @@ Result<bool> applyOverride(TrainConfig& cfg, const std::string& o, bool resume) 
   }
   auto table = fields(cfg);
   Field* fld = key == "gen" ? nullptr : find(table, key);
-  if (!fld) return makeError("override '" + o + "': unknown key '" + key + "' (see configs/train.yaml)");
+  if (!fld) return makeError("override '" + clipped(o) + "': unknown key '" + clipped(key) + "' (see configs/train.yaml)");
   try {
     fld->set(value.empty() ? YAML::Node() : YAML::Node(value));
   } catch (const BadValue& e) {
-    return makeError("override '" + o + "': " + e.what());
+    return makeError("override '" + clipped(o) + "': " + e.what());
   } catch (const YAML::Exception& e) {
-    return makeError("override '" + o + "': " + e.what());
+    return makeError("override '" + clipped(o) + "': " + e.what());
   }
   return true;
 }

@@ -9,14 +9,28 @@
 
 namespace yk6d {
 
+// Messages quote what the user wrote (keys, values, paths, a parser's complaint about a byte): a newline or other
+// control character in it would break the one-line rule, so each is shown as a space.
+inline std::string oneLine(std::string s) {
+  for (char& c : s)
+    if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) c = ' ';
+  return s;
+}
+
+// At most `max` characters of user text for a message, with "..." when cut (a key can be a whole file).
+inline std::string clipped(const std::string& s, size_t max = 80) {
+  return s.size() > max ? s.substr(0, max - 3) + "..." : s;
+}
+
 struct Error {
+  Error(std::string msg) : message(oneLine(std::move(msg))) {}  // NOLINT(google-explicit-constructor)
   std::string message;  // one line: "<file or thing>: <problem>"
 };
 
 // Thrown where a Result cannot be returned (constructors, deep call chains); caught at the CLI boundary.
 class Failure : public std::runtime_error {
  public:
-  explicit Failure(const std::string& msg) : std::runtime_error(msg) {}
+  explicit Failure(const std::string& msg) : std::runtime_error(oneLine(msg)) {}
 };
 
 template <typename T>
