@@ -81,5 +81,7 @@ if ((sanitize)); then
   export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1:detect_odr_violation=0:detect_container_overflow=0}
   export LSAN_OPTIONS=${LSAN_OPTIONS:-suppressions=$supp/lsan.supp:print_suppressions=0}
   export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1:suppressions=$supp/ubsan.supp}
-  ctest --test-dir "$asan_dir" -L unit --output-on-failure -j "$jobs"
+  # Left out: the two overfit runs (hundreds of LibTorch steps, 9 minutes each under ASan, where every tensor
+  # allocation goes through its allocator). The other training tests run the same code paths for a few steps.
+  ctest --test-dir "$asan_dir" -L unit -E '^test_trainer\.Train\.Overfits' --output-on-failure -j "$jobs"
 fi

@@ -766,7 +766,12 @@ TEST(BadFiles, GltfStructuralErrors) {
     const std::uint16_t bad = 99;
     std::memcpy(&buf[96], &bad, 2);
     const std::string p = dir.write("badindex.gltf", cubeGltf("data:application/octet-stream;base64," + base64(buf), true).dump());
-    expectCleanError(loadNoThrow(p), p);
+    const auto r = loadNoThrow(p);
+    expectCleanError(r, p);
+    // Refused before anything reads vertex 99 (normals are computed from the indices; ASan saw the overrun).
+    if (!r.ok()) {
+      EXPECT_NE(r.error().find("index 99 beyond its primitive's"), std::string::npos) << r.error();
+    }
   }
   {  // accessor reaching past the end of its buffer
     SCOPED_TRACE("accessor reaching past the end of its buffer");

@@ -183,8 +183,14 @@ Result<Model> loadGltf(const std::string& path, const LoadOptions& opts, FileMet
         if (prim.indices >= 0) {
           if (!accessorValid(g, prim.indices)) return makeError(path, "invalid index accessor");
           const auto& ia = g.accessors[prim.indices];
-          for (size_t k = 0; k < ia.count; ++k)
-            mesh.indices.push_back(base + readIndex(g, ia, k));
+          for (size_t k = 0; k < ia.count; ++k) {
+            const std::uint32_t idx = readIndex(g, ia, k);
+            // Checked here, before normals are computed from them (ASan found the read past the vertices).
+            if (idx >= pos.count)
+              return makeError(path, "index " + std::to_string(idx) + " beyond its primitive's " + std::to_string(pos.count) +
+                                         " vertices");
+            mesh.indices.push_back(base + idx);
+          }
         } else {
           for (size_t k = 0; k < pos.count; ++k) mesh.indices.push_back(base + static_cast<std::uint32_t>(k));
         }

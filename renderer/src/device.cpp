@@ -1,9 +1,14 @@
 #include "device.hpp"
 
+#include <dlfcn.h>
+#include <link.h>
+
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <set>
+#include <string>
 #include <vector>
 
 #include "device_selector.hpp"
@@ -24,6 +29,40 @@ VKAPI_ATTR VkBool32 VKAPI_CALL debugCallback(VkDebugUtilsMessageSeverityFlagBits
     std::fprintf(stderr, "vulkan validation: %s\n", data->pMessage);
   }
   return VK_FALSE;
+}
+
+// The shared objects mapped into this process, by path.
+std::set<std::string> loadedLibraries() {
+  std::set<std::string> names;
+  dl_iterate_phdr(
+      [](dl_phdr_info* info, size_t, void* out) -> int {
+        if (info->dlpi_name && *info->dlpi_name) static_cast<std::set<std::string>*>(out)->insert(info->dlpi_name);
+        return 0;
+      },
+      &names);
+  return names;
+}
+
+#if defined(__SANITIZE_ADDRESS__)
+constexpr bool kAddressSanitizer = true;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+constexpr bool kAddressSanitizer = true;
+#else
+constexpr bool kAddressSanitizer = false;
+#endif
+#else
+constexpr bool kAddressSanitizer = false;
+#endif
+
+// Sanitizer builds only: the Vulkan loader unloads the driver and layers at vkDestroyInstance, and what they keep
+// until exit then reads in LeakSanitizer as "<unknown module>", which no suppression can name. The libraries that
+// vkCreateInstance brought in are marked RTLD_NODELETE, so they stay mapped and tests/sanitizers/lsan.supp names
+// them. Normal builds leave the loader alone.
+void keepDriverLibrariesMapped(const std::set<std::string>& before) {
+  if (!kAddressSanitizer) return;
+  for (const std::string& name : loadedLibraries())
+    if (!before.count(name)) (void)dlopen(name.c_str(), RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE);
 }
 
 std::string deviceTypeName(VkPhysicalDeviceType t) {
@@ -87,7 +126,9 @@ VulkanInstance createInstance(bool validation, std::atomic<int>* message_count, 
   ci.enabledExtensionCount = static_cast<std::uint32_t>(exts.size());
   ci.ppEnabledExtensionNames = exts.data();
   VulkanInstance out;
+  const std::set<std::string> libraries_before = kAddressSanitizer ? loadedLibraries() : std::set<std::string>{};
   const VkResult r = vkCreateInstance(&ci, nullptr, &out.instance);
+  keepDriverLibrariesMapped(libraries_before);
   if (r == VK_ERROR_INCOMPATIBLE_DRIVER || r == VK_ERROR_INITIALIZATION_FAILED)
     throw VkFailure("Vulkan: no usable driver (install mesa-vulkan-drivers for the CPU driver lavapipe)");
   check(r, "vkCreateInstance");

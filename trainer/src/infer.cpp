@@ -416,7 +416,9 @@ Result<std::int64_t> predictStream(LoadedNet& net, const std::string& source, co
   {
     // OpenCV logs every backend it tries on a bad file; the one-line error below says it.
     const auto level = cv::utils::logging::setLogLevel(cv::utils::logging::LOG_LEVEL_SILENT);
-    if (is_camera) cap.open(std::stoi(source));
+    // A camera index is /dev/videoN through V4L2, as Linux cameras are: CAP_ANY would also probe gphoto2 and
+    // FireWire over libusb, slowly, and those backends leak what they allocate when no camera is there.
+    if (is_camera) cap.open(std::stoi(source), cv::CAP_V4L2);
     else cap.open(source, cv::CAP_FFMPEG);
     cv::utils::logging::setLogLevel(level);
   }
