@@ -58,6 +58,9 @@ lockrun=(--out "$TMP/lock" --count 600 width=160 height=120 fx=150 fy=150 cx=80 
 "$YK6D" generate "${lockrun[@]}" >/dev/null 2>&1 &
 first=$!
 for _ in $(seq 200); do [[ -f $TMP/lock/.yk6d_generate.lock ]] && break; sleep 0.05; done
+# Stopped while it holds the lock, so a loaded machine cannot let it finish before the checks below.
+kill -STOP "$first" 2>/dev/null
+[[ -f $TMP/lock/.yk6d_generate.lock ]] || { echo "FAIL: the first run ended before it could be checked" >&2; failures=$((failures + 1)); }
 expect_error "second writer" "lock: in use by pid $first on .* \\(yk6d generate --shard 0/1\\)" generate "${lockrun[@]}"
 expect_error "shard beside a whole run" "in use by pid $first" generate "${lockrun[@]}" --shard 1/2
 kill -9 "$first" 2>/dev/null
