@@ -54,11 +54,13 @@ summary=$dir/summary.txt
 # One target per core at a time (FUZZ_PARALLEL, default 1): each target's line lands in the summary in order.
 parallel=${FUZZ_PARALLEL:-1}
 run_target() {  # TARGET: fuzz it, write its summary line to $dir/summary_TARGET.txt, return non-zero on a finding
-  local t=$1 log=$dir/fuzz_$1.log rc execs crashes
+  local t=$1 log=$dir/fuzz_$1.log rc execs crashes max_len=131072
+  # The bundled OBJ seeds are megabytes: at full length obj_model runs at about 10 inputs/s.
+  [[ $t == obj_model ]] && max_len=16384
   mkdir -p "$dir/crashes/$t"
   echo "fuzz: $t for $secs s"
   set +e
-  "$dir/fuzz/fuzz_$t" "$dir/corpus/$t" -max_total_time="$secs" -timeout=30 -rss_limit_mb=4096 -max_len=131072 \
+  "$dir/fuzz/fuzz_$t" "$dir/corpus/$t" -max_total_time="$secs" -timeout=30 -rss_limit_mb=4096 -max_len="$max_len" \
     -artifact_prefix="$dir/crashes/$t/" -print_final_stats=1 > "$log" 2>&1
   rc=$?
   set -e
