@@ -474,13 +474,12 @@ void registerPredict(CLI::App& app) {
     }
     trainer::setTorchThreads(0);
     trainer::LoadedNet ln = trainer::loadNet(o->weights, o->model).take();
-    trainer::runInputSize(ln, o->imgsz).take();  // before any video is opened
     trainer::InferOptions io;
+    io.imgsz = trainer::runInputSize(ln, o->imgsz).take();  // checked before any video is opened
     io.decode.conf = trainer::runScoreThreshold(ln.meta, o->conf);
     std::fprintf(stderr, "predict: detections from score %.4g%s\n", io.decode.conf,
                  o->conf >= 0 ? "" : ln.meta.score_threshold >= 0 ? " (the checkpoint's calibrated threshold)" : " (the checkpoint has no calibrated threshold)");
     io.decode.pose = trainer::parsePoseSource(o->pose).take();
-    io.imgsz = o->imgsz;
     io.overlay_dir = trainer::newRunDir(o->project, o->name);
     std::vector<trainer::PoseEstimate> rows;  // --save-csv
     auto addRows = [&](int scene_id, std::int64_t im_id, const std::vector<trainer::Detection>& dets, double secs) {

@@ -885,6 +885,33 @@ TEST(Network, ModelYamlOutOfBoundsIsAnError) {
   }
 }
 
+// rot_ch widens only the rotation branch: its three convolutions per level (3x3 + BN, 3x3 + BN, 1x1 + bias),
+// counted by hand for scale n's levels of 64, 128 and 256 channels.
+TEST(Network, RotationBranchWidthFromTheModelYaml) {
+  std::ifstream in(std::string(YK6D_ASSETS_DIR) + "/../configs/models/yk6d11.yaml");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  const std::string yaml = ss.str();
+  const size_t at = yaml.find("rot_ch: 0");
+  ASSERT_NE(at, std::string::npos);
+  auto with = [&](int c) { return std::string(yaml).replace(at, 9, "rot_ch: " + std::to_string(c)); };
+  const ModelSpec auto_spec = parseModelSpec(yaml, "yk6d11", "n", 1).take();
+  const ModelSpec wide_spec = parseModelSpec(with(64), "yk6d11", "n", 1).take();
+  EXPECT_EQ(auto_spec.rot_ch, 0);
+  EXPECT_EQ(wide_spec.rot_ch, 64);
+  auto branch = [](std::int64_t x, std::int64_t c) { return x * c * 9 + 2 * c + c * c * 9 + 2 * c + c * 9 + 9; };
+  std::int64_t expected = 0;
+  for (std::int64_t x : {64, 128, 256}) expected += branch(x, 64) - branch(x, 16);  // auto: max(64 / 4, 9) = 16
+  Yk6dNet narrow(auto_spec), wide(wide_spec);
+  EXPECT_EQ(summarize(wide, 64).parameters - summarize(narrow, 64).parameters, expected);
+  EXPECT_EQ(wide->forward(torch::zeros({1, 3, 64, 64})).rot.size(2), 9);
+  for (int bad : {-1, 1025}) {
+    auto r = parseModelSpec(with(bad), "yk6d11", "n", 1);
+    ASSERT_FALSE(r.ok()) << bad;
+    EXPECT_NE(r.error().find("rot_ch must be in 0..1024"), std::string::npos) << r.error();
+  }
+}
+
 TEST(Train, WeightsThatDoNotMatchTheConfigAreAnError) {
   const fs::path dir = tempDir("mismatch");
   const auto r = train(smallConfig(dir, {"epochs=1", "epoch_images=4", "name=m"})).take();

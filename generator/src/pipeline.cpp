@@ -31,6 +31,11 @@ Result<bool> runPipeline(Generator& g, const std::vector<std::int64_t>& indices,
     }
     if (first && on_error) on_error(e);
   };
+  // Images are made on the render threads and freed on the workers (or the stream's consumer), so glibc keeps
+  // their pages in the freeing thread's arena; handing them back now and then keeps a long run's RSS flat
+  // (docs/hardening.md, "Soak"). A trim costs a few ms.
+  constexpr std::int64_t kTrimEvery = 2048;  // images handed to the sink
+  std::atomic<std::int64_t> sunk{0};
   std::vector<std::thread> pool;
   for (int w = 0; w < workers; ++w) {
     pool.emplace_back([&]() {
@@ -47,6 +52,7 @@ Result<bool> runPipeline(Generator& g, const std::vector<std::int64_t>& indices,
         try {
           auto r = sink(g.finish(std::move(item)));
           if (!r) fail(r.error());
+          if (++sunk % kTrimEvery == 0) releaseFreeHeap();
         } catch (const std::exception& e) {
           fail(e.what());
         }
@@ -160,11 +166,6 @@ std::optional<Sample> Stream::next() {
   ready_.erase(next_);
   ++next_;
   cv_.notify_all();
-  constexpr std::int64_t kTrimEvery = 2048;  // images; a trim costs a few ms
-  if ((next_ - first_) % kTrimEvery == 0) {
-    lock.unlock();
-    releaseFreeHeap();
-  }
   return s;
 }
 

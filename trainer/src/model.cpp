@@ -325,11 +325,11 @@ class UpsampleLayer : public LayerImpl {
 // The 6D head: per level a box branch (4 reg_max), a class branch (nc), rotation (9), depth (1) and keypoints (27).
 class Pose6DHead : public LayerImpl {
  public:
-  Pose6DHead(int nc, int reg_max, bool keypoints, const std::vector<int>& ch) : kp_(keypoints) {
+  Pose6DHead(int nc, int reg_max, bool keypoints, int rot_ch, const std::vector<int>& ch) : kp_(keypoints) {
     const int c2 = std::max({16, ch[0] / 4, reg_max * 4});
     const int c3 = std::max(ch[0], std::min(nc, 100));
     const int c_kp = std::max(ch[0] / 4, 27);
-    const int c_rot = std::max(ch[0] / 4, 9);
+    const int c_rot = rot_ch > 0 ? rot_ch : std::max(ch[0] / 4, 9);
     const int c_depth = std::max(ch[0] / 4, 1);
     for (size_t l = 0; l < ch.size(); ++l) {
       const int x = ch[l];
@@ -426,6 +426,7 @@ Result<ModelSpec> parseModelSpec(const std::string& yaml_text, const std::string
     spec.keypoints = root["kpt"] ? root["kpt"].as<bool>() : true;
     if (keypoints >= 0) spec.keypoints = keypoints != 0;
     spec.reg_max = root["reg_max"] ? root["reg_max"].as<int>() : 16;
+    spec.rot_ch = root["rot_ch"] ? root["rot_ch"].as<int>() : 0;
     std::string scale = scale_in;
     const YAML::Node scales = root["scales"];
     if (scales) {
@@ -445,6 +446,7 @@ Result<ModelSpec> parseModelSpec(const std::string& yaml_text, const std::string
   // Bounds that keep a typo from building a network no machine can hold.
   if (spec.nc < 1 || spec.nc > kMaxClasses) return makeError(name + ": nc must be in 1.." + std::to_string(kMaxClasses));
   if (spec.reg_max < 1 || spec.reg_max > 64) return makeError(name + ": reg_max must be in 1..64");
+  if (spec.rot_ch < 0 || spec.rot_ch > 1024) return makeError(name + ": rot_ch must be in 0..1024 (0 = automatic)");
   if (!(spec.depth_multiple > 0 && spec.depth_multiple <= 4) || !(spec.width_multiple > 0 && spec.width_multiple <= 4))
     return makeError(name + ": scale '" + spec.scale + "': depth and width multiples must be in (0, 4]");
   if (spec.max_channels < 8 || spec.max_channels > 4096)
@@ -577,7 +579,7 @@ void Yk6dNetImpl::build() {
       if (li.from.size() != 3) fail(i, "Pose6D takes three levels (P3, P4, P5)");
       std::vector<int> chs;
       for (int k = 0; k < 3; ++k) chs.push_back(c_in(k));
-      layer = std::make_shared<Pose6DHead>(spec.nc, spec.reg_max, spec.keypoints, chs);
+      layer = std::make_shared<Pose6DHead>(spec.nc, spec.reg_max, spec.keypoints, spec.rot_ch, chs);
       if (i + 1 != rows.size()) fail(i, "Pose6D must be the last layer");
     } else {
       fail(i, "unknown module '" + li.module + "'");

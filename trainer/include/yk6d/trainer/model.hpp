@@ -29,6 +29,7 @@ struct ModelSpec {
   int nc = 1;                // classes
   bool keypoints = true;     // keypoint head on
   int reg_max = 16;          // DFL bins
+  int rot_ch = 0;            // rotation branch's hidden channels (0 = max(P3 channels / 4, 9), as depth and keypoints)
 };
 
 // `cfg`: a YAML path, or a bundled name ("yk6d11n", "yk6d11s.yaml"); the scale letter follows "yk6d11" in the
