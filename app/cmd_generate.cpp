@@ -12,6 +12,7 @@
 #include "yk6d/core/progress.hpp"
 #include "yk6d/generator/bop.hpp"
 #include "yk6d/generator/pipeline.hpp"
+#include "yk6d/generator/shard.hpp"
 
 namespace yk6d::app {
 
@@ -22,19 +23,6 @@ namespace {
 std::atomic<bool> g_interrupted{false};
 void onSignal(int) { g_interrupted = true; }
 
-struct Shard {
-  int index = 0, count = 1;
-};
-
-Shard parseShard(const std::string& s) {
-  Shard sh;
-  char slash = 0;
-  std::istringstream in(s);
-  if (!(in >> sh.index >> slash >> sh.count) || slash != '/' || sh.count < 1 || sh.index < 0 || sh.index >= sh.count || !in.eof())
-    throw Failure("--shard: expected I/N with 0 <= I < N, got '" + s + "'");
-  return sh;
-}
-
 }  // namespace
 
 void registerGenerate(CLI::App& app) {
@@ -43,6 +31,7 @@ void registerGenerate(CLI::App& app) {
     std::string config, out, shard = "0/1";
     std::int64_t count = 100;
     std::uint64_t seed = 0;
+    int shards = 0;
     std::vector<std::string> overrides;
   };
   auto o = std::make_shared<Opts>();
@@ -50,10 +39,15 @@ void registerGenerate(CLI::App& app) {
   cmd->add_option("--out", o->out, "Dataset folder")->required();
   cmd->add_option("--count", o->count, "Images in the whole dataset (all shards)")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_option("--seed", o->seed, "Random seed")->capture_default_str();
-  cmd->add_option("--shard", o->shard, "I/N: write the scenes k with k % N == I")->capture_default_str();
+  cmd->add_option("--shard", o->shard,
+                  "I/N: write the scenes k with k % N == I; auto: I and N from a Slurm job array or a Kubernetes Indexed Job (docs/scale-out.md)")
+      ->capture_default_str();
+  cmd->add_option("--shards", o->shards, "N for --shard auto in a Kubernetes Indexed Job (its completions); elsewhere a check")
+      ->check(CLI::PositiveNumber);
   cmd->add_option("overrides", o->overrides, "key=value config overrides");
   cmd->callback([o]() {
-    const Shard shard = parseShard(o->shard);
+    const generator::Shard shard = generator::resolveShard(o->shard, o->shards).take();
+    if (o->shard == "auto") std::fprintf(stderr, "generate: shard %d of %d (%s)\n", shard.index, shard.count, shard.source.c_str());
     const generator::GeneratorConfig cfg = generator::loadConfig(o->config, o->overrides).take();
     // The settings live beside the data: a rerun must use the same ones to resume.
     std::ostringstream settings;
@@ -64,7 +58,7 @@ void registerGenerate(CLI::App& app) {
     // One writer per folder: a whole run excludes every other; shards share the folder but not their shard.
     fs::create_directories(o->out, ec);
     if (ec) throw Failure(o->out + ": cannot create the dataset folder (" + ec.message() + ")");
-    const std::string who = "yk6d generate --shard " + o->shard;
+    const std::string who = "yk6d generate --shard " + std::to_string(shard.index) + "/" + std::to_string(shard.count);
     const FileLock folder_lock = FileLock::acquire(fs::path(o->out) / ".yk6d_generate.lock",
                                                    shard.count == 1 ? FileLock::Mode::kExclusive : FileLock::Mode::kShared, who)
                                      .take();

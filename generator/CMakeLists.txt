@@ -9,7 +9,7 @@ set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${PROJECT_SOURCE_
 
 add_library(yk6d_generator STATIC
   src/config.cpp src/scene.cpp src/labels.cpp src/augment.cpp src/generator.cpp src/pipeline.cpp
-  src/bop_common.cpp src/bop_writer.cpp src/bop_reader.cpp src/bop_source.cpp src/backgrounds.cpp src/check_labels.cpp)
+  src/bop_common.cpp src/bop_writer.cpp src/bop_reader.cpp src/bop_source.cpp src/backgrounds.cpp src/check_labels.cpp src/shard.cpp)
 target_include_directories(yk6d_generator PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include PRIVATE ${generated})
 target_link_libraries(yk6d_generator
   PUBLIC yk6d_core yk6d_geometry yk6d_model yk6d_renderer opencv_core

@@ -36,6 +36,11 @@ expect_error "empty background folder" "no images" generate --out "$TMP/e" "${sm
 expect_error "missing background folder" "does not exist" generate --out "$TMP/f" "${small[@]}" backgrounds="$TMP/nope"
 expect_error "unknown device" "no device matches 'no-such-gpu'" generate --out "$TMP/dev" "${small[@]}" device=no-such-gpu
 expect_error "bad shard" "shard" generate --out "$TMP/g" "${small[@]}" --shard 3/2
+unset SLURM_ARRAY_TASK_ID SLURM_ARRAY_TASK_COUNT SLURM_ARRAY_TASK_MIN SLURM_ARRAY_TASK_STEP JOB_COMPLETION_INDEX
+expect_error "shard auto without a scheduler" "shard auto: no scheduler variables" generate --out "$TMP/g" "${small[@]}" --shard auto
+JOB_COMPLETION_INDEX=3 expect_error "Indexed Job without --shards" "JOB_COMPLETION_INDEX is set .* but not --shards N" \
+  generate --out "$TMP/g" "${small[@]}" --shard auto
+expect_error "shard against --shards" "disagree on the shard count" generate --out "$TMP/g" "${small[@]}" --shard 1/2 --shards 3
 # A K with a focal length so short that every object is smaller than a pixel.
 expect_error "no object in view" "no target was visible" generate --out "$TMP/h" --count 4 width=160 height=120 fx=0.05 fy=0.05 cx=80 cy=60 distractors_per_image=0
 # Output folder that cannot be created (a file is in the way).

@@ -22,6 +22,7 @@
 #include "yk6d/generator/config.hpp"
 #include "yk6d/generator/generator.hpp"
 #include "yk6d/generator/pipeline.hpp"
+#include "yk6d/generator/shard.hpp"
 #include "yk6d/geometry/keypoints.hpp"
 #include "yk6d/model/model.hpp"
 #include "yk6d/model/simplify.hpp"
@@ -122,6 +123,82 @@ TEST(Generator, ShardsAreDisjointAndComplete) {
   EXPECT_EQ(n, ref.size());
   fs::remove_all(s0);
   fs::remove_all(s1);
+}
+
+// --shard auto over fake scheduler environments: each row's variables, --shards, and the shard (or the error).
+TEST(Shard, AutoMapsEachSchedulersVariables) {
+  using Env = std::map<std::string, std::string>;
+  struct Row {
+    const char* what;
+    Env env;
+    std::string spec;
+    int shards;
+    int index, count;      // expected, when error is empty
+    std::string error;     // expected substring of the error
+  };
+  const std::vector<Row> rows = {
+      {"explicit I/N", {}, "2/4", 0, 2, 4, ""},
+      {"explicit I/N ignores the scheduler", {{"SLURM_ARRAY_TASK_ID", "1"}, {"SLURM_ARRAY_TASK_COUNT", "4"}}, "3/4", 0, 3, 4, ""},
+      {"explicit I/N against --shards", {}, "1/4", 3, 0, 0, "disagree"},
+      {"bad I/N", {}, "4/4", 0, 0, 0, "expected I/N"},
+      {"Slurm --array=0-3", {{"SLURM_ARRAY_TASK_ID", "2"}, {"SLURM_ARRAY_TASK_COUNT", "4"}, {"SLURM_ARRAY_TASK_MIN", "0"}}, "auto", 0, 2, 4, ""},
+      {"Slurm --array=1-4 (offset by MIN)", {{"SLURM_ARRAY_TASK_ID", "4"}, {"SLURM_ARRAY_TASK_COUNT", "4"}, {"SLURM_ARRAY_TASK_MIN", "1"}}, "auto", 0, 3, 4, ""},
+      {"Slurm --array=0-6:2 (STEP)",
+       {{"SLURM_ARRAY_TASK_ID", "6"}, {"SLURM_ARRAY_TASK_COUNT", "4"}, {"SLURM_ARRAY_TASK_MIN", "0"}, {"SLURM_ARRAY_TASK_STEP", "2"}}, "auto", 0, 3, 4, ""},
+      {"Slurm without MIN and STEP", {{"SLURM_ARRAY_TASK_ID", "0"}, {"SLURM_ARRAY_TASK_COUNT", "1"}}, "auto", 0, 0, 1, ""},
+      {"Slurm, --shards agrees", {{"SLURM_ARRAY_TASK_ID", "1"}, {"SLURM_ARRAY_TASK_COUNT", "2"}}, "auto", 2, 1, 2, ""},
+      {"Slurm, --shards disagrees", {{"SLURM_ARRAY_TASK_ID", "1"}, {"SLURM_ARRAY_TASK_COUNT", "2"}}, "auto", 3, 0, 0, "but --shards is 3"},
+      {"Slurm --array=0,2,5 (not contiguous)", {{"SLURM_ARRAY_TASK_ID", "5"}, {"SLURM_ARRAY_TASK_COUNT", "3"}}, "auto", 0, 0, 0, "not below the count 3"},
+      {"Slurm ID off the STEP",
+       {{"SLURM_ARRAY_TASK_ID", "3"}, {"SLURM_ARRAY_TASK_COUNT", "4"}, {"SLURM_ARRAY_TASK_STEP", "2"}}, "auto", 0, 0, 0, "multiple of STEP 2"},
+      {"Slurm without COUNT", {{"SLURM_ARRAY_TASK_ID", "1"}}, "auto", 0, 0, 0, "SLURM_ARRAY_TASK_COUNT is not set"},
+      {"Slurm, a non-number", {{"SLURM_ARRAY_TASK_ID", "1x"}, {"SLURM_ARRAY_TASK_COUNT", "4"}}, "auto", 0, 0, 0, "SLURM_ARRAY_TASK_ID='1x' is not a whole number"},
+      {"Slurm, negative", {{"SLURM_ARRAY_TASK_ID", "-1"}, {"SLURM_ARRAY_TASK_COUNT", "4"}}, "auto", 0, 0, 0, "is not a whole number"},
+      {"Kubernetes Indexed Job", {{"JOB_COMPLETION_INDEX", "5"}}, "auto", 8, 5, 8, ""},
+      {"Kubernetes without --shards", {{"JOB_COMPLETION_INDEX", "5"}}, "auto", 0, 0, 0, "not --shards N"},
+      {"Kubernetes index past --shards", {{"JOB_COMPLETION_INDEX", "8"}}, "auto", 8, 0, 0, "shard 8 is not below the count 8"},
+      {"Slurm array wins over a Kubernetes index",
+       {{"SLURM_ARRAY_TASK_ID", "1"}, {"SLURM_ARRAY_TASK_COUNT", "2"}, {"JOB_COMPLETION_INDEX", "0"}}, "auto", 0, 1, 2, ""},
+      {"srun's task id alone is not a shard", {{"SLURM_PROCID", "1"}, {"SLURM_NTASKS", "4"}}, "auto", 0, 0, 0, "no scheduler variables"},
+      {"nothing set", {}, "auto", 0, 0, 0, "no scheduler variables"},
+  };
+  for (const Row& row : rows) {
+    const generator::EnvLookup env = [&](const std::string& name) -> std::optional<std::string> {
+      auto it = row.env.find(name);
+      if (it == row.env.end()) return std::nullopt;
+      return it->second;
+    };
+    const auto r = generator::resolveShard(row.spec, row.shards, env);
+    if (row.error.empty()) {
+      ASSERT_TRUE(r.ok()) << row.what << ": " << r.error();
+      EXPECT_EQ(r.value().index, row.index) << row.what;
+      EXPECT_EQ(r.value().count, row.count) << row.what;
+      EXPECT_FALSE(r.value().source.empty()) << row.what;
+    } else {
+      ASSERT_FALSE(r.ok()) << row.what;
+      EXPECT_NE(r.error().find(row.error), std::string::npos) << row.what << ": " << r.error();
+      EXPECT_EQ(r.error().find('\n'), std::string::npos) << row.what;
+    }
+  }
+}
+
+// The CLI reads the real environment: a Slurm array task writes exactly what --shard I/N writes.
+TEST(Shard, AutoFromSlurmVariablesWritesThatShard) {
+  const fs::path d = tempDir("shard_auto");
+  ::setenv("SLURM_ARRAY_TASK_ID", "2", 1);
+  ::setenv("SLURM_ARRAY_TASK_MIN", "1", 1);
+  ::setenv("SLURM_ARRAY_TASK_COUNT", "2", 1);
+  const int rc = runCli(generateArgs(d, {"threads=1", "--shard", "auto"}));
+  ::unsetenv("SLURM_ARRAY_TASK_ID");
+  ::unsetenv("SLURM_ARRAY_TASK_MIN");
+  ::unsetenv("SLURM_ARRAY_TASK_COUNT");
+  ASSERT_EQ(rc, 0);
+  std::set<std::string> scenes;
+  for (const auto& e : fs::directory_iterator(d / "train_synt")) scenes.insert(e.path().filename());
+  EXPECT_EQ(scenes, (std::set<std::string>{"000001"}));  // task 2 of an array 1-2 is shard 1/2
+  auto ref = tree(reference() / "train_synt");
+  for (const auto& [path, bytes] : tree(d / "train_synt")) EXPECT_TRUE(ref.count(path) && ref[path] == bytes) << path;
+  fs::remove_all(d);
 }
 
 TEST(Generator, ResumesAfterSigkillToTheIdenticalDataset) {
