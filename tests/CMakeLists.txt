@@ -40,6 +40,12 @@ target_link_libraries(test_generator PRIVATE yk6d_generator nlohmann_json::nlohm
 target_compile_definitions(test_generator PRIVATE YK6D_BINARY="$<TARGET_FILE:yk6d>")
 add_dependencies(test_generator yk6d)
 add_test(NAME cli_generate_test COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_generate_test.sh $<TARGET_FILE:yk6d>)
+# deploy/slurm/generate.sbatch on a real one-node Slurm (scripts/test-slurm.sh); skipped where Debian's slurm-wlm
+# and munge are not installed or this is not root (slurmd launches the tasks).
+add_test(NAME slurm_generate_test
+         COMMAND bash -c "command -v slurmctld >/dev/null && command -v munged >/dev/null && [ \"$(id -u)\" = 0 ] || exit 77; exec \"$0\"/scripts/test-slurm.sh"
+                 ${PROJECT_SOURCE_DIR})
+set_tests_properties(slurm_generate_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900 ENVIRONMENT "YK6D=$<TARGET_FILE:yk6d>")
 
 yk6d_add_test(test_eval test_eval.cpp)
 target_link_libraries(test_eval PRIVATE yk6d_eval nlohmann_json::nlohmann_json)
