@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# Issue 10: more levers, one change each from the demo recipe (docs/experiments.md, "More levers"), run one
+# after another through accuracy.sh. Figures in runs/exp/NAME/eval_{head,pnp}.txt and results.csv.
+#   scripts/experiments/levers.sh [NAME...]      (default: all, in this order)
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+mkdir -p runs/exp
+# The rotation branch 4x wider (rot_ch 64; automatic is max(P3 channels / 4, 9) = 16 for scale n).
+sed 's/^rot_ch: 0 .*/rot_ch: 64       # levers.sh: 4x the automatic width/' configs/models/yk6d11.yaml > runs/exp/yk6d11n_rot64.yaml
+declare -A overrides=(
+  [s22_base]=""
+  [s22_lr6]="lr0=0.006"
+  [s22_ema300]="ema_tau=300"
+  [s22_rotch64]="model=runs/exp/yk6d11n_rot64.yaml"
+  [s22_rot4]="rot=4.0"
+  [s22_topk20]="topk=20"
+  [s22_img320]="imgsz=320"
+)
+order=(s22_base s22_lr6 s22_ema300 s22_rotch64 s22_rot4 s22_topk20 s22_img320)
+(($#)) && order=("$@")
+for name in "${order[@]}"; do
+  [[ -v overrides[$name] ]] || { echo "levers.sh: unknown run '$name' (one of: ${!overrides[*]})" >&2; exit 2; }
+  echo "=== $(date +%T) $name ${overrides[$name]}"
+  # shellcheck disable=SC2086  # one override or none
+  scripts/experiments/accuracy.sh "$name" ${overrides[$name]} > "runs/exp/$name.log" 2>&1
+done
