@@ -21,7 +21,7 @@ if [[ ${1:-} == --install ]]; then
 elif [[ -n ${1:-} ]]; then
   say "unknown option '$1' (use --install)"; exit 2
 fi
-for c in munged slurmctld slurmd sbatch sinfo squeue scancel; do
+for c in munged slurmctld slurmd sbatch sinfo squeue scancel scontrol ss; do
   command -v "$c" >/dev/null || { say "needs '$c': apt-get install slurm-wlm munge (or run with --install)"; exit 2; }
 done
 [[ $(id -u) -eq 0 ]] || { say "needs root: slurmd launches the job's tasks"; exit 2; }
@@ -35,7 +35,16 @@ chmod 700 "$tmp"
 pids=()
 cleanup() {
   set +e
-  [[ -f $tmp/slurm.conf ]] && SLURM_CONF=$tmp/slurm.conf scancel --quiet --user="$(id -un)" 2>/dev/null
+  if [[ -f $tmp/slurm.conf ]]; then
+    # scancel only asks; stopping slurmd would leave running steps (slurmstepd and yk6d) behind, so wait for
+    # the queue to empty, then kill whatever slurmd still lists.
+    export SLURM_CONF=$tmp/slurm.conf
+    scancel --quiet --user="$(id -un)" 2>/dev/null
+    for _ in $(seq 30); do [[ -z $(squeue -h 2>/dev/null) ]] && break; sleep 1; done
+    for j in $(squeue -h -o %A 2>/dev/null); do
+      scontrol listpids "$j" 2>/dev/null | awk 'NR > 1 { print $1 }' | xargs -r kill -9 2>/dev/null
+    done
+  fi
   for p in "${pids[@]}"; do kill "$p" 2>/dev/null; done
   [[ -f $tmp/munged.pid ]] && kill "$(cat "$tmp/munged.pid")" 2>/dev/null
   sleep 1

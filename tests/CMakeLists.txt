@@ -43,7 +43,7 @@ add_test(NAME cli_generate_test COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_generate
 # deploy/slurm/generate.sbatch on a real one-node Slurm (scripts/test-slurm.sh); skipped where Debian's slurm-wlm
 # and munge are not installed or this is not root (slurmd launches the tasks).
 add_test(NAME slurm_generate_test
-         COMMAND bash -c "command -v slurmctld >/dev/null && command -v munged >/dev/null && [ \"$(id -u)\" = 0 ] || exit 77; exec \"$0\"/scripts/test-slurm.sh"
+         COMMAND bash -c "for c in munged slurmctld slurmd sbatch sinfo squeue scancel scontrol ss; do command -v $c >/dev/null || exit 77; done; [ \"$(id -u)\" = 0 ] || exit 77; exec \"$0\"/scripts/test-slurm.sh"
                  ${PROJECT_SOURCE_DIR})
 set_tests_properties(slurm_generate_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900 ENVIRONMENT "YK6D=$<TARGET_FILE:yk6d>")
 

@@ -12,6 +12,10 @@ spec:
   completions: 4               # N shards; keep equal to --shards below
   parallelism: 4               # pods at once
   backoffLimitPerIndex: 2      # retries per shard (Kubernetes >= 1.29; drop on older clusters and use backoffLimit)
+  podFailurePolicy:            # exit 2 is bad input (a config, a flag): retrying cannot help
+    rules:
+      - action: FailIndex
+        onExitCodes: {operator: In, values: [2]}
   template:
     spec:
       restartPolicy: Never

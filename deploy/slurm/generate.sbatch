@@ -9,7 +9,9 @@
 #   disks), merged afterwards by copying: `cp -r OUT_0/. OUT_1/. ... MERGED/` then `yk6d check-labels MERGED`.
 # Then check the result in a job that waits for the array:
 #   sbatch --dependency=afterok:JOBID --wrap "yk6d check-labels OUT"
-# A task that is killed or requeued resumes its own shard when it runs again (same arguments).
+# A task that is killed or requeued resumes its own shard when it runs again (same arguments). To redo one
+# failed task by hand, do not resubmit a smaller array (`--array=2` would be shard 0 of 1): run
+# `yk6d generate ... --shard 2/4` with the array's other arguments.
 # Environment: YK6D (the yk6d binary; default: yk6d on PATH). Images per node-hour: docs/scale-out.md.
 #SBATCH --job-name=yk6d-generate
 #SBATCH --array=0-3

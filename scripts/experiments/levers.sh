@@ -7,6 +7,7 @@ cd "$(dirname "$0")/../.."
 mkdir -p runs/exp
 # The rotation branch 4x wider (rot_ch 64; automatic is max(P3 channels / 4, 9) = 16 for scale n).
 sed 's/^rot_ch: 0 .*/rot_ch: 64       # levers.sh: 4x the automatic width/' configs/models/yk6d11.yaml > runs/exp/yk6d11n_rot64.yaml
+grep -q '^rot_ch: 64' runs/exp/yk6d11n_rot64.yaml || { echo "levers.sh: configs/models/yk6d11.yaml has no 'rot_ch: 0' line to widen" >&2; exit 2; }
 declare -A overrides=(
   [s22_base]=""
   [s22_lr6]="lr0=0.006"
