@@ -1,7 +1,10 @@
 #include "yk6d/generator/shard.hpp"
 
 #include <cstdlib>
+#include <limits>
 #include <sstream>
+
+#include "yk6d/core/csv.hpp"
 
 namespace yk6d::generator {
 
@@ -13,23 +16,16 @@ std::optional<std::string> processEnv(const std::string& name) {
 
 namespace {
 
-// A whole non-negative decimal number, or nullopt (so "3x", "-1" and "" are refused, not read as 3, -1, 0).
-std::optional<long long> wholeNumber(const std::string& s) {
-  if (s.empty() || s.size() > 12) return std::nullopt;
-  for (char c : s)
-    if (c < '0' || c > '9') return std::nullopt;
-  return std::stoll(s);
-}
-
 Result<long long> numberVar(const EnvLookup& env, const std::string& name, std::optional<long long> fallback = std::nullopt) {
   const auto v = env(name);
   if (!v) {
     if (fallback) return *fallback;
     return makeError("--shard auto: " + name + " is not set");
   }
-  const auto n = wholeNumber(*v);
-  if (!n) return makeError("--shard auto: " + name + "='" + clipped(*v, 20) + "' is not a whole number >= 0");
-  return *n;
+  // The whole value as a number (csv::parseInt), so "3x" and "" are refused, not read as 3 and 0.
+  int n = 0;
+  if (!csv::parseInt(*v, n) || n < 0) return makeError("--shard auto: " + name + "='" + clipped(*v, 20) + "' is not a whole number in 0.." + std::to_string(std::numeric_limits<int>::max()));
+  return n;
 }
 
 Result<Shard> checked(long long index, long long count, int shards, std::string source) {
