@@ -25,6 +25,7 @@ imgsz: 640                     # network input side, pixels (multiple of 32); im
 visib_min: 0.1                 # instances less visible than this are neither targets nor scored
 calib_visib: 0.5               # score calibration (predict's default conf): keep 99% of the detections of instances at least this visible (and visib_min)
 kpt: true                      # keypoint head (false = the paper's ablation without it)
+rot_ch: -1                     # rotation branch's hidden channels (-1 = the model YAML's rot_ch; 0 = automatic, 16 for yk6d11n)
 weights: ""                    # start from this checkpoint's weights (fine-tuning); classes matched by obj_id
 weights_strict: true           # false: layers whose shape differs (another scale or class set) start afresh instead of failing
 

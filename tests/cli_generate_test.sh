@@ -79,5 +79,23 @@ elif [[ $(find "$TMP/lock/train_synt" -path '*/rgb/*' -type f | wc -l) -ne 600 |
   failures=$((failures + 1))
 fi
 
+# check-labels compares a generated folder with the count its yk6d_generate.yaml records: shard 0 of 2 alone
+# (scene 000001 not copied in) fails and names the missing scene; with shard 1 written too it passes.
+merge=(--out "$TMP/merge" --count 4 width=160 height=120 fx=150 fy=150 cx=80 cy=60 distractors_per_image=0 images_per_scene=2)
+checks=$((checks + 1))
+"$YK6D" generate "${merge[@]}" --shard 0/2 >/dev/null 2>&1
+"$YK6D" check-labels "$TMP/merge" >"$TMP/out" 2>&1
+rc=$?
+if [[ $rc -ne 1 ]] || ! grep -q "count 4 but train_synt/ holds 2 of those images; incomplete or missing scenes: 000001 " "$TMP/out"; then
+  echo "FAIL: check-labels on one shard of two: exit $rc, $(grep -m1 'FAIL:' "$TMP/out")" >&2
+  failures=$((failures + 1))
+fi
+checks=$((checks + 1))
+"$YK6D" generate "${merge[@]}" --shard 1/2 >/dev/null 2>&1
+if ! "$YK6D" check-labels "$TMP/merge" >"$TMP/out" 2>&1; then
+  echo "FAIL: check-labels on both shards: $(grep -m1 'FAIL' "$TMP/out")" >&2
+  failures=$((failures + 1))
+fi
+
 echo "cli_generate_test: $((checks - failures)) passed, $failures failed"
 [[ $failures -eq 0 ]]

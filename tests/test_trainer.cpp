@@ -912,6 +912,44 @@ TEST(Network, RotationBranchWidthFromTheModelYaml) {
   }
 }
 
+// The train key rot_ch rewrites the YAML text a checkpoint carries: a second path (editing the file by hand, above)
+// gives the same network, the comments survive, and a YAML without a rot_ch line gets one.
+TEST(Network, TrainKeyRotChRewritesTheCarriedYaml) {
+  std::ifstream in(std::string(YK6D_ASSETS_DIR) + "/../configs/models/yk6d11.yaml");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  const std::string yaml = ss.str();
+  const ModelSpec auto_spec = parseModelSpec(yaml, "yk6d11", "n", 1).take();
+  const ModelSpec by_key = withRotationWidth(auto_spec, 64).take();
+  std::string by_hand_yaml = yaml;
+  by_hand_yaml.replace(yaml.find("rot_ch: 0"), 9, "rot_ch: 64");
+  const ModelSpec by_hand = parseModelSpec(by_hand_yaml, "yk6d11", "n", 1).take();
+  EXPECT_EQ(by_key.rot_ch, 64);
+  EXPECT_NE(by_key.yaml_text.find("# [from, repeats, module, args]"), std::string::npos);
+  EXPECT_EQ(parseModelSpec(by_key.yaml_text, "yk6d11", "n", 1).take().rot_ch, 64);
+  Yk6dNet a(by_key), b(by_hand);
+  EXPECT_EQ(summarize(a, 64).parameters, summarize(b, 64).parameters);
+  std::string no_line = yaml;
+  no_line.erase(yaml.find("rot_ch: 0"), yaml.find('\n', yaml.find("rot_ch: 0")) - yaml.find("rot_ch: 0") + 1);
+  const ModelSpec no_line_spec = parseModelSpec(no_line, "yk6d11", "n", 1).take();
+  EXPECT_EQ(withRotationWidth(no_line_spec, 32).take().rot_ch, 32);
+  EXPECT_FALSE(withRotationWidth(auto_spec, 2000).ok());
+  EXPECT_TRUE(loadTrainConfig("", {"rot_ch=64"}).ok());
+  EXPECT_FALSE(loadTrainConfig("", {"rot_ch=-2"}).ok());
+  EXPECT_FALSE(loadTrainConfig("", {"rot_ch=1025"}).ok());
+}
+
+// A run with rot_ch=32 saves a checkpoint that rebuilds the wider branch (from its carried YAML), not the default.
+TEST(Train, RotChKeyReachesTheCheckpoint) {
+  const fs::path dir = tempDir("rotch");
+  const auto r = train(smallConfig(dir, {"epochs=1", "epoch_images=4", "name=w", "rot_ch=32"})).take();
+  LoadedNet ln = loadNet((fs::path(r.run_dir) / "weights" / "best.pt").string()).take();
+  Yk6dNet wide(withRotationWidth(loadModelSpec("yk6d11n", ln.meta.nc).take(), 32).take());
+  Yk6dNet automatic(loadModelSpec("yk6d11n", ln.meta.nc).take());
+  EXPECT_EQ(summarize(ln.net, 64).parameters, summarize(wide, 64).parameters);
+  EXPECT_NE(summarize(ln.net, 64).parameters, summarize(automatic, 64).parameters);
+}
+
 TEST(Train, WeightsThatDoNotMatchTheConfigAreAnError) {
   const fs::path dir = tempDir("mismatch");
   const auto r = train(smallConfig(dir, {"epochs=1", "epoch_images=4", "name=m"})).take();

@@ -1,7 +1,7 @@
 # Demo training (scripts/demo.sh): yk6d11n on the stream of configs/demo/generate.yaml, sized to finish in about
 # 16 minutes on 2 CPU cores (time: 16 stops it after the epoch that passes 16 minutes on a slower machine).
-# Two changes from the paper's recipe, each measured in docs/experiments.md (issue 10): three target instances
-# per image and the rotation head in the ray frame. Keys as configs/train.yaml.
+# Three changes from the paper's recipe, each measured in docs/experiments.md (issue 10): three target instances
+# per image, the rotation head in the ray frame, and a 4x wider rotation branch. Keys as configs/train.yaml.
 model: yk6d11n
 generate: configs/demo/generate.yaml
 imgsz: 256
@@ -15,5 +15,6 @@ rot: 2.0
 depth: 20.0
 time: 16
 rot_frame: ray                 # rotation relative to the ray through the object (allocentric); camera = the paper's
+rot_ch: 64                     # rotation branch 4x the automatic width: 12.4 deg median against 15.6 (docs/experiments.md)
 gen: [targets_per_image=3]     # three woodToys per stream image: 3x the pose supervision per forward pass
 name: demo

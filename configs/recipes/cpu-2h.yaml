@@ -15,5 +15,6 @@ rot: 2.0
 depth: 20.0
 time: 118
 rot_frame: ray                 # rotation relative to the ray through the object (allocentric)
+rot_ch: 64                     # rotation branch 4x the automatic width: 12.4 deg median against 15.6 (docs/experiments.md)
 gen: [targets_per_image=3]     # three woodToys per stream image
 name: cpu-2h

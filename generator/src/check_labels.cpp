@@ -5,6 +5,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <yaml-cpp/yaml.h>
 
 #include <algorithm>
 #include <cmath>
@@ -138,6 +139,52 @@ Result<std::vector<std::string>> findSplits(const fs::path& root, const std::vec
 
 // Every scene's GT. An object without a models_info.json entry is an error; a scene without its own
 // scene_camera.json is a problem (the reader falls back on camera.json's K, the trainer refuses it).
+// A folder yk6d generate wrote records its count and images_per_scene (yk6d_generate.yaml): a merge that lacks a
+// shard, or a run that was stopped, has fewer scenes or images than that, and its labels alone look fine.
+void checkCompleteness(const fs::path& root, const std::vector<std::string>& splits, const std::vector<SceneImages>& scenes,
+                       CheckLabelsReport& rep) {
+  const fs::path settings = root / "yk6d_generate.yaml";
+  std::error_code ec;
+  if (!fs::exists(settings, ec)) return;
+  long long count = 0, per_scene = 0;
+  std::string split;
+  try {
+    const YAML::Node n = YAML::LoadFile(settings.string());
+    count = n["count"].as<long long>();
+    per_scene = n["images_per_scene"].as<long long>();
+    split = n["split"].as<std::string>();
+  } catch (const YAML::Exception& e) {
+    rep.problems.push_back(settings.string() + ": unreadable count, images_per_scene or split (" + e.what() + ")");
+    return;
+  }
+  if (count < 1 || per_scene < 1) {
+    rep.problems.push_back(settings.string() + ": count and images_per_scene must be positive");
+    return;
+  }
+  if (std::find(splits.begin(), splits.end(), split) == splits.end()) return;  // that split was not asked for
+  std::map<int, long long> found;  // scene_id -> images
+  for (const auto& sc : scenes)
+    if (sc.split == split && !sc.images.empty()) found[sc.images.front().scene_id] = static_cast<long long>(sc.images.size());
+  const long long n_scenes = (count + per_scene - 1) / per_scene;
+  std::vector<std::string> wrong;
+  long long present = 0;
+  for (long long k = 0; k < n_scenes; ++k) {
+    const long long expected = std::min(per_scene, count - k * per_scene);
+    const auto it = found.find(static_cast<int>(k));
+    const long long have = it == found.end() ? 0 : it->second;
+    present += std::min(have, expected);
+    if (have != expected)
+      wrong.push_back(bop::sceneDirName(static_cast<int>(k)) + (have ? " (" + std::to_string(have) + " of " + std::to_string(expected) + ")" : ""));
+  }
+  if (wrong.empty()) return;
+  std::string list;
+  for (std::size_t i = 0; i < wrong.size() && i < 5; ++i) list += (i ? ", " : "") + wrong[i];
+  if (wrong.size() > 5) list += ", ... (" + std::to_string(wrong.size()) + " scenes)";
+  rep.problems.push_back(settings.string() + ": count " + std::to_string(count) + " but " + split + "/ holds " +
+                         std::to_string(present) + " of those images; incomplete or missing scenes: " + list +
+                         " (a shard not copied in, or a run not finished: rerun yk6d generate with the same settings)");
+}
+
 Result<std::vector<SceneImages>> readScenes(const fs::path& root, const std::vector<std::string>& splits,
                                             const std::map<int, bop::ModelInfo>& infos, const std::string& infos_path,
                                             CheckLabelsReport& rep) {
@@ -484,6 +531,7 @@ Result<CheckLabelsReport> checkLabels(const std::string& dataset_dir, const Chec
   rep.splits = *splits;
   auto scenes = readScenes(root, rep.splits, *infos, infos_path, rep);
   if (!scenes) return Error{scenes.error()};
+  checkCompleteness(root, rep.splits, *scenes, rep);
   append(rep.problems, checkTranslationUnits(*scenes, rep.median_translation_mm));
   const std::vector<ImageRef> todo = pickImages(*scenes, opts.max_images);
   std::optional<renderer::Renderer> ren;

@@ -192,7 +192,7 @@ std::vector<std::pair<std::string, Field>> fields(TrainConfig& c) {
       {"symmetric", f(c.symmetric)}, {"images", f(c.images)}, {"bg_replace", f(c.bg_replace)}, {"bop_negatives", f(c.bop_negatives)}, {"d_min", f(c.d_min)}, {"d_max", f(c.d_max)},
       {"rot_frame", f(c.rot_frame)}, {"depth_norm", f(c.depth_norm)}, {"f_ref", f(c.f_ref)},
       {"train_images", f(c.train_images)}, {"val_images", f(c.val_images)}, {"val_set", f(c.val_set)}, {"val_data", f(c.val_data)},
-      {"val_list", f(c.val_list)}, {"imgsz", f(c.imgsz)}, {"visib_min", f(c.visib_min)}, {"calib_visib", f(c.calib_visib)}, {"kpt", f(c.kpt)}, {"weights", f(c.weights)},
+      {"val_list", f(c.val_list)}, {"imgsz", f(c.imgsz)}, {"visib_min", f(c.visib_min)}, {"calib_visib", f(c.calib_visib)}, {"kpt", f(c.kpt)}, {"rot_ch", f(c.rot_ch)}, {"weights", f(c.weights)},
       {"weights_strict", f(c.weights_strict)},
       {"epochs", f(c.epochs)}, {"epoch_images", f(c.epoch_images)}, {"batch", f(c.batch)}, {"time", f(c.time)}, {"optimizer", f(c.optimizer)},
       {"lr0", f(c.lr0)}, {"lrf", f(c.lrf)}, {"cos_lr", f(c.cos_lr)}, {"momentum", f(c.momentum)}, {"weight_decay", f(c.weight_decay)},
@@ -289,6 +289,7 @@ Result<bool> check(const TrainConfig& c) {
     if (v < 0) return bad(std::string(k) + " must be >= 0");
   if (!(c.bg_replace >= 0 && c.bg_replace <= 1)) return bad("bg_replace must be in [0, 1]");
   if (!(c.calib_visib >= 0 && c.calib_visib <= 1)) return bad("calib_visib must be in [0, 1]");
+  if (c.rot_ch < -1 || c.rot_ch > 1024) return bad("rot_ch must be in -1..1024 (-1 = the model YAML's, 0 = automatic)");
   if (c.d_min != 0 || c.d_max != 0)
     if (!(c.d_min >= 0 && c.d_max > c.d_min)) return bad("need 0 <= d_min < d_max (or both 0: from the sources)");
   for (int id : c.objects)

@@ -454,6 +454,25 @@ Result<ModelSpec> parseModelSpec(const std::string& yaml_text, const std::string
   return spec;
 }
 
+Result<ModelSpec> withRotationWidth(const ModelSpec& spec, int rot_ch) {
+  // A line edit rather than YAML::Emitter, so the carried text keeps the file's comments and flow-style layers.
+  std::istringstream in(spec.yaml_text);
+  std::string out, line;
+  bool replaced = false;
+  const std::string entry = "rot_ch: " + std::to_string(rot_ch) + "  # train key rot_ch";
+  while (std::getline(in, line)) {
+    if (line.rfind("rot_ch:", 0) == 0) {
+      line = entry;
+      replaced = true;
+    }
+    out += line + "\n";
+  }
+  if (!replaced) out = entry + "\n" + out;
+  auto patched = parseModelSpec(out, spec.name, spec.scale, spec.nc, spec.keypoints ? 1 : 0);
+  if (patched) patched.value().source = spec.source;
+  return patched;
+}
+
 Result<ModelSpec> loadModelSpec(const std::string& cfg, int nc, const std::string& scale, int keypoints) {
   std::string path = cfg;
   auto exists = [](const std::string& p) { return std::ifstream(p).good(); };

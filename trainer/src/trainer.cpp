@@ -308,7 +308,8 @@ class Trainer {
   }
 
   void setupModel() {
-    const ModelSpec spec = loadModelSpec(cfg_.model, static_cast<int>(objects_.objects.size()), "", cfg_.kpt ? 1 : 0).take();
+    ModelSpec spec = loadModelSpec(cfg_.model, static_cast<int>(objects_.objects.size()), "", cfg_.kpt ? 1 : 0).take();
+    if (cfg_.rot_ch >= 0) spec = withRotationWidth(spec, cfg_.rot_ch).take();
     device_ = trainingDevice(cfg_.device);
     net_ = Yk6dNet(spec);
     meta_.model_name = spec.name;

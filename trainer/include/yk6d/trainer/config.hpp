@@ -47,6 +47,7 @@ struct TrainConfig {
   double visib_min = 0.1;
   double calib_visib = 0.5;  // score calibration: the true detections to keep are of instances at least this visible
   bool kpt = true;
+  int rot_ch = -1;  // rotation branch's hidden channels; -1 = the model YAML's
   std::string weights;
   bool weights_strict = true;
   // --- schedule

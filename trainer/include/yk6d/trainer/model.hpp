@@ -38,6 +38,9 @@ Result<ModelSpec> loadModelSpec(const std::string& cfg, int nc = 0, const std::s
 // The same from YAML text (checkpoints carry it).
 Result<ModelSpec> parseModelSpec(const std::string& yaml_text, const std::string& name, const std::string& scale,
                                  int nc = 0, int keypoints = -1);
+// `spec` with the rotation branch `rot_ch` wide: its YAML text's rot_ch line is rewritten (or added), so checkpoints,
+// which carry the text, rebuild the same network. Train key rot_ch (configs/train.yaml).
+Result<ModelSpec> withRotationWidth(const ModelSpec& spec, int rot_ch);
 
 // Raw head outputs, anchors flattened over P3, P4, P5 (A = sum of H_l W_l).
 struct HeadOutput {
