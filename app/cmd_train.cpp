@@ -421,8 +421,9 @@ void registerTrain(CLI::App& app) {
       trainer::setTorchThreads(cfg.threads);
       r = trainer::train(cfg).take();
     }
-    std::printf("train: %d epochs done, best fitness %.4f, results in %s (weights/best.pt, weights/last.pt, results.csv, results.png)\n",
-                r.epochs_done, r.best_fitness, r.run_dir.c_str());
+    if (!r.run_dir.empty())  // data-parallel: rank 0's
+      std::printf("train: %d epochs done, best fitness %.4f, results in %s (weights/best.pt, weights/last.pt, results.csv, results.png)\n",
+                  r.epochs_done, r.best_fitness, r.run_dir.c_str());
   });
 }
 

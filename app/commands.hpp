@@ -15,6 +15,7 @@ void registerEval(CLI::App& app);
 void registerTrain(CLI::App& app);
 void registerPredict(CLI::App& app);
 void registerExport(CLI::App& app);  // cmd_train.cpp
+void registerLaunch(CLI::App& app);  // local data-parallel ranks
 
 // `yk6d bench infer`: network forward latency and images/s (cmd_train.cpp).
 void registerBenchNetwork(CLI::App& bench);

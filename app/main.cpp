@@ -25,6 +25,7 @@ int main(int argc, char** argv) {
   yk6d::app::registerTrain(app);
   yk6d::app::registerPredict(app);
   yk6d::app::registerExport(app);
+  yk6d::app::registerLaunch(app);
   yk6d::app::registerBench(app);
   try {
     app.parse(argc, argv);

@@ -76,3 +76,5 @@ exist_ok: false
 device: auto                   # auto (CUDA if this LibTorch has it and a GPU is visible), cpu, cuda or cuda:N
 threads: 0                     # LibTorch threads (0 = number of cores)
 workers: 1                     # generator CPU workers for the stream
+dist_timeout: 600              # seconds; data-parallel (WORLD_SIZE > 1): rendezvous and each collective, so a silent rank ends the run
+freeze_bn: false               # BatchNorm on its running statistics while training (small batches; the exact data-parallel test)

@@ -30,6 +30,7 @@ packages=(
   nlohmann-json3-dev libcli11-dev libyaml-cpp-dev  # JSON, CLI, configs
   libvulkan-dev mesa-vulkan-drivers glslang-tools vulkan-validationlayers  # renderer (lavapipe on CPU)
   libtorch-dev libopenblas0-pthread         # trainer (LibTorch, CPU; OpenBLAS instead of the reference BLAS: 2x faster inference)
+  libgloo-dev                               # headers for LibTorch's ProcessGroupGloo (data-parallel training; no library linked)
   libonnx-dev                               # ONNX export (ModelProto, checker)
   libgtest-dev                              # tests
 )

@@ -59,6 +59,14 @@ target_link_libraries(test_viz_plot PRIVATE yk6d_viz opencv_core)
 # trainer: SVD head, geodesic loss, assignment, decoding, network counts, resume, overfit, bad input (LibTorch).
 yk6d_add_test(test_trainer test_trainer.cpp)
 target_link_libraries(test_trainer PRIVATE yk6d_trainer yk6d_geometry)
+# Data-parallel training: scheduler variables, ranks' shares of the draws, and 2 Gloo ranks (yk6d launch) against
+# one rank with the whole batch.
+yk6d_add_test(test_distributed test_distributed.cpp)
+target_link_libraries(test_distributed PRIVATE yk6d_trainer opencv_core)
+target_compile_definitions(test_distributed PRIVATE YK6D_BINARY="$<TARGET_FILE:yk6d>")
+add_dependencies(test_distributed yk6d)
+add_test(NAME cli_launch_test COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_launch_test.sh $<TARGET_FILE:yk6d>)
+set_tests_properties(cli_launch_test PROPERTIES TIMEOUT 600 SKIP_RETURN_CODE 77)
 add_test(NAME cli_train_test COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_train_test.sh $<TARGET_FILE:yk6d>)
 set_tests_properties(cli_train_test PROPERTIES TIMEOUT 600)
 

@@ -16,7 +16,17 @@ set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${PROJECT_SOURCE_
 
 # Few, large translation units: each LibTorch include costs ~20 s on two cores.
 add_library(yk6d_trainer STATIC src/model.cpp src/loss.cpp src/data.cpp src/infer.cpp src/config.cpp src/sources.cpp
-                               src/checkpoint.cpp src/validator.cpp src/trainer.cpp src/pose_coding.cpp src/export.cpp)
+                               src/checkpoint.cpp src/validator.cpp src/trainer.cpp src/pose_coding.cpp src/export.cpp
+                               src/distributed.cpp)
+# Data-parallel training: LibTorch exports ProcessGroupGloo; its header needs Gloo's (Debian: libgloo-dev, headers
+# only). Without them yk6d builds and trains on one process, and WORLD_SIZE > 1 is an error that says so.
+find_path(YK6D_GLOO_INCLUDE_DIR gloo/config.h)
+if(YK6D_GLOO_INCLUDE_DIR)
+  set_source_files_properties(src/distributed.cpp PROPERTIES COMPILE_DEFINITIONS "YK6D_HAVE_GLOO;USE_C10D_GLOO")
+  message(STATUS "yk6d: data-parallel training with ProcessGroupGloo (gloo headers in ${YK6D_GLOO_INCLUDE_DIR})")
+else()
+  message(STATUS "yk6d: no gloo headers (libgloo-dev): data-parallel training disabled")
+endif()
 target_include_directories(yk6d_trainer PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include PRIVATE ${generated} ${PROJECT_BINARY_DIR}/generated)
 target_link_libraries(yk6d_trainer
   PUBLIC yk6d_eval yk6d_generator yk6d_geometry yk6d_core ${TORCH_LIBRARIES} opencv_core

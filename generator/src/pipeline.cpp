@@ -1,5 +1,6 @@
 #include "yk6d/generator/pipeline.hpp"
 
+#include <algorithm>
 #include <deque>
 
 #include "yk6d/core/memory.hpp"
@@ -107,16 +108,24 @@ Result<bool> runPipeline(Generator& g, const std::vector<std::int64_t>& indices,
 }
 
 Stream::Stream(std::shared_ptr<Generator> g, std::int64_t first, std::int64_t count, int workers, int capacity)
-    : g_(std::move(g)), first_(first), count_(count), next_(first), capacity_(std::max(1, capacity)) {
-  producer_ = std::thread([this, workers]() {
-    // Endless streams are produced in long chunks of consecutive indices.
+    : Stream(std::move(g), [i = first]() mutable { return i++; }, count, workers, capacity) {}
+
+Stream::Stream(std::shared_ptr<Generator> g, IndexFn next_index, std::int64_t count, int workers, int capacity)
+    : g_(std::move(g)), count_(count), capacity_(std::max(1, capacity)) {
+  producer_ = std::thread([this, workers, next_index = std::move(next_index)]() mutable {
+    // Endless streams are produced in long chunks.
     constexpr std::int64_t kChunk = 1 << 16;
-    std::int64_t start = first_;
+    std::int64_t scheduled = 0;  // indices handed to the pipeline so far
     while (!stop_) {
-      const std::int64_t n = count_ < 0 ? kChunk : std::min<std::int64_t>(kChunk, first_ + count_ - start);
+      const std::int64_t n = count_ < 0 ? kChunk : std::min<std::int64_t>(kChunk, count_ - scheduled);
       if (n <= 0) break;
       std::vector<std::int64_t> idx(static_cast<size_t>(n));
-      for (std::int64_t i = 0; i < n; ++i) idx[static_cast<size_t>(i)] = start + i;
+      for (auto& i : idx) i = next_index();
+      {
+        std::lock_guard<std::mutex> lock(mu_);
+        order_.insert(order_.end(), idx.begin(), idx.end());
+      }
+      const std::int64_t base = scheduled;
       auto r = runPipeline(*g_, idx, workers,
                            [this](Sample&& s) -> Result<bool> {
                              std::lock_guard<std::mutex> lock(mu_);
@@ -128,9 +137,10 @@ Stream::Stream(std::shared_ptr<Generator> g, std::int64_t first, std::int64_t co
                            [this] { return stop_.load(); },
                            // The bound applies before rendering, never to workers: blocking a worker on a late
                            // index could starve the one the consumer waits for.
-                           [this](std::int64_t batch_first) {
+                           [this, &idx, base](std::int64_t batch_first) {
+                             const auto at = std::lower_bound(idx.begin(), idx.end(), batch_first) - idx.begin();
                              std::unique_lock<std::mutex> lock(mu_);
-                             cv_.wait(lock, [&] { return stop_ || error_ || batch_first < next_ + capacity_; });
+                             cv_.wait(lock, [&] { return stop_ || error_ || base + at < taken_ + capacity_; });
                            },
                            [this](const std::string& e) {  // release the consumer and the wait above at once
                              std::lock_guard<std::mutex> lock(mu_);
@@ -143,7 +153,7 @@ Stream::Stream(std::shared_ptr<Generator> g, std::int64_t first, std::int64_t co
         cv_.notify_all();
         return;
       }
-      start += n;
+      scheduled += n;
     }
   });
 }
@@ -159,12 +169,14 @@ Stream::~Stream() {
 
 std::optional<Sample> Stream::next() {
   std::unique_lock<std::mutex> lock(mu_);
-  if (count_ >= 0 && next_ >= first_ + count_) return std::nullopt;
-  cv_.wait(lock, [&] { return ready_.count(next_) || error_; });
-  if (!ready_.count(next_)) throw Failure(*error_);
-  Sample s = std::move(ready_.at(next_));
-  ready_.erase(next_);
-  ++next_;
+  if (count_ >= 0 && taken_ >= count_) return std::nullopt;
+  cv_.wait(lock, [&] { return (!order_.empty() && ready_.count(order_.front())) || error_; });
+  if (order_.empty() || !ready_.count(order_.front())) throw Failure(*error_);
+  const std::int64_t index = order_.front();
+  order_.pop_front();
+  Sample s = std::move(ready_.at(index));
+  ready_.erase(index);
+  ++taken_;
   cv_.notify_all();
   return s;
 }

@@ -202,7 +202,7 @@ std::vector<std::pair<std::string, Field>> fields(TrainConfig& c) {
       {"sym_min", f(c.sym_min)}, {"sym_targets", f(c.sym_targets)}, {"sym_hints", f(c.sym_hints)}, {"kp_mask", f(c.kp_mask)}, {"topk", f(c.topk)}, {"tal_alpha", f(c.tal_alpha)}, {"tal_beta", f(c.tal_beta)},
       {"conf", f(c.conf)}, {"iou", f(c.iou)}, {"max_det", f(c.max_det)}, {"overlays", f(c.overlays)},
       {"project", f(c.project)}, {"name", f(c.name)}, {"exist_ok", f(c.exist_ok)}, {"device", f(c.device)}, {"threads", f(c.threads)},
-      {"workers", f(c.workers)}, {"gen", f(c.gen_overrides)},
+      {"workers", f(c.workers)}, {"dist_timeout", f(c.dist_timeout)}, {"freeze_bn", f(c.freeze_bn)}, {"gen", f(c.gen_overrides)},
   };
 }
 
@@ -289,6 +289,7 @@ Result<bool> check(const TrainConfig& c) {
     if (v < 0) return bad(std::string(k) + " must be >= 0");
   if (!(c.bg_replace >= 0 && c.bg_replace <= 1)) return bad("bg_replace must be in [0, 1]");
   if (!(c.calib_visib >= 0 && c.calib_visib <= 1)) return bad("calib_visib must be in [0, 1]");
+  if (!(c.dist_timeout >= 1 && c.dist_timeout <= 86400)) return bad("dist_timeout must be in 1..86400 seconds");
   if (c.rot_ch < -1 || c.rot_ch > 1024) return bad("rot_ch must be in -1..1024 (-1 = the model YAML's, 0 = automatic)");
   if (c.d_min != 0 || c.d_max != 0)
     if (!(c.d_min >= 0 && c.d_max > c.d_min)) return bad("need 0 <= d_min < d_max (or both 0: from the sources)");

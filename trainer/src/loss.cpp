@@ -211,13 +211,28 @@ LossResult computeLoss(const HeadOutput& out, const Targets& t, const LossOption
   const Assignment as = taskAlignedAssign(out.cls.detach().sigmoid(), (pred_boxes.detach() * stride).to(dtype),
                                           out.anchors * stride, t.labels, t.boxes, t.mask, o.assigner);
   res.assign_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_assign).count();
-  const auto tss = as.target_scores.sum().clamp_min(1.0);
-  const auto l_cls = torch::binary_cross_entropy_with_logits(out.cls, as.target_scores, {}, {}, at::Reduction::Sum) / tss;
-  torch::Tensor l_box = torch::zeros({}, out.box.options()), l_dfl = l_box, l_rot = l_box, l_depth = l_box, l_kp = l_box,
-                l_kobj = l_box;
   const auto fg = as.fg_mask;
   const std::int64_t npos = fg.sum().item<std::int64_t>();
   res.positives = npos;
+  // Normalisers: this batch's, or the global batch's across data-parallel ranks (one small all-reduce, made on
+  // every rank, also those without a positive).
+  torch::Tensor tss = as.target_scores.sum().clamp_min(1.0);
+  double n_pos = static_cast<double>(npos), n_images = static_cast<double>(B);
+  if (o.reduce) {
+    const auto t_reduce = std::chrono::steady_clock::now();
+    const std::vector<double> g = o.reduce({as.target_scores.sum().item<double>(), n_pos, n_images});
+    res.reduce_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_reduce).count();
+    tss = torch::full({}, std::max(1.0, g[0]), out.cls.options());
+    n_pos = g[1];
+    n_images = g[2];
+  }
+  // The mean over this rank's positives, or its share of the mean over every rank's.
+  auto meanOverPositives = [&](const torch::Tensor& per_element, double per_positive) {
+    return o.reduce ? per_element.sum() / (n_pos * per_positive) : per_element.mean();
+  };
+  const auto l_cls = torch::binary_cross_entropy_with_logits(out.cls, as.target_scores, {}, {}, at::Reduction::Sum) / tss;
+  torch::Tensor l_box = torch::zeros({}, out.box.options()), l_dfl = l_box, l_rot = l_box, l_depth = l_box, l_kp = l_box,
+                l_kobj = l_box;
   if (npos > 0) {
     // Box: CIoU and DFL, weighted by the soft class targets.
     const auto weight = as.target_scores.sum(-1).index({fg}).unsqueeze(-1);          // (N, 1)
@@ -243,12 +258,12 @@ LossResult computeLoss(const HeadOutput& out, const Targets& t, const LossOption
     const auto R_gt = t.R.index({batch_idx, gt_idx});                     // (N, 3, 3)
     const auto R_pred = svdToRotation(out.rot.index({fg}));
     if (o.sym_min) {
-      l_rot = rotationLoss(R_pred, R_gt, t.sym.index({batch_idx, gt_idx})).mean();
+      l_rot = meanOverPositives(rotationLoss(R_pred, R_gt, t.sym.index({batch_idx, gt_idx})), 1);
     } else {
-      l_rot = geodesicDistance(R_pred, R_gt).mean();
+      l_rot = meanOverPositives(geodesicDistance(R_pred, R_gt), 1);
     }
     const auto sigma_pred = torch::sigmoid(out.depth.index({fg}));
-    l_depth = torch::smooth_l1_loss(sigma_pred, t.sigma.index({batch_idx, gt_idx}), at::Reduction::Mean, /*beta=*/1.0);
+    l_depth = meanOverPositives(torch::smooth_l1_loss(sigma_pred, t.sigma.index({batch_idx, gt_idx}), at::Reduction::None, /*beta=*/1.0), 1);
     if (out.kp.defined()) {
       const auto kp_pred = decodeKeypoints(out.kp, out.anchors).index({fg});  // (N, 9, 3) grid units
       const auto kp_gt = t.kp.index({batch_idx, gt_idx});                     // (N, 9, 3) pixels
@@ -257,8 +272,9 @@ LossResult computeLoss(const HeadOutput& out, const Targets& t, const LossOption
       const auto v = (o.kp_inside ? vis >= 1 : vis >= 2).to(dtype);
       const auto wh = tbox.index({Slice(), Slice(2, 4)}) - tbox.index({Slice(), Slice(0, 2)});
       const auto area = wh.prod(-1);
-      l_kp = keypointLoss(kp_pred.index({"...", Slice(0, 2)}), gt_xy, v, area).mean();
-      l_kobj = torch::binary_cross_entropy_with_logits(kp_pred.index({"...", 2}), (vis >= 2).to(dtype));
+      l_kp = meanOverPositives(keypointLoss(kp_pred.index({"...", Slice(0, 2)}), gt_xy, v, area), 1);
+      l_kobj = meanOverPositives(
+          torch::binary_cross_entropy_with_logits(kp_pred.index({"...", 2}), (vis >= 2).to(dtype), {}, {}, at::Reduction::None), 9);
     }
   }
   const std::array<torch::Tensor, 7> parts = {l_box, l_cls, l_dfl, l_rot, l_depth, l_kp, l_kobj};
@@ -268,7 +284,7 @@ LossResult computeLoss(const HeadOutput& out, const Targets& t, const LossOption
     total = total + w[i] * parts[i];
     res.parts[i] = parts[i].item<double>();
   }
-  res.total = total * static_cast<double>(B);
+  res.total = total * n_images;
   return res;
 }
 

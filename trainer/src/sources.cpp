@@ -153,7 +153,21 @@ SampleMix::SampleMix(std::vector<MixPart> parts, std::int64_t first, MixOptions 
       if (!r) throw Failure(r.error());
       fixed_ = std::move(r).take();
     } else {
-      stream_ = std::make_unique<generator::Stream>(parts_[k].stream, drawn_[k], -1, std::max(1, opts_.workers), 48);
+      const RankShare share = opts_.share;
+      if (share.world <= 1) {
+        stream_ = std::make_unique<generator::Stream>(parts_[k].stream, drawn_[k], -1, std::max(1, opts_.workers), 48);
+      } else {
+        // The stream's ordinals of this rank's draws: the same walk over the draws as topUp, on the producer thread.
+        auto next_index = [shares = shares_, seed = opts_.seed, share, part = static_cast<int>(k), g = first, ordinal = drawn_[k]]() mutable {
+          for (;;) {
+            const std::int64_t draw = g++;
+            if (sourceOfDraw(shares, seed, draw) != part) continue;
+            const std::int64_t o = ordinal++;
+            if (share.owns(draw)) return o;
+          }
+        };
+        stream_ = std::make_unique<generator::Stream>(parts_[k].stream, std::move(next_index), -1, std::max(1, opts_.workers), 48);
+      }
     }
   }
   bool any_bop = false;
@@ -202,8 +216,10 @@ size_t SampleMix::bopImage(int part, std::int64_t ordinal) {
 void SampleMix::topUp() {
   while (static_cast<int>(slots_.size()) < std::max(1, opts_.ahead)) {
     Slot s;
-    s.part = sourceOfDraw(shares_, opts_.seed, next_draw_++);
+    const std::int64_t draw = next_draw_++;
+    s.part = sourceOfDraw(shares_, opts_.seed, draw);
     s.ordinal = drawn_[static_cast<size_t>(s.part)]++;
+    if (!opts_.share.owns(draw)) continue;  // another rank's
     const MixPart& p = parts_[static_cast<size_t>(s.part)];
     if (p.bop) {
       const size_t image = bopImage(s.part, s.ordinal);

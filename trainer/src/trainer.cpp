@@ -8,6 +8,9 @@
 #include <cmath>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
+#include <functional>
+#include <optional>
 #include <iomanip>
 #include <set>
 #include <sstream>
@@ -22,6 +25,7 @@
 #include "yk6d/generator/generator.hpp"
 #include "yk6d/model/assets.hpp"
 #include "yk6d/trainer/checkpoint.hpp"
+#include "yk6d/trainer/distributed.hpp"
 #include "yk6d/trainer/loss.hpp"
 #include "yk6d/trainer/sources.hpp"
 #include "yk6d/trainer/train.hpp"
@@ -143,7 +147,7 @@ class Trainer {
   Result<TrainResult> run() {
     setup();
     TrainResult result;
-    result.run_dir = meta_.run_dir;
+    if (lead()) result.run_dir = meta_.run_dir;  // "" on the other ranks: they wrote nothing
     const auto t_start = Clock::now();
     for (int epoch = meta_.epoch; epoch < cfg_.epochs; ++epoch) {
       auto stats = trainEpoch(epoch, result);
@@ -161,9 +165,12 @@ class Trainer {
       result.trans_err_med_mm = val.mean.trans_err_med_mm;
       result.best_fitness = meta_.best_fitness;
       result.val = val;
-      if (cfg_.time > 0 && elapsed - elapsed_before_ > cfg_.time * 60 && epoch + 1 < cfg_.epochs) {
-        std::fprintf(stderr, "train: time limit (%.1f min) reached after epoch %d; resume with --resume %s\n", cfg_.time, meta_.epoch,
-                     (run_ / "weights" / "last.pt").string().c_str());
+      bool stop = cfg_.time > 0 && elapsed - elapsed_before_ > cfg_.time * 60 && epoch + 1 < cfg_.epochs;
+      if (dist_) stop = dist_->allReduceSum(lead() && stop ? 1.0 : 0.0) > 0;  // rank 0's clock decides for all
+      if (stop) {
+        if (lead())
+          std::fprintf(stderr, "train: time limit (%.1f min) reached after epoch %d; resume with --resume %s\n", cfg_.time, meta_.epoch,
+                       (run_ / "weights" / "last.pt").string().c_str());
         break;
       }
     }
@@ -179,6 +186,7 @@ class Trainer {
   // ------------------------------------------------------------------------------------------ setup
   void setup() {
     setTorchThreads(cfg_.threads);
+    setupDistributed();
     torch::manual_seed(static_cast<std::uint64_t>(cfg_.seed));
     // lavapipe starts a thread per core by default; the network needs the cores and the renderer keeps ahead on one.
     ::setenv("LP_NUM_THREADS", "1", /*overwrite=*/0);
@@ -194,6 +202,21 @@ class Trainer {
     setupOptimiser();
     setupRun();
   }
+
+  // WORLD_SIZE > 1 (torchrun, yk6d launch) or an srun step: join the other ranks before anything is loaded, so
+  // that a rank started with another config is refused at once.
+  void setupDistributed() {
+    const DistEnv env = resolveDistEnv().take();
+    if (env.world_size <= 1) return;
+    const std::string hash = std::to_string(std::hash<std::string>{}(cfg_.yaml() + "\nresume: " + resume_from_));
+    dist_ = Distributed::connect(env, hash, cfg_.dist_timeout).take();
+    rank_ = dist_->rank();
+    world_ = dist_->world();
+    dist_env_source_ = env.source;
+    lo_.reduce = [d = dist_](std::vector<double> v) { return d->allReduceSum(std::move(v)); };
+  }
+
+  bool lead() const { return rank_ == 0; }  // rank 0 logs, validates and writes; the other ranks write nothing
 
   void setupSources() { parts_ = openSources(cfg_, gen_cfg_); }
 
@@ -246,6 +269,10 @@ class Trainer {
   }
 
   void setupValidation() {
+    if (!lead()) {  // rank 0 validates for all
+      validator_ = std::make_unique<Validator>(ValData{}, objects_, std::map<int, ScoringModel>{}, ValOptions{});
+      return;
+    }
     ValData vd;
     std::map<int, ScoringModel> models;
     if (!cfg_.val_data.empty()) {
@@ -360,10 +387,11 @@ class Trainer {
       groups.emplace_back(no_decay_params, std::make_unique<torch::optim::AdamWOptions>(torch::optim::AdamWOptions(lr0).betas({m, 0.999}).weight_decay(0)));
       opt_ = std::make_unique<torch::optim::AdamW>(std::move(groups), torch::optim::AdamWOptions(lr0));
     }
-    ipe_ = (cfg_.epoch_images + cfg_.batch - 1) / cfg_.batch;
+    const int global_batch = cfg_.batch * world_;
+    ipe_ = (cfg_.epoch_images + global_batch - 1) / global_batch;
     total_iters_ = ipe_ * cfg_.epochs;
     warmup_ = static_cast<std::int64_t>(std::llround(cfg_.warmup_epochs * static_cast<double>(ipe_)));
-    lo_.box = cfg_.box;
+    lo_.box = cfg_.box;  // lo_.reduce: set by setupDistributed
     lo_.cls = cfg_.cls;
     lo_.dfl = cfg_.dfl;
     lo_.rot = cfg_.rot;
@@ -399,18 +427,33 @@ class Trainer {
       const std::vector<csv::Row> rows = csv::parse(meta_.results_csv);
       if (rows.size() >= 2 && old.epoch > 0 && rows.back().cells.size() >= 2) csv::parseNumber(rows.back().cells[1], elapsed_before_);
     } else {
-      meta_.run_dir = newRunDir(cfg_.project, cfg_.name, cfg_.exist_ok);
+      if (lead()) meta_.run_dir = newRunDir(cfg_.project, cfg_.name, cfg_.exist_ok);
       meta_.results_csv = kResultsHeader;
     }
+    if (dist_) {
+      // Every rank starts from rank 0's weights (the same seed gives the same, but a different device need not).
+      torch::NoGradGuard ng;
+      std::vector<torch::Tensor> state;
+      for (auto& t : net_->parameters()) state.push_back(t);
+      for (auto& t : net_->buffers()) state.push_back(t);
+      dist_->broadcast(state);
+      copyWeights(ema_.net, net_);
+      if (!resume_from_.empty()) loadWeights(resume_from_, ema_.net, "ema").take();
+    }
     run_ = fs::path(meta_.run_dir);
-    std::error_code ec;
-    fs::create_directories(run_ / "weights", ec);
-    if (ec) throw Failure(meta_.run_dir + ": cannot create run folder: " + ec.message());
-    writeTextAtomic(run_ / "args.yaml", cfg_.yaml()).take();
-    // The untrained (or fine-tuning start) network, as a baseline for `yk6d eval --weights weights/init.pt`.
-    if (resume_from_.empty()) saveCheckpoint((run_ / "weights" / "init.pt").string(), meta_, net_, nullptr, nullptr).take();
+    if (lead()) {
+      std::error_code ec;
+      fs::create_directories(run_ / "weights", ec);
+      if (ec) throw Failure(meta_.run_dir + ": cannot create run folder: " + ec.message());
+      writeTextAtomic(run_ / "args.yaml", cfg_.yaml()).take();
+      // The untrained (or fine-tuning start) network, as a baseline for `yk6d eval --weights weights/init.pt`.
+      if (resume_from_.empty()) saveCheckpoint((run_ / "weights" / "init.pt").string(), meta_, net_, nullptr, nullptr).take();
+    }
 
-    mix_ = std::make_unique<SampleMix>(parts_, meta_.iteration * cfg_.batch, mixOptions(cfg_, gen_cfg_, parts_));
+    MixOptions mo = mixOptions(cfg_, gen_cfg_, parts_);
+    mo.share = RankShare{rank_, world_, cfg_.batch};
+    mix_ = std::make_unique<SampleMix>(parts_, meta_.iteration * cfg_.batch * world_, mo);
+    if (!lead()) return;
 
     std::int64_t n_params = 0;
     for (const auto& p : net_->parameters()) n_params += p.numel();
@@ -422,9 +465,13 @@ class Trainer {
       if (parts_[k].bop) data += " (" + std::to_string(parts_[k].bop->size()) + " images)";
     }
     std::fprintf(stderr,
-                 "train: %s (%lld parameters), %zu object(s), imgsz %d, batch %d, %d epochs x %lld iterations, on %s (%d LibTorch threads) -> %s\n"
+                 "train: %s (%lld parameters), %zu object(s), imgsz %d, batch %s, %d epochs x %lld iterations, on %s (%d LibTorch threads) -> %s\n"
                  "       data: %s; depth %.3f..%.3f m; validation: %s\n",
-                 meta_.model_name.c_str(), static_cast<long long>(n_params), objects_.objects.size(), cfg_.imgsz, cfg_.batch, cfg_.epochs,
+                 meta_.model_name.c_str(), static_cast<long long>(n_params), objects_.objects.size(), cfg_.imgsz,
+                 (std::to_string(cfg_.batch) + (world_ > 1 ? " per rank x " + std::to_string(world_) + " ranks = " + std::to_string(cfg_.batch * world_) +
+                                                                 " (data-parallel, " + dist_env_source_ + ")"
+                                                           : std::string())).c_str(),
+                 cfg_.epochs,
                  static_cast<long long>(ipe_), device_.str().c_str(), at::get_num_threads(), meta_.run_dir.c_str(), data.c_str(), coding_.depth.d_min,
                  coding_.depth.d_max, validator_->empty() ? "none" : validator_->data().name.c_str());
   }
@@ -450,7 +497,14 @@ class Trainer {
     const char* fault_env = std::getenv("YK6D_FAULT_NAN_LOSS_AT");
     const std::int64_t fault_nan_at = fault_env ? std::atoll(fault_env) : -1;
     net_->train();
-    ProgressBar bar("epoch " + std::to_string(epoch + 1) + "/" + std::to_string(cfg_.epochs), ipe_);
+    if (cfg_.freeze_bn)  // BatchNorm on its running statistics (fine-tuning on small batches; exact data-parallel tests)
+      for (const auto& m : net_->modules(/*include_self=*/false))
+        if (m->as<torch::nn::BatchNorm2dImpl>()) m->eval();
+    std::optional<ProgressBar> bar;
+    if (lead()) bar.emplace("epoch " + std::to_string(epoch + 1) + "/" + std::to_string(cfg_.epochs), ipe_);
+    // YK6D_STEP_LOSSES=FILE: rank 0 appends each step's total loss (the data-parallel equivalence test reads it).
+    std::optional<std::ofstream> step_log;
+    if (const char* f = std::getenv("YK6D_STEP_LOSSES"); f && lead()) step_log.emplace(f, std::ios::app);
     EpochStats st;
     std::array<double, 7> sums{};
     double total_sum = 0;
@@ -472,13 +526,23 @@ class Trainer {
       tm.forward += sw.lap();
       LossResult loss = computeLoss(out, b.targets.to(device_), lo_);
       double lt = loss.total.item<double>();
+      if (dist_) {  // the global batch's loss and parts: every rank logs, stops or goes on alike
+        Stopwatch ar;
+        std::vector<double> v(loss.parts.begin(), loss.parts.end());
+        v.push_back(lt);
+        v = dist_->allReduceSum(std::move(v));
+        std::copy(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(loss.parts.size()), loss.parts.begin());
+        lt = v.back();
+        tm.allreduce += ar.lap() + loss.reduce_seconds;
+      }
       tm.loss += sw.lap();
       tm.assignment += loss.assign_seconds;
       if (fault_nan_at >= 0 && ni == fault_nan_at) lt = std::nan("");  // fault injection (tests)
       if (!std::isfinite(lt)) {
-        bar.finish();
+        if (bar) bar->finish();
         const std::string path = (run_ / "weights" / "last.pt").string();
-        if (auto r = saveCheckpoint(path, meta_, net_, &ema_.net, opt_.get()); !r) return Error{r.error()};
+        if (lead())
+          if (auto r = saveCheckpoint(path, meta_, net_, &ema_.net, opt_.get()); !r) return Error{r.error()};
         std::string parts;
         for (size_t i = 0; i < loss.parts.size(); ++i) parts += std::string(i ? ", " : "") + kLossNames[i] + " " + std::to_string(loss.parts[i]);
         return makeError("training stopped: non-finite loss at iteration " + std::to_string(ni) + " (" + parts + "); the weights before this step are in " + path);
@@ -486,24 +550,42 @@ class Trainer {
       if (it == 0 && epoch == meta_.epoch) result.first_loss = lt;
       opt_->zero_grad();
       loss.total.backward();
+      if (dist_) {
+        // The ranks' shares add up to the global loss, so the sum of their gradients is its gradient.
+        std::vector<torch::Tensor> grads;
+        for (auto& p : net_->parameters()) {
+          if (!p.grad().defined()) p.mutable_grad() = torch::zeros_like(p);  // no positive on this rank
+          grads.push_back(p.grad());
+        }
+        Stopwatch ar;
+        dist_->allReduceSum(grads);
+        tm.allreduce += ar.lap();
+      }
       torch::nn::utils::clip_grad_norm_(net_->parameters(), cfg_.grad_clip);
       opt_->step();
       if (cfg_.ema) ema_.update(net_);
       tm.backward += sw.lap();
       ++tm.steps;
-      tm.images += cfg_.batch;
+      tm.images += cfg_.batch;  // this rank's
+      if (step_log) *step_log << std::setprecision(10) << lt << "\n" << std::flush;
       result.memory.sample(result.times.images + untimed.images);
       ++meta_.iteration;
       for (size_t i = 0; i < sums.size(); ++i) sums[i] += loss.parts[i];
-      total_sum += lt / cfg_.batch;
+      total_sum += lt / (cfg_.batch * world_);
       const double n = static_cast<double>(it + 1);
       std::ostringstream sfx;
       sfx << std::fixed << std::setprecision(3) << "loss " << total_sum / n << " box " << sums[0] / n << " rot " << sums[3] / n << " depth " << sums[4] / n
           << " kp " << sums[5] / n;
-      bar.setSuffix(sfx.str());
-      bar.tick();
+      if (bar) {
+        bar->setSuffix(sfx.str());
+        bar->tick();
+      }
     }
-    bar.finish();
+    if (bar) bar->finish();
+    if (dist_ && lead() && result.times.steps > 0)
+      std::fprintf(stderr, "  ranks: %d x batch %d; all-reduce %.1f ms per step (%.1f%% of the step; %lld steps so far)\n", world_, cfg_.batch,
+                   1000.0 * result.times.allreduce / static_cast<double>(result.times.steps), 100.0 * result.times.allreduce / result.times.total(),
+                   static_cast<long long>(result.times.steps));
     for (size_t i = 0; i < sums.size(); ++i) st.parts[i] = sums[i] / static_cast<double>(ipe_);
     st.loss = total_sum / static_cast<double>(ipe_);
     return st;
@@ -514,7 +596,7 @@ class Trainer {
     EvalReport r;
     r.mean.rot_err_med_deg = 180;
     r.mean.trans_err_med_mm = std::numeric_limits<double>::infinity();
-    if (validator_->empty()) return r;
+    if (validator_->empty() || !lead()) return r;
     Yk6dNet& vnet = cfg_.ema ? ema_.net : net_;
     r = validator_->run(vnet, device_, (run_ / "val_pred.jpg").string()).take();
     const auto& m = r.mean;
@@ -534,6 +616,7 @@ class Trainer {
 
   // ------------------------------------------------------------------------------------------ save
   void save(const EpochStats& st, const EvalReport& val, double elapsed) {
+    if (!lead()) return;
     // This epoch's calibrated threshold goes with the weights it was measured on (the EMA ones best.pt keeps):
     // predict's default --conf. -1 without a true detection to calibrate on.
     const double threshold = val.calibration && val.calibration->true_detections > 0 ? val.calibration->threshold : -1.0;
@@ -587,6 +670,9 @@ class Trainer {
   CheckpointMeta meta_;
   fs::path run_;
   double elapsed_before_ = 0;
+  std::shared_ptr<Distributed> dist_;  // data-parallel group; null with one process
+  int rank_ = 0, world_ = 1;
+  std::string dist_env_source_;
 };
 
 Result<TrainResult> guarded(const TrainConfig& cfg, const std::string& resume_from) {

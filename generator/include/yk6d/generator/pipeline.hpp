@@ -6,6 +6,7 @@
 #include <atomic>
 #include <condition_variable>
 #include <cstdint>
+#include <deque>
 #include <functional>
 #include <map>
 #include <memory>
@@ -29,10 +30,14 @@ Result<bool> runPipeline(Generator& g, const std::vector<std::int64_t>& indices,
                          const std::function<void(const std::string&)>& on_error = {});
 
 // In-memory stream of samples [first, first + count) (count < 0: endless), in index order, exactly those the
-// BOP writer would write for the same config and seed. Producer threads run ahead by at most `capacity`.
+// BOP writer would write for the same config and seed. Producer threads run ahead by at most `capacity` samples.
 class Stream {
  public:
   Stream(std::shared_ptr<Generator> g, std::int64_t first, std::int64_t count, int workers = 0, int capacity = 32);
+  // The images next_index() returns, in that order (strictly increasing; called on the producer thread only):
+  // a data-parallel rank's share of the indices, rendered by that rank alone. count < 0: endless.
+  using IndexFn = std::function<std::int64_t()>;
+  Stream(std::shared_ptr<Generator> g, IndexFn next_index, std::int64_t count, int workers = 0, int capacity = 32);
   ~Stream();
   Stream(const Stream&) = delete;
   Stream& operator=(const Stream&) = delete;
@@ -42,10 +47,11 @@ class Stream {
 
  private:
   std::shared_ptr<Generator> g_;
-  std::int64_t first_, count_, next_;
+  std::int64_t count_, taken_ = 0;
   int capacity_;
   std::mutex mu_;
   std::condition_variable cv_;
+  std::deque<std::int64_t> order_;          // indices scheduled and not yet taken, in the order next() returns them
   std::map<std::int64_t, Sample> ready_;
   std::optional<std::string> error_;
   std::atomic<bool> stop_{false};

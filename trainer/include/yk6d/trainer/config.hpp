@@ -76,6 +76,8 @@ struct TrainConfig {
   bool exist_ok = false;
   std::string device = "auto";
   int threads = 0, workers = 1;
+  double dist_timeout = 600;   // seconds: data-parallel rendezvous and every collective (a silent rank ends the run)
+  bool freeze_bn = false;      // BatchNorm on running statistics while training
   // generator keys (gen.KEY=value, without "gen.")
   std::vector<std::string> gen_overrides;
 

@@ -7,6 +7,7 @@
 #include <torch/torch.h>
 
 #include <array>
+#include <functional>
 #include <string>
 
 #include "yk6d/trainer/assigner.hpp"
@@ -25,6 +26,10 @@ struct LossOptions {
   bool sym_min = true;  // rotation loss: minimum over the object's symmetry rotations
   bool kp_inside = true;  // keypoints inside the image count (true) or only visible ones (false, the paper's v)
   AssignerOptions assigner;
+  // Data-parallel: sums its values over the ranks (distributed.hpp). Set, the normalisers (target-score sum,
+  // positives, images) are the global batch's, so the ranks' totals add up to the loss of one rank with the
+  // whole batch, and summed gradients are that loss's gradient. Unset: this batch alone.
+  std::function<std::vector<double>(std::vector<double>)> reduce;
 };
 
 // Ground truth of a batch, padded to M instances per image (mask 0 for padding). Pixels of the network input.
@@ -50,6 +55,7 @@ struct LossResult {
   std::array<double, 7> parts{};     // unweighted parts in kLossNames order
   std::int64_t positives = 0;        // positive anchors
   double assign_seconds = 0;         // of which the task-aligned assignment took (bench train)
+  double reduce_seconds = 0;         // of which LossOptions::reduce took (data-parallel)
 };
 
 LossResult computeLoss(const HeadOutput& out, const Targets& targets, const LossOptions& opts);

@@ -37,6 +37,13 @@ struct MixPart {
   std::string name;                                     // for messages: "stream", "bop:DIR"
 };
 
+// A data-parallel rank's share of the draws: global draw g is rank (g / batch) % world's, so global step k's
+// world x batch draws are rank 0's batch k, then rank 1's, ...: the images one rank with batch world x batch sees.
+struct RankShare {
+  int rank = 0, world = 1, batch = 1;  // batch: per rank
+  bool owns(std::int64_t g) const { return world <= 1 || (g / batch) % world == rank; }
+};
+
 struct MixOptions {
   std::uint64_t seed = 0;
   int train_images = 0;                  // stream: > 0 cycles a fixed set of that many images
@@ -45,6 +52,7 @@ struct MixOptions {
   generator::GeneratorConfig augment;    // BOP parts: hsv_*, inplane_rotation, blur_*, noise_std, visib_tolerance
   double bg_replace = 0;                 // BOP parts: background replacement probability
   std::shared_ptr<generator::BackgroundPhotos> photos;  // for bg_replace
+  RankShare share;                       // data-parallel: this rank's draws only (the others are neither rendered nor read)
 };
 
 // A run's data, as the trainer and `bench data` open it from a TrainConfig and its generator settings:
@@ -59,7 +67,7 @@ MixOptions mixOptions(const TrainConfig& cfg, const generator::GeneratorConfig& 
 
 class SampleMix {
  public:
-  // Starts at draw `first` (a resumed run's iteration x batch).
+  // Starts at global draw `first` (a resumed run's iteration x world x batch); returns this rank's draws only.
   SampleMix(std::vector<MixPart> parts, std::int64_t first, MixOptions opts);
   ~SampleMix();
   SampleMix(const SampleMix&) = delete;

@@ -27,6 +27,7 @@ struct TrainResult {
   // (prefetched on loader threads); targets: letterbox + labels (makeBatch); loss includes assignment.
   struct StepTimes {
     double data = 0, targets = 0, forward = 0, assignment = 0, loss = 0, backward = 0;  // backward: + clip, step, EMA
+    double allreduce = 0;  // data-parallel: the collectives (normalisers, loss, gradients), inside loss and backward
     std::int64_t steps = 0, images = 0;
     double total() const { return data + targets + forward + loss + backward; }
   } times;

@@ -1,0 +1,66 @@
+// Data-parallel training on PyTorch's c10d: one process per rank, a TCPStore on rank 0 for the rendezvous and
+// ProcessGroupGloo for the collectives (CPU). Each rank trains on its own share of the draws (sources.hpp,
+// RankShare); after backward the ranks sum their gradients, so every rank takes the same optimiser step.
+//   DistEnv env = resolveDistEnv().take();            // RANK / WORLD_SIZE / MASTER_ADDR / MASTER_PORT, or Slurm's
+//   if (env.world_size > 1) dist = Distributed::connect(env, configHash, 300.0).take();
+#pragma once
+
+#include <torch/torch.h>
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "yk6d/core/result.hpp"
+#include "yk6d/generator/shard.hpp"
+
+namespace yk6d::trainer {
+
+struct DistEnv {
+  int rank = 0, world_size = 1, local_rank = 0;
+  std::string master_addr;  // rank 0's host: the TCPStore listens there
+  int master_port = 29500;  // torchrun's default
+  std::string source;       // where the values came from, for the log
+};
+
+// torchrun's variables first: WORLD_SIZE with RANK, MASTER_ADDR, MASTER_PORT (default 29500) and LOCAL_RANK
+// (default RANK). Else Slurm inside an srun step (SLURM_STEP_ID set): SLURM_PROCID, SLURM_NTASKS, SLURM_LOCALID,
+// with MASTER_ADDR (and MASTER_PORT) from the environment, as deploy/slurm/train.sbatch sets them; a batch script
+// outside srun is one process. Neither: world size 1. Missing or malformed values are errors naming the variable.
+Result<DistEnv> resolveDistEnv(const generator::EnvLookup& env = generator::processEnv);
+
+// Whether this build has ProcessGroupGloo (the headers come with Debian's libgloo-dev).
+bool distributedAvailable();
+
+class Distributed {
+ public:
+  // Rendezvous of env.world_size ranks at MASTER_ADDR:MASTER_PORT, bounded by timeout_s (also the bound on every
+  // collective: a rank that stops answering ends the others with an error, not a hang). Ranks whose
+  // `config_hash` differs from rank 0's are refused, on every rank, naming the ranks.
+  static Result<std::shared_ptr<Distributed>> connect(const DistEnv& env, const std::string& config_hash, double timeout_s);
+  ~Distributed();
+  Distributed(const Distributed&) = delete;
+  Distributed& operator=(const Distributed&) = delete;
+
+  int rank() const { return rank_; }
+  int world() const { return world_; }
+
+  // In-place sums over the ranks. Gradients go in buckets of at most bucket_bytes, flattened into one buffer each.
+  // Throws Failure naming the lost rank(s) when a peer is gone or does not answer within the timeout.
+  void allReduceSum(const std::vector<torch::Tensor>& tensors, std::int64_t bucket_bytes = 25 << 20);
+  std::vector<double> allReduceSum(std::vector<double> values);
+  double allReduceSum(double value) { return allReduceSum(std::vector<double>{value}).front(); }
+  // Rank 0's values on every rank (the initial weights).
+  void broadcast(const std::vector<torch::Tensor>& tensors);
+  void barrier();
+
+ private:
+  struct Impl;
+  explicit Distributed(std::unique_ptr<Impl> impl, int rank, int world);
+  [[noreturn]] void lost(const std::string& what, const std::string& error);
+  std::unique_ptr<Impl> impl_;
+  int rank_ = 0, world_ = 1;
+};
+
+}  // namespace yk6d::trainer
