@@ -263,7 +263,9 @@ LossResult computeLoss(const HeadOutput& out, const Targets& t, const LossOption
       l_rot = meanOverPositives(geodesicDistance(R_pred, R_gt), 1);
     }
     const auto sigma_pred = torch::sigmoid(out.depth.index({fg}));
-    l_depth = meanOverPositives(torch::smooth_l1_loss(sigma_pred, t.sigma.index({batch_idx, gt_idx}), at::Reduction::None, /*beta=*/1.0), 1);
+    // The reductions' own Mean on one process: the same floats as before data-parallel training existed.
+    l_depth = o.reduce ? meanOverPositives(torch::smooth_l1_loss(sigma_pred, t.sigma.index({batch_idx, gt_idx}), at::Reduction::None, /*beta=*/1.0), 1)
+                       : torch::smooth_l1_loss(sigma_pred, t.sigma.index({batch_idx, gt_idx}), at::Reduction::Mean, /*beta=*/1.0);
     if (out.kp.defined()) {
       const auto kp_pred = decodeKeypoints(out.kp, out.anchors).index({fg});  // (N, 9, 3) grid units
       const auto kp_gt = t.kp.index({batch_idx, gt_idx});                     // (N, 9, 3) pixels
@@ -273,8 +275,9 @@ LossResult computeLoss(const HeadOutput& out, const Targets& t, const LossOption
       const auto wh = tbox.index({Slice(), Slice(2, 4)}) - tbox.index({Slice(), Slice(0, 2)});
       const auto area = wh.prod(-1);
       l_kp = meanOverPositives(keypointLoss(kp_pred.index({"...", Slice(0, 2)}), gt_xy, v, area), 1);
-      l_kobj = meanOverPositives(
-          torch::binary_cross_entropy_with_logits(kp_pred.index({"...", 2}), (vis >= 2).to(dtype), {}, {}, at::Reduction::None), 9);
+      l_kobj = o.reduce ? meanOverPositives(torch::binary_cross_entropy_with_logits(kp_pred.index({"...", 2}), (vis >= 2).to(dtype), {}, {},
+                                                                                    at::Reduction::None), 9)
+                        : torch::binary_cross_entropy_with_logits(kp_pred.index({"...", 2}), (vis >= 2).to(dtype));
     }
   }
   const std::array<torch::Tensor, 7> parts = {l_box, l_cls, l_dfl, l_rot, l_depth, l_kp, l_kobj};
