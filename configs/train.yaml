@@ -26,6 +26,7 @@ visib_min: 0.1                 # instances less visible than this are neither ta
 calib_visib: 0.5               # score calibration (predict's default conf): keep 99% of the detections of instances at least this visible (and visib_min)
 kpt: true                      # keypoint head (false = the paper's ablation without it)
 rot_ch: -1                     # rotation branch's hidden channels (-1 = the model YAML's rot_ch; 0 = automatic, 16 for yk6d11n)
+depth_ch: -1                   # depth (sigma) branch's hidden channels (-1 = the model YAML's depth_ch; 0 = automatic, 16 for yk6d11n)
 weights: ""                    # start from this checkpoint's weights (fine-tuning); classes matched by obj_id
 weights_strict: true           # false: layers whose shape differs (another scale or class set) start afresh instead of failing
 
@@ -52,7 +53,8 @@ box: 7.5                       # CIoU
 cls: 0.5                       # class BCE
 dfl: 1.5                       # distribution focal loss
 rot: 1.0                       # geodesic rotation loss (radians)
-depth: 5.0                     # SmoothL1 (beta 1) on sigma
+depth: 5.0                     # depth (sigma) loss
+depth_loss: smooth_l1          # smooth_l1 (the paper's: SmoothL1, beta 1, on sigma) or bce (BCE on sigma's logit: no sigmoid damping near d_min and d_max)
 kp: 1.0                        # visibility-weighted keypoint loss
 kobj: 1.0                      # keypoint visibility BCE
 sym_min: true                  # rotation loss: minimum over the object's symmetries

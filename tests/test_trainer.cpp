@@ -469,6 +469,54 @@ TEST(Loss, OneAnchorOneGtMatchesHandComputedTerms) {
   // The paper's v (visible only): keypoint 1 drops out, N_kp / sum v = 9.
   lo.kp_inside = false;
   EXPECT_NEAR(computeLoss(out, t, lo).parts[5], 9.0 * 5.0 / std::sqrt(24.0), 1e-6);
+
+  // depth_loss bce: BCE(logit 0, 0.8) less the target's entropy, by hand: log 2 + 0.8 ln 0.8 + 0.2 ln 0.2.
+  lo.depth_bce = true;
+  EXPECT_NEAR(computeLoss(out, t, lo).parts[4], std::log(2.0) + 0.8 * std::log(0.8) + 0.2 * std::log(0.2), 1e-9);
+}
+
+// The BCE depth loss is 0 at a perfect fit and its gradient on the logit is sigma_pred - sigma_gt at every depth,
+// while SmoothL1 on sigma scales it by sigma (1 - sigma): near d_min (sigma_gt 0.02, predicted 0.1) SmoothL1's
+// gradient is 11x smaller. Second path: autograd against the closed forms.
+TEST(Loss, DepthBceGradientIsTheSigmaErrorAtEveryDepth) {
+  auto f64 = torch::TensorOptions().dtype(torch::kDouble);
+  const int reg_max = 16;
+  auto make = [&](double logit) {
+    HeadOutput out;
+    out.anchors = torch::tensor({2.5, 2.5}, f64).view({1, 2});
+    out.strides = torch::full({1, 1}, 8.0, f64);
+    out.box = torch::zeros({1, 1, 4 * reg_max}, f64);
+    for (int side = 0; side < 4; ++side) out.box[0][0][side * reg_max + 2] = 30;
+    out.cls = torch::ones({1, 1, 1}, f64);
+    out.rot = torch::eye(3, f64).reshape({1, 1, 9});
+    out.depth = torch::full({1, 1, 1}, logit, f64).requires_grad_(true);
+    return out;
+  };
+  Targets t;
+  t.labels = torch::zeros({1, 1, 1}, torch::kLong);
+  t.boxes = torch::tensor({0.5, 0.5, 4.5, 4.5}, f64).view({1, 1, 4}) * 8.0;
+  t.mask = torch::ones({1, 1, 1}, f64);
+  t.R = torch::eye(3, f64).view({1, 1, 3, 3});
+  t.sym = torch::eye(3, f64).view({1, 1, 1, 3, 3});
+  t.kp = torch::zeros({1, 1, 9, 3}, f64);
+  for (double y : {0.02, 0.5, 0.97}) {
+    t.sigma = torch::full({1, 1, 1}, y, f64);
+    LossOptions lo;
+    lo.depth_bce = true;
+    const double exact_logit = std::log(y / (1 - y));
+    EXPECT_NEAR(computeLoss(make(exact_logit), t, lo).parts[4], 0.0, 1e-12) << y;
+    for (double p : {0.1, 0.6, 0.9}) {
+      const double logit = std::log(p / (1 - p));
+      HeadOutput out = make(logit);
+      LossResult r = computeLoss(out, t, lo);
+      r.total.backward();
+      EXPECT_NEAR(out.depth.grad().item<double>(), lo.depth * (p - y), 1e-9) << y << " " << p;
+      LossOptions l1;
+      HeadOutput out1 = make(logit);
+      computeLoss(out1, t, l1).total.backward();
+      EXPECT_NEAR(out1.depth.grad().item<double>(), l1.depth * (p - y) * p * (1 - p), 1e-9) << y << " " << p;
+    }
+  }
 }
 
 // ------------------------------------------------------------------------------------------------ decoding
@@ -937,6 +985,38 @@ TEST(Network, TrainKeyRotChRewritesTheCarriedYaml) {
   EXPECT_TRUE(loadTrainConfig("", {"rot_ch=64"}).ok());
   EXPECT_FALSE(loadTrainConfig("", {"rot_ch=-2"}).ok());
   EXPECT_FALSE(loadTrainConfig("", {"rot_ch=1025"}).ok());
+}
+
+// depth_ch widens only the depth branch (the same three convolutions per level, 1 output), by key and by hand.
+TEST(Network, DepthBranchWidthByKeyAndByHand) {
+  std::ifstream in(std::string(YK6D_ASSETS_DIR) + "/../configs/models/yk6d11.yaml");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  const std::string yaml = ss.str();
+  const size_t at = yaml.find("depth_ch: 0");
+  ASSERT_NE(at, std::string::npos);
+  const ModelSpec auto_spec = parseModelSpec(yaml, "yk6d11", "n", 1).take();
+  const ModelSpec by_hand = parseModelSpec(std::string(yaml).replace(at, 11, "depth_ch: 48"), "yk6d11", "n", 1).take();
+  const ModelSpec by_key = withHeadWidth(auto_spec, "depth_ch", 48).take();
+  EXPECT_EQ(auto_spec.depth_ch, 0);
+  EXPECT_EQ(by_hand.depth_ch, 48);
+  EXPECT_EQ(by_key.depth_ch, 48);
+  EXPECT_EQ(by_key.rot_ch, auto_spec.rot_ch);
+  auto branch = [](std::int64_t x, std::int64_t c) { return x * c * 9 + 2 * c + c * c * 9 + 2 * c + c * 1 + 1; };
+  std::int64_t expected = 0;
+  for (std::int64_t x : {64, 128, 256}) expected += branch(x, 48) - branch(x, 16);  // auto: max(64 / 4, 1) = 16
+  Yk6dNet narrow(auto_spec), a(by_key), b(by_hand);
+  EXPECT_EQ(summarize(a, 64).parameters - summarize(narrow, 64).parameters, expected);
+  EXPECT_EQ(summarize(a, 64).parameters, summarize(b, 64).parameters);
+  EXPECT_EQ(a->forward(torch::zeros({1, 3, 64, 64})).depth.size(2), 1);
+  EXPECT_FALSE(withHeadWidth(auto_spec, "depth_ch", 2000).ok());
+  EXPECT_FALSE(withHeadWidth(auto_spec, "box_ch", 8).ok());
+  EXPECT_TRUE(loadTrainConfig("", {"depth_ch=64"}).ok());
+  EXPECT_FALSE(loadTrainConfig("", {"depth_ch=-2"}).ok());
+  EXPECT_TRUE(loadTrainConfig("", {"depth_loss=bce"}).ok());
+  auto bad = loadTrainConfig("", {"depth_loss=l2"});
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.error().find("depth_loss must be smooth_l1 or bce"), std::string::npos) << bad.error();
 }
 
 // A run with rot_ch=32 saves a checkpoint that rebuilds the wider branch (from its carried YAML), not the default.

@@ -5,6 +5,7 @@ nc: 1            # classes (objects); the trainer sets it from the data's object
 kpt: true        # keypoint head (9 x (x, y, visibility)); false = the paper's no-keypoint ablation
 reg_max: 16      # DFL bins per box side
 rot_ch: 0        # rotation branch's hidden channels (0 = max(P3 channels / 4, 9): 16 for scale n)
+depth_ch: 0      # depth (sigma) branch's hidden channels (0 = max(P3 channels / 4, 1): 16 for scale n)
 scales:          # [depth, width, max_channels]
   n: [0.50, 0.25, 1024]
   s: [0.50, 0.50, 1024]

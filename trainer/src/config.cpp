@@ -192,13 +192,13 @@ std::vector<std::pair<std::string, Field>> fields(TrainConfig& c) {
       {"symmetric", f(c.symmetric)}, {"images", f(c.images)}, {"bg_replace", f(c.bg_replace)}, {"bop_negatives", f(c.bop_negatives)}, {"d_min", f(c.d_min)}, {"d_max", f(c.d_max)},
       {"rot_frame", f(c.rot_frame)}, {"depth_norm", f(c.depth_norm)}, {"f_ref", f(c.f_ref)},
       {"train_images", f(c.train_images)}, {"val_images", f(c.val_images)}, {"val_set", f(c.val_set)}, {"val_data", f(c.val_data)},
-      {"val_list", f(c.val_list)}, {"imgsz", f(c.imgsz)}, {"visib_min", f(c.visib_min)}, {"calib_visib", f(c.calib_visib)}, {"kpt", f(c.kpt)}, {"rot_ch", f(c.rot_ch)}, {"weights", f(c.weights)},
+      {"val_list", f(c.val_list)}, {"imgsz", f(c.imgsz)}, {"visib_min", f(c.visib_min)}, {"calib_visib", f(c.calib_visib)}, {"kpt", f(c.kpt)}, {"rot_ch", f(c.rot_ch)}, {"depth_ch", f(c.depth_ch)}, {"weights", f(c.weights)},
       {"weights_strict", f(c.weights_strict)},
       {"epochs", f(c.epochs)}, {"epoch_images", f(c.epoch_images)}, {"batch", f(c.batch)}, {"time", f(c.time)}, {"optimizer", f(c.optimizer)},
       {"lr0", f(c.lr0)}, {"lrf", f(c.lrf)}, {"cos_lr", f(c.cos_lr)}, {"momentum", f(c.momentum)}, {"weight_decay", f(c.weight_decay)},
       {"warmup_epochs", f(c.warmup_epochs)}, {"grad_clip", f(c.grad_clip)}, {"ema", f(c.ema)}, {"ema_decay", f(c.ema_decay)},
       {"ema_tau", f(c.ema_tau)}, {"seed", f(c.seed)},
-      {"box", f(c.box)}, {"cls", f(c.cls)}, {"dfl", f(c.dfl)}, {"rot", f(c.rot)}, {"depth", f(c.depth)}, {"kp", f(c.kp)}, {"kobj", f(c.kobj)},
+      {"box", f(c.box)}, {"cls", f(c.cls)}, {"dfl", f(c.dfl)}, {"rot", f(c.rot)}, {"depth", f(c.depth)}, {"depth_loss", f(c.depth_loss)}, {"kp", f(c.kp)}, {"kobj", f(c.kobj)},
       {"sym_min", f(c.sym_min)}, {"sym_targets", f(c.sym_targets)}, {"sym_hints", f(c.sym_hints)}, {"kp_mask", f(c.kp_mask)}, {"topk", f(c.topk)}, {"tal_alpha", f(c.tal_alpha)}, {"tal_beta", f(c.tal_beta)},
       {"conf", f(c.conf)}, {"iou", f(c.iou)}, {"max_det", f(c.max_det)}, {"overlays", f(c.overlays)},
       {"project", f(c.project)}, {"name", f(c.name)}, {"exist_ok", f(c.exist_ok)}, {"device", f(c.device)}, {"threads", f(c.threads)},
@@ -266,6 +266,7 @@ Result<bool> check(const TrainConfig& c) {
   if (c.train_images < 0) return bad("train_images must be >= 0");
   if (c.optimizer != "AdamW" && c.optimizer != "SGD") return bad("optimizer must be AdamW or SGD (got " + c.optimizer + ")");
   if (c.kp_mask != "inside" && c.kp_mask != "visible") return bad("kp_mask must be inside or visible");
+  if (c.depth_loss != "smooth_l1" && c.depth_loss != "bce") return bad("depth_loss must be smooth_l1 or bce");
   if (c.sym_targets != "canonical" && c.sym_targets != "raw") return bad("sym_targets must be canonical or raw");
   if (!parseRotFrame(c.rot_frame).ok()) return bad(parseRotFrame(c.rot_frame).error());
   if (!parseDepthNorm(c.depth_norm).ok()) return bad(parseDepthNorm(c.depth_norm).error());
@@ -291,6 +292,7 @@ Result<bool> check(const TrainConfig& c) {
   if (!(c.calib_visib >= 0 && c.calib_visib <= 1)) return bad("calib_visib must be in [0, 1]");
   if (!(c.dist_timeout >= 1 && c.dist_timeout <= 86400)) return bad("dist_timeout must be in 1..86400 seconds");
   if (c.rot_ch < -1 || c.rot_ch > 1024) return bad("rot_ch must be in -1..1024 (-1 = the model YAML's, 0 = automatic)");
+  if (c.depth_ch < -1 || c.depth_ch > 1024) return bad("depth_ch must be in -1..1024 (-1 = the model YAML's, 0 = automatic)");
   if (c.d_min != 0 || c.d_max != 0)
     if (!(c.d_min >= 0 && c.d_max > c.d_min)) return bad("need 0 <= d_min < d_max (or both 0: from the sources)");
   for (int id : c.objects)

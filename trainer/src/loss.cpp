@@ -262,10 +262,21 @@ LossResult computeLoss(const HeadOutput& out, const Targets& t, const LossOption
     } else {
       l_rot = meanOverPositives(geodesicDistance(R_pred, R_gt), 1);
     }
-    const auto sigma_pred = torch::sigmoid(out.depth.index({fg}));
-    // The reductions' own Mean on one process: the same floats as before data-parallel training existed.
-    l_depth = o.reduce ? meanOverPositives(torch::smooth_l1_loss(sigma_pred, t.sigma.index({batch_idx, gt_idx}), at::Reduction::None, /*beta=*/1.0), 1)
-                       : torch::smooth_l1_loss(sigma_pred, t.sigma.index({batch_idx, gt_idx}), at::Reduction::Mean, /*beta=*/1.0);
+    const auto sigma_gt = t.sigma.index({batch_idx, gt_idx});
+    if (o.depth_bce) {
+      // BCE on the logit against the soft target, less the target's own entropy (0 at a perfect fit). Its
+      // gradient on the logit is sigma_pred - sigma_gt over the whole range, where SmoothL1 after the sigmoid
+      // scales it by sigma (1 - sigma) and so barely moves objects near d_min and d_max.
+      const auto y = sigma_gt.clamp(0.0, 1.0);
+      const auto entropy = -(torch::xlogy(y, y) + torch::xlogy(1.0 - y, 1.0 - y));
+      const auto per = torch::binary_cross_entropy_with_logits(out.depth.index({fg}), y, {}, {}, at::Reduction::None) - entropy;
+      l_depth = meanOverPositives(per, 1);
+    } else {
+      const auto sigma_pred = torch::sigmoid(out.depth.index({fg}));
+      // The reductions' own Mean on one process: the same floats as before data-parallel training existed.
+      l_depth = o.reduce ? meanOverPositives(torch::smooth_l1_loss(sigma_pred, sigma_gt, at::Reduction::None, /*beta=*/1.0), 1)
+                         : torch::smooth_l1_loss(sigma_pred, sigma_gt, at::Reduction::Mean, /*beta=*/1.0);
+    }
     if (out.kp.defined()) {
       const auto kp_pred = decodeKeypoints(out.kp, out.anchors).index({fg});  // (N, 9, 3) grid units
       const auto kp_gt = t.kp.index({batch_idx, gt_idx});                     // (N, 9, 3) pixels

@@ -325,12 +325,12 @@ class UpsampleLayer : public LayerImpl {
 // The 6D head: per level a box branch (4 reg_max), a class branch (nc), rotation (9), depth (1) and keypoints (27).
 class Pose6DHead : public LayerImpl {
  public:
-  Pose6DHead(int nc, int reg_max, bool keypoints, int rot_ch, const std::vector<int>& ch) : kp_(keypoints) {
+  Pose6DHead(int nc, int reg_max, bool keypoints, int rot_ch, int depth_ch, const std::vector<int>& ch) : kp_(keypoints) {
     const int c2 = std::max({16, ch[0] / 4, reg_max * 4});
     const int c3 = std::max(ch[0], std::min(nc, 100));
     const int c_kp = std::max(ch[0] / 4, 27);
     const int c_rot = rot_ch > 0 ? rot_ch : std::max(ch[0] / 4, 9);
-    const int c_depth = std::max(ch[0] / 4, 1);
+    const int c_depth = depth_ch > 0 ? depth_ch : std::max(ch[0] / 4, 1);
     for (size_t l = 0; l < ch.size(); ++l) {
       const int x = ch[l];
       const std::string s = std::to_string(l);
@@ -427,6 +427,7 @@ Result<ModelSpec> parseModelSpec(const std::string& yaml_text, const std::string
     if (keypoints >= 0) spec.keypoints = keypoints != 0;
     spec.reg_max = root["reg_max"] ? root["reg_max"].as<int>() : 16;
     spec.rot_ch = root["rot_ch"] ? root["rot_ch"].as<int>() : 0;
+    spec.depth_ch = root["depth_ch"] ? root["depth_ch"].as<int>() : 0;
     std::string scale = scale_in;
     const YAML::Node scales = root["scales"];
     if (scales) {
@@ -447,6 +448,7 @@ Result<ModelSpec> parseModelSpec(const std::string& yaml_text, const std::string
   if (spec.nc < 1 || spec.nc > kMaxClasses) return makeError(name + ": nc must be in 1.." + std::to_string(kMaxClasses));
   if (spec.reg_max < 1 || spec.reg_max > 64) return makeError(name + ": reg_max must be in 1..64");
   if (spec.rot_ch < 0 || spec.rot_ch > 1024) return makeError(name + ": rot_ch must be in 0..1024 (0 = automatic)");
+  if (spec.depth_ch < 0 || spec.depth_ch > 1024) return makeError(name + ": depth_ch must be in 0..1024 (0 = automatic)");
   if (!(spec.depth_multiple > 0 && spec.depth_multiple <= 4) || !(spec.width_multiple > 0 && spec.width_multiple <= 4))
     return makeError(name + ": scale '" + spec.scale + "': depth and width multiples must be in (0, 4]");
   if (spec.max_channels < 8 || spec.max_channels > 4096)
@@ -454,14 +456,15 @@ Result<ModelSpec> parseModelSpec(const std::string& yaml_text, const std::string
   return spec;
 }
 
-Result<ModelSpec> withRotationWidth(const ModelSpec& spec, int rot_ch) {
+Result<ModelSpec> withHeadWidth(const ModelSpec& spec, const std::string& key, int channels) {
+  if (key != "rot_ch" && key != "depth_ch") return makeError(spec.name + ": no head width '" + key + "' (rot_ch, depth_ch)");
   // A line edit rather than YAML::Emitter, so the carried text keeps the file's comments and flow-style layers.
   std::istringstream in(spec.yaml_text);
   std::string out, line;
   bool replaced = false;
-  const std::string entry = "rot_ch: " + std::to_string(rot_ch) + "  # train key rot_ch";
+  const std::string entry = key + ": " + std::to_string(channels) + "  # train key " + key;
   while (std::getline(in, line)) {
-    if (line.rfind("rot_ch:", 0) == 0) {
+    if (line.rfind(key + ":", 0) == 0) {
       line = entry;
       replaced = true;
     }
@@ -472,6 +475,8 @@ Result<ModelSpec> withRotationWidth(const ModelSpec& spec, int rot_ch) {
   if (patched) patched.value().source = spec.source;
   return patched;
 }
+
+Result<ModelSpec> withRotationWidth(const ModelSpec& spec, int rot_ch) { return withHeadWidth(spec, "rot_ch", rot_ch); }
 
 Result<ModelSpec> loadModelSpec(const std::string& cfg, int nc, const std::string& scale, int keypoints) {
   std::string path = cfg;
@@ -598,7 +603,7 @@ void Yk6dNetImpl::build() {
       if (li.from.size() != 3) fail(i, "Pose6D takes three levels (P3, P4, P5)");
       std::vector<int> chs;
       for (int k = 0; k < 3; ++k) chs.push_back(c_in(k));
-      layer = std::make_shared<Pose6DHead>(spec.nc, spec.reg_max, spec.keypoints, spec.rot_ch, chs);
+      layer = std::make_shared<Pose6DHead>(spec.nc, spec.reg_max, spec.keypoints, spec.rot_ch, spec.depth_ch, chs);
       if (i + 1 != rows.size()) fail(i, "Pose6D must be the last layer");
     } else {
       fail(i, "unknown module '" + li.module + "'");

@@ -337,6 +337,7 @@ class Trainer {
   void setupModel() {
     ModelSpec spec = loadModelSpec(cfg_.model, static_cast<int>(objects_.objects.size()), "", cfg_.kpt ? 1 : 0).take();
     if (cfg_.rot_ch >= 0) spec = withRotationWidth(spec, cfg_.rot_ch).take();
+    if (cfg_.depth_ch >= 0) spec = withHeadWidth(spec, "depth_ch", cfg_.depth_ch).take();
     device_ = trainingDevice(cfg_.device);
     net_ = Yk6dNet(spec);
     meta_.model_name = spec.name;
@@ -396,6 +397,7 @@ class Trainer {
     lo_.dfl = cfg_.dfl;
     lo_.rot = cfg_.rot;
     lo_.depth = cfg_.depth;
+    lo_.depth_bce = cfg_.depth_loss == "bce";
     lo_.kp = cfg_.kp;
     lo_.kobj = cfg_.kobj;
     lo_.sym_min = cfg_.sym_min;

@@ -48,6 +48,7 @@ struct TrainConfig {
   double calib_visib = 0.5;  // score calibration: the true detections to keep are of instances at least this visible
   bool kpt = true;
   int rot_ch = -1;  // rotation branch's hidden channels; -1 = the model YAML's
+  int depth_ch = -1;  // depth (sigma) branch's hidden channels; -1 = the model YAML's
   std::string weights;
   bool weights_strict = true;
   // --- schedule
@@ -62,6 +63,7 @@ struct TrainConfig {
   int seed = 0;
   // --- loss
   double box = 7.5, cls = 0.5, dfl = 1.5, rot = 1.0, depth = 5.0, kp = 1.0, kobj = 1.0;
+  std::string depth_loss = "smooth_l1";  // smooth_l1 (the paper's, on sigma) or bce (on sigma's logit)
   bool sym_min = true;
   std::string sym_targets = "canonical";
   bool sym_hints = false;

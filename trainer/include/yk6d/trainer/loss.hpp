@@ -1,5 +1,5 @@
 // The Yolo-Key-6D loss: box (CIoU + DFL), class (BCE), rotation (geodesic on the SVD-projected R), depth
-// (SmoothL1 on sigma), keypoints (the paper's visibility-weighted L2) and keypoint visibility (BCE).
+// (SmoothL1 on sigma, or BCE on its logit), keypoints (the paper's visibility-weighted L2) and keypoint visibility (BCE).
 //   L = B (l_box L_box + l_dfl L_dfl + l_cls L_cls + l_rot L_R + l_depth L_t + l_kp L_kp + l_kobj L_vis)
 // (scaled by the batch size B, as Ultralytics does).
 #pragma once
@@ -20,7 +20,8 @@ struct LossOptions {
   double cls = 0.5;     // class BCE weight
   double dfl = 1.5;     // distribution focal loss weight
   double rot = 1.0;     // geodesic rotation weight (radians)
-  double depth = 5.0;   // SmoothL1 on sigma weight
+  double depth = 5.0;   // depth (sigma) weight
+  bool depth_bce = false;  // depth loss: BCE on the sigma logit (true) or the paper's SmoothL1 on sigma (false)
   double kp = 1.0;      // keypoint weight
   double kobj = 1.0;    // keypoint visibility BCE weight
   bool sym_min = true;  // rotation loss: minimum over the object's symmetry rotations

@@ -30,6 +30,7 @@ struct ModelSpec {
   bool keypoints = true;     // keypoint head on
   int reg_max = 16;          // DFL bins
   int rot_ch = 0;            // rotation branch's hidden channels (0 = max(P3 channels / 4, 9), as depth and keypoints)
+  int depth_ch = 0;          // depth (sigma) branch's hidden channels (0 = max(P3 channels / 4, 1): 16 for scale n)
 };
 
 // `cfg`: a YAML path, or a bundled name ("yk6d11n", "yk6d11s.yaml"); the scale letter follows "yk6d11" in the
@@ -41,6 +42,8 @@ Result<ModelSpec> parseModelSpec(const std::string& yaml_text, const std::string
 // `spec` with the rotation branch `rot_ch` wide: its YAML text's rot_ch line is rewritten (or added), so checkpoints,
 // which carry the text, rebuild the same network. Train key rot_ch (configs/train.yaml).
 Result<ModelSpec> withRotationWidth(const ModelSpec& spec, int rot_ch);
+// The same for any head branch width key of the model YAML: "rot_ch" or "depth_ch" (train keys of the same names).
+Result<ModelSpec> withHeadWidth(const ModelSpec& spec, const std::string& key, int channels);
 
 // Raw head outputs, anchors flattened over P3, P4, P5 (A = sum of H_l W_l).
 struct HeadOutput {
