@@ -189,4 +189,31 @@ TEST(DataParallel, TwoRanksMatchOneRankWithTheWholeBatch) {
   log << std::ifstream(dir / "two.log").rdbuf();
   EXPECT_NE(log.str().find("batch 2 per rank x 2 ranks = 4 (data-parallel"), std::string::npos) << log.str();
   EXPECT_EQ(log.str().find("error"), std::string::npos) << log.str();
+
+  // --resume on another world size: two ranks stop after epoch 1 (time limit), one rank resumes with the global
+  // batch the checkpoint was trained with (4 = 1 x 4, not train_args' 2) and ends where the one-rank run ended.
+  const std::string cut = "YK6D_STEP_LOSSES=" + (dir / "cut.txt").string() + " " + bin +
+                          " launch --nproc 2 -- train batch=2 threads=1 name=cut time=0.00001" + common + " > " + (dir / "cut.log").string() + " 2>&1";
+  ASSERT_EQ(std::system(cut.c_str()), 0) << std::ifstream(dir / "cut.log").rdbuf();
+  ASSERT_EQ(readNumbers(dir / "cut.txt").size(), 2u) << "stopped after epoch 1";
+  const std::string last = (dir / "cut" / "weights" / "last.pt").string();
+  const std::string resumed = "YK6D_STEP_LOSSES=" + (dir / "cut.txt").string() + " " + bin + " train --resume " + last + " threads=2 > " +
+                              (dir / "resumed.log").string() + " 2>&1";
+  ASSERT_EQ(std::system(resumed.c_str()), 0) << std::ifstream(dir / "resumed.log").rdbuf();
+  std::stringstream rlog;
+  rlog << std::ifstream(dir / "resumed.log").rdbuf();
+  EXPECT_NE(rlog.str().find("resume: batch 4 per rank x 1 rank = 4"), std::string::npos) << rlog.str();
+  const std::vector<double> lc = readNumbers(dir / "cut.txt");
+  ASSERT_EQ(lc.size(), l1.size());
+  for (size_t i = 0; i < l1.size(); ++i) EXPECT_NEAR(lc[i], l1[i], 1e-4 * std::abs(l1[i])) << "step " << i;
+  const auto pc = paramsOf(dir / "cut" / "weights" / "best.pt");
+  double cut_diff = 0;
+  for (size_t i = 0; i < p1.size(); ++i) cut_diff = std::max(cut_diff, (p1[i] - pc[i]).abs().max().item<double>());
+  EXPECT_LT(cut_diff, 1e-5);
+  // Three ranks cannot share a global batch of 4: every rank refuses before training, naming the checkpoint.
+  const std::string three = bin + " launch --nproc 3 -- train --resume " + last + " threads=1 > " + (dir / "three.log").string() + " 2>&1";
+  EXPECT_NE(std::system(three.c_str()), 0);
+  std::stringstream tlog;
+  tlog << std::ifstream(dir / "three.log").rdbuf();
+  EXPECT_NE(tlog.str().find(last + ": trained with a global batch of 4, which 3 ranks cannot share equally"), std::string::npos) << tlog.str();
 }

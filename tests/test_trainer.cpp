@@ -1377,3 +1377,16 @@ TEST(Decode, KeypointPnpRecoversThePose) {
   EXPECT_FALSE(poseFromKeypoints(uv, few, box, cam, nullptr, p));
   EXPECT_FALSE(parsePoseSource("ransac").ok());
 }
+
+// --resume takes only the keys that do not change what the checkpoint was trained for.
+TEST(Train, ResumeOverridesAreLimitedToTheMachineAndTheLength) {
+  const std::string args = "batch: 4\nlr0: 0.003\n";
+  for (const char* ok : {"epochs=9", "time=5", "threads=1", "workers=2", "device=cpu", "dist_timeout=60"})
+    EXPECT_TRUE(trainConfigFromArgs(args, "last.pt", {ok}).ok()) << ok;
+  for (const char* bad : {"lr0=0.01", "batch=8", "imgsz=320"}) {
+    auto r = trainConfigFromArgs(args, "last.pt", {bad});
+    ASSERT_FALSE(r.ok()) << bad;
+    EXPECT_NE(r.error().find("--resume: only epochs=, time=, threads="), std::string::npos) << r.error();
+  }
+  EXPECT_EQ(trainConfigFromArgs(args, "last.pt", {"threads=1"}).take().batch, 4);
+}

@@ -14,18 +14,24 @@ std::optional<std::string> processEnv(const std::string& name) {
   return std::string(v);
 }
 
-namespace {
-
-Result<long long> numberVar(const EnvLookup& env, const std::string& name, std::optional<long long> fallback = std::nullopt) {
+Result<int> intEnv(const EnvLookup& env, const std::string& name, int lo, int hi, const std::string& who, std::optional<int> fallback) {
   const auto v = env(name);
   if (!v) {
     if (fallback) return *fallback;
-    return makeError("--shard auto: " + name + " is not set");
+    return makeError(who + ": " + name + " is not set");
   }
-  // The whole value as a number (csv::parseInt), so "3x" and "" are refused, not read as 3 and 0.
   int n = 0;
-  if (!csv::parseInt(*v, n) || n < 0) return makeError("--shard auto: " + name + "='" + clipped(*v, 20) + "' is not a whole number in 0.." + std::to_string(std::numeric_limits<int>::max()));
+  if (!csv::parseInt(*v, n) || n < lo || n > hi)
+    return makeError(who + ": " + name + "='" + clipped(*v, 20) + "' is not a whole number in " + std::to_string(lo) + ".." + std::to_string(hi));
   return n;
+}
+
+namespace {
+
+Result<long long> numberVar(const EnvLookup& env, const std::string& name, std::optional<int> fallback = std::nullopt) {
+  auto n = intEnv(env, name, 0, std::numeric_limits<int>::max(), "--shard auto", fallback);
+  if (!n) return Error{n.error()};
+  return static_cast<long long>(n.value());
 }
 
 Result<Shard> checked(long long index, long long count, int shards, std::string source) {

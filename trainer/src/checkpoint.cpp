@@ -42,6 +42,7 @@ std::string checkpointMetaYaml(const CheckpointMeta& m) {
   e << YAML::Key << "imgsz" << YAML::Value << m.imgsz;
   e << YAML::Key << "epoch" << YAML::Value << m.epoch;
   e << YAML::Key << "iteration" << YAML::Value << m.iteration;
+  e << YAML::Key << "global_batch" << YAML::Value << m.global_batch;
   e << YAML::Key << "ema_updates" << YAML::Value << m.ema_updates;
   e << YAML::Key << "best_fitness" << YAML::Value << m.best_fitness;
   e << YAML::Key << "score_threshold" << YAML::Value << m.score_threshold;
@@ -98,6 +99,7 @@ Result<CheckpointMeta> parseCheckpointMeta(const std::string& text, const std::s
     m.imgsz = n["imgsz"].as<int>();
     m.epoch = n["epoch"].as<int>();
     m.iteration = n["iteration"].as<std::int64_t>();
+    m.global_batch = n["global_batch"] ? n["global_batch"].as<int>() : 0;  // older checkpoints: train_args' batch
     m.ema_updates = n["ema_updates"].as<std::int64_t>();
     m.best_fitness = n["best_fitness"].as<double>();
     m.score_threshold = n["score_threshold"] ? n["score_threshold"].as<double>() : -1.0;  // older checkpoints: unknown

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <fstream>
 #include <functional>
+#include <set>
 #include <sstream>
 
 #include "train_yaml.hpp"
@@ -238,7 +239,11 @@ Result<bool> applyOverride(TrainConfig& cfg, const std::string& o, bool resume) 
   const auto eq = o.find('=');
   if (eq == std::string::npos || eq == 0) return makeError("override '" + clipped(o) + "': expected key=value");
   const std::string key = o.substr(0, eq), value = o.substr(eq + 1);
-  if (resume && key != "epochs" && key != "time") return makeError("--resume: only epochs= and time= may change (got '" + o + "')");
+  // A resumed run may run longer and on another machine (threads, workers, device, dist_timeout); anything else
+  // would change what the checkpoint was trained for.
+  static const std::set<std::string> kResumeKeys = {"epochs", "time", "threads", "workers", "device", "dist_timeout"};
+  if (resume && !kResumeKeys.count(key))
+    return makeError("--resume: only epochs=, time=, threads=, workers=, device= and dist_timeout= may change (got '" + o + "')");
   if (key.rfind("gen.", 0) == 0) {
     cfg.gen_overrides.push_back(key.substr(4) + "=" + value);
     return true;

@@ -19,15 +19,7 @@ namespace yk6d::trainer {
 namespace {
 
 Result<int> intVar(const generator::EnvLookup& env, const std::string& name, int lo, int hi, std::optional<int> fallback = std::nullopt) {
-  const auto v = env(name);
-  if (!v) {
-    if (fallback) return *fallback;
-    return makeError("distributed: " + name + " is not set");
-  }
-  int n = 0;
-  if (!csv::parseInt(*v, n) || n < lo || n > hi)
-    return makeError("distributed: " + name + "='" + clipped(*v, 20) + "' is not a whole number in " + std::to_string(lo) + ".." + std::to_string(hi));
-  return n;
+  return generator::intEnv(env, name, lo, hi, "distributed", fallback);
 }
 
 }  // namespace

@@ -187,6 +187,7 @@ class Trainer {
   void setup() {
     setTorchThreads(cfg_.threads);
     setupDistributed();
+    setupResumedBatch();
     torch::manual_seed(static_cast<std::uint64_t>(cfg_.seed));
     // lavapipe starts a thread per core by default; the network needs the cores and the renderer keeps ahead on one.
     ::setenv("LP_NUM_THREADS", "1", /*overwrite=*/0);
@@ -214,6 +215,28 @@ class Trainer {
     world_ = dist_->world();
     dist_env_source_ = env.source;
     lo_.reduce = [d = dist_](std::vector<double> v) { return d->allReduceSum(std::move(v)); };
+  }
+
+  // A resumed run keeps the global batch it was trained with (the stream's position, the schedule and the
+  // optimiser's steps count in it), on any world size that divides it: batch per rank = global / world.
+  void setupResumedBatch() {
+    meta_.global_batch = cfg_.batch * world_;
+    if (resume_from_.empty()) return;
+    const CheckpointMeta old = readCheckpointMeta(resume_from_).take();
+    int global = old.global_batch;
+    if (global <= 0) {  // checkpoints before global_batch: one process, the batch in its train_args
+      auto args = trainConfigFromArgs(old.train_args, resume_from_, {});
+      global = args ? args.value().batch : cfg_.batch * world_;
+    }
+    if (global == cfg_.batch * world_) return;
+    if (global % world_ != 0)
+      throw Failure(resume_from_ + ": trained with a global batch of " + std::to_string(global) + ", which " + std::to_string(world_) +
+                    " ranks cannot share equally; resume on a world size that divides it");
+    if (lead())
+      std::fprintf(stderr, "train: resume: batch %d per rank x %d rank%s = %d, the global batch %s was trained with\n", global / world_, world_,
+                   world_ > 1 ? "s" : "", global, resume_from_.c_str());
+    cfg_.batch = global / world_;
+    meta_.global_batch = global;
   }
 
   bool lead() const { return rank_ == 0; }  // rank 0 logs, validates and writes; the other ranks write nothing
@@ -433,14 +456,15 @@ class Trainer {
       meta_.results_csv = kResultsHeader;
     }
     if (dist_) {
-      // Every rank starts from rank 0's weights (the same seed gives the same, but a different device need not).
+      // Every rank starts from rank 0's weights and EMA (the same seed gives the same, but a different device
+      // need not): one broadcast, whether they came from the seed or from the resumed checkpoint.
       torch::NoGradGuard ng;
       std::vector<torch::Tensor> state;
-      for (auto& t : net_->parameters()) state.push_back(t);
-      for (auto& t : net_->buffers()) state.push_back(t);
+      for (Yk6dNet* n : {&net_, &ema_.net}) {
+        for (auto& t : (*n)->parameters()) state.push_back(t);
+        for (auto& t : (*n)->buffers()) state.push_back(t);
+      }
       dist_->broadcast(state);
-      copyWeights(ema_.net, net_);
-      if (!resume_from_.empty()) loadWeights(resume_from_, ema_.net, "ema").take();
     }
     run_ = fs::path(meta_.run_dir);
     if (lead()) {

@@ -18,6 +18,10 @@ struct Shard {
 
 // Reads one environment variable; nullopt when unset. The default reads the process environment.
 using EnvLookup = std::function<std::optional<std::string>(const std::string& name)>;
+// An environment variable as a whole number in lo..hi (the whole value: "3x" and "" are refused); unset gives
+// `fallback`, or an error. Errors start with `who` ("--shard auto", "distributed") and name the variable.
+Result<int> intEnv(const EnvLookup& env, const std::string& name, int lo, int hi, const std::string& who,
+                   std::optional<int> fallback = std::nullopt);
 std::optional<std::string> processEnv(const std::string& name);
 
 // `spec` is "I/N" or "auto"; `shards` is --shards (0 = not given). For "auto", in this order:

@@ -27,6 +27,7 @@ struct CheckpointMeta {
   int imgsz = 640;
   int epoch = 0;                 // completed epochs
   std::int64_t iteration = 0;    // completed optimiser steps
+  int global_batch = 0;          // images per optimiser step over all ranks (batch x world); 0 = unknown (older files)
   std::int64_t ema_updates = 0;
   double best_fitness = -1;
   double score_threshold = -1;   // validation's score keeping 99% of true detections (predict's default conf); -1 = unknown
