@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # test-slurm: runs deploy/slurm/generate.sbatch on a real one-node Slurm and checks that the shards, merged by
-# copying, equal one unsharded run byte for byte (issue 14).
+# copying, equal one unsharded run byte for byte (issue 14); then runs deploy/slurm/train.sbatch as a 2-rank
+# data-parallel step on the same node (skipped when yk6d was built without Gloo).
 #   scripts/test-slurm.sh [--install]      (--install: apt-get install slurm-wlm munge when missing)
 # Starts munged, slurmctld and slurmd on this machine, configured in a temporary folder (nothing under /etc is
 # touched; fresh ports), submits a 4-task array, compares, runs `yk6d check-labels` on the merged dataset and
@@ -134,6 +135,7 @@ for i in 0 1 2 3; do
   [[ -d $tmp/shard_$i ]] || fail "task $i wrote nothing ($tmp/shard_$i)"
   # Task i holds only the scenes k with k % 4 == i (scene folders are SPLIT/NNNNNN).
   for d in "$tmp/shard_$i"/*/[0-9][0-9][0-9][0-9][0-9][0-9]; do
+    [[ -d $d ]] || continue  # a task with no scene (count < 4 scenes)
     k=$((10#$(basename "$d")))
     ((k % 4 == i)) || fail "task $i wrote scene $k, which belongs to shard $((k % 4))"
     scenes=$((scenes + 1))
@@ -145,3 +147,25 @@ diff -r "$tmp/whole" "$tmp/merged" > "$tmp/diff.txt" || fail "merged shards diff
 files=$(find "$tmp/merged" -type f | wc -l)
 "$yk6d" check-labels "$tmp/merged" > "$tmp/check.log" 2>&1 || fail "check-labels on the merged dataset: $(tail -1 "$tmp/check.log")"
 say "OK: 4 Slurm array tasks ($scenes scenes, each in its shard), merged by copying, equal one run byte for byte ($count images, $files files); check-labels passed"
+
+# deploy/slurm/train.sbatch as a 2-task step on this one node (its #SBATCH lines ask for 2 nodes x 1 task):
+# srun starts two ranks that meet over Gloo at the job's first node; rank 0 alone writes the run.
+# Without Gloo a 2-rank yk6d refuses at once; rank 1 of a world nobody hosts otherwise gives up after 2 s.
+WORLD_SIZE=2 RANK=1 MASTER_ADDR=127.0.0.1 MASTER_PORT=$(free_port) "$yk6d" train dist_timeout=2 epochs=1 > "$tmp/gloo.log" 2>&1 || true
+if grep -q "built without ProcessGroupGloo" "$tmp/gloo.log"; then
+  say "skipped train.sbatch: this yk6d was built without ProcessGroupGloo (libgloo-dev)"
+  exit 0
+fi
+train_args=(imgsz=128 val_images=0 workers=1 warmup_epochs=0 epochs=1 epoch_images=8 batch=2 gen.width=160 gen.height=120
+            gen.fx=143.1 gen.fy=143.4 gen.cx=80.1 gen.cy=60.0 gen.d_min=0.3 gen.d_max=0.5 gen.distractors_per_image=0
+            gen.renderers=1 project="$tmp/runs" name=slurm)
+start=$SECONDS
+MASTER_PORT=$(free_port) timeout "$timeout_s" sbatch --wait --quiet --nodes=1 --ntasks-per-node=2 --cpus-per-task=1 --chdir="$tmp" \
+  --output="$tmp/train-%j.log" --export=ALL,YK6D="$yk6d" "$root/deploy/slurm/train.sbatch" "${train_args[@]}" ||
+  fail "train.sbatch failed: $(tail -n 3 "$tmp"/train-*.log 2>/dev/null | tr '\n' ' ')"
+log=$(cat "$tmp"/train-*.log)
+grep -q "batch 2 per rank x 2 ranks = 4 (data-parallel, Slurm step" <<<"$log" || fail "train.sbatch: no 2-rank srun line in its log: $(head -c 600 <<<"$log")"
+[[ -f $tmp/runs/slurm/weights/last.pt && -f $tmp/runs/slurm/results.csv ]] || fail "train.sbatch: rank 0 wrote no run ($tmp/runs/slurm)"
+runs=$(find "$tmp/runs" -mindepth 1 -maxdepth 1 | wc -l)
+((runs == 1)) || fail "train.sbatch: $runs run folders, expected rank 0's one"
+say "OK: train.sbatch ran 2 ranks under srun in $((SECONDS - start)) s (batch 2 per rank x 2 = 4); rank 0 wrote the one run folder"
