@@ -40,12 +40,12 @@ void registerEval(CLI::App& app) {
   auto* w = cmd->add_option("--weights", o->weights, "Or: a checkpoint to run on the split first (weights/best.pt)");
   res->excludes(w);
   cmd->add_option("--model", o->model, "With --weights: network config to rebuild (default: the checkpoint's)");
-  cmd->add_option("--conf", o->conf, "With --weights: minimum detection score")->capture_default_str();
+  auto* conf_opt = cmd->add_option("--conf", o->conf, "With --weights: minimum detection score")->capture_default_str();
   cmd->add_option("--imgsz", o->imgsz, "With --weights: network input side (default: the training one)");
-  cmd->add_option("--pose", o->pose, "With --weights: pose from the head (the paper), pnp (solvePnP on the keypoints) or fused (PnP from the head's pose)")
+  auto* pose_opt = cmd->add_option("--pose", o->pose, "With --weights: pose from the head (the paper), pnp (solvePnP on the keypoints) or fused (PnP from the head's pose)")
       ->capture_default_str()
       ->check(CLI::IsMember({"head", "pnp", "fused"}));
-  cmd->add_option("--overlays", o->overlays, "With --weights: images drawn with predicted (magenta) and GT (green) boxes")->capture_default_str();
+  auto* overlays_opt = cmd->add_option("--overlays", o->overlays, "With --weights: images drawn with predicted (magenta) and GT (green) boxes")->capture_default_str();
   cmd->add_option("--project", o->project, "With --weights: output project folder")->capture_default_str();
   cmd->add_option("--name", o->name, "With --weights: run name")->capture_default_str();
   auto* fp_opt = cmd->add_option("--fp-conf", o->fp_conf,
@@ -59,13 +59,16 @@ void registerEval(CLI::App& app) {
   auto* visib_opt = cmd->add_option("--visib-min", o->visib_min, "Skip GT instances with a smaller visib_fract")->capture_default_str();
   cmd->add_option("--json", o->json, "Also write the figures as JSON to this file");
   auto* targets_opt = cmd->add_option("--targets", o->targets, "Score only these images: BOP test_targets_bop19.json or 'scene_id im_id' lines");
-  cmd->callback([o, fp_opt, split_opt, visib_opt, targets_opt]() {
+  cmd->callback([o, fp_opt, split_opt, visib_opt, targets_opt, conf_opt, pose_opt, overlays_opt]() {
     if (o->results.empty() == o->weights.empty()) throw Failure("eval: give --results R.csv or --weights W");
     if (!o->negatives.empty() && o->weights.empty()) throw Failure("eval: --negatives needs --weights (the network is run on the photos)");
     if (o->data.empty() && o->negatives.empty()) throw Failure("eval: --data DIR is required (a BOP dataset)");
     if (fp_opt->count() && !(o->fp_conf >= 0 && o->fp_conf <= 1)) throw Failure("eval: --fp-conf must be in [0, 1]");
     if (o->data.empty() && (split_opt->count() || visib_opt->count() || targets_opt->count()))
       throw Failure("eval: --split, --visib-min and --targets apply to --data, which is not given");
+    // Photos alone are scored by their highest score against --fp-conf; nothing is posed or drawn.
+    if (o->data.empty() && (conf_opt->count() || pose_opt->count() || overlays_opt->count()))
+      throw Failure("eval: --conf, --pose and --overlays apply to --data, which is not given (photos alone: --fp-conf sets the threshold)");
     const double fp_conf = o->weights.empty() ? (o->fp_conf >= 0 ? o->fp_conf : 0.25) : checkpointConf(o->weights, o->fp_conf);
     // The photos first: a bad folder fails before the dataset is run.
     std::optional<trainer::NegativeStats> negatives;

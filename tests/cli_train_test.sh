@@ -145,6 +145,8 @@ expect_error "negatives" generate --out never --count 1 negatives=-0.1
 expect_error "--weights" eval --results obj.csv --negatives "$TMP/nophotos"
 expect_error "--fp-conf" eval --weights runs/train/tiny/weights/best.pt --negatives $photos --fp-conf -0.5
 expect_error "--data" eval --weights runs/train/tiny/weights/best.pt --negatives $photos --split test
+expect_error "--conf, --pose and --overlays apply to --data" eval --weights runs/train/tiny/weights/best.pt --negatives $photos --conf 0.5
+expect_error "--conf, --pose and --overlays apply to --data" eval --weights runs/train/tiny/weights/best.pt --negatives $photos --pose pnp
 
 # ---- real data: a BOP folder as the training source; validation and eval --weights give the same figures --------
 "$YK6D" train imgsz=64 batch=2 epochs=1 epoch_images=2 data=bop:data/train_synt val_data=bop:data/train_synt bg_replace=0.5 \
