@@ -346,6 +346,32 @@ TEST(Generator, StreamYieldsExactlyTheWrittenSamples) {
   EXPECT_EQ(n, kCount);
 }
 
+// Two Streams on one Generator (one renderer) at once, each consumed on its own thread: the renderer takes turns,
+// and every sample equals the one a lone generate() call renders, pixel for pixel.
+TEST(Generator, TwoStreamsOnOneGeneratorTakeTurns) {
+  auto cfg = generator::loadConfig("", kArgs).take();
+  cfg.threads = 2;
+  cfg.renderers = 1;
+  auto g = std::make_shared<generator::Generator>(generator::Generator::create(cfg, /*seed=*/7).take());
+  constexpr int kEach = 6;
+  std::vector<generator::Sample> a, b;
+  {
+    generator::Stream sa(g, 0, kEach, /*workers=*/1, /*capacity=*/2), sb(g, kEach, kEach, /*workers=*/1, /*capacity=*/2);
+    std::thread ta([&] { while (auto s = sa.next()) a.push_back(std::move(*s)); });
+    std::thread tb([&] { while (auto s = sb.next()) b.push_back(std::move(*s)); });
+    ta.join();
+    tb.join();
+  }
+  ASSERT_EQ(a.size(), static_cast<size_t>(kEach));
+  ASSERT_EQ(b.size(), static_cast<size_t>(kEach));
+  for (int i = 0; i < 2 * kEach; ++i) {
+    const generator::Sample& s = i < kEach ? a[static_cast<size_t>(i)] : b[static_cast<size_t>(i - kEach)];
+    EXPECT_EQ(s.index, i);
+    const auto ref = g->generate({i}).take();
+    EXPECT_EQ(cv::norm(s.rgb, ref[0].rgb, cv::NORM_INF), 0.0) << "image " << i;
+  }
+}
+
 TEST(Generator, BadConfigIsAClearError) {
   EXPECT_FALSE(generator::loadConfig("", {"d_min=1.0", "d_max=0.5"}).ok());
   EXPECT_FALSE(generator::loadConfig("", {"no_such_key=1"}).ok());

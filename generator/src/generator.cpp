@@ -63,6 +63,7 @@ struct Generator::Impl {
   std::vector<int> obj_ids;
   std::unique_ptr<BackgroundPhotos> backgrounds;
   std::vector<std::unique_ptr<renderer::Renderer>> renderers;  // same meshes in the same order: same handles
+  std::vector<std::unique_ptr<std::mutex>> render_mu;           // per renderer: one render() at a time on it
   std::vector<renderer::MeshHandle> target_meshes, distractor_meshes;
   std::unique_ptr<SceneSampler> sampler;
   std::vector<geometry::Keypoints3> target_kps;  // model frame
@@ -128,6 +129,7 @@ Result<Generator> Generator::create(const GeneratorConfig& cfg, std::uint64_t se
       }
     }
     impl->renderers.push_back(std::move(rend));
+    impl->render_mu.push_back(std::make_unique<std::mutex>());
   }
   for (const auto& m : impl->targets) impl->target_kps.push_back(geometry::modelKeypoints(m.box));
   std::vector<double> distractor_diameters;
@@ -140,6 +142,8 @@ Result<Generator> Generator::create(const GeneratorConfig& cfg, std::uint64_t se
 Result<std::vector<RenderedImage>> Generator::render(const std::vector<std::int64_t>& indices, int renderer) {
   Impl& g = *impl_;
   if (renderer < 0 || renderer >= static_cast<int>(g.renderers.size())) return makeError("generator", "no such renderer");
+  // Two callers on one renderer (two Streams on one Generator) take turns instead of racing on its Vulkan state.
+  std::lock_guard<std::mutex> renderer_lock(*g.render_mu[static_cast<size_t>(renderer)]);
   const auto t_start = std::chrono::steady_clock::now();
   std::vector<RenderedImage> out(indices.size());
   std::vector<cv::Mat> backgrounds(indices.size());

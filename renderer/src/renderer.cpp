@@ -176,10 +176,20 @@ struct Renderer::Impl {
     si.pCommandBuffers = &cmd;
     broken = true;  // until the fence says the submission finished
     check(vkQueueSubmit(ctx.queue, 1, &si, ctx.fence), "vkQueueSubmit");
-    // Bounded wait: a lost device or a hung driver becomes an error instead of a hang.
-    constexpr std::uint64_t kTimeoutNs = 120ull * 1000 * 1000 * 1000;
-    const VkResult wr = vkWaitForFences(ctx.device, 1, &ctx.fence, VK_TRUE, kTimeoutNs);
-    if (wr == VK_TIMEOUT) throw VkFailure("Vulkan: rendering did not finish within 120 s");
+    // Bounded wait: a lost device or a hung driver becomes an error instead of a hang. Waited in 1 s slices, of
+    // which only those that took about 1 s count: a slice that took far longer means this process was stopped
+    // (Ctrl-Z, SIGSTOP, a debugger, a suspended machine), and lavapipe's threads with it, which is no hang.
+    constexpr double kBudgetS = 120, kSliceS = 1;
+    double waited_s = 0;
+    VkResult wr = VK_TIMEOUT;
+    while (true) {
+      const auto t_slice = Clock::now();
+      wr = vkWaitForFences(ctx.device, 1, &ctx.fence, VK_TRUE, static_cast<std::uint64_t>(kSliceS * 1e9));
+      if (wr != VK_TIMEOUT) break;
+      const double took_s = std::chrono::duration<double>(Clock::now() - t_slice).count();
+      if (took_s < 3 * kSliceS) waited_s += took_s;
+      if (waited_s >= kBudgetS) throw VkFailure("Vulkan: rendering did not finish within 120 s");
+    }
     check(wr, "vkWaitForFences");
     broken = false;
     vkResetFences(ctx.device, 1, &ctx.fence);

@@ -51,7 +51,8 @@ class Generator {
   Generator& operator=(Generator&&) noexcept;
   ~Generator();
 
-  // Render stage on renderer `renderer` (0..renderers()-1): one thread at a time per renderer. Batches of up to
+  // Render stage on renderer `renderer` (0..renderers()-1): calls on one renderer take turns (a lock), calls on
+  // different renderers run in parallel. Batches of up to
   // 8 pay best.
   Result<std::vector<RenderedImage>> render(const std::vector<std::int64_t>& indices, int renderer = 0);
   // Independent Vulkan renderers (config key `renderers`): on lavapipe each runs its geometry stage on one
