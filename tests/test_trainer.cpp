@@ -900,11 +900,18 @@ TEST(Train, CheckpointsFromANewerYk6dAreRefused) {
   EXPECT_EQ(parseCheckpointMeta(old_text, "old.pt").take().format, 1);
 }
 
-TEST(Network, ModelYamlOutOfBoundsIsAnError) {
+namespace {
+// The bundled model YAML (configs/models/yk6d11.yaml) as text.
+std::string bundledModelYaml() {
   std::ifstream in(std::string(YK6D_ASSETS_DIR) + "/../configs/models/yk6d11.yaml");
   std::stringstream ss;
   ss << in.rdbuf();
-  const std::string yaml = ss.str();
+  return ss.str();
+}
+}  // namespace
+
+TEST(Network, ModelYamlOutOfBoundsIsAnError) {
+  const std::string yaml = bundledModelYaml();
   ASSERT_TRUE(parseModelSpec(yaml, "yk6d11", "n").ok());
   auto replaced = [&](const std::string& from, const std::string& to) {
     std::string t = yaml;
@@ -936,10 +943,7 @@ TEST(Network, ModelYamlOutOfBoundsIsAnError) {
 // rot_ch widens only the rotation branch: its three convolutions per level (3x3 + BN, 3x3 + BN, 1x1 + bias),
 // counted by hand for scale n's levels of 64, 128 and 256 channels.
 TEST(Network, RotationBranchWidthFromTheModelYaml) {
-  std::ifstream in(std::string(YK6D_ASSETS_DIR) + "/../configs/models/yk6d11.yaml");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  const std::string yaml = ss.str();
+  const std::string yaml = bundledModelYaml();
   const size_t at = yaml.find("rot_ch: 0");
   ASSERT_NE(at, std::string::npos);
   auto with = [&](int c) { return std::string(yaml).replace(at, 9, "rot_ch: " + std::to_string(c)); };
@@ -963,10 +967,7 @@ TEST(Network, RotationBranchWidthFromTheModelYaml) {
 // The train key rot_ch rewrites the YAML text a checkpoint carries: a second path (editing the file by hand, above)
 // gives the same network, the comments survive, and a YAML without a rot_ch line gets one.
 TEST(Network, TrainKeyRotChRewritesTheCarriedYaml) {
-  std::ifstream in(std::string(YK6D_ASSETS_DIR) + "/../configs/models/yk6d11.yaml");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  const std::string yaml = ss.str();
+  const std::string yaml = bundledModelYaml();
   const ModelSpec auto_spec = parseModelSpec(yaml, "yk6d11", "n", 1).take();
   const ModelSpec by_key = withRotationWidth(auto_spec, 64).take();
   std::string by_hand_yaml = yaml;
@@ -989,10 +990,7 @@ TEST(Network, TrainKeyRotChRewritesTheCarriedYaml) {
 
 // depth_ch widens only the depth branch (the same three convolutions per level, 1 output), by key and by hand.
 TEST(Network, DepthBranchWidthByKeyAndByHand) {
-  std::ifstream in(std::string(YK6D_ASSETS_DIR) + "/../configs/models/yk6d11.yaml");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  const std::string yaml = ss.str();
+  const std::string yaml = bundledModelYaml();
   const size_t at = yaml.find("depth_ch: 0");
   ASSERT_NE(at, std::string::npos);
   const ModelSpec auto_spec = parseModelSpec(yaml, "yk6d11", "n", 1).take();
