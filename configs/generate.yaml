@@ -54,6 +54,7 @@ specular_max: 1.5
 backgrounds: ""                # folder of images, searched recursively ("" = the bundled assets/backgrounds)
 background_cache: 256          # decoded background images kept in memory
 background_crop_min: 0.5       # random crop: side at least this fraction of the largest crop of the image's aspect
+background_procedural: 0.0     # fraction of images over a procedural texture (colour fields, grain, stripes, shapes) instead of a photo: more kinds of not-the-object than the photo folder holds
 
 # --- augmentations (the paper's, on the composited image)
 hsv_h: 0.015                   # hue gain (fraction of the hue circle), as Ultralytics

@@ -20,6 +20,7 @@
 #include "yk6d/generator/bop.hpp"
 #include "yk6d/generator/bop_source.hpp"
 #include "yk6d/generator/config.hpp"
+#include "yk6d/generator/backgrounds.hpp"
 #include "yk6d/generator/generator.hpp"
 #include "yk6d/generator/pipeline.hpp"
 #include "yk6d/generator/shard.hpp"
@@ -501,6 +502,85 @@ TEST(SceneSampler, NegativesDropTheTargetsAndKeepTheRestOfTheScene) {
   EXPECT_FALSE(cfg.validate().ok());
   cfg.negatives = -0.1;
   EXPECT_FALSE(cfg.validate().ok());
+}
+
+// background_procedural: a fraction of the scenes over a procedural texture; everything else drawn as without it.
+TEST(SceneSampler, ProceduralBackgroundsKeepTheRestOfTheScene) {
+  generator::GeneratorConfig cfg;
+  const generator::SceneSampler plain(cfg, 1, 5, {});
+  cfg.background_procedural = 0.25;
+  const generator::SceneSampler some(cfg, 1, 5, {});
+  int procedural = 0;
+  std::set<std::uint64_t> seeds;
+  const int n = 2000;
+  for (int i = 0; i < n; ++i) {
+    const auto a = plain.sample(generator::imageSeed(3, i)), b = some.sample(generator::imageSeed(3, i));
+    ASSERT_EQ(a.background.procedural, 0u);
+    ASSERT_LT((a.targets[0].pose.t_m2c - b.targets[0].pose.t_m2c).norm(), 1e-15);
+    ASSERT_EQ(a.background.photo, b.background.photo);
+    ASSERT_EQ(a.augment.noise_seed, b.augment.noise_seed);
+    if (b.background.procedural != 0) {
+      ++procedural;
+      seeds.insert(b.background.procedural);
+    }
+  }
+  EXPECT_NEAR(procedural / static_cast<double>(n), 0.25, 0.033);  // 3.4 sigma of a binomial(2000, 0.25)
+  EXPECT_EQ(seeds.size(), static_cast<size_t>(procedural)) << "textures repeat";
+  for (double bad : {-0.1, 1.5}) {
+    cfg.background_procedural = bad;
+    auto r = cfg.validate();
+    ASSERT_FALSE(r.ok()) << bad;
+    EXPECT_NE(r.error().find("background_procedural"), std::string::npos) << r.error();
+  }
+}
+
+// The texture is a function of its seed, differs between seeds, and is not flat: each 40 x 40 tile has edges or
+// colour changes (a flat image would teach nothing about clutter).
+TEST(Backgrounds, ProceduralTextureIsDeterministicAndVaried) {
+  const cv::Mat a = generator::proceduralBackground(11, 320, 240), b = generator::proceduralBackground(11, 320, 240);
+  const cv::Mat c = generator::proceduralBackground(12, 320, 240);
+  ASSERT_EQ(a.type(), CV_8UC3);
+  ASSERT_EQ(a.size(), cv::Size(320, 240));
+  EXPECT_EQ(cv::norm(a, b, cv::NORM_INF), 0.0);
+  EXPECT_GT(cv::norm(a, c, cv::NORM_L1) / a.total(), 10.0);
+  std::vector<double> means;
+  for (std::uint64_t seed = 1; seed <= 50; ++seed) {
+    const cv::Mat t = generator::proceduralBackground(seed * 7919, 160, 120);
+    cv::Scalar mean, sd;
+    cv::meanStdDev(t, mean, sd);
+    EXPECT_GT(sd[0] + sd[1] + sd[2], 6.0) << "seed " << seed << ": nearly flat";
+    means.push_back(mean[0]);
+  }
+  const double lo = *std::min_element(means.begin(), means.end()), hi = *std::max_element(means.begin(), means.end());
+  EXPECT_GT(hi - lo, 40.0) << "50 textures of about one brightness";
+}
+
+// A rendered image over a procedural background: outside the objects its pixels are the texture's (the
+// augmentations are off here), not a photo's. Second path: the sampler's draw and proceduralBackground by hand.
+TEST(Generator, ProceduralBackgroundIsWhatTheImageShowsOutsideTheObjects) {
+  auto args = kArgs;
+  for (const char* a : {"background_procedural=1", "hsv_h=0", "hsv_s=0", "hsv_v=0", "blur_prob=0", "noise_std=0", "distractors_per_image=0",
+                        "inplane_rotation=0"})
+    args.push_back(a);
+  auto cfg = generator::loadConfig("", args).take();
+  auto g = generator::Generator::create(cfg, /*seed=*/5).take();
+  const generator::SceneSampler sampler(cfg, static_cast<int>(g.targets().size()), static_cast<int>(g.backgroundFiles().size()), {});
+  const auto samples = g.generate({0, 1}).take();
+  for (const auto& s : samples) {
+    const auto spec = sampler.sample(generator::imageSeed(5, s.index));
+    ASSERT_NE(spec.background.procedural, 0u);
+    const cv::Mat texture = generator::proceduralBackground(spec.background.procedural, cfg.width, cfg.height);  // BGR, as s.rgb
+    cv::Mat outside = s.instances.empty() ? cv::Mat(s.rgb.size(), CV_8U, cv::Scalar(255)) : s.instances[0].mask == 0;
+    cv::erode(outside, outside, cv::Mat(), {-1, -1}, 2);  // away from the anti-aliased silhouette
+    ASSERT_GT(cv::countNonZero(outside), 1000);
+    cv::Mat diff;
+    cv::absdiff(s.rgb, texture, diff);
+    cv::Mat diff1;
+    cv::cvtColor(diff, diff1, cv::COLOR_BGR2GRAY);
+    double max_diff = 0;
+    cv::minMaxLoc(diff1, nullptr, &max_diff, nullptr, nullptr, outside);
+    EXPECT_LE(max_diff, 1.0) << "image " << s.index;
+  }
 }
 
 // ---------------------------------------------------------------------------------------------- BOP source

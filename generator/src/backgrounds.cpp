@@ -1,6 +1,7 @@
 #include "yk6d/generator/backgrounds.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <list>
@@ -115,6 +116,60 @@ cv::Mat BackgroundPhotos::frame(const BackgroundDraw& d, int width, int height) 
   const bool shrink = roi.width > width;
   cv::resize(photo(roi), resized, cv::Size(width, height), 0, 0, shrink ? cv::INTER_AREA : cv::INTER_LINEAR);
   return resized;
+}
+
+cv::Mat proceduralBackground(std::uint64_t seed, int width, int height) {
+  cv::RNG rng(seed);
+  const cv::Size size(width, height);
+  auto colour = [&] { return cv::Scalar(rng.uniform(0, 256), rng.uniform(0, 256), rng.uniform(0, 256)); };
+  // A coarse random colour field, upsampled smoothly: blobs from half the frame to 1/32 of it.
+  const int cells = 2 << rng.uniform(0, 5);
+  cv::Mat coarse(cells, std::max(1, cells * width / std::max(1, height)), CV_8UC3), img;
+  rng.fill(coarse, cv::RNG::UNIFORM, 0, 256);
+  cv::resize(coarse, img, size, 0, 0, rng.uniform(0, 2) ? cv::INTER_CUBIC : cv::INTER_NEAREST);
+  // Grain (concrete, fabric, carpet) at a random scale and strength.
+  {
+    const int scale = 1 << rng.uniform(0, 4);
+    cv::Mat grain(std::max(1, height / scale), std::max(1, width / scale), CV_16SC3), up;
+    rng.fill(grain, cv::RNG::NORMAL, 0, rng.uniform(2, 40));
+    cv::resize(grain, up, size, 0, 0, cv::INTER_LINEAR);
+    img.convertTo(img, CV_16SC3);
+    img += up;
+    img.convertTo(img, CV_8UC3);
+  }
+  // Stripes in half of them: a sinusoid of random period and angle, multiplied in.
+  if (rng.uniform(0, 2)) {
+    const double period = rng.uniform(4.0, std::max(8.0, width / 2.0)), angle = rng.uniform(0.0, CV_PI), depth = rng.uniform(0.2, 0.8);
+    const double c = std::cos(angle) * 2 * CV_PI / period, s = std::sin(angle) * 2 * CV_PI / period;
+    for (int v = 0; v < height; ++v) {
+      auto* row = img.ptr<cv::Vec3b>(v);
+      for (int u = 0; u < width; ++u) {
+        const double f = 1 - depth * 0.5 * (1 + std::sin(c * u + s * v));
+        for (int k = 0; k < 3; ++k) row[u][k] = cv::saturate_cast<std::uint8_t>(row[u][k] * f);
+      }
+    }
+  }
+  // Shapes with edges and corners, filled or outlined.
+  const int shapes = rng.uniform(5, 40), side = std::max(width, height);
+  for (int i = 0; i < shapes; ++i) {
+    const cv::Point p(rng.uniform(0, width), rng.uniform(0, height));
+    const int r = rng.uniform(2, std::max(3, side / 4));
+    const int thick = rng.uniform(0, 3) == 0 ? rng.uniform(1, 6) : cv::FILLED;
+    switch (rng.uniform(0, 4)) {
+      case 0: cv::rectangle(img, p, p + cv::Point(rng.uniform(-r, r + 1), rng.uniform(-r, r + 1)), colour(), thick, cv::LINE_AA); break;
+      case 1: cv::ellipse(img, p, cv::Size(r, rng.uniform(1, r + 1)), rng.uniform(0.0, 180.0), 0, 360, colour(), thick, cv::LINE_AA); break;
+      case 2: cv::line(img, p, cv::Point(rng.uniform(0, width), rng.uniform(0, height)), colour(), rng.uniform(1, 8), cv::LINE_AA); break;
+      default: {
+        std::vector<cv::Point> poly;
+        for (int k = rng.uniform(3, 7); k > 0; --k) poly.push_back(p + cv::Point(rng.uniform(-r, r + 1), rng.uniform(-r, r + 1)));
+        if (thick == cv::FILLED) cv::fillPoly(img, std::vector<std::vector<cv::Point>>{poly}, colour(), cv::LINE_AA);
+        else cv::polylines(img, poly, true, colour(), thick, cv::LINE_AA);
+      }
+    }
+  }
+  const double sigma = rng.uniform(0.0, 2.0);
+  if (sigma > 0.3) cv::GaussianBlur(img, img, cv::Size(), sigma);
+  return img;
 }
 
 }  // namespace yk6d::generator

@@ -265,9 +265,11 @@ Result<Sample> BopSource::loadAugmented(size_t i, std::uint64_t image_seed, cons
   std::mt19937_64 rng(image_seed);
   // Fixed draw order: replace?, photo, augmentation; each drawn whether used or not, so settings do not shift others.
   const bool replace = std::uniform_real_distribution<double>(0.0, 1.0)(rng) < bg_replace;
-  const BackgroundDraw bg = drawBackground(aug, photos ? static_cast<int>(photos->files().size()) : 0, rng);
+  BackgroundDraw bg = drawBackground(aug, photos ? static_cast<int>(photos->files().size()) : 0, rng);
   const AugmentDraw a = drawAugment(aug, rng);
-  if (replace && photos) replaceBackground(s, photos->frame(bg, s.rgb.cols, s.rgb.rows));
+  drawProcedural(aug, bg, rng);
+  if (replace && bg.procedural != 0) replaceBackground(s, proceduralBackground(bg.procedural, s.rgb.cols, s.rgb.rows));
+  else if (replace && photos) replaceBackground(s, photos->frame(bg, s.rgb.cols, s.rgb.rows));
   applyAugment(s, a, aug);
   return s;
 }

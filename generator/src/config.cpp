@@ -70,6 +70,7 @@ std::map<std::string, FieldRef> fields(GeneratorConfig& c) {
       {"ambient_max", field(c.ambient_max)}, {"material_jitter", field(c.material_jitter)},
       {"specular_min", field(c.specular_min)}, {"specular_max", field(c.specular_max)}, {"backgrounds", field(c.backgrounds)},
       {"background_cache", field(c.background_cache)}, {"background_crop_min", field(c.background_crop_min)},
+      {"background_procedural", field(c.background_procedural)},
       {"hsv_h", field(c.hsv_h)}, {"hsv_s", field(c.hsv_s)}, {"hsv_v", field(c.hsv_v)},
       {"inplane_rotation", field(c.inplane_rotation)}, {"zoom", field(c.zoom)}, {"blur_prob", field(c.blur_prob)},
       {"blur_sigma_max", field(c.blur_sigma_max)}, {"noise_std", field(c.noise_std)},
@@ -131,6 +132,8 @@ Result<bool> GeneratorConfig::validate() const {
   if (!(specular_min >= 0 && specular_min <= specular_max)) return bad("specular_min", "need 0 <= min <= max");
   if (background_cache < 1) return bad("background_cache", "must be >= 1");
   if (!(background_crop_min > 0 && background_crop_min <= 1)) return bad("background_crop_min", "must be in (0, 1]");
+  if (!(background_procedural >= 0 && background_procedural <= 1))
+    return bad("background_procedural", "must be in [0, 1] (a fraction of the images)");
   if (!(hsv_h >= 0 && hsv_s >= 0 && hsv_v >= 0 && hsv_h <= 1 && hsv_s <= 1 && hsv_v <= 1)) return bad("hsv_h/hsv_s/hsv_v", "must be in [0, 1]");
   if (!(inplane_rotation >= 0 && inplane_rotation <= 180)) return bad("inplane_rotation", "must be in [0, 180]");
   if (!(zoom >= 0 && zoom <= 3)) return bad("zoom", "must be in [0, 3]");

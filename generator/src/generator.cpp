@@ -70,9 +70,14 @@ struct Generator::Impl {
   GeneratorStats stats;
 
   cv::Mat backgroundRgba(const SceneSpec& s) {
-    const std::int64_t bad_before = backgrounds->unreadable();
-    const cv::Mat bgr = backgrounds->frame(s.background, cfg.width, cfg.height);
-    stats.unreadable_backgrounds += backgrounds->unreadable() - bad_before;
+    cv::Mat bgr;
+    if (s.background.procedural != 0) {
+      bgr = proceduralBackground(s.background.procedural, cfg.width, cfg.height);
+    } else {
+      const std::int64_t bad_before = backgrounds->unreadable();
+      bgr = backgrounds->frame(s.background, cfg.width, cfg.height);
+      stats.unreadable_backgrounds += backgrounds->unreadable() - bad_before;
+    }
     cv::Mat rgba;
     cv::cvtColor(bgr, rgba, cv::COLOR_BGR2RGBA);
     return rgba;

@@ -110,7 +110,15 @@ SceneSpec SceneSampler::sample(std::uint64_t image_seed) const {
   // Last and only when asked, so that configs without negatives draw every image as before. The targets were
   // drawn all the same: the rest of the scene is the one the image would have had.
   if (cfg_.negatives > 0 && uniform(rng, 0, 1) < cfg_.negatives) s.targets.clear();
+  drawProcedural(cfg_, s.background, rng);
   return s;
+}
+
+void drawProcedural(const GeneratorConfig& cfg, BackgroundDraw& b, std::mt19937_64& rng) {
+  if (!(cfg.background_procedural > 0)) return;
+  const bool use = uniform(rng, 0, 1) < cfg.background_procedural;
+  const std::uint64_t seed = rng() | 1;  // never 0 (0 = a photo)
+  if (use) b.procedural = seed;
 }
 
 BackgroundDraw drawBackground(const GeneratorConfig& cfg, int n_photos, std::mt19937_64& rng) {

@@ -41,6 +41,7 @@ struct GeneratorConfig {
   std::string backgrounds;
   int background_cache = 256;
   double background_crop_min = 0.5;
+  double background_procedural = 0.0;  // fraction of images over a procedural texture instead of a photo
   // augmentations
   double hsv_h = 0.015, hsv_s = 0.7, hsv_v = 0.4;
   double inplane_rotation = 0.0;

@@ -41,9 +41,13 @@ AugmentDraw drawAugment(const GeneratorConfig& cfg, std::mt19937_64& rng);
 struct BackgroundDraw {
   int photo = -1;                          // -1 = none
   Eigen::Vector4d crop{0, 0, 1, 1};
+  std::uint64_t procedural = 0;            // != 0: a procedural texture from this seed instead of the photo
 };
 // A square-ish crop of at least background_crop_min of the photo's side, anywhere in it.
 BackgroundDraw drawBackground(const GeneratorConfig& cfg, int n_photos, std::mt19937_64& rng);
+// With cfg.background_procedural > 0 only (so that other configs draw as before; callers draw it last): whether
+// the background is a procedural texture, and its seed.
+void drawProcedural(const GeneratorConfig& cfg, BackgroundDraw& b, std::mt19937_64& rng);
 
 struct SceneSpec {
   geometry::PinholeCamera camera;
