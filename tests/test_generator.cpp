@@ -526,11 +526,10 @@ TEST(SceneSampler, ProceduralBackgroundsKeepTheRestOfTheScene) {
   }
   EXPECT_NEAR(procedural / static_cast<double>(n), 0.25, 0.033);  // 3.4 sigma of a binomial(2000, 0.25)
   EXPECT_EQ(seeds.size(), static_cast<size_t>(procedural)) << "textures repeat";
-  for (double bad : {-0.1, 1.5}) {
-    cfg.background_procedural = bad;
-    auto r = cfg.validate();
+  for (const char* bad : {"background_procedural=-0.1", "background_procedural=1.5"}) {
+    auto r = generator::loadConfig("", {bad});
     ASSERT_FALSE(r.ok()) << bad;
-    EXPECT_NE(r.error().find("background_procedural"), std::string::npos) << r.error();
+    EXPECT_NE(r.error().find("background_procedural: must be in [0, 1]"), std::string::npos) << r.error();
   }
 }
 
