@@ -167,6 +167,17 @@ cv::Mat proceduralBackground(std::uint64_t seed, int width, int height) {
       }
     }
   }
+  // Photos are rarely this saturated: scale saturation by 0.15-1 and brightness by 0.5-1.2.
+  {
+    cv::Mat hsv;
+    cv::cvtColor(img, hsv, cv::COLOR_BGR2HSV);
+    std::vector<cv::Mat> ch;
+    cv::split(hsv, ch);
+    ch[1].convertTo(ch[1], CV_8U, rng.uniform(0.15, 1.0));
+    ch[2].convertTo(ch[2], CV_8U, rng.uniform(0.5, 1.2));
+    cv::merge(ch, hsv);
+    cv::cvtColor(hsv, img, cv::COLOR_HSV2BGR);
+  }
   const double sigma = rng.uniform(0.0, 2.0);
   if (sigma > 0.3) cv::GaussianBlur(img, img, cv::Size(), sigma);
   return img;

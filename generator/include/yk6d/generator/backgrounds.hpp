@@ -24,7 +24,7 @@ Result<std::vector<std::string>> listImages(const std::string& folder);
 
 // A procedural background from `seed` (BGR, CV_8UC3, width x height), the same for the same seed: a smooth
 // random colour field, grain at a random scale, sometimes stripes, and a few dozen random shapes (rectangles,
-// ellipses, lines, polygons) with blur. Domain randomisation's random textures: kinds of clutter that a photo
+// ellipses, lines, polygons), toned down in saturation and brightness, with blur. Domain randomisation's random textures: kinds of clutter that a photo
 // folder of a few dozen images does not hold.
 cv::Mat proceduralBackground(std::uint64_t seed, int width, int height);
 
