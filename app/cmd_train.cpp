@@ -445,7 +445,7 @@ void registerPredict(CLI::App& app) {
   cmd->add_option("--source", o->sources, "Image files or folders, video files (.mp4, .avi, ...) or a camera index (0)")->required();
   cmd->add_option("--camera", o->camera, "Intrinsics: fx,fy,cx,cy,width,height or a BOP camera.json")->required();
   cmd->add_option("--model", o->model, "Network config to rebuild (default: the one in the checkpoint)");
-  cmd->add_option("--conf", o->conf, "Minimum detection score (default: the checkpoint's calibrated one, which keeps 99% of validation's true detections; else 0.25)");
+  cmd->add_option("--conf", o->conf, "Minimum detection score (default: the checkpoint's calibrated one, which keeps 99% of the true detections on held-out images; else 0.25)");
   cmd->add_option("--imgsz", o->imgsz, "Network input side (default: the training one)");
   cmd->add_option("--pose", o->pose, "Pose from the head (the paper), pnp (solvePnP on the keypoints) or fused (PnP from the head's pose)")
       ->capture_default_str()
@@ -478,8 +478,11 @@ void registerPredict(CLI::App& app) {
     trainer::InferOptions io;
     io.imgsz = trainer::runInputSize(ln, o->imgsz).take();  // checked before any video is opened
     io.decode.conf = trainer::runScoreThreshold(ln.meta, o->conf);
-    std::fprintf(stderr, "predict: detections from score %.4g%s\n", io.decode.conf,
-                 o->conf >= 0 ? "" : ln.meta.score_threshold >= 0 ? " (the checkpoint's calibrated threshold)" : " (the checkpoint has no calibrated threshold)");
+    const std::string from = o->conf >= 0                      ? ""
+                             : ln.meta.score_threshold < 0        ? " (the checkpoint has no calibrated threshold)"
+                             : ln.meta.score_calibration.empty() ? " (the checkpoint's calibrated threshold)"
+                                                                  : " (the checkpoint's, from its " + ln.meta.score_calibration + ")";
+    std::fprintf(stderr, "predict: detections from score %.4g%s\n", io.decode.conf, from.c_str());
     io.decode.pose = trainer::parsePoseSource(o->pose).take();
     io.overlay_dir = trainer::newRunDir(o->project, o->name);
     std::vector<trainer::PoseEstimate> rows;  // --save-csv

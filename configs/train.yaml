@@ -24,6 +24,7 @@ val_list: ""                   # with val_data: file of "scene_id im_id" lines t
 imgsz: 640                     # network input side, pixels (multiple of 32); images are letterboxed
 visib_min: 0.1                 # instances less visible than this are neither targets nor scored
 calib_visib: 0.5               # score calibration (predict's default conf): keep 99% of the detections of instances at least this visible (and visib_min)
+calib_images: 200              # stream: at the end, best.pt's threshold is recalibrated on this many held-out images with one target each (0 = keep validation's)
 kpt: true                      # keypoint head (false = the paper's ablation without it)
 rot_ch: -1                     # rotation branch's hidden channels (-1 = the model YAML's rot_ch; 0 = automatic, 16 for yk6d11n)
 depth_ch: -1                   # depth (sigma) branch's hidden channels (-1 = the model YAML's depth_ch; 0 = automatic, 16 for yk6d11n)

@@ -20,7 +20,9 @@
 #include "yk6d/trainer/assigner.hpp"
 #include "yk6d/trainer/checkpoint.hpp"
 #include "yk6d/trainer/decode.hpp"
+#include "yk6d/trainer/evaluate.hpp"
 #include "yk6d/trainer/export.hpp"
+#include "yk6d/trainer/infer.hpp"
 #include "yk6d/trainer/loss.hpp"
 #include "yk6d/trainer/model.hpp"
 #include "yk6d/trainer/so3.hpp"
@@ -807,7 +809,8 @@ TEST(Train, ResumeReproducesTheUninterruptedRun) {
 TEST(Train, OverfitsAFixedSet) {
   const fs::path dir = tempDir("overfit");
   const auto r = train(smallConfig(dir, {"epochs=25", "epoch_images=48", "train_images=4", "val_set=train", "ema=false", "lr0=0.002",
-                                         "gen.hsv_h=0", "gen.hsv_s=0", "gen.hsv_v=0", "gen.noise_std=0", "gen.blur_prob=0", "name=fit"}))
+                                         "gen.hsv_h=0", "gen.hsv_s=0", "gen.hsv_v=0", "gen.noise_std=0", "gen.blur_prob=0", "name=fit",
+                                         "calib_images=0"}))
                      .take();
   ASSERT_EQ(r.epoch_losses.size(), 25u);
   EXPECT_LT(r.epoch_losses.back(), r.epoch_losses.front() / 10.0) << r.epoch_losses.front() << " -> " << r.epoch_losses.back();
@@ -830,6 +833,51 @@ TEST(Train, OverfitsAFixedSet) {
     found = found || std::abs(std::stod(cell) - best.score_threshold) < 1e-5;
   }
   EXPECT_TRUE(found) << "best.pt's score_threshold " << best.score_threshold << " is no epoch's conf99";
+  EXPECT_EQ(best.score_calibration, "validation (4 training images)");
+}
+
+// On the stream, best.pt's threshold is recalibrated at the end on held-out images with one target each. The
+// documented images (the stream's config without augmentation, one target, seed + 8888), written as a BOP split
+// and run through the eval path (predictBop, then evaluate's calibration), give the same threshold.
+TEST(Train, RecalibratesBestOnHeldOutImagesWithOneTargetEach) {
+  const fs::path dir = tempDir("calib");
+  const TrainConfig cfg = smallConfig(dir, {"epochs=4", "epoch_images=32", "name=calib", "calib_images=12", "gen.targets_per_image=2", "seed=3"});
+  const auto r = train(cfg).take();
+  const std::string best_pt = (fs::path(r.run_dir) / "weights" / "best.pt").string();
+  const CheckpointMeta meta = readCheckpointMeta(best_pt).take();
+
+  generator::GeneratorConfig gc = generator::loadConfig(cfg.generate, cfg.gen_overrides).take();
+  gc.hsv_h = gc.hsv_s = gc.hsv_v = 0;
+  gc.blur_prob = gc.noise_std = gc.inplane_rotation = gc.zoom = 0;
+  gc.targets_per_image = 1;
+  gc.negatives = 0;
+  gc.jpeg_quality = 0;  // PNG: the network sees the same pixels as in memory
+  auto g = generator::Generator::create(gc, static_cast<std::uint64_t>(cfg.seed) + 8888).take();
+  const fs::path ds = dir / "calib_bop";
+  auto w = g.createWriter(ds.string()).take();
+  std::vector<std::int64_t> idx;
+  for (int i = 0; i < 12; ++i) idx.push_back(i);
+  for (const auto& s : g.generate(idx).take()) {
+    ASSERT_EQ(s.instances.size(), 1u);
+    ASSERT_TRUE(w.write(s).ok());
+  }
+  ASSERT_TRUE(w.closeScene(0, 12).ok());
+  LoadedNet net = loadNet(best_pt).take();
+  InferOptions io;
+  io.decode.conf = 0;
+  io.decode.iou = cfg.iou;
+  io.decode.max_det = cfg.max_det;
+  const auto ests = predictBop(net, ds.string(), gc.split, io).take();
+  EvalOptions eo;
+  eo.split = gc.split;
+  eo.visib_min = cfg.visib_min;
+  eo.calib_visib = cfg.calib_visib;
+  eo.fp_conf = 0;
+  const EvalReport ref = evaluate(ds.string(), ests, eo).take();
+  ASSERT_TRUE(ref.calibration.has_value());
+  ASSERT_GT(ref.calibration->true_detections, 0) << "the 4-epoch model detects nothing: the test needs a longer run";
+  EXPECT_EQ(meta.score_calibration, "calibration (12 held-out stream images with one target each, seed 8891)");
+  EXPECT_NEAR(meta.score_threshold, ref.calibration->threshold, 1e-6);
 }
 
 TEST(Train, NonFiniteLossStopsWithACheckpoint) {

@@ -46,6 +46,7 @@ std::string checkpointMetaYaml(const CheckpointMeta& m) {
   e << YAML::Key << "ema_updates" << YAML::Value << m.ema_updates;
   e << YAML::Key << "best_fitness" << YAML::Value << m.best_fitness;
   e << YAML::Key << "score_threshold" << YAML::Value << m.score_threshold;
+  e << YAML::Key << "score_calibration" << YAML::Value << m.score_calibration;
   e << YAML::Key << "run_dir" << YAML::Value << m.run_dir;
   e << YAML::Key << "train_args" << YAML::Value << YAML::Literal << m.train_args;
   e << YAML::Key << "results_csv" << YAML::Value << YAML::Literal << m.results_csv;
@@ -103,6 +104,7 @@ Result<CheckpointMeta> parseCheckpointMeta(const std::string& text, const std::s
     m.ema_updates = n["ema_updates"].as<std::int64_t>();
     m.best_fitness = n["best_fitness"].as<double>();
     m.score_threshold = n["score_threshold"] ? n["score_threshold"].as<double>() : -1.0;  // older checkpoints: unknown
+    m.score_calibration = n["score_calibration"] ? n["score_calibration"].as<std::string>() : "";
     m.run_dir = n["run_dir"].as<std::string>();
     m.train_args = n["train_args"].as<std::string>();
     m.results_csv = n["results_csv"].as<std::string>();

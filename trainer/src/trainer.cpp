@@ -174,6 +174,7 @@ class Trainer {
         break;
       }
     }
+    calibrate();
     return result;
   }
 
@@ -322,13 +323,7 @@ class Trainer {
         vd.samples = g->generate(idx).take();
         vd.name = std::to_string(idx.size()) + " training images";
       } else {
-        generator::GeneratorConfig vc = gen_cfg_;
-        vc.hsv_h = vc.hsv_s = vc.hsv_v = 0;
-        vc.blur_prob = 0;
-        vc.noise_std = 0;
-        vc.inplane_rotation = 0;
-        vc.zoom = 0;
-        auto vg = generator::Generator::create(vc, static_cast<std::uint64_t>(cfg_.seed) + 7777);
+        auto vg = generator::Generator::create(heldOutConfig(), static_cast<std::uint64_t>(cfg_.seed) + 7777);
         if (!vg) throw Failure(vg.error());
         for (int i = 0; i < cfg_.val_images; i += 8) {
           std::vector<std::int64_t> part;
@@ -337,10 +332,7 @@ class Trainer {
         }
         vd.name = std::to_string(vd.samples.size()) + " held-out stream images";
       }
-      for (size_t i = 0; i < g->targets().size(); ++i) {
-        const auto& mdl = g->targets()[i];
-        models.emplace(g->objIds()[i], ScoringModel(mdl.name, mdl.points(), mdl.diameter, mdl.symmetries));  // declared ones: hints stay out of scoring
-      }
+      models = streamScoringModels();
     }
     for (auto& [id, m] : models)
       if (objects_.classOf(id) >= 0) m.setName(objects_.objects[static_cast<size_t>(objects_.classOf(id))].name);
@@ -354,7 +346,75 @@ class Trainer {
     vo.decode.coding = coding_;
     vo.overlays = cfg_.overlays;
     vo.overlay_conf = cfg_.conf;
+    val_opts_ = vo;
     validator_ = std::make_unique<Validator>(std::move(vd), objects_, std::move(models), vo);
+  }
+
+  // The stream's look without augmentation: validation and calibration images.
+  generator::GeneratorConfig heldOutConfig() const {
+    generator::GeneratorConfig vc = gen_cfg_;
+    vc.hsv_h = vc.hsv_s = vc.hsv_v = 0;
+    vc.blur_prob = 0;
+    vc.noise_std = 0;
+    vc.inplane_rotation = 0;
+    vc.zoom = 0;
+    return vc;
+  }
+
+  // The stream's targets as scoring takes them (declared symmetries; hints stay out of scoring), named as the classes.
+  std::map<int, ScoringModel> streamScoringModels() const {
+    std::map<int, ScoringModel> models;
+    const auto stream = std::find_if(parts_.begin(), parts_.end(), [](const MixPart& p) { return p.stream != nullptr; });
+    if (stream == parts_.end()) return models;
+    const auto& g = stream->stream;
+    for (size_t i = 0; i < g->targets().size(); ++i) {
+      const auto& mdl = g->targets()[i];
+      models.emplace(g->objIds()[i], ScoringModel(mdl.name, mdl.points(), mdl.diameter, mdl.symmetries));
+    }
+    for (auto& [id, m] : models)
+      if (objects_.classOf(id) >= 0) m.setName(objects_.objects[static_cast<size_t>(objects_.classOf(id))].name);
+    return models;
+  }
+
+  // ------------------------------------------------------------------------------------------ calibrate
+  // best.pt's score threshold (predict's default conf) from images like the ones predict is given: calib_images
+  // held-out stream images (seed + 8888, no augmentation) with one target each and no negatives. Validation's
+  // images hold several mutually occluding instances, whose hardest one or two set its 99% threshold near 0
+  // (docs/experiments.md, issue 15). Idempotent: the same weights and images give the same threshold, so a
+  // resumed run that was killed here redoes it.
+  void calibrate() {
+    if (!lead() || cfg_.calib_images <= 0 || !cfg_.usesStream() || !cfg_.val_data.empty()) return;
+    const fs::path best_pt = run_ / "weights" / "best.pt";
+    if (!fs::exists(best_pt)) return;
+    generator::GeneratorConfig cc = heldOutConfig();
+    cc.targets_per_image = 1;
+    cc.negatives = 0;
+    const std::uint64_t seed = static_cast<std::uint64_t>(cfg_.seed) + 8888;
+    auto cg = generator::Generator::create(cc, seed);
+    if (!cg) throw Failure("calibration: " + cg.error());
+    ValData cd;
+    cd.gen = std::make_shared<generator::Generator>(std::move(cg).value());
+    cd.gen_count = cfg_.calib_images;
+    cd.name = std::to_string(cfg_.calib_images) + " held-out stream images with one target each, seed " + std::to_string(seed);
+    const std::string what = cd.name, source = "calibration (" + cd.name + ")";
+    Validator calibrator(std::move(cd), objects_, streamScoringModels(), val_opts_);
+    LoadedNet best = loadNet(best_pt.string()).take();
+    best.net->to(device_);
+    const EvalReport r = calibrator.run(best.net, device_, /*mosaic_path=*/"").take();
+    if (!r.calibration || r.calibration->true_detections == 0) {
+      std::fprintf(stderr, "train: calibration found no true detection in %s; best.pt keeps %s\n", source.c_str(),
+                   best.meta.score_calibration.empty() ? "its threshold" : best.meta.score_calibration.c_str());
+      return;
+    }
+    const auto& c = *r.calibration;
+    std::fprintf(stderr,
+                 "train: calibration on %s: ADD(-S) 0.1d %.3f; score keeping 99%% of %d true detections %.3f (validation's: %.3f), "
+                 "%d false positives (%.3f per image) -> best.pt's threshold\n",
+                 what.c_str(), r.mean.add_s_01d, c.true_detections, c.threshold, best.meta.score_threshold, c.at_threshold.false_positives,
+                 c.at_threshold.perImage());
+    best.meta.score_threshold = c.threshold;
+    best.meta.score_calibration = source;
+    saveCheckpoint(best_pt.string(), best.meta, best.net, nullptr, nullptr).take();
   }
 
   void setupModel() {
@@ -666,6 +726,7 @@ class Trainer {
     if (best) {
       CheckpointMeta best_meta = meta_;
       best_meta.score_threshold = threshold;
+      best_meta.score_calibration = threshold >= 0 ? "validation (" + validator_->data().name + ")" : "";
       saveCheckpoint((run_ / "weights" / "best.pt").string(), best_meta, cfg_.ema ? ema_.net : net_, nullptr, nullptr).take();
     }
     std::vector<viz::Series> series;
@@ -685,6 +746,7 @@ class Trainer {
   ObjectTable objects_;
   PoseCoding coding_;
   std::unique_ptr<Validator> validator_;
+  ValOptions val_opts_;
   torch::Device device_ = torch::kCPU;
   Yk6dNet net_{nullptr};
   Ema ema_;

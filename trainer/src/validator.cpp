@@ -100,7 +100,17 @@ Result<EvalReport> Validator::run(Yk6dNet& net, const torch::Device& device, con
   for (size_t k = 0; k < n; k += 8) {
     std::vector<generator::Sample> loaded;
     std::vector<const generator::Sample*> ptrs;
-    for (size_t j = k; j < std::min(n, k + 8); ++j) {
+    if (data_.gen) {
+      std::vector<std::int64_t> idx;
+      for (size_t j = k; j < std::min(n, k + 8); ++j) idx.push_back(static_cast<std::int64_t>(j));
+      auto part = data_.gen->generate(idx);
+      if (!part) {
+        net->train();
+        return Error{part.error()};
+      }
+      loaded = std::move(part).value();
+    }
+    for (size_t j = k; j < std::min(n, k + 8) && !data_.gen; ++j) {
       if (data_.bop) {
         auto s = data_.bop->load(j);
         if (!s) {

@@ -10,6 +10,7 @@
 #include <torch/torch.h>
 
 #include "yk6d/generator/bop_source.hpp"
+#include "yk6d/generator/generator.hpp"
 #include "yk6d/trainer/data.hpp"
 #include "yk6d/trainer/decode.hpp"
 #include "yk6d/trainer/evaluate.hpp"
@@ -17,12 +18,15 @@
 
 namespace yk6d::trainer {
 
-// The images validation scores: kept in memory, or read from a BOP split each time.
+// The images validation scores: kept in memory, read from a BOP split each time, or rendered each time
+// (images 0..count-1 of `gen`: a set too large to keep).
 struct ValData {
   std::vector<generator::Sample> samples;
   std::shared_ptr<const generator::BopSource> bop;
+  std::shared_ptr<generator::Generator> gen;
+  std::int64_t gen_count = 0;
   std::string name;  // for the log: "64 held-out stream images", "bop:DIR (120 images)"
-  size_t size() const { return bop ? bop->size() : samples.size(); }
+  size_t size() const { return bop ? bop->size() : gen ? static_cast<size_t>(gen_count) : samples.size(); }
 };
 
 struct ValOptions {

@@ -30,7 +30,8 @@ struct CheckpointMeta {
   int global_batch = 0;          // images per optimiser step over all ranks (batch x world); 0 = unknown (older files)
   std::int64_t ema_updates = 0;
   double best_fitness = -1;
-  double score_threshold = -1;   // validation's score keeping 99% of true detections (predict's default conf); -1 = unknown
+  double score_threshold = -1;   // the score keeping 99% of true detections (predict's default conf); -1 = unknown
+  std::string score_calibration; // where score_threshold was measured: "validation (...)" or "calibration (...)"; "" = unknown
   std::string train_args;        // the training config (YAML)
   std::string results_csv;       // results.csv up to this epoch
   std::string run_dir;
