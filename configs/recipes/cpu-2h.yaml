@@ -1,5 +1,5 @@
 # cpu-2h: the demo's object and views (configs/demo/generate.yaml, woodToy) trained for 2 hours on 2 CPU cores.
-# The demo's recipe (configs/demo/train.yaml) with the BCE depth loss, run 4.5x longer: 90 epochs x 960 stream images, 47-64 s each on
+# The demo's recipe (configs/demo/train.yaml) with the BCE depth loss and a 4x wider depth branch, run 4.5x longer: 90 epochs x 960 stream images, 47-64 s each on
 # 2 cores with validation, depending on the machine (docs/experiments.md, issue 10), so 70-96 minutes.
 # time: 118 stops it after the epoch that passes 118 minutes on a slower machine. Keys as configs/train.yaml.
 model: yk6d11n
@@ -17,5 +17,6 @@ depth_loss: bce                # BCE on sigma's logit: ADD(-S) 0.695 against 0.6
 time: 118
 rot_frame: ray                 # rotation relative to the ray through the object (allocentric)
 rot_ch: 64                     # rotation branch 4x the automatic width: 12.4 deg median against 15.6 (docs/experiments.md)
+depth_ch: 64                   # depth branch 4x the automatic width: ADD(-S) 0.760 against 0.695 (docs/experiments.md)
 gen: [targets_per_image=3]     # three woodToys per stream image
 name: cpu-2h
