@@ -10,7 +10,7 @@ failures=0
 checks=0
 fail() { echo "FAIL: $*" >&2; failures=$((failures + 1)); }
 
-small=(imgsz=128 val_images=0 workers=1 warmup_epochs=0 threads=1 gen.width=160 gen.height=120 gen.fx=143.1 gen.fy=143.4
+small=(imgsz=128 val_images=0 calib_images=8 workers=1 warmup_epochs=0 threads=1 gen.width=160 gen.height=120 gen.fx=143.1 gen.fy=143.4
        gen.cx=80.1 gen.cy=60.0 gen.d_min=0.3 gen.d_max=0.5 gen.distractors_per_image=0 gen.renderers=1 project="$TMP/runs" exist_ok=true)
 port() { echo $((20000 + RANDOM % 40000)); }
 

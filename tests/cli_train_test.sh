@@ -39,7 +39,7 @@ printf 'nc: 1\nbackbone:\n  - [-1, 1, Conv, [16, 3, 2]]\nhead:\n  - [-1, 1, Frob
 expect_error "Frobnicate" info --model "$TMP/unknown.yaml"
 
 # ---- a tiny run: train, eval --weights, predict ------------------------------------------------------------
-gen=(gen.width=160 gen.height=120 gen.fx=143.1 gen.fy=143.4 gen.cx=80 gen.cy=60 gen.d_min=0.3 gen.d_max=0.5 gen.renderers=1)
+gen=(gen.width=160 gen.height=120 gen.fx=143.1 gen.fy=143.4 gen.cx=80 gen.cy=60 gen.d_min=0.3 gen.d_max=0.5 gen.renderers=1 calib_images=8)
 "$YK6D" train imgsz=64 batch=2 epochs=1 epoch_images=2 val_images=1 project=runs/train name=tiny "${gen[@]}" >out 2>err
 rc=$?
 [[ $rc -eq 0 ]] && pass || fail "tiny train exited $rc: $(tail -3 err)"
@@ -105,8 +105,9 @@ rc=$?
 head -n1 runs/train/neg/results.csv | grep -q "metrics/conf99,metrics/fp_per_img" && pass || fail "results.csv has no conf99 / fp_per_img"
 # conf99 (column 20): the printed calibrated score, or -1 when validation found nothing to calibrate on.
 conf99=$(tail -n1 runs/train/neg/results.csv | cut -d, -f20)
-if grep -q "score keeping 99% of" err; then
-  printed=$(grep -o "true detections [0-9.]*" err | tail -n1 | awk '{print $3}')
+# (validation's line: the calibration at the end prints its own, for best.pt)
+if grep -q "val: score keeping 99% of" err; then
+  printed=$(grep "val: score keeping 99% of" err | grep -o "true detections [0-9.]*" | tail -n1 | awk '{print $3}')
   awk -v a="$conf99" -v b="$printed" 'BEGIN { d = a - b; exit !(d < 0.0006 && d > -0.0006) }' && pass || fail "conf99 $conf99 but printed $printed"
 else
   [[ "$conf99" == "-1" ]] && pass || fail "nothing calibrated, yet conf99 is $conf99"
@@ -131,7 +132,7 @@ grep -q "object-free images" out && pass || fail "eval --negatives printed no su
 "$YK6D" predict --weights runs/train/neg/weights/best.pt --camera data/camera.json --source $photos --project runs/predict --name cal \
   >/dev/null 2>err || fail "predict without --conf: $(cat err)"
 # (A one-epoch run may have found nothing to calibrate on: then it says so and takes 0.25.)
-if grep -q "the checkpoint's calibrated threshold" err; then
+if grep -Eq "\(the checkpoint's( calibrated threshold|, from its (validation|calibration) \()" err; then
   score=$(grep -o "detections from score [0-9.e-]*" err | awk '{print $4}')
   in_range "$score" 0 1 && pass || fail "predict's calibrated threshold is $score"
 else

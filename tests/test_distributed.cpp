@@ -147,7 +147,7 @@ TEST(DataParallel, TwoRanksMatchOneRankWithTheWholeBatch) {
   const std::string common =
       " imgsz=128 val_images=0 workers=1 warmup_epochs=0 epochs=2 epoch_images=8 freeze_bn=true optimizer=SGD lr0=0.01 ema=false"
       " gen.width=160 gen.height=120 gen.fx=143.1 gen.fy=143.4 gen.cx=80.1 gen.cy=60.0 gen.d_min=0.3 gen.d_max=0.5"
-      " gen.distractors_per_image=0 gen.renderers=1 project=" + dir.string();
+      " gen.distractors_per_image=0 gen.renderers=1 calib_images=8 project=" + dir.string();
   const std::string bin = YK6D_BINARY;
   const std::string two = "YK6D_STEP_LOSSES=" + (dir / "two.txt").string() + " " + bin + " launch --nproc 2 -- train batch=2 threads=1 name=two" +
                           common + " > " + (dir / "two.log").string() + " 2>&1";

@@ -783,7 +783,8 @@ namespace {
 TrainConfig smallConfig(const fs::path& project, std::vector<std::string> extra) {
   std::vector<std::string> o = {"imgsz=128", "batch=4", "val_images=4", "threads=1", "workers=1", "project=" + project.string(),
                                 "warmup_epochs=0", "gen.width=160", "gen.height=120", "gen.fx=143.1", "gen.fy=143.4", "gen.cx=80.1",
-                                "gen.cy=60.0", "gen.d_min=0.3", "gen.d_max=0.5", "gen.distractors_per_image=0", "gen.renderers=1"};
+                                "gen.cy=60.0", "gen.d_min=0.3", "gen.d_max=0.5", "gen.distractors_per_image=0", "gen.renderers=1",
+                                "calib_images=8"};
   o.insert(o.end(), extra.begin(), extra.end());
   return loadTrainConfig("", o).take();
 }
