@@ -28,18 +28,17 @@ Result<int> intEnv(const EnvLookup& env, const std::string& name, int lo, int hi
 
 namespace {
 
-Result<long long> numberVar(const EnvLookup& env, const std::string& name, std::optional<int> fallback = std::nullopt) {
-  auto n = intEnv(env, name, 0, std::numeric_limits<int>::max(), "--shard auto", fallback);
-  if (!n) return Error{n.error()};
-  return static_cast<long long>(n.value());
+// A scheduler variable as a whole number >= 0.
+Result<int> schedulerVar(const EnvLookup& env, const std::string& name, std::optional<int> fallback = std::nullopt) {
+  return intEnv(env, name, 0, std::numeric_limits<int>::max(), "--shard auto", fallback);
 }
 
-Result<Shard> checked(long long index, long long count, int shards, std::string source) {
+Result<Shard> checked(long long index, int count, int shards, std::string source) {
   if (count < 1 || count > 1000000) return makeError("--shard auto: " + source + ": shard count " + std::to_string(count) + " must be in 1..1000000");
   if (index >= count) return makeError("--shard auto: " + source + ": shard " + std::to_string(index) + " is not below the count " + std::to_string(count));
   if (shards > 0 && shards != count)
     return makeError("--shard auto: " + source + " gives " + std::to_string(count) + " shards, but --shards is " + std::to_string(shards));
-  return Shard{static_cast<int>(index), static_cast<int>(count), std::move(source)};
+  return Shard{static_cast<int>(index), count, std::move(source)};
 }
 
 }  // namespace
@@ -58,14 +57,14 @@ Result<Shard> resolveShard(const std::string& spec, int shards, const EnvLookup&
     return sh;
   }
   if (env("SLURM_ARRAY_TASK_ID")) {
-    auto id = numberVar(env, "SLURM_ARRAY_TASK_ID");
-    auto count = numberVar(env, "SLURM_ARRAY_TASK_COUNT");
-    auto min = numberVar(env, "SLURM_ARRAY_TASK_MIN", 0);
-    auto step = numberVar(env, "SLURM_ARRAY_TASK_STEP", 1);
+    auto id = schedulerVar(env, "SLURM_ARRAY_TASK_ID");
+    auto count = schedulerVar(env, "SLURM_ARRAY_TASK_COUNT");
+    auto min = schedulerVar(env, "SLURM_ARRAY_TASK_MIN", 0);
+    auto step = schedulerVar(env, "SLURM_ARRAY_TASK_STEP", 1);
     for (const auto* r : {&id, &count, &min, &step})
       if (!*r) return Error{r->error()};
     if (step.value() < 1) return makeError("--shard auto: SLURM_ARRAY_TASK_STEP must be at least 1");
-    const long long offset = id.value() - min.value();
+    const long long offset = static_cast<long long>(id.value()) - min.value();
     if (offset < 0 || offset % step.value() != 0)
       return makeError("--shard auto: SLURM_ARRAY_TASK_ID " + std::to_string(id.value()) + " is not MIN " + std::to_string(min.value()) +
                        " plus a multiple of STEP " + std::to_string(step.value()) + " (use a contiguous --array=0-N)");
@@ -73,7 +72,7 @@ Result<Shard> resolveShard(const std::string& spec, int shards, const EnvLookup&
                    "Slurm array task " + std::to_string(id.value()) + " of " + std::to_string(count.value()));
   }
   if (env("JOB_COMPLETION_INDEX")) {
-    auto index = numberVar(env, "JOB_COMPLETION_INDEX");
+    auto index = schedulerVar(env, "JOB_COMPLETION_INDEX");
     if (!index) return Error{index.error()};
     if (shards <= 0) return makeError("--shard auto: JOB_COMPLETION_INDEX is set (a Kubernetes Indexed Job) but not --shards N (the Job's completions)");
     return checked(index.value(), shards, shards, "Kubernetes Indexed Job, completion index " + std::to_string(index.value()));

@@ -223,7 +223,8 @@ class Trainer {
   void setupResumedBatch() {
     meta_.global_batch = cfg_.batch * world_;
     if (resume_from_.empty()) return;
-    const CheckpointMeta old = readCheckpointMeta(resume_from_).take();
+    resumed_ = readCheckpointMeta(resume_from_).take();  // read once; the model and the run state come from it too
+    const CheckpointMeta& old = *resumed_;
     int global = old.global_batch;
     if (global <= 0) {  // checkpoints before global_batch: one process, the batch in its train_args
       auto args = trainConfigFromArgs(old.train_args, resume_from_, {});
@@ -310,6 +311,7 @@ class Trainer {
       vd.bop = std::make_shared<const generator::BopSource>(std::move(src).value());
       vd.name = "bop:" + dir + " (" + std::to_string(vd.bop->size()) + " images)";
       for (int id : vd.bop->objIds()) models.emplace(id, loadScoringModel(vd.bop->modelsDir(), id, vd.bop->model(id)).take());
+      nameAsClasses(models);
     } else if (!cfg_.usesStream()) {
       // Held-out stream images would show the generator's objects, not the BOP sources' ones.
       if (cfg_.val_images > 0) std::fprintf(stderr, "train: no validation (the data has no stream; validate on a BOP split with val_data=bop:DIR)\n");
@@ -334,8 +336,6 @@ class Trainer {
       }
       models = streamScoringModels();
     }
-    for (auto& [id, m] : models)
-      if (objects_.classOf(id) >= 0) m.setName(objects_.objects[static_cast<size_t>(objects_.classOf(id))].name);
     ValOptions vo;
     vo.imgsz = cfg_.imgsz;
     vo.visib_min = cfg_.visib_min;
@@ -371,9 +371,14 @@ class Trainer {
       const auto& mdl = g->targets()[i];
       models.emplace(g->objIds()[i], ScoringModel(mdl.name, mdl.points(), mdl.diameter, mdl.symmetries));
     }
+    nameAsClasses(models);
+    return models;
+  }
+
+  // Reports name objects as the classes do (names: in the config), not as their model files.
+  void nameAsClasses(std::map<int, ScoringModel>& models) const {
     for (auto& [id, m] : models)
       if (objects_.classOf(id) >= 0) m.setName(objects_.objects[static_cast<size_t>(objects_.classOf(id))].name);
-    return models;
   }
 
   // ------------------------------------------------------------------------------------------ calibrate
@@ -382,10 +387,20 @@ class Trainer {
   // images hold several mutually occluding instances, whose hardest one or two set its 99% threshold near 0
   // (docs/experiments.md, issue 15). Idempotent: the same weights and images give the same threshold, so a
   // resumed run that was killed here redoes it.
+  // A failure here (a render or a read) costs only the recalibration: the trained weights are saved, so it warns
+  // and best.pt keeps validation's threshold.
   void calibrate() {
     if (!lead() || cfg_.calib_images <= 0 || !cfg_.usesStream() || !cfg_.val_data.empty()) return;
     const fs::path best_pt = run_ / "weights" / "best.pt";
     if (!fs::exists(best_pt)) return;
+    try {
+      recalibrate(best_pt);
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "warning: train: calibration failed (%s); %s keeps validation's threshold\n", e.what(), best_pt.string().c_str());
+    }
+  }
+
+  void recalibrate(const fs::path& best_pt) {
     generator::GeneratorConfig cc = heldOutConfig();
     cc.targets_per_image = 1;
     cc.negatives = 0;
@@ -441,7 +456,7 @@ class Trainer {
       meta_.coding = src.coding;
     }
     if (!resume_from_.empty()) {  // a resumed run keeps its range too
-      meta_.coding = readCheckpointMeta(resume_from_).take().coding;
+      meta_.coding = resumed_->coding;
       coding_from_checkpoint_ = true;
     }
     net_->to(device_);
@@ -497,7 +512,7 @@ class Trainer {
 
   void setupRun() {
     if (!resume_from_.empty()) {
-      const CheckpointMeta old = readCheckpointMeta(resume_from_).take();
+      const CheckpointMeta& old = *resumed_;
       loadWeights(resume_from_, net_, "model").take();
       loadWeights(resume_from_, ema_.net, "ema").take();
       loadOptimizer(resume_from_, *opt_).take();
@@ -740,6 +755,7 @@ class Trainer {
 
   TrainConfig cfg_;
   std::string resume_from_;
+  std::optional<CheckpointMeta> resumed_;  // resume_from_'s metadata, read once at start
   generator::GeneratorConfig gen_cfg_;
   std::vector<MixPart> parts_;
   std::unique_ptr<SampleMix> mix_;

@@ -98,29 +98,30 @@ Result<EvalReport> Validator::run(Yk6dNet& net, const torch::Device& device, con
   bo.coding = opts_.decode.coding;
   const size_t n = data_.size();
   for (size_t k = 0; k < n; k += 8) {
+    // Eight images at a time from one of the three sources: rendered now, read from the BOP split, or kept.
+    const size_t end = std::min(n, k + 8);
     std::vector<generator::Sample> loaded;
     std::vector<const generator::Sample*> ptrs;
     if (data_.gen) {
       std::vector<std::int64_t> idx;
-      for (size_t j = k; j < std::min(n, k + 8); ++j) idx.push_back(static_cast<std::int64_t>(j));
+      for (size_t j = k; j < end; ++j) idx.push_back(static_cast<std::int64_t>(j));
       auto part = data_.gen->generate(idx);
       if (!part) {
         net->train();
         return Error{part.error()};
       }
       loaded = std::move(part).value();
-    }
-    for (size_t j = k; j < std::min(n, k + 8) && !data_.gen; ++j) {
-      if (data_.bop) {
+    } else if (data_.bop) {
+      for (size_t j = k; j < end; ++j) {
         auto s = data_.bop->load(j);
         if (!s) {
           net->train();
           return Error{s.error()};
         }
         loaded.push_back(std::move(s).value());
-      } else {
-        ptrs.push_back(&data_.samples[j]);
       }
+    } else {
+      for (size_t j = k; j < end; ++j) ptrs.push_back(&data_.samples[j]);
     }
     for (const auto& s : loaded) ptrs.push_back(&s);
     Batch b = makeBatch(ptrs, objects_, bo);
