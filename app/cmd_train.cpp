@@ -106,10 +106,10 @@ std::vector<double> negativeMaxScores(const std::string& weights, const std::vec
 void registerBenchNetwork(CLI::App& bench) {
   auto* cmd = bench.add_subcommand("infer", "Inference ms per image: preprocess, network, postprocess; LibTorch against OpenCV DNN (ONNX)");
   struct Opts {
-    std::string model = "yk6d11n", weights, device = "auto";
+    std::string model = "yk6d11n", weights, device = "auto", memory_format = "auto";
     std::vector<int> imgsz{640, 320};
     int batch = 1, iters = 20, threads = 0;
-    bool json = false, onnx = true, fuse = true, channels_last = false;
+    bool json = false, onnx = true, fuse = true;
   };
   auto o = std::make_shared<Opts>();
   cmd->add_option("--model", o->model, "Network config (untrained, one class) when no --weights")->capture_default_str();
@@ -121,7 +121,9 @@ void registerBenchNetwork(CLI::App& bench) {
   cmd->add_option("--device", o->device, "auto (CUDA if available), cpu or cuda")->capture_default_str()->check(CLI::IsMember({"auto", "cpu", "cuda"}));
   cmd->add_flag("!--no-onnx", o->onnx, "Skip the ONNX / OpenCV DNN timing");
   cmd->add_flag("!--no-fuse", o->fuse, "Keep BatchNorm separate from the convolutions (as in training)");
-  cmd->add_flag("--channels-last", o->channels_last, "Weights and input in channels-last (NHWC) memory format");
+  cmd->add_option("--memory-format", o->memory_format, "Weights' and input's layout: auto (what predict uses: channels-last on the CPU, contiguous on a GPU), contiguous or channels-last")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"auto", "contiguous", "channels-last"}));
   cmd->add_flag("--json", o->json, "Print JSON only");
   cmd->callback([o]() {
     for (int s : o->imgsz)
@@ -130,6 +132,7 @@ void registerBenchNetwork(CLI::App& bench) {
     trainer::LoadedNet ln;
     if (!o->weights.empty()) {
       if (fs::path(o->weights).extension() == ".onnx") throw Failure(o->weights + ": bench infer times a .pt checkpoint (it exports the ONNX itself)");
+      if (!o->fuse) throw Failure("--no-fuse: only with --model (a checkpoint loads with BatchNorm folded, as predict runs it)");
       ln = trainer::loadNet(o->weights).take();
     } else {
       const trainer::ModelSpec spec = trainer::loadModelSpec(o->model, 1).take();
@@ -153,13 +156,15 @@ void registerBenchNetwork(CLI::App& bench) {
     const torch::Device device = cuda ? torch::Device(torch::kCUDA) : torch::Device(torch::kCPU);
     ln.net->to(device);
     ln.net->eval();
-    const auto format = o->channels_last ? torch::MemoryFormat::ChannelsLast : torch::MemoryFormat::Contiguous;
-    {
+    const bool channels_last = o->memory_format == "channels-last" || (o->memory_format == "auto" && !cuda);
+    const auto format = channels_last ? torch::MemoryFormat::ChannelsLast : torch::MemoryFormat::Contiguous;
+    if (o->fuse) {
+      ln.setMemoryFormat(format);  // after the move: the folded weights follow the device and the format
+    } else {
       torch::NoGradGuard ng;
       for (auto& p : ln.net->parameters())
         if (p.dim() == 4) p.set_data(p.contiguous(format));
     }
-    if (o->fuse) ln.net->fuse();  // after the move and the format: the folded weights follow both
     torch::InferenceMode im;
 
     cv::Mat bgr(480, 640, CV_8UC3);
@@ -233,7 +238,7 @@ void registerBenchNetwork(CLI::App& bench) {
     j["device"] = device.str();
     j["threads"] = at::get_num_threads();
     j["batchnorm_folded"] = o->fuse;
-    j["channels_last"] = o->channels_last;
+    j["memory_format"] = channels_last ? "channels-last" : "contiguous";
     j["opencv_threads"] = cv::getNumThreads();
     j["image"] = "640x480";
     j["runs"] = runs;

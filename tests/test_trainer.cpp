@@ -758,6 +758,30 @@ TEST(Network, FoldedBatchNormEqualsUnfolded) {
   EXPECT_GT((plain.box - fused.box).abs().max().item<double>(), 0.0);
 }
 
+// Inference on the CPU runs channels-last (LoadedNet::setMemoryFormat): the same outputs as the contiguous layout,
+// from weights that really are laid out NHWC.
+TEST(Network, ChannelsLastInferenceEqualsContiguous) {
+  torch::manual_seed(6);
+  LoadedNet ln;
+  ln.net = Yk6dNet(loadModelSpec("yk6d11n", /*nc=*/2).take());
+  ln.setMemoryFormat(torch::MemoryFormat::Contiguous);
+  torch::InferenceMode im;
+  const torch::Tensor x = torch::rand({2, 3, 128, 96});
+  const HeadOutput contiguous = ln.forward(x);
+  ln.setMemoryFormat(torch::MemoryFormat::ChannelsLast);
+  int nhwc = 0;
+  for (const auto& p : ln.net->parameters())
+    if (p.dim() == 4 && p.size(2) > 1) nhwc += p.is_contiguous(torch::MemoryFormat::ChannelsLast) && !p.is_contiguous() ? 1 : 0;
+  EXPECT_GT(nhwc, 10);
+  const HeadOutput last = ln.forward(x);
+  const std::vector<std::pair<torch::Tensor, torch::Tensor>> pairs{
+      {contiguous.box, last.box}, {contiguous.cls, last.cls}, {contiguous.rot, last.rot}, {contiguous.depth, last.depth}, {contiguous.kp, last.kp}};
+  for (const auto& [c, l] : pairs) {
+    ASSERT_EQ(c.sizes(), l.sizes());
+    EXPECT_LT((c - l).abs().max().item<double>(), 1e-5 * std::max(1.0, c.abs().max().item<double>()));
+  }
+}
+
 TEST(Network, BadConfigsAreErrors) {
   const fs::path dir = tempDir("cfg");
   EXPECT_FALSE(loadModelSpec((dir / "none.yaml").string()).ok());

@@ -227,7 +227,7 @@ Result<bool> loadOptimizer(const std::string& path, torch::optim::Optimizer& opt
 HeadOutput LoadedNet::forward(const torch::Tensor& images) {
   if (onnx) return onnx->forward(images);
   const auto device = net->parameters().front().device();
-  HeadOutput out = net->forward(images.to(device));
+  HeadOutput out = net->forward(images.to(device).contiguous(memory_format));
   if (device.is_cuda()) {  // decoding runs on the CPU
     for (torch::Tensor* t : {&out.box, &out.cls, &out.rot, &out.depth, &out.kp, &out.anchors, &out.strides})
       if (t->defined()) *t = t->cpu();
@@ -269,8 +269,19 @@ Result<LoadedNet> loadNet(const std::string& path, const std::string& model_cfg)
   }
   if (auto r = loadWeights(path, ln.net, "model"); !r) return Error{r.error()};
   if (torch::cuda::is_available()) ln.net->to(torch::kCUDA);  // inference on the GPU when this LibTorch has one
-  ln.net->fuse();  // eval, BatchNorm folded into the convolutions
+  ln.setMemoryFormat(torch::cuda::is_available() ? torch::MemoryFormat::Contiguous : torch::MemoryFormat::ChannelsLast);
   return ln;
+}
+
+void LoadedNet::setMemoryFormat(torch::MemoryFormat format) {
+  memory_format = format;
+  if (!net) return;
+  {
+    torch::NoGradGuard ng;
+    for (auto& p : net->parameters())
+      if (p.dim() == 4) p.set_data(p.contiguous(format));
+  }
+  net->fuse();  // eval, BatchNorm folded into the convolutions; the folded weights keep the format
 }
 
 bool hasOptimizerState(const std::string& path) {
