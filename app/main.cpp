@@ -8,6 +8,8 @@
 
 #include "commands.hpp"
 #include "yk6d/core/result.hpp"
+#include "yk6d/trainer/distributed.hpp"
+#include "yk6d_version.hpp"
 
 int main(int argc, char** argv) {
   // Frames are a few MB each; without this glibc maps and unmaps every one, and the page faults cost ~20%
@@ -16,7 +18,8 @@ int main(int argc, char** argv) {
   mallopt(M_TRIM_THRESHOLD, 256 << 20);
   CLI::App app{"yk6d: synthetic data and single-stage 6D pose estimation (Yolo-Key-6D)"};
   app.require_subcommand(1);
-  app.set_version_flag("--version", "yk6d 0.1.0");
+  // Build features scripts can test for (scripts/test-slurm.sh, tests/cli_launch_test.sh) without starting a run.
+  app.set_version_flag("--version", std::string("yk6d ") + kYk6dVersion + " (data-parallel: " + (yk6d::trainer::distributedAvailable() ? "gloo" : "none") + ")");
   yk6d::app::registerInfo(app);
   yk6d::app::registerRender(app);
   yk6d::app::registerGenerate(app);

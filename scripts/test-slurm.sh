@@ -150,9 +150,7 @@ say "OK: 4 Slurm array tasks ($scenes scenes, each in its shard), merged by copy
 
 # deploy/slurm/train.sbatch as a 2-task step on this one node (its #SBATCH lines ask for 2 nodes x 1 task):
 # srun starts two ranks that meet over Gloo at the job's first node; rank 0 alone writes the run.
-# Without Gloo a 2-rank yk6d refuses at once; rank 1 of a world nobody hosts otherwise gives up after 2 s.
-WORLD_SIZE=2 RANK=1 MASTER_ADDR=127.0.0.1 MASTER_PORT=$(free_port) "$yk6d" train dist_timeout=2 epochs=1 > "$tmp/gloo.log" 2>&1 || true
-if grep -q "built without ProcessGroupGloo" "$tmp/gloo.log"; then
+if ! "$yk6d" --version | grep -q "data-parallel: gloo"; then
   say "skipped train.sbatch: this yk6d was built without ProcessGroupGloo (libgloo-dev)"
   exit 0
 fi

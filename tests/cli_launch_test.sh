@@ -41,7 +41,10 @@ env WORLD_SIZE=2 RANK=1 MASTER_ADDR=127.0.0.1 MASTER_PORT="$(port)" "$YK6D" trai
   dist_timeout=3 >"$TMP/out" 2>"$TMP/err"
 rc=$?
 took=$(( $(date +%s) - start ))
-if grep -q "built without ProcessGroupGloo" "$TMP/err"; then
+if ! "$YK6D" --version | grep -q "data-parallel: gloo"; then
+  # --version must say what a run finds: without Gloo a 2-rank run refuses at once.
+  grep -q "built without ProcessGroupGloo" "$TMP/err" || fail "--version says no Gloo, but a 2-rank run did not refuse: $(tail -1 "$TMP/err")"
+  ((failures)) && exit 1
   echo "cli_launch_test: $checks checks passed; the rest skipped: $(tail -1 "$TMP/err")"
   exit 77
 fi
