@@ -16,12 +16,24 @@ declare -A overrides=(
   [s22_rot4]="rot=4.0"
   [s22_topk20]="topk=20"
   [s22_img320]="imgsz=320"
+  # 2026-12-18: on the shipped demo recipe (which trains s22_rotch64 bit for bit)
+  [s26_warmup2]="warmup_epochs=2"
+  [s26_topk20]="topk=20"
+  [s26_rot4]="rot=4"
+  [s26_img192]="imgsz=192"
+  [s26_symhints]="sym_hints=true"
+  [s26_demo_bce64]="depth_loss=bce depth_ch=64"
 )
-order=(s22_base s22_lr6 s22_ema300 s22_rotch64 s22_rot4 s22_topk20 s22_img320)
+order=(s22_base s22_lr6 s22_ema300 s22_rotch64 s22_rot4 s22_topk20 s22_img320 s26_warmup2 s26_topk20 s26_rot4 s26_img192 s26_symhints s26_demo_bce64)
 (($#)) && order=("$@")
 for name in "${order[@]}"; do
   [[ -v overrides[$name] ]] || { echo "levers.sh: unknown run '$name' (one of: ${!overrides[*]})" >&2; exit 2; }
   echo "=== $(date +%T) $name ${overrides[$name]}"
-  # shellcheck disable=SC2086  # one override or none
+  # shellcheck disable=SC2086  # the overrides, split into words
   scripts/experiments/accuracy.sh "$name" ${overrides[$name]} > "runs/exp/$name.log" 2>&1
+  # Object-free photos at the run's calibrated threshold (when scripts/experiments/negative_photos.sh made them).
+  if [[ -d runs/exp/negative_photos ]]; then
+    "${BUILD_DIR:-build}/app/yk6d" eval --weights "runs/exp/$name/weights/best.pt" --negatives runs/exp/negative_photos \
+      > "runs/exp/$name/eval_neg.txt" 2>&1 || true
+  fi
 done
