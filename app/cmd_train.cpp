@@ -158,13 +158,7 @@ void registerBenchNetwork(CLI::App& bench) {
     ln.net->eval();
     const bool channels_last = o->memory_format == "channels-last" || (o->memory_format == "auto" && !cuda);
     const auto format = channels_last ? torch::MemoryFormat::ChannelsLast : torch::MemoryFormat::Contiguous;
-    if (o->fuse) {
-      ln.setMemoryFormat(format);  // after the move: the folded weights follow the device and the format
-    } else {
-      torch::NoGradGuard ng;
-      for (auto& p : ln.net->parameters())
-        if (p.dim() == 4) p.set_data(p.contiguous(format));
-    }
+    ln.setMemoryFormat(format, /*fold=*/o->fuse);  // after the move: the folded weights follow the device and the format
     torch::InferenceMode im;
 
     cv::Mat bgr(480, 640, CV_8UC3);

@@ -734,10 +734,12 @@ TEST(Export, OnnxInOpenCvDnnMatchesLibTorch) {
   EXPECT_FALSE(fs::exists(path));
 }
 
-// fuse() folds every BatchNorm into its convolution: the same outputs as the unfolded network in eval mode.
-TEST(Network, FoldedBatchNormEqualsUnfolded) {
+// fuse() folds every BatchNorm into its convolution and stacks the head branches' first convolutions into one
+// per level: the same outputs as the unfolded network in eval mode, with and without the keypoint branch.
+class FoldedNetwork : public ::testing::TestWithParam<int> {};
+TEST_P(FoldedNetwork, EqualsUnfolded) {
   torch::manual_seed(5);
-  Yk6dNet net(loadModelSpec("yk6d11n", /*nc=*/3).take());
+  Yk6dNet net(loadModelSpec("yk6d11n", /*nc=*/3, "", /*keypoints=*/GetParam()).take());
   {
     torch::NoGradGuard ng;
     for (auto& b : net->named_buffers()) {
@@ -753,10 +755,17 @@ TEST(Network, FoldedBatchNormEqualsUnfolded) {
   const HeadOutput fused = net->forward(x);
   const std::vector<std::pair<torch::Tensor, torch::Tensor>> pairs{
       {plain.box, fused.box}, {plain.cls, fused.cls}, {plain.rot, fused.rot}, {plain.depth, fused.depth}, {plain.kp, fused.kp}};
-  for (const auto& [p, f] : pairs) EXPECT_LT((p - f).abs().max().item<double>(), 1e-5 * std::max(1.0, p.abs().max().item<double>()));
+  for (const auto& [p, f] : pairs) {
+    ASSERT_EQ(p.defined(), f.defined());
+    if (!p.defined()) continue;
+    ASSERT_EQ(p.sizes(), f.sizes());
+    EXPECT_LT((p - f).abs().max().item<double>(), 1e-5 * std::max(1.0, p.abs().max().item<double>()));
+  }
+  EXPECT_EQ(fused.kp.defined(), GetParam() == 1);
   // Not the same object: the folding really replaced the BatchNorm path.
   EXPECT_GT((plain.box - fused.box).abs().max().item<double>(), 0.0);
 }
+INSTANTIATE_TEST_SUITE_P(Network, FoldedNetwork, ::testing::Values(1, 0), [](const auto& param_info) { return param_info.param ? "WithKeypoints" : "WithoutKeypoints"; });
 
 // Inference on the CPU runs channels-last (LoadedNet::setMemoryFormat): the same outputs as the contiguous layout,
 // from weights that really are laid out NHWC.

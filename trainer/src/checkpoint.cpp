@@ -268,12 +268,13 @@ Result<LoadedNet> loadNet(const std::string& path, const std::string& model_cfg)
     return makeError(path, e.what());
   }
   if (auto r = loadWeights(path, ln.net, "model"); !r) return Error{r.error()};
-  if (torch::cuda::is_available()) ln.net->to(torch::kCUDA);  // inference on the GPU when this LibTorch has one
-  ln.setMemoryFormat(torch::cuda::is_available() ? torch::MemoryFormat::Contiguous : torch::MemoryFormat::ChannelsLast);
+  const bool cuda = torch::cuda::is_available();
+  if (cuda) ln.net->to(torch::kCUDA);  // inference on the GPU when this LibTorch has one
+  ln.setMemoryFormat(cuda ? torch::MemoryFormat::Contiguous : torch::MemoryFormat::ChannelsLast);
   return ln;
 }
 
-void LoadedNet::setMemoryFormat(torch::MemoryFormat format) {
+void LoadedNet::setMemoryFormat(torch::MemoryFormat format, bool fold) {
   memory_format = format;
   if (!net) return;
   {
@@ -281,7 +282,7 @@ void LoadedNet::setMemoryFormat(torch::MemoryFormat format) {
     for (auto& p : net->parameters())
       if (p.dim() == 4) p.set_data(p.contiguous(format));
   }
-  net->fuse();  // eval, BatchNorm folded into the convolutions; the folded weights keep the format
+  if (fold) net->fuse();  // eval, BatchNorm folded into the convolutions; the folded weights keep the format
 }
 
 bool hasOptimizerState(const std::string& path) {

@@ -35,9 +35,9 @@ struct ConvImpl : torch::nn::Module {
     if (!plain) bn = register_module("bn", torch::nn::BatchNorm2d(torch::nn::BatchNormOptions(c2).eps(1e-3).momentum(0.03)));
   }
   torch::Tensor forward(const torch::Tensor& x) {
-    if (fused_w_.defined()) {  // inference: BatchNorm folded in (fuse())
-      const torch::Tensor y = torch::conv2d(x, fused_w_, fused_b_, s_, k_ / 2, 1, g_);
-      return act_ ? torch::silu(y) : y;
+    if (fused_w_.defined()) {  // inference: BatchNorm folded in (fuse()); SiLU in place, no second buffer
+      torch::Tensor y = torch::conv2d(x, fused_w_, fused_b_, s_, k_ / 2, 1, g_);
+      return act_ ? torch::silu_(y) : y;
     }
     torch::Tensor y = conv->forward(x);
     if (g_macs) {
@@ -375,13 +375,53 @@ class Pose6DHead : public LayerImpl {
     return h;
   }
 
+  // Inference, after every Conv's fuse(): per level, the first 3x3 convolutions of the box, rotation, depth
+  // and keypoint branches read the same input, so they run as one convolution with their filters stacked
+  // (one pass over the input and one call instead of four); run() splits its output by channels.
+  void fuseStems() {
+    stems_.clear();
+    for (size_t l = 0; l < box_.size(); ++l) {
+      Stem st;
+      std::vector<torch::Tensor> w, b;
+      for (auto* seqs : branchesWithStem()) {
+        const auto first = std::dynamic_pointer_cast<ConvImpl>((*seqs)[l]->ptr(0));
+        if (!first || !first->fused_w_.defined() || first->k_ != 3 || first->s_ != 1 || first->g_ != 1 || !first->act_) return;
+        w.push_back(first->fused_w_);
+        b.push_back(first->fused_b_);
+        st.widths.push_back(first->fused_w_.size(0));
+      }
+      const auto format = w.front().suggest_memory_format();
+      st.w = torch::cat(w, 0).contiguous(format);
+      st.b = torch::cat(b, 0);
+      stems_.push_back(std::move(st));
+    }
+  }
+
   HeadOutput run(const std::vector<torch::Tensor>& xs) {
     std::vector<torch::Tensor> box, cls, rot, depth, kp;
     for (size_t l = 0; l < xs.size(); ++l) {
       const auto B = xs[l].size(0), H = xs[l].size(2), W = xs[l].size(3);
       auto flat = [&](torch::nn::Sequential& s) { return s->forward(xs[l]).view({B, -1, H * W}); };
-      box.push_back(flat(box_[l]));
       cls.push_back(flat(cls_[l]));
+      if (!stems_.empty()) {
+        const Stem& st = stems_[l];
+        torch::Tensor y = torch::conv2d(xs[l], st.w, st.b, 1, 1);
+        torch::silu_(y);
+        const auto format = y.suggest_memory_format();
+        std::int64_t at = 0;
+        std::vector<torch::Tensor*> outs{&box.emplace_back(), &rot.emplace_back(), &depth.emplace_back()};
+        if (kp_) outs.push_back(&kp.emplace_back());
+        const auto seqs = branchesWithStem();
+        for (size_t k = 0; k < seqs.size(); ++k) {
+          torch::Tensor z = y.narrow(1, at, st.widths[k]).contiguous(format);
+          at += st.widths[k];
+          const auto& seq = (*seqs[k])[l];
+          for (size_t m = 1; m < seq->size(); ++m) z = seq->ptr(m)->as<ConvImpl>()->forward(z);
+          *outs[k] = z.view({B, -1, H * W});
+        }
+        continue;
+      }
+      box.push_back(flat(box_[l]));
       rot.push_back(flat(rot_[l]));
       depth.push_back(flat(depth_[l]));
       if (kp_) kp.push_back(flat(kpt_[l]));
@@ -402,8 +442,20 @@ class Pose6DHead : public LayerImpl {
   }
 
  private:
+  // The branches whose first layer is a plain 3x3 Conv on the level's input, in fuseStems()' order.
+  std::vector<std::vector<torch::nn::Sequential>*> branchesWithStem() {
+    std::vector<std::vector<torch::nn::Sequential>*> v{&box_, &rot_, &depth_};
+    if (kp_) v.push_back(&kpt_);
+    return v;
+  }
+  struct Stem {
+    torch::Tensor w, b;                // stacked folded filters (sum of widths, C_in, 3, 3) and biases
+    std::vector<std::int64_t> widths;  // output channels of each branch's first conv
+  };
+
   bool kp_;
   std::vector<torch::nn::Sequential> box_, cls_, rot_, depth_, kpt_;
+  std::vector<Stem> stems_;  // per level, set by fuseStems()
 };
 
 // ------------------------------------------------------------------------------------------------ YAML
@@ -636,6 +688,7 @@ void Yk6dNetImpl::fuse() {
   eval();
   for (const auto& m : modules(/*include_self=*/false))
     if (auto* c = m->as<ConvImpl>()) c->fuse();
+  std::static_pointer_cast<Pose6DHead>(layers_.back())->fuseStems();
 }
 
 HeadValues Yk6dNetImpl::emit(GraphEmitter& g, const Value& images) const {

@@ -89,8 +89,9 @@ struct LoadedNet {
   torch::MemoryFormat memory_format = torch::MemoryFormat::Contiguous;
   // Raw head outputs for letterboxed images (B, 3, S, S) on the CPU.
   HeadOutput forward(const torch::Tensor& images);
-  // Re-lays the weights out in `format` and folds BatchNorm again (LibTorch networks; a no-op for ONNX).
-  void setMemoryFormat(torch::MemoryFormat format);
+  // Re-lays the weights out in `format` and, with `fold`, folds BatchNorm again (LibTorch networks; a no-op for
+  // ONNX). fold = false keeps BatchNorm separate, as in training (bench infer --no-fuse).
+  void setMemoryFormat(torch::MemoryFormat format, bool fold = true);
 };
 Result<LoadedNet> loadNet(const std::string& path, const std::string& model_cfg = "");
 

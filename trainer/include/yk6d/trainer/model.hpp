@@ -67,8 +67,9 @@ class Yk6dNetImpl : public torch::nn::Module {
  public:
   explicit Yk6dNetImpl(const ModelSpec& spec);
   HeadOutput forward(const torch::Tensor& images);
-  // Inference only: eval mode, and every convolution runs with its BatchNorm folded in (the parameters, and
-  // so checkpoints, are left alone). Training after fuse() would not update what runs.
+  // Inference only: eval mode, every convolution runs with its BatchNorm folded in, and per level the head
+  // branches' first convolutions run as one (the parameters, and so checkpoints, are left alone). Training
+  // after fuse() would not update what runs.
   void fuse();
   // The same network as plain operators (BatchNorm folded, eval statistics) for a static input `images`
   // (1, 3, S, S): what the ONNX export writes.
