@@ -13,6 +13,7 @@
 #include <unistd.h>
 
 #include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "yk6d/geometry/camera.hpp"
 #include "yk6d/geometry/keypoints.hpp"
@@ -400,6 +401,33 @@ TEST(Batch, HandMadeSamplesGiveTheirTargets) {
   EXPECT_NEAR(batch.images[0][2][32][32].item<float>(), 10 / 255.0, 1e-6);
   EXPECT_NEAR(batch.images[0][1][2][32].item<float>(), 114 / 255.0, 1e-6);
   EXPECT_EQ(batch.letterbox[0].pad_top, 16);
+}
+
+// The network's input: letterboxed RGB in [0, 1], against a second path (a separate resize, cv::copyMakeBorder and
+// a per-pixel read), for a resized and an unresized image; the memory is HWC (channels-last).
+TEST(Batch, ImageTensorIsTheLetterboxedRgbImage) {
+  cv::Mat bgr(90, 160, CV_8UC3);
+  cv::theRNG().state = 7;
+  cv::randu(bgr, cv::Scalar::all(0), cv::Scalar::all(256));
+  for (const int side : {96, 160}) {
+    const auto lb = geometry::Letterbox::compute(bgr.cols, bgr.rows, side, side);
+    cv::Mat resized = bgr;
+    if (lb.resized_width != bgr.cols) cv::resize(bgr, resized, cv::Size(lb.resized_width, lb.resized_height), 0, 0, cv::INTER_LINEAR);
+    cv::Mat ref;
+    cv::copyMakeBorder(resized, ref, lb.pad_top, side - lb.resized_height - lb.pad_top, lb.pad_left, side - lb.resized_width - lb.pad_left,
+                       cv::BORDER_CONSTANT, cv::Scalar(114, 114, 114));
+    const torch::Tensor t = imageTensor(bgr, lb);
+    ASSERT_EQ(t.sizes(), (std::vector<std::int64_t>{3, side, side}));
+    EXPECT_TRUE(t.unsqueeze(0).is_contiguous(torch::MemoryFormat::ChannelsLast));
+    const auto a = t.accessor<float, 3>();
+    int wrong = 0;
+    for (int y = 0; y < side; ++y)
+      for (int x = 0; x < side; ++x)
+        for (int c = 0; c < 3; ++c)
+          wrong += a[c][y][x] != static_cast<float>(ref.at<cv::Vec3b>(y, x)[2 - c]) / 255.0f ? 1 : 0;
+    EXPECT_EQ(wrong, 0) << "side " << side;
+    EXPECT_GT(lb.pad_top, 0);  // the padding is really there
+  }
 }
 
 TEST(Loss, OneAnchorOneGtMatchesHandComputedTerms) {
