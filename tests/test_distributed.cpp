@@ -188,7 +188,17 @@ TEST(DataParallel, TwoRanksMatchOneRankWithTheWholeBatch) {
   std::stringstream log;
   log << std::ifstream(dir / "two.log").rdbuf();
   EXPECT_NE(log.str().find("batch 2 per rank x 2 ranks = 4 (data-parallel"), std::string::npos) << log.str();
+  EXPECT_NE(log.str().find("the part backward did not hide"), std::string::npos) << "buckets summed during backward (dist_bucket_mb 2)";
   EXPECT_EQ(log.str().find("error"), std::string::npos) << log.str();
+
+  // The gradients summed in one all-reduce after backward (dist_bucket_mb=0): the same steps.
+  const std::string sync = "YK6D_STEP_LOSSES=" + (dir / "sync.txt").string() + " " + bin +
+                           " launch --nproc 2 -- train batch=2 threads=1 name=sync dist_bucket_mb=0" + common + " > " + (dir / "sync.log").string() + " 2>&1";
+  ASSERT_EQ(std::system(sync.c_str()), 0) << std::ifstream(dir / "sync.log").rdbuf();
+  const std::vector<double> ls = readNumbers(dir / "sync.txt");
+  ASSERT_EQ(ls.size(), l1.size());
+  for (size_t i = 0; i < l1.size(); ++i) EXPECT_NEAR(ls[i], l1[i], 1e-4 * std::abs(l1[i])) << "step " << i;
+  fs::remove_all(dir / "sync");
 
   // --resume on another world size: two ranks stop after epoch 1 (time limit), one rank resumes with the global
   // batch the checkpoint was trained with (4 = 1 x 4, not train_args' 2) and ends where the one-rank run ended.

@@ -203,7 +203,7 @@ std::vector<std::pair<std::string, Field>> fields(TrainConfig& c) {
       {"sym_min", f(c.sym_min)}, {"sym_targets", f(c.sym_targets)}, {"sym_hints", f(c.sym_hints)}, {"kp_mask", f(c.kp_mask)}, {"topk", f(c.topk)}, {"tal_alpha", f(c.tal_alpha)}, {"tal_beta", f(c.tal_beta)},
       {"conf", f(c.conf)}, {"iou", f(c.iou)}, {"max_det", f(c.max_det)}, {"overlays", f(c.overlays)},
       {"project", f(c.project)}, {"name", f(c.name)}, {"exist_ok", f(c.exist_ok)}, {"device", f(c.device)}, {"threads", f(c.threads)},
-      {"workers", f(c.workers)}, {"dist_timeout", f(c.dist_timeout)}, {"freeze_bn", f(c.freeze_bn)}, {"gen", f(c.gen_overrides)},
+      {"workers", f(c.workers)}, {"dist_timeout", f(c.dist_timeout)}, {"dist_bucket_mb", f(c.dist_bucket_mb)}, {"freeze_bn", f(c.freeze_bn)}, {"gen", f(c.gen_overrides)},
   };
 }
 
@@ -241,9 +241,9 @@ Result<bool> applyOverride(TrainConfig& cfg, const std::string& o, bool resume) 
   const std::string key = o.substr(0, eq), value = o.substr(eq + 1);
   // A resumed run may run longer and on another machine (threads, workers, device, dist_timeout); anything else
   // would change what the checkpoint was trained for.
-  static const std::set<std::string> kResumeKeys = {"epochs", "time", "threads", "workers", "device", "dist_timeout"};
+  static const std::set<std::string> kResumeKeys = {"epochs", "time", "threads", "workers", "device", "dist_timeout", "dist_bucket_mb"};
   if (resume && !kResumeKeys.count(key))
-    return makeError("--resume: only epochs=, time=, threads=, workers=, device= and dist_timeout= may change (got '" + o + "')");
+    return makeError("--resume: only epochs=, time=, threads=, workers=, device=, dist_timeout= and dist_bucket_mb= may change (got '" + o + "')");
   if (key.rfind("gen.", 0) == 0) {
     cfg.gen_overrides.push_back(key.substr(4) + "=" + value);
     return true;
@@ -297,6 +297,7 @@ Result<bool> check(const TrainConfig& c) {
   if (!(c.bg_replace >= 0 && c.bg_replace <= 1)) return bad("bg_replace must be in [0, 1]");
   if (!(c.calib_visib >= 0 && c.calib_visib <= 1)) return bad("calib_visib must be in [0, 1]");
   if (!(c.dist_timeout >= 1 && c.dist_timeout <= 86400)) return bad("dist_timeout must be in 1..86400 seconds");
+  if (!(c.dist_bucket_mb >= 0 && c.dist_bucket_mb <= 1024)) return bad("dist_bucket_mb must be in 0..1024 MiB (0 = one all-reduce after backward)");
   if (c.rot_ch < -1 || c.rot_ch > 1024) return bad("rot_ch must be in -1..1024 (-1 = the model YAML's, 0 = automatic)");
   if (c.depth_ch < -1 || c.depth_ch > 1024) return bad("depth_ch must be in -1..1024 (-1 = the model YAML's, 0 = automatic)");
   if (c.d_min != 0 || c.d_max != 0)

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <chrono>
 #include <limits>
+#include <mutex>
 #include <thread>
 
 #include "yk6d/core/csv.hpp"
@@ -174,6 +175,31 @@ void Distributed::allReduceSum(const std::vector<torch::Tensor>& tensors, std::i
   }
 }
 
+struct Distributed::Pending {
+  std::vector<at::Tensor> tensors;
+  c10::intrusive_ptr<c10d::Work> work;
+};
+
+std::shared_ptr<Distributed::Pending> Distributed::startSum(torch::Tensor flat) {
+  auto p = std::make_shared<Pending>();
+  p->tensors = {std::move(flat)};
+  ++impl_->calls;
+  try {
+    p->work = impl_->pg->allreduce(p->tensors);
+  } catch (const std::exception& e) {
+    lost("gradient all-reduce", e.what());
+  }
+  return p;
+}
+
+void Distributed::wait(Pending& pending) {
+  try {
+    pending.work->wait(impl_->timeout);
+  } catch (const std::exception& e) {
+    lost("gradient all-reduce", e.what());
+  }
+}
+
 std::vector<double> Distributed::allReduceSum(std::vector<double> values) {
   std::vector<at::Tensor> t{torch::tensor(values, torch::kFloat64)};
   ++impl_->calls;
@@ -211,6 +237,10 @@ void Distributed::barrier() {
 
 #else  // no Gloo headers at build time
 
+struct Distributed::Pending {};
+std::shared_ptr<Distributed::Pending> Distributed::startSum(torch::Tensor) { lost("gradient all-reduce", "not built"); }
+void Distributed::wait(Pending&) { lost("gradient all-reduce", "not built"); }
+
 bool distributedAvailable() { return false; }
 
 struct Distributed::Impl {};
@@ -228,5 +258,106 @@ void Distributed::broadcast(const std::vector<torch::Tensor>&) { lost("broadcast
 void Distributed::barrier() { lost("barrier", "not built"); }
 
 #endif
+
+// ------------------------------------------------------------------------------------------------ GradientSum
+
+struct Distributed::GradientSum::State {
+  struct Bucket {
+    std::vector<size_t> params;  // indices into `params`, last parameter first
+    std::vector<std::int64_t> offsets;
+    torch::Tensor flat;          // the bucket's gradients, concatenated
+    size_t arrived = 0;
+    std::vector<bool> got;
+    std::shared_ptr<Pending> pending;
+  };
+  Distributed* dist = nullptr;
+  std::vector<torch::Tensor> params;
+  std::vector<std::pair<size_t, size_t>> where;  // parameter -> (bucket, slot)
+  std::vector<Bucket> buckets;
+  size_t next = 0;                               // the next bucket to start: buckets start in order on every rank
+  std::vector<unsigned> hooks;
+  std::mutex mu;
+
+  void startReady() {
+    while (next < buckets.size() && buckets[next].arrived == buckets[next].params.size()) {
+      buckets[next].pending = dist->startSum(buckets[next].flat);
+      ++next;
+    }
+  }
+  void arrive(size_t p, const torch::Tensor& grad) {
+    std::lock_guard<std::mutex> lock(mu);
+    const auto [b, k] = where[p];
+    Bucket& bk = buckets[b];
+    torch::NoGradGuard ng;
+    bk.flat.narrow(0, bk.offsets[k], grad.numel()).copy_(grad.reshape({-1}));
+    if (!bk.got[k]) {
+      bk.got[k] = true;
+      ++bk.arrived;
+    }
+    startReady();
+  }
+};
+
+Distributed::GradientSum::GradientSum(Distributed& dist, const std::vector<torch::Tensor>& params, std::int64_t bucket_bytes)
+    : state_(std::make_shared<State>()) {
+  State& st = *state_;
+  st.dist = &dist;
+  st.params = params;
+  st.where.resize(params.size());
+  std::int64_t bytes = bucket_bytes;  // > bucket_bytes: the first parameter opens a bucket
+  for (size_t q = params.size(); q-- > 0;) {
+    const std::int64_t n = params[q].numel(), b = n * static_cast<std::int64_t>(params[q].element_size());
+    if (st.buckets.empty() || bytes + b > bucket_bytes) {
+      st.buckets.emplace_back();
+      bytes = 0;
+    }
+    auto& bk = st.buckets.back();
+    const std::int64_t at = bk.offsets.empty() ? 0 : bk.offsets.back() + params[bk.params.back()].numel();
+    st.where[q] = {st.buckets.size() - 1, bk.params.size()};
+    bk.params.push_back(q);
+    bk.offsets.push_back(at);
+    bytes += b;
+  }
+  for (auto& bk : st.buckets) {
+    const std::int64_t n = bk.offsets.back() + params[bk.params.back()].numel();
+    bk.flat = torch::zeros({n}, params[bk.params.front()].options().requires_grad(false));
+    bk.got.assign(bk.params.size(), false);
+  }
+  std::weak_ptr<State> weak = state_;
+  for (size_t q = 0; q < params.size(); ++q)
+    st.hooks.push_back(params[q].register_hook([weak, q](const torch::Tensor& grad) {
+      if (auto s = weak.lock()) s->arrive(q, grad);
+    }));
+}
+
+Distributed::GradientSum::~GradientSum() {
+  for (size_t q = 0; q < state_->params.size(); ++q) state_->params[q].remove_hook(state_->hooks[q]);
+  // A bucket started but not waited for (finish() threw, or was never called): its buffer must outlive the work.
+  for (auto& bk : state_->buckets)
+    if (bk.pending) try {
+        state_->dist->wait(*bk.pending);
+      } catch (const std::exception&) {
+      }
+}
+
+void Distributed::GradientSum::finish() {
+  State& st = *state_;
+  {
+    std::lock_guard<std::mutex> lock(st.mu);
+    for (auto& bk : st.buckets) bk.arrived = bk.params.size();  // the missing ones stay zero
+    st.startReady();
+  }
+  torch::NoGradGuard ng;
+  for (auto& bk : st.buckets) {
+    st.dist->wait(*bk.pending);
+    bk.pending.reset();
+    for (size_t k = 0; k < bk.params.size(); ++k) {
+      torch::Tensor& p = st.params[bk.params[k]];
+      const torch::Tensor sum = bk.flat.narrow(0, bk.offsets[k], p.numel()).view_as(p);
+      if (p.grad().defined()) p.mutable_grad().copy_(sum);
+      else p.mutable_grad() = sum.clone();
+    }
+  }
+}
 
 }  // namespace yk6d::trainer

@@ -650,16 +650,28 @@ class Trainer {
       }
       if (it == 0 && epoch == meta_.epoch) result.first_loss = lt;
       opt_->zero_grad();
+      // The ranks' shares add up to the global loss, so the sum of their gradients is its gradient: summed in
+      // buckets while backward runs (dist_bucket_mb > 0), or in one go after it.
+      std::optional<Distributed::GradientSum> overlapped;
+      if (dist_ && cfg_.dist_bucket_mb > 0) {
+        std::vector<torch::Tensor> trained;
+        for (const auto& p : net_->parameters())
+          if (p.requires_grad()) trained.push_back(p);
+        overlapped.emplace(*dist_, trained, static_cast<std::int64_t>(cfg_.dist_bucket_mb * (1 << 20)));
+      }
       loss.total.backward();
       if (dist_) {
-        // The ranks' shares add up to the global loss, so the sum of their gradients is its gradient.
-        std::vector<torch::Tensor> grads;
-        for (auto& p : net_->parameters()) {
-          if (!p.grad().defined()) p.mutable_grad() = torch::zeros_like(p);  // no positive on this rank
-          grads.push_back(p.grad());
+        Stopwatch ar;  // the all-reduce time backward did not hide
+        if (overlapped) {
+          overlapped->finish();
+        } else {
+          std::vector<torch::Tensor> grads;
+          for (auto& p : net_->parameters()) {
+            if (!p.grad().defined()) p.mutable_grad() = torch::zeros_like(p);  // no positive on this rank
+            grads.push_back(p.grad());
+          }
+          dist_->allReduceSum(grads);
         }
-        Stopwatch ar;
-        dist_->allReduceSum(grads);
         tm.allreduce += ar.lap();
       }
       torch::nn::utils::clip_grad_norm_(net_->parameters(), cfg_.grad_clip);
@@ -684,7 +696,8 @@ class Trainer {
     }
     if (bar) bar->finish();
     if (dist_ && lead() && result.times.steps > 0)
-      std::fprintf(stderr, "  ranks: %d x batch %d; all-reduce %.1f ms per step (%.1f%% of the step; %lld steps so far)\n", world_, cfg_.batch,
+      std::fprintf(stderr, "  ranks: %d x batch %d; all-reduce%s %.1f ms per step (%.1f%% of the step; %lld steps so far)\n", world_, cfg_.batch,
+                   cfg_.dist_bucket_mb > 0 ? " (the part backward did not hide)" : "",
                    1000.0 * result.times.allreduce / static_cast<double>(result.times.steps), 100.0 * result.times.allreduce / result.times.total(),
                    static_cast<long long>(result.times.steps));
     for (size_t i = 0; i < sums.size(); ++i) st.parts[i] = sums[i] / static_cast<double>(ipe_);

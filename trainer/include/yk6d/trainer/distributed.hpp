@@ -51,6 +51,25 @@ class Distributed {
   void allReduceSum(const std::vector<torch::Tensor>& tensors, std::int64_t bucket_bytes = 25 << 20);
   std::vector<double> allReduceSum(std::vector<double> values);
   double allReduceSum(double value) { return allReduceSum(std::vector<double>{value}).front(); }
+  // Sums `params`' gradients over the ranks while backward runs (PyTorch DDP's scheme): the parameters go in
+  // buckets of at most bucket_bytes, last parameter first (backward produces the head's gradients first), and a
+  // hook on each parameter copies its gradient into its bucket; a full bucket's all-reduce starts at once, in
+  // bucket order on every rank, and runs on Gloo's threads beside the rest of backward. Construct before
+  // backward(), call finish() after it: gradients that never arrived (no positive on this rank) count as
+  // zeros, and every p.grad() holds the sum.
+  class GradientSum {
+   public:
+    GradientSum(Distributed& dist, const std::vector<torch::Tensor>& params, std::int64_t bucket_bytes = 2 << 20);
+    ~GradientSum();  // removes the hooks
+    GradientSum(const GradientSum&) = delete;
+    GradientSum& operator=(const GradientSum&) = delete;
+    void finish();
+
+   private:
+    struct State;
+    std::shared_ptr<State> state_;  // shared with the hooks
+  };
+
   // Rank 0's values on every rank (the initial weights).
   void broadcast(const std::vector<torch::Tensor>& tensors);
   void barrier();
@@ -59,6 +78,10 @@ class Distributed {
   struct Impl;
   explicit Distributed(std::unique_ptr<Impl> impl, int rank, int world);
   [[noreturn]] void lost(const std::string& what, const std::string& error);
+  // An asynchronous in-place sum of one flat buffer (GradientSum's buckets); wait() throws as lost() does.
+  struct Pending;
+  std::shared_ptr<Pending> startSum(torch::Tensor flat);
+  void wait(Pending& pending);
   std::unique_ptr<Impl> impl_;
   int rank_ = 0, world_ = 1;
 };
