@@ -27,18 +27,16 @@ void expandSymmetries(ObjectInfo& o, double step_deg) {
 }
 
 torch::Tensor imageTensor(const cv::Mat& bgr, const geometry::Letterbox& lb) {
-  // Resized straight into the padded canvas (cv::resize writes into a view of the right size), colours swapped
-  // in place, then one conversion into the tensor's own float buffer: HWC memory, so the (3, S, S) view is
-  // channels-last, as CPU inference runs.
-  cv::Mat padded(lb.dst_height, lb.dst_width, CV_8UC3, cv::Scalar(114, 114, 114));
-  cv::Mat roi = padded(cv::Rect(lb.pad_left, lb.pad_top, lb.resized_width, lb.resized_height));
-  if (bgr.cols == lb.resized_width && bgr.rows == lb.resized_height) bgr.copyTo(roi);
-  else cv::resize(bgr, roi, roi.size(), 0, 0, cv::INTER_LINEAR);
-  cv::cvtColor(padded, padded, cv::COLOR_BGR2RGB);
-  torch::Tensor t = torch::empty({padded.rows, padded.cols, 3}, torch::kFloat32);
-  cv::Mat as_float(padded.rows, padded.cols, CV_32FC3, t.data_ptr<float>());
-  padded.convertTo(as_float, CV_32FC3);  // exact integers 0..255
-  return t.div_(255.0).permute({2, 0, 1});
+  cv::Mat resized;
+  if (bgr.cols == lb.resized_width && bgr.rows == lb.resized_height) resized = bgr;
+  else cv::resize(bgr, resized, cv::Size(lb.resized_width, lb.resized_height), 0, 0, cv::INTER_LINEAR);
+  cv::Mat padded;
+  cv::copyMakeBorder(resized, padded, lb.pad_top, lb.dst_height - lb.resized_height - lb.pad_top, lb.pad_left,
+                     lb.dst_width - lb.resized_width - lb.pad_left, cv::BORDER_CONSTANT, cv::Scalar(114, 114, 114));
+  cv::Mat rgb;
+  cv::cvtColor(padded, rgb, cv::COLOR_BGR2RGB);
+  auto t = torch::from_blob(rgb.data, {rgb.rows, rgb.cols, 3}, torch::kUInt8).clone();
+  return t.permute({2, 0, 1}).to(torch::kFloat32).div_(255.0);
 }
 
 InstanceTarget instanceTarget(const generator::Sample& s, const generator::InstanceLabel& inst, const ObjectInfo& object, const BatchOptions& opts) {
