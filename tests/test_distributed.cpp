@@ -188,17 +188,25 @@ TEST(DataParallel, TwoRanksMatchOneRankWithTheWholeBatch) {
   std::stringstream log;
   log << std::ifstream(dir / "two.log").rdbuf();
   EXPECT_NE(log.str().find("batch 2 per rank x 2 ranks = 4 (data-parallel"), std::string::npos) << log.str();
-  EXPECT_NE(log.str().find("the part backward did not hide"), std::string::npos) << "buckets summed during backward (dist_bucket_mb 2)";
   EXPECT_EQ(log.str().find("error"), std::string::npos) << log.str();
 
-  // The gradients summed in one all-reduce after backward (dist_bucket_mb=0): the same steps.
-  const std::string sync = "YK6D_STEP_LOSSES=" + (dir / "sync.txt").string() + " " + bin +
-                           " launch --nproc 2 -- train batch=2 threads=1 name=sync dist_bucket_mb=0" + common + " > " + (dir / "sync.log").string() + " 2>&1";
-  ASSERT_EQ(std::system(sync.c_str()), 0) << std::ifstream(dir / "sync.log").rdbuf();
-  const std::vector<double> ls = readNumbers(dir / "sync.txt");
-  ASSERT_EQ(ls.size(), l1.size());
-  for (size_t i = 0; i < l1.size(); ++i) EXPECT_NEAR(ls[i], l1[i], 1e-4 * std::abs(l1[i])) << "step " << i;
-  fs::remove_all(dir / "sync");
+  // The gradients summed in 1 MiB buckets while backward runs (dist_bucket_mb=1: a dozen buckets, some of them
+  // with gradients that never arrive on a rank without positives): the same steps.
+  const std::string bucketed = "YK6D_STEP_LOSSES=" + (dir / "bucketed.txt").string() + " " + bin +
+                               " launch --nproc 2 -- train batch=2 threads=1 name=bucketed dist_bucket_mb=1" + common + " > " +
+                               (dir / "bucketed.log").string() + " 2>&1";
+  ASSERT_EQ(std::system(bucketed.c_str()), 0) << std::ifstream(dir / "bucketed.log").rdbuf();
+  std::stringstream blog;
+  blog << std::ifstream(dir / "bucketed.log").rdbuf();
+  EXPECT_NE(blog.str().find("the part backward did not hide"), std::string::npos) << blog.str();
+  const std::vector<double> lb = readNumbers(dir / "bucketed.txt");
+  ASSERT_EQ(lb.size(), l1.size());
+  for (size_t i = 0; i < l1.size(); ++i) EXPECT_NEAR(lb[i], l1[i], 1e-4 * std::abs(l1[i])) << "step " << i;
+  const auto pb = paramsOf(dir / "bucketed" / "weights" / "best.pt");
+  double bucketed_diff = 0;
+  for (size_t i = 0; i < p1.size(); ++i) bucketed_diff = std::max(bucketed_diff, (p1[i] - pb[i]).abs().max().item<double>());
+  EXPECT_LT(bucketed_diff, 1e-5);
+  fs::remove_all(dir / "bucketed");
 
   // --resume on another world size: two ranks stop after epoch 1 (time limit), one rank resumes with the global
   // batch the checkpoint was trained with (4 = 1 x 4, not train_args' 2) and ends where the one-rank run ended.

@@ -80,7 +80,7 @@ struct TrainConfig {
   std::string device = "auto";
   int threads = 0, workers = 1;
   double dist_timeout = 600;   // seconds: data-parallel rendezvous and every collective (a silent rank ends the run)
-  double dist_bucket_mb = 2;   // MiB per gradient all-reduce bucket, started while backward runs (0: one all-reduce after it)
+  double dist_bucket_mb = 0;   // MiB per gradient all-reduce bucket, started while backward runs (0: one all-reduce after it)
   bool freeze_bn = false;      // BatchNorm on running statistics while training
   // generator keys (gen.KEY=value, without "gen.")
   std::vector<std::string> gen_overrides;
