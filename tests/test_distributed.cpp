@@ -178,6 +178,16 @@ TEST(DataParallel, TwoRanksMatchOneRankWithTheWholeBatch) {
   }
   EXPECT_LT(max_diff, 1e-5);
   EXPECT_GT(moved, 1e-3) << "the weights did not change: the comparison would prove nothing";
+  // Another run's step losses (NAME.txt) and final weights (NAME/weights/best.pt) against the one-rank run's.
+  auto expectLikeOneRank = [&](const std::string& name) {
+    const std::vector<double> l = readNumbers(dir / (name + ".txt"));
+    ASSERT_EQ(l.size(), l1.size()) << name;
+    for (size_t i = 0; i < l1.size(); ++i) EXPECT_NEAR(l[i], l1[i], 1e-4 * std::abs(l1[i])) << name << " step " << i;
+    const auto p = paramsOf(dir / name / "weights" / "best.pt");
+    double diff = 0;
+    for (size_t i = 0; i < p1.size(); ++i) diff = std::max(diff, (p1[i] - p[i]).abs().max().item<double>());
+    EXPECT_LT(diff, 1e-5) << name;
+  };
 
   // Rank 0 wrote one run folder; rank 1 nothing (no second run folder, no files elsewhere in the project).
   std::vector<std::string> runs;
@@ -199,13 +209,7 @@ TEST(DataParallel, TwoRanksMatchOneRankWithTheWholeBatch) {
   std::stringstream blog;
   blog << std::ifstream(dir / "bucketed.log").rdbuf();
   EXPECT_NE(blog.str().find("the part backward did not hide"), std::string::npos) << blog.str();
-  const std::vector<double> lb = readNumbers(dir / "bucketed.txt");
-  ASSERT_EQ(lb.size(), l1.size());
-  for (size_t i = 0; i < l1.size(); ++i) EXPECT_NEAR(lb[i], l1[i], 1e-4 * std::abs(l1[i])) << "step " << i;
-  const auto pb = paramsOf(dir / "bucketed" / "weights" / "best.pt");
-  double bucketed_diff = 0;
-  for (size_t i = 0; i < p1.size(); ++i) bucketed_diff = std::max(bucketed_diff, (p1[i] - pb[i]).abs().max().item<double>());
-  EXPECT_LT(bucketed_diff, 1e-5);
+  expectLikeOneRank("bucketed");
   fs::remove_all(dir / "bucketed");
 
   // --resume on another world size: two ranks stop after epoch 1 (time limit), one rank resumes with the global
@@ -221,13 +225,7 @@ TEST(DataParallel, TwoRanksMatchOneRankWithTheWholeBatch) {
   std::stringstream rlog;
   rlog << std::ifstream(dir / "resumed.log").rdbuf();
   EXPECT_NE(rlog.str().find("resume: batch 4 per rank x 1 rank = 4"), std::string::npos) << rlog.str();
-  const std::vector<double> lc = readNumbers(dir / "cut.txt");
-  ASSERT_EQ(lc.size(), l1.size());
-  for (size_t i = 0; i < l1.size(); ++i) EXPECT_NEAR(lc[i], l1[i], 1e-4 * std::abs(l1[i])) << "step " << i;
-  const auto pc = paramsOf(dir / "cut" / "weights" / "best.pt");
-  double cut_diff = 0;
-  for (size_t i = 0; i < p1.size(); ++i) cut_diff = std::max(cut_diff, (p1[i] - pc[i]).abs().max().item<double>());
-  EXPECT_LT(cut_diff, 1e-5);
+  expectLikeOneRank("cut");
   // Three ranks cannot share a global batch of 4: every rank refuses before training, naming the checkpoint.
   const std::string three = bin + " launch --nproc 3 -- train --resume " + last + " threads=1 > " + (dir / "three.log").string() + " 2>&1";
   EXPECT_NE(std::system(three.c_str()), 0);
