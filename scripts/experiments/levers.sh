@@ -27,8 +27,9 @@ declare -A overrides=(
   [s27_neg10]="gen.negatives=0.1"
   [s27_proc30]="gen.background_procedural=0.3"
   [s27_neg10_cls15]="gen.negatives=0.1 cls=1.5"
+  [s27_neg20]="gen.negatives=0.2"
 )
-order=(s22_base s22_lr6 s22_ema300 s22_rotch64 s22_rot4 s22_topk20 s22_img320 s26_warmup2 s26_topk20 s26_rot4 s26_img192 s26_symhints s26_demo_bce64 s27_neg10 s27_proc30 s27_neg10_cls15)
+order=(s22_base s22_lr6 s22_ema300 s22_rotch64 s22_rot4 s22_topk20 s22_img320 s26_warmup2 s26_topk20 s26_rot4 s26_img192 s26_symhints s26_demo_bce64 s27_neg10 s27_proc30 s27_neg10_cls15 s27_neg20)
 (($#)) && order=("$@")
 for name in "${order[@]}"; do
   [[ -v overrides[$name] ]] || { echo "levers.sh: unknown run '$name' (one of: ${!overrides[*]})" >&2; exit 2; }
