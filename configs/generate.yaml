@@ -35,6 +35,8 @@ distractor_margin: -0.1        # negative: distractors may sit partly outside th
 distractor_size_min: 0.05      # distractors are scaled to a diameter drawn from [min, max] metres
 distractor_size_max: 0.25      # 0 = keep their real size
 distractor_max_triangles: 6000 # larger distractor meshes are simplified to about this many (0 = never)
+distractor_primitives: 0       # procedural distractors per image: boxes, cylinders, cones, ellipsoids in random proportions, textured with background crops or procedural textures, sized and placed as distractors
+primitive_pool: 32             # how many distinct procedural distractors (made once per seed) those are drawn from
 
 # --- lights and materials
 lights_min: 1                  # point lights per image, at least

@@ -1,5 +1,5 @@
 # model: loading CAD models (assimp, tinygltf) into metres, re-centred, with diameter and symmetries.
-add_library(yk6d_model STATIC src/model.cpp src/assets.cpp src/load_assimp.cpp src/load_gltf.cpp src/simplify.cpp)
+add_library(yk6d_model STATIC src/model.cpp src/assets.cpp src/load_assimp.cpp src/load_gltf.cpp src/simplify.cpp src/primitives.cpp)
 target_include_directories(yk6d_model PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 # TinyGLTF must come before assimp: assimp pulls in libdraco, which exports its own, ABI-incompatible copy of
 # tinygltf::TinyGLTF. The dynamic linker binds to whichever library comes first in the NEEDED order; with

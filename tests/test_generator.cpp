@@ -533,6 +533,89 @@ TEST(SceneSampler, ProceduralBackgroundsKeepTheRestOfTheScene) {
   }
 }
 
+// distractor_primitives: extra distractors numbered after the models, sized to distractor_size_min/max by
+// their own diameters, and drawn after everything else (the rest of the scene is as without them).
+TEST(SceneSampler, PrimitiveDistractorsComeLastAndKeepTheRestOfTheScene) {
+  generator::GeneratorConfig cfg;
+  cfg.distractors = {"a", "b"};
+  const std::vector<double> primitive_diameters = {0.1, 0.3, 0.05};
+  const generator::SceneSampler plain(cfg, 1, 4, {0.1, 0.2}, primitive_diameters);
+  cfg.distractor_primitives = 3;
+  const generator::SceneSampler some(cfg, 1, 4, {0.1, 0.2}, primitive_diameters);
+  std::set<int> used;
+  for (int i = 0; i < 500; ++i) {
+    const auto a = plain.sample(generator::imageSeed(2, i)), b = some.sample(generator::imageSeed(2, i));
+    ASSERT_EQ(a.distractors.size(), 2u);
+    ASSERT_EQ(b.distractors.size(), 5u);
+    ASSERT_LT((a.targets[0].pose.t_m2c - b.targets[0].pose.t_m2c).norm(), 1e-15);
+    for (size_t d = 0; d < 2; ++d) {
+      ASSERT_EQ(a.distractors[d].object, b.distractors[d].object);
+      ASSERT_LT((a.distractors[d].pose.t_m2c - b.distractors[d].pose.t_m2c).norm(), 1e-15);
+    }
+    ASSERT_EQ(a.background.photo, b.background.photo);
+    ASSERT_EQ(a.augment.noise_seed, b.augment.noise_seed);
+    for (size_t d = 2; d < 5; ++d) {
+      const auto& o = b.distractors[d];
+      ASSERT_GE(o.object, 2);
+      ASSERT_LT(o.object, 5);
+      used.insert(o.object);
+      const double diameter = o.scale * primitive_diameters[static_cast<size_t>(o.object - 2)];
+      EXPECT_GE(diameter, cfg.distractor_size_min - 1e-12);
+      EXPECT_LE(diameter, cfg.distractor_size_max + 1e-12);
+      EXPECT_GE(o.pose.t_m2c.z(), cfg.distractor_d_min - 1e-12);
+      EXPECT_LE(o.pose.t_m2c.z(), cfg.distractor_d_max + 1e-12);
+    }
+  }
+  EXPECT_EQ(used.size(), 3u);
+  for (const char* bad : {"distractor_primitives=-1", "distractor_primitives=65", "primitive_pool=0"}) {
+    auto r = generator::loadConfig("", {bad});
+    ASSERT_FALSE(r.ok()) << bad;
+    EXPECT_NE(r.error().find(std::string(bad).substr(0, std::string(bad).find('='))), std::string::npos) << r.error();
+  }
+}
+
+// Rendered: the primitives show in the instance ids after the target, textured (not one flat colour); the
+// target is the same object in the same pose, only hidden where a primitive covers it, and the background
+// away from them is unchanged. Second path: the same config and seed without primitives.
+TEST(Generator, PrimitiveDistractorsAreRenderedTextured) {
+  auto args = kArgs;
+  for (const char* a : {"distractors_per_image=0", "distractor_primitives=4", "distractor_d_min=0.25", "distractor_d_max=0.6"})
+    args.push_back(a);
+  auto cfg = generator::loadConfig("", args).take();
+  auto with = generator::Generator::create(cfg, /*seed=*/9).take();
+  cfg.distractor_primitives = 0;
+  auto without = generator::Generator::create(cfg, /*seed=*/9).take();
+  const std::vector<std::int64_t> indices = {0, 1, 2, 3, 4, 5};
+  const auto a = with.render(indices).take(), b = without.render(indices).take();
+  int textured = 0, hiding = 0;
+  for (size_t i = 0; i < indices.size(); ++i) {
+    SCOPED_TRACE("image " + std::to_string(i));
+    ASSERT_EQ(a[i].spec.targets.size(), 1u);
+    ASSERT_EQ(a[i].spec.distractors.size(), 4u);
+    ASSERT_TRUE(b[i].spec.distractors.empty());
+    ASSERT_LT((a[i].spec.targets[0].pose.t_m2c - b[i].spec.targets[0].pose.t_m2c).norm(), 1e-15);
+    const cv::Mat target_a = a[i].ids == 1, target_b = b[i].ids == 1, primitives = a[i].ids > 1;
+    EXPECT_EQ(cv::countNonZero(target_a & ~target_b), 0) << "target pixels that only the primitives' image has";
+    hiding += cv::countNonZero(target_b & ~target_a) > 0;
+    if (cv::countNonZero(primitives) > 200) {
+      cv::Scalar mean, sd;
+      cv::meanStdDev(a[i].rgb, mean, sd, primitives);
+      textured += sd[0] + sd[1] + sd[2] > 15;
+    }
+    cv::Mat background = (a[i].ids == 0) & (b[i].ids == 0);
+    cv::erode(background, background, cv::Mat(), {-1, -1}, 2);
+    ASSERT_GT(cv::countNonZero(background), 1000);
+    cv::Mat diff;
+    cv::absdiff(a[i].rgb, b[i].rgb, diff);
+    cv::cvtColor(diff, diff, cv::COLOR_BGR2GRAY);
+    double max_diff = 0;
+    cv::minMaxLoc(diff, nullptr, &max_diff, nullptr, nullptr, background);
+    EXPECT_LE(max_diff, 0.0);
+  }
+  EXPECT_GE(textured, 3) << "primitives look flat";
+  EXPECT_GE(hiding, 1) << "no primitive covered a target: the mask check above tested nothing";
+}
+
 // The texture is a function of its seed, differs between seeds, and is not flat: each 40 x 40 tile has edges or
 // colour changes (a flat image would teach nothing about clutter).
 TEST(Backgrounds, ProceduralTextureIsDeterministicAndVaried) {

@@ -24,6 +24,7 @@
 #include "yk6d/geometry/so3.hpp"
 #include "yk6d/model/assets.hpp"
 #include "yk6d/model/model.hpp"
+#include "yk6d/model/primitives.hpp"
 
 namespace fs = std::filesystem;
 namespace m = yk6d::model;
@@ -777,4 +778,67 @@ TEST(BadFiles, GltfStructuralErrors) {
     const std::string p = dir.write("nobuf.gltf", cubeGltf("cube.bin", true).dump());
     expectCleanError(loadNoThrow(p), p);
   }
+}
+
+// ------------------------------------------------------------------------------------------- primitives
+
+// Each primitive is a closed surface with outward normals: the divergence theorem over its triangles (each
+// oriented by its vertex normals) gives the shape's analytic volume, which a missing face or an inward normal
+// would change. Its box is exactly the requested one and its diameter the hand-computed one.
+TEST(Primitives, ClosedOutwardAndTheAnalyticVolumeBoxAndDiameter) {
+  const Eigen::Vector3d size(0.10, 0.06, 0.04);
+  const double hx = size.x() / 2, hy = size.y() / 2, hz = size.z() / 2, pi = M_PI;
+  struct Want {
+    m::Primitive shape;
+    double volume, diameter, tol;  // tol: relative, for a tessellation with 64 segments
+  };
+  const std::vector<Want> wants = {
+      {m::Primitive::Box, 8 * hx * hy * hz, size.norm(), 1e-6},
+      {m::Primitive::Cylinder, pi * hx * hz * 2 * hy, std::hypot(2 * hx, 2 * hy), 0.01},
+      {m::Primitive::Cone, pi * hx * hz * 2 * hy / 3, 0, 0.01},  // diameter below
+      {m::Primitive::Ellipsoid, 4.0 / 3 * pi * hx * hy * hz, 2 * hx, 0.01},
+  };
+  for (const auto& w : wants) {
+    SCOPED_TRACE(m::primitiveName(w.shape));
+    const m::Model model = m::makePrimitive(w.shape, size, {}, /*segments=*/64);
+    const m::Mesh& mesh = model.mesh;
+    ASSERT_EQ(mesh.indices.size() % 3, 0u);
+    ASSERT_GT(mesh.indices.size(), 0u);
+    ASSERT_EQ(mesh.normals.size(), mesh.positions.size());
+    ASSERT_EQ(mesh.uvs.size(), mesh.positions.size());
+    for (auto i : mesh.indices) ASSERT_LT(i, mesh.positions.size());
+    EXPECT_LT((model.box.min + size / 2).norm(), 1e-12);
+    EXPECT_LT((model.box.max - size / 2).norm(), 1e-12);
+    Eigen::Vector3d lo = Eigen::Vector3d::Constant(1e9), hi = -lo;
+    for (size_t v = 0; v < mesh.positions.size(); ++v) {
+      const Eigen::Vector3d p = mesh.positions[v].cast<double>();
+      lo = lo.cwiseMin(p), hi = hi.cwiseMax(p);
+      EXPECT_NEAR(mesh.normals[v].norm(), 1.0, 1e-5);
+      EXPECT_GE(mesh.normals[v].cast<double>().dot(p), -1e-9) << "inward normal at vertex " << v;  // convex, centred
+      EXPECT_TRUE(mesh.uvs[v].x() >= 0 && mesh.uvs[v].x() <= 1 && mesh.uvs[v].y() >= 0 && mesh.uvs[v].y() <= 1);
+    }
+    EXPECT_LT((lo + size / 2).norm(), 1e-6) << "the vertices do not reach the box";
+    EXPECT_LT((hi - size / 2).norm(), 1e-6);
+    double volume = 0;
+    for (size_t t = 0; t < mesh.indices.size(); t += 3) {
+      const Eigen::Vector3d p0 = mesh.positions[mesh.indices[t]].cast<double>(), p1 = mesh.positions[mesh.indices[t + 1]].cast<double>(),
+                            p2 = mesh.positions[mesh.indices[t + 2]].cast<double>();
+      Eigen::Vector3d n = (p1 - p0).cross(p2 - p0);
+      const Eigen::Vector3f nv = mesh.normals[mesh.indices[t]] + mesh.normals[mesh.indices[t + 1]] + mesh.normals[mesh.indices[t + 2]];
+      if (n.dot(nv.cast<double>()) < 0) n = -n;
+      volume += p0.dot(n) / 6;
+    }
+    EXPECT_NEAR(volume, w.volume, w.tol * w.volume);
+    // Cone: the apex to the far rim, or across the base, whichever is longer.
+    const double diameter = w.shape == m::Primitive::Cone ? std::max(std::hypot(hx, 2 * hy), 2 * hx) : w.diameter;
+    EXPECT_NEAR(model.diameter, diameter, w.tol * diameter);
+    EXPECT_FALSE(model.textured);
+  }
+  m::Texture tex;
+  tex.width = tex.height = 2;
+  tex.rgba.assign(16, 200);
+  const m::Model textured = m::makePrimitive(m::Primitive::Cylinder, size, tex);
+  EXPECT_TRUE(textured.textured);
+  ASSERT_EQ(textured.mesh.textures.size(), 1u);
+  EXPECT_EQ(textured.mesh.materials.at(0).texture, 0);
 }

@@ -62,7 +62,8 @@ std::map<std::string, FieldRef> fields(GeneratorConfig& c) {
       {"inplane_max", field(c.inplane_max)}, {"azimuth_min", field(c.azimuth_min)}, {"azimuth_max", field(c.azimuth_max)}, {"margin", field(c.margin)}, {"distractor_d_min", field(c.distractor_d_min)},
       {"distractor_d_max", field(c.distractor_d_max)}, {"distractor_margin", field(c.distractor_margin)},
       {"distractor_size_min", field(c.distractor_size_min)}, {"distractor_size_max", field(c.distractor_size_max)},
-      {"distractor_max_triangles", field(c.distractor_max_triangles)},
+      {"distractor_max_triangles", field(c.distractor_max_triangles)}, {"distractor_primitives", field(c.distractor_primitives)},
+      {"primitive_pool", field(c.primitive_pool)},
       {"lights_min", field(c.lights_min)}, {"lights_max", field(c.lights_max)},
       {"light_distance_min", field(c.light_distance_min)}, {"light_distance_max", field(c.light_distance_max)},
       {"light_intensity_min", field(c.light_intensity_min)}, {"light_intensity_max", field(c.light_intensity_max)},
@@ -125,6 +126,8 @@ Result<bool> GeneratorConfig::validate() const {
   if (!(distractor_margin > -0.5 && distractor_margin < 0.5)) return bad("distractor_margin", "must be in (-0.5, 0.5)");
   if (!(distractor_size_min >= 0 && distractor_size_min <= distractor_size_max)) return bad("distractor_size_min", "need 0 <= min <= max (max 0 keeps real sizes)");
   if (distractor_max_triangles < 0) return bad("distractor_max_triangles", "must be >= 0 (0 = no limit)");
+  if (distractor_primitives < 0 || distractor_primitives > 64) return bad("distractor_primitives", "must be in 0..64");
+  if (primitive_pool < 1 || primitive_pool > 1024) return bad("primitive_pool", "must be in 1..1024");
   if (lights_min < 0 || lights_max > 8 || lights_min > lights_max) return bad("lights_min", "need 0 <= lights_min <= lights_max <= 8");
   if (!(light_distance_min > 0 && light_distance_min <= light_distance_max)) return bad("light_distance_min", "need 0 < min <= max");
   if (!(light_intensity_min >= 0 && light_intensity_min <= light_intensity_max)) return bad("light_intensity_min", "need 0 <= min <= max");

@@ -7,6 +7,7 @@
 #include <list>
 #include <map>
 #include <mutex>
+#include <random>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <set>
@@ -16,6 +17,7 @@
 #include "yk6d/geometry/depth.hpp"
 #include "yk6d/geometry/keypoints.hpp"
 #include "yk6d/model/assets.hpp"
+#include "yk6d/model/primitives.hpp"
 #include "yk6d/model/simplify.hpp"
 #include "yk6d/renderer/renderer.hpp"
 
@@ -52,6 +54,46 @@ cv::Rect2d projectedBounds(const geometry::Box3& box, const geometry::Pose& pose
     u0 = std::min(u0, uv.x()), v0 = std::min(v0, uv.y()), u1 = std::max(u1, uv.x()), v1 = std::max(v1, uv.y());
   }
   return {u0 - 1, v0 - 1, u1 - u0 + 2, v1 - v0 + 2};
+}
+
+// The procedural distractors of one seed (distractor_primitives): the shapes in turn, each in random
+// proportions, half textured with a crop of a background photo and half with a procedural texture.
+Result<std::vector<model::Model>> primitivePool(const GeneratorConfig& cfg, std::uint64_t seed, BackgroundPhotos& photos) {
+  std::vector<model::Model> pool;
+  if (cfg.distractor_primitives <= 0) return pool;
+  constexpr int kTexture = 128;  // texture side, pixels
+  std::mt19937_64 rng(imageSeed(seed, -1));  // index -1: the stream of no image
+  auto u01 = [&] { return std::uniform_real_distribution<double>(0.0, 1.0)(rng); };
+  const int n_photos = static_cast<int>(photos.files().size());
+  try {
+    for (int k = 0; k < cfg.primitive_pool; ++k) {
+      Eigen::Vector3d size_m;  // the sampler rescales it to a distractor diameter; the proportions stay
+      for (int a = 0; a < 3; ++a) size_m[a] = 0.15 * (0.25 + 0.75 * u01());
+      const bool photo = n_photos > 0 && u01() < 0.5;
+      cv::Mat bgr;
+      if (photo) {
+        BackgroundDraw d;
+        d.photo = std::uniform_int_distribution<int>(0, n_photos - 1)(rng);
+        const double side = 0.15 + 0.45 * u01();  // a part of the photo: an object-sized piece of clutter
+        const double x0 = u01() * (1 - side);
+        const double y0 = u01() * (1 - side);
+        d.crop = {x0, y0, side, side};
+        bgr = photos.frame(d, kTexture, kTexture);
+      } else {
+        bgr = proceduralBackground(rng() | 1, kTexture, kTexture);
+      }
+      cv::Mat rgba;
+      cv::cvtColor(bgr, rgba, cv::COLOR_BGR2RGBA);
+      model::Texture tex;
+      tex.width = tex.height = kTexture;
+      tex.rgba.assign(rgba.datastart, rgba.dataend);
+      tex.source = photo ? "<crop of a background photo>" : "<procedural texture>";
+      pool.push_back(model::makePrimitive(static_cast<model::Primitive>(k % model::kNumPrimitives), size_m, std::move(tex)));
+    }
+  } catch (const std::exception& e) {
+    return makeError("distractor_primitives", e.what());
+  }
+  return pool;
 }
 
 }  // namespace
@@ -115,6 +157,11 @@ Result<Generator> Generator::create(const GeneratorConfig& cfg, std::uint64_t se
   auto photos = BackgroundPhotos::open(backgroundsFolder(cfg), static_cast<size_t>(cfg.background_cache));
   if (!photos) return Error{photos.error()};
   impl->backgrounds = std::make_unique<BackgroundPhotos>(std::move(photos).value());
+  // Procedural distractors go after the distractor models: the sampler numbers them so.
+  const size_t n_model_distractors = impl->distractors.size();
+  auto pool = primitivePool(cfg, seed, *impl->backgrounds);
+  if (!pool) return Error{pool.error()};
+  for (auto& m : pool.value()) impl->distractors.push_back(std::move(m));
 
   for (int k = 0; k < cfg.renderers; ++k) {
     // "auto" defers to $YK6D_VK_DEVICE, then the renderer's own preference (GPU, else lavapipe).
@@ -137,10 +184,12 @@ Result<Generator> Generator::create(const GeneratorConfig& cfg, std::uint64_t se
     impl->render_mu.push_back(std::make_unique<std::mutex>());
   }
   for (const auto& m : impl->targets) impl->target_kps.push_back(geometry::modelKeypoints(m.box));
-  std::vector<double> distractor_diameters;
-  for (const auto& m : impl->distractors) distractor_diameters.push_back(m.diameter);
+  std::vector<double> distractor_diameters, primitive_diameters;
+  for (size_t k = 0; k < impl->distractors.size(); ++k)
+    (k < n_model_distractors ? distractor_diameters : primitive_diameters).push_back(impl->distractors[k].diameter);
   impl->sampler = std::make_unique<SceneSampler>(cfg, static_cast<int>(impl->targets.size()),
-                                                 static_cast<int>(impl->backgrounds->files().size()), distractor_diameters);
+                                                 static_cast<int>(impl->backgrounds->files().size()), distractor_diameters,
+                                                 primitive_diameters);
   return Generator(std::move(impl));
 }
 

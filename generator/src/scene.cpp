@@ -15,9 +15,11 @@ std::uint64_t imageSeed(std::uint64_t seed, std::int64_t index) {
   return z ^ (z >> 31);
 }
 
-SceneSampler::SceneSampler(const GeneratorConfig& cfg, int n_targets, int n_backgrounds, std::vector<double> distractor_diameters)
+SceneSampler::SceneSampler(const GeneratorConfig& cfg, int n_targets, int n_backgrounds, std::vector<double> distractor_diameters,
+                           std::vector<double> primitive_diameters)
     : cfg_(cfg), n_targets_(n_targets), n_distractors_(static_cast<int>(distractor_diameters.size())),
-      n_backgrounds_(n_backgrounds), distractor_diameters_(std::move(distractor_diameters)) {}
+      n_backgrounds_(n_backgrounds), distractor_diameters_(std::move(distractor_diameters)),
+      primitive_diameters_(std::move(primitive_diameters)) {}
 
 namespace {
 // Draws from [a, b); a == b gives a (still consuming one draw, so later draws do not shift).
@@ -111,6 +113,16 @@ SceneSpec SceneSampler::sample(std::uint64_t image_seed) const {
   // drawn all the same: the rest of the scene is the one the image would have had.
   if (cfg_.negatives > 0 && uniform(rng, 0, 1) < cfg_.negatives) s.targets.clear();
   drawProcedural(cfg_, s.background, rng);
+  // Procedural distractors after every other draw, for the same reason.
+  const int n_primitives = static_cast<int>(primitive_diameters_.size());
+  for (int i = 0; i < cfg_.distractor_primitives && n_primitives > 0; ++i) {
+    const int k = uniformInt(rng, 0, n_primitives - 1);
+    PlacedObject o = place(n_distractors_ + k, cfg_.distractor_d_min, cfg_.distractor_d_max, cfg_.distractor_margin);
+    const double size = uniform(rng, cfg_.distractor_size_min, cfg_.distractor_size_max);
+    const double d = primitive_diameters_[static_cast<size_t>(k)];
+    if (cfg_.distractor_size_max > 0 && d > 0) o.scale = size / d;
+    s.distractors.push_back(o);
+  }
   return s;
 }
 

@@ -31,6 +31,8 @@ struct GeneratorConfig {
   double distractor_d_min = 0.3, distractor_d_max = 1.5, distractor_margin = -0.1;
   double distractor_size_min = 0.05, distractor_size_max = 0.25;
   int distractor_max_triangles = 6000;
+  int distractor_primitives = 0;  // procedural distractors per image (boxes, cylinders, cones, ellipsoids)
+  int primitive_pool = 32;        // distinct procedural distractors (shape, proportions, texture) drawn from
   // lights and materials
   int lights_min = 1, lights_max = 4;
   double light_distance_min = 0.5, light_distance_max = 2.0;

@@ -62,15 +62,17 @@ struct SceneSpec {
 
 class SceneSampler {
  public:
-  // Diameters in metres, used to size distractors (distractor_size_min/max).
-  SceneSampler(const GeneratorConfig& cfg, int n_targets, int n_backgrounds, std::vector<double> distractor_diameters);
+  // Diameters in metres, used to size distractors (distractor_size_min/max). Procedural distractors
+  // (distractor_primitives) have object indices after the distractor models: n_distractors + k for pool entry k.
+  SceneSampler(const GeneratorConfig& cfg, int n_targets, int n_backgrounds, std::vector<double> distractor_diameters,
+               std::vector<double> primitive_diameters = {});
   SceneSpec sample(std::uint64_t image_seed) const;
 
  private:
   Eigen::Matrix3d sampleRotation(std::mt19937_64& rng) const;
   GeneratorConfig cfg_;
   int n_targets_, n_distractors_, n_backgrounds_;
-  std::vector<double> distractor_diameters_;
+  std::vector<double> distractor_diameters_, primitive_diameters_;
 };
 
 }  // namespace yk6d::generator
