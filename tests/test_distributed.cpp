@@ -9,6 +9,7 @@
 #include <map>
 #include <sstream>
 
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <opencv2/core.hpp>
@@ -37,6 +38,18 @@ fs::path tempDir(const std::string& name) {
   fs::remove_all(p);
   fs::create_directories(p);
   return p;
+}
+
+struct Ran {
+  int status = -1;  // exit status (-1: killed by a signal)
+  std::string log;  // stdout and stderr
+};
+// Runs a shell command with its output in `log`.
+Ran runLogged(const std::string& command, const fs::path& log) {
+  const int rc = std::system((command + " > " + log.string() + " 2>&1").c_str());
+  std::stringstream text;
+  text << std::ifstream(log).rdbuf();
+  return {WIFEXITED(rc) ? WEXITSTATUS(rc) : -1, text.str()};
 }
 
 std::vector<double> readNumbers(const fs::path& p) {
@@ -148,13 +161,12 @@ TEST(DataParallel, TwoRanksMatchOneRankWithTheWholeBatch) {
       " imgsz=128 val_images=0 workers=1 warmup_epochs=0 epochs=2 epoch_images=8 freeze_bn=true optimizer=SGD lr0=0.01 ema=false"
       " gen.width=160 gen.height=120 gen.fx=143.1 gen.fy=143.4 gen.cx=80.1 gen.cy=60.0 gen.d_min=0.3 gen.d_max=0.5"
       " gen.distractors_per_image=0 gen.renderers=1 calib_images=8 project=" + dir.string();
-  const std::string bin = YK6D_BINARY;
-  const std::string two = "YK6D_STEP_LOSSES=" + (dir / "two.txt").string() + " " + bin + " launch --nproc 2 -- train batch=2 threads=1 name=two" +
-                          common + " > " + (dir / "two.log").string() + " 2>&1";
-  const std::string one = "YK6D_STEP_LOSSES=" + (dir / "one.txt").string() + " " + bin + " train batch=4 threads=2 name=one" + common + " > " +
-                          (dir / "one.log").string() + " 2>&1";
-  ASSERT_EQ(std::system(two.c_str()), 0) << std::ifstream(dir / "two.log").rdbuf();
-  ASSERT_EQ(std::system(one.c_str()), 0) << std::ifstream(dir / "one.log").rdbuf();
+  // yk6d with each step's loss written to dir/STEPS.txt.
+  auto yk6d = [&](const std::string& steps) { return "YK6D_STEP_LOSSES=" + (dir / (steps + ".txt")).string() + " " + YK6D_BINARY; };
+  const Ran two = runLogged(yk6d("two") + " launch --nproc 2 -- train batch=2 threads=1 name=two" + common, dir / "two.log");
+  ASSERT_EQ(two.status, 0) << two.log;
+  const Ran one = runLogged(yk6d("one") + " train batch=4 threads=2 name=one" + common, dir / "one.log");
+  ASSERT_EQ(one.status, 0) << one.log;
 
   const std::vector<double> l2 = readNumbers(dir / "two.txt"), l1 = readNumbers(dir / "one.txt");
   ASSERT_EQ(l1.size(), 4u);  // 2 epochs x 8 images / 4 per step
@@ -195,41 +207,30 @@ TEST(DataParallel, TwoRanksMatchOneRankWithTheWholeBatch) {
     if (e.is_directory()) runs.push_back(e.path().filename().string());
   std::sort(runs.begin(), runs.end());
   EXPECT_EQ(runs, (std::vector<std::string>{"one", "two"}));
-  std::stringstream log;
-  log << std::ifstream(dir / "two.log").rdbuf();
-  EXPECT_NE(log.str().find("batch 2 per rank x 2 ranks = 4 (data-parallel"), std::string::npos) << log.str();
-  EXPECT_EQ(log.str().find("error"), std::string::npos) << log.str();
+  EXPECT_NE(two.log.find("batch 2 per rank x 2 ranks = 4 (data-parallel"), std::string::npos) << two.log;
+  EXPECT_EQ(two.log.find("error"), std::string::npos) << two.log;
 
   // The gradients summed in 1 MiB buckets while backward runs (dist_bucket_mb=1: a dozen buckets, some of them
   // with gradients that never arrive on a rank without positives): the same steps.
-  const std::string bucketed = "YK6D_STEP_LOSSES=" + (dir / "bucketed.txt").string() + " " + bin +
-                               " launch --nproc 2 -- train batch=2 threads=1 name=bucketed dist_bucket_mb=1" + common + " > " +
-                               (dir / "bucketed.log").string() + " 2>&1";
-  ASSERT_EQ(std::system(bucketed.c_str()), 0) << std::ifstream(dir / "bucketed.log").rdbuf();
-  std::stringstream blog;
-  blog << std::ifstream(dir / "bucketed.log").rdbuf();
-  EXPECT_NE(blog.str().find("the part backward did not hide"), std::string::npos) << blog.str();
+  const Ran bucketed =
+      runLogged(yk6d("bucketed") + " launch --nproc 2 -- train batch=2 threads=1 name=bucketed dist_bucket_mb=1" + common, dir / "bucketed.log");
+  ASSERT_EQ(bucketed.status, 0) << bucketed.log;
+  EXPECT_NE(bucketed.log.find("the part backward did not hide"), std::string::npos) << bucketed.log;
   expectLikeOneRank("bucketed");
   fs::remove_all(dir / "bucketed");
 
   // --resume on another world size: two ranks stop after epoch 1 (time limit), one rank resumes with the global
   // batch the checkpoint was trained with (4 = 1 x 4, not train_args' 2) and ends where the one-rank run ended.
-  const std::string cut = "YK6D_STEP_LOSSES=" + (dir / "cut.txt").string() + " " + bin +
-                          " launch --nproc 2 -- train batch=2 threads=1 name=cut time=0.00001" + common + " > " + (dir / "cut.log").string() + " 2>&1";
-  ASSERT_EQ(std::system(cut.c_str()), 0) << std::ifstream(dir / "cut.log").rdbuf();
+  const Ran cut = runLogged(yk6d("cut") + " launch --nproc 2 -- train batch=2 threads=1 name=cut time=0.00001" + common, dir / "cut.log");
+  ASSERT_EQ(cut.status, 0) << cut.log;
   ASSERT_EQ(readNumbers(dir / "cut.txt").size(), 2u) << "stopped after epoch 1";
   const std::string last = (dir / "cut" / "weights" / "last.pt").string();
-  const std::string resumed = "YK6D_STEP_LOSSES=" + (dir / "cut.txt").string() + " " + bin + " train --resume " + last + " threads=2 > " +
-                              (dir / "resumed.log").string() + " 2>&1";
-  ASSERT_EQ(std::system(resumed.c_str()), 0) << std::ifstream(dir / "resumed.log").rdbuf();
-  std::stringstream rlog;
-  rlog << std::ifstream(dir / "resumed.log").rdbuf();
-  EXPECT_NE(rlog.str().find("resume: batch 4 per rank x 1 rank = 4"), std::string::npos) << rlog.str();
+  const Ran resumed = runLogged(yk6d("cut") + " train --resume " + last + " threads=2", dir / "resumed.log");
+  ASSERT_EQ(resumed.status, 0) << resumed.log;
+  EXPECT_NE(resumed.log.find("resume: batch 4 per rank x 1 rank = 4"), std::string::npos) << resumed.log;
   expectLikeOneRank("cut");
   // Three ranks cannot share a global batch of 4: every rank refuses before training, naming the checkpoint.
-  const std::string three = bin + " launch --nproc 3 -- train --resume " + last + " threads=1 > " + (dir / "three.log").string() + " 2>&1";
-  EXPECT_NE(std::system(three.c_str()), 0);
-  std::stringstream tlog;
-  tlog << std::ifstream(dir / "three.log").rdbuf();
-  EXPECT_NE(tlog.str().find(last + ": trained with a global batch of 4, which 3 ranks cannot share equally"), std::string::npos) << tlog.str();
+  const Ran three = runLogged(std::string(YK6D_BINARY) + " launch --nproc 3 -- train --resume " + last + " threads=1", dir / "three.log");
+  EXPECT_NE(three.status, 0);
+  EXPECT_NE(three.log.find(last + ": trained with a global batch of 4, which 3 ranks cannot share equally"), std::string::npos) << three.log;
 }

@@ -144,37 +144,6 @@ void Distributed::lost(const std::string& what, const std::string& error) {
                 (missing.empty() ? std::string("a peer failed") : "lost rank " + missing) + " (" + clipped(first_line, 160) + ")");
 }
 
-void Distributed::allReduceSum(const std::vector<torch::Tensor>& tensors, std::int64_t bucket_bytes) {
-  // Buckets of consecutive tensors, each flattened into one contiguous buffer (one all-reduce per bucket).
-  size_t i = 0;
-  while (i < tensors.size()) {
-    size_t j = i;
-    std::int64_t bytes = 0;
-    do {
-      bytes += tensors[j].numel() * static_cast<std::int64_t>(tensors[j].element_size());
-      ++j;
-    } while (j < tensors.size() && bytes + tensors[j].numel() * static_cast<std::int64_t>(tensors[j].element_size()) <= bucket_bytes);
-    std::vector<torch::Tensor> part(tensors.begin() + static_cast<std::ptrdiff_t>(i), tensors.begin() + static_cast<std::ptrdiff_t>(j));
-    std::vector<at::Tensor> flat{torch::cat([&] {
-      std::vector<torch::Tensor> views;
-      for (const auto& t : part) views.push_back(t.reshape({-1}));
-      return views;
-    }())};
-    ++impl_->calls;
-    try {
-      impl_->pg->allreduce(flat)->wait(impl_->timeout);
-    } catch (const std::exception& e) {
-      lost("gradient all-reduce", e.what());
-    }
-    std::int64_t at = 0;
-    for (auto& t : part) {
-      t.copy_(flat[0].narrow(0, at, t.numel()).view_as(t));
-      at += t.numel();
-    }
-    i = j;
-  }
-}
-
 struct Distributed::Pending {
   std::vector<at::Tensor> tensors;
   c10::intrusive_ptr<c10d::Work> work;
@@ -252,7 +221,6 @@ Result<std::shared_ptr<Distributed>> Distributed::connect(const DistEnv& env, co
                    ", but this yk6d was built without ProcessGroupGloo (install libgloo-dev and rebuild)");
 }
 void Distributed::lost(const std::string& what, const std::string& error) { throw Failure("distributed: " + what + ": " + error); }
-void Distributed::allReduceSum(const std::vector<torch::Tensor>&, std::int64_t) { lost("all-reduce", "not built"); }
 std::vector<double> Distributed::allReduceSum(std::vector<double>) { lost("all-reduce", "not built"); }
 void Distributed::broadcast(const std::vector<torch::Tensor>&) { lost("broadcast", "not built"); }
 void Distributed::barrier() { lost("barrier", "not built"); }
@@ -266,8 +234,7 @@ struct Distributed::GradientSum::State {
     std::vector<size_t> params;  // indices into `params`, last parameter first
     std::vector<std::int64_t> offsets;
     torch::Tensor flat;          // the bucket's gradients, concatenated
-    size_t arrived = 0;
-    std::vector<bool> got;
+    size_t arrived = 0;          // gradients copied in (autograd calls a leaf's hook once per backward)
     std::shared_ptr<Pending> pending;
   };
   Distributed* dist = nullptr;
@@ -290,10 +257,7 @@ struct Distributed::GradientSum::State {
     Bucket& bk = buckets[b];
     torch::NoGradGuard ng;
     bk.flat.narrow(0, bk.offsets[k], grad.numel()).copy_(grad.reshape({-1}));
-    if (!bk.got[k]) {
-      bk.got[k] = true;
-      ++bk.arrived;
-    }
+    ++bk.arrived;
     startReady();
   }
 };
@@ -304,7 +268,7 @@ Distributed::GradientSum::GradientSum(Distributed& dist, const std::vector<torch
   st.dist = &dist;
   st.params = params;
   st.where.resize(params.size());
-  std::int64_t bytes = bucket_bytes;  // > bucket_bytes: the first parameter opens a bucket
+  std::int64_t bytes = 0;  // in the last bucket
   for (size_t q = params.size(); q-- > 0;) {
     const std::int64_t n = params[q].numel(), b = n * static_cast<std::int64_t>(params[q].element_size());
     if (st.buckets.empty() || bytes + b > bucket_bytes) {
@@ -321,7 +285,6 @@ Distributed::GradientSum::GradientSum(Distributed& dist, const std::vector<torch
   for (auto& bk : st.buckets) {
     const std::int64_t n = bk.offsets.back() + params[bk.params.back()].numel();
     bk.flat = torch::zeros({n}, params[bk.params.front()].options().requires_grad(false));
-    bk.got.assign(bk.params.size(), false);
   }
   std::weak_ptr<State> weak = state_;
   for (size_t q = 0; q < params.size(); ++q)

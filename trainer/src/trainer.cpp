@@ -540,6 +540,8 @@ class Trainer {
         for (auto& t : (*n)->buffers()) state.push_back(t);
       }
       dist_->broadcast(state);
+      for (const auto& p : net_->parameters())
+        if (p.requires_grad()) trained_params_.push_back(p);
     }
     run_ = fs::path(meta_.run_dir);
     if (lead()) {
@@ -651,27 +653,15 @@ class Trainer {
       if (it == 0 && epoch == meta_.epoch) result.first_loss = lt;
       opt_->zero_grad();
       // The ranks' shares add up to the global loss, so the sum of their gradients is its gradient: summed in
-      // buckets while backward runs (dist_bucket_mb > 0), or in one go after it.
-      std::optional<Distributed::GradientSum> overlapped;
-      if (dist_ && cfg_.dist_bucket_mb > 0) {
-        std::vector<torch::Tensor> trained;
-        for (const auto& p : net_->parameters())
-          if (p.requires_grad()) trained.push_back(p);
-        overlapped.emplace(*dist_, trained, static_cast<std::int64_t>(cfg_.dist_bucket_mb * (1 << 20)));
-      }
+      // buckets while backward runs (dist_bucket_mb > 0), or in one bucket once backward has made them all.
+      std::optional<Distributed::GradientSum> grad_sum;
+      if (dist_)
+        grad_sum.emplace(*dist_, trained_params_,
+                         cfg_.dist_bucket_mb > 0 ? static_cast<std::int64_t>(cfg_.dist_bucket_mb * (1 << 20)) : Distributed::GradientSum::kOneBucket);
       loss.total.backward();
-      if (dist_) {
+      if (grad_sum) {
         Stopwatch ar;  // the all-reduce time backward did not hide
-        if (overlapped) {
-          overlapped->finish();
-        } else {
-          std::vector<torch::Tensor> grads;
-          for (auto& p : net_->parameters()) {
-            if (!p.grad().defined()) p.mutable_grad() = torch::zeros_like(p);  // no positive on this rank
-            grads.push_back(p.grad());
-          }
-          dist_->allReduceSum(grads);
-        }
+        grad_sum->finish();
         tm.allreduce += ar.lap();
       }
       torch::nn::utils::clip_grad_norm_(net_->parameters(), cfg_.grad_clip);
@@ -788,6 +778,7 @@ class Trainer {
   fs::path run_;
   double elapsed_before_ = 0;
   std::shared_ptr<Distributed> dist_;  // data-parallel group; null with one process
+  std::vector<torch::Tensor> trained_params_;  // with dist_: the parameters whose gradients the ranks sum
   int rank_ = 0, world_ = 1;
   std::string dist_env_source_;
 };

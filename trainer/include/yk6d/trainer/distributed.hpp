@@ -8,6 +8,7 @@
 #include <torch/torch.h>
 
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -46,9 +47,8 @@ class Distributed {
   int rank() const { return rank_; }
   int world() const { return world_; }
 
-  // In-place sums over the ranks. Gradients go in buckets of at most bucket_bytes, flattened into one buffer each.
-  // Throws Failure naming the lost rank(s) when a peer is gone or does not answer within the timeout.
-  void allReduceSum(const std::vector<torch::Tensor>& tensors, std::int64_t bucket_bytes = 25 << 20);
+  // Sums over the ranks. Throws Failure naming the lost rank(s) when a peer is gone or does not answer within
+  // the timeout (so do GradientSum and broadcast).
   std::vector<double> allReduceSum(std::vector<double> values);
   double allReduceSum(double value) { return allReduceSum(std::vector<double>{value}).front(); }
   // Sums `params`' gradients over the ranks while backward runs (PyTorch DDP's scheme): the parameters go in
@@ -56,9 +56,10 @@ class Distributed {
   // hook on each parameter copies its gradient into its bucket; a full bucket's all-reduce starts at once, in
   // bucket order on every rank, and runs on Gloo's threads beside the rest of backward. Construct before
   // backward(), call finish() after it: gradients that never arrived (no positive on this rank) count as
-  // zeros, and every p.grad() holds the sum.
+  // zeros, and every p.grad() holds the sum. With kOneBucket, one all-reduce starts once every gradient is in.
   class GradientSum {
    public:
+    static constexpr std::int64_t kOneBucket = std::numeric_limits<std::int64_t>::max();
     GradientSum(Distributed& dist, const std::vector<torch::Tensor>& params, std::int64_t bucket_bytes = 2 << 20);
     ~GradientSum();  // removes the hooks
     GradientSum(const GradientSum&) = delete;
