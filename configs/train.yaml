@@ -17,14 +17,14 @@ rot_frame: camera              # rotation head's frame: camera (the paper's R_m2
 depth_norm: none               # sigma encodes t_z (none, the paper's) or t_z x f_ref / f_eff (focal: independent of focal length and imgsz)
 f_ref: 0                       # depth_norm focal: reference focal length in input pixels (0 = the first source's at imgsz)
 train_images: 0                # stream: 0 = endless fresh images; N > 0 = cycle over the first N (a fixed set)
-val_images: 64                 # held-out stream images generated once at start (no augmentation), scored each epoch (when data has the stream and val_data is "")
+val_images: 64                 # held-out stream images generated once at start (no augmentation, no procedural backgrounds or distractors), scored each epoch (when data has the stream and val_data is "")
 val_set: heldout               # heldout (fresh images, another seed) or train (the fixed set: does the run fit it?)
 val_data: ""                   # bop:SPLIT_DIR: validate on a BOP split instead of stream images
 val_list: ""                   # with val_data: file of "scene_id im_id" lines to validate on ("" = every image showing an object)
 imgsz: 640                     # network input side, pixels (multiple of 32); images are letterboxed
 visib_min: 0.1                 # instances less visible than this are neither targets nor scored
 calib_visib: 0.5               # score calibration (predict's default conf): keep 99% of the detections of instances at least this visible (and visib_min)
-calib_images: 200              # stream: at the end, best.pt's threshold is recalibrated on this many held-out images with one target each (0 = keep validation's)
+calib_images: 1000             # stream: at the end, best.pt's threshold is recalibrated on this many held-out images with one target each (0 = keep validation's); 200 left its 99% score anywhere in 0.002-0.62 across seeds (docs/experiments.md)
 kpt: true                      # keypoint head (false = the paper's ablation without it)
 rot_ch: -1                     # rotation branch's hidden channels (-1 = the model YAML's rot_ch; 0 = automatic, 16 for yk6d11n)
 depth_ch: -1                   # depth (sigma) branch's hidden channels (-1 = the model YAML's depth_ch; 0 = automatic, 16 for yk6d11n)

@@ -1185,6 +1185,30 @@ TEST(Sources, MixingWeightsHoldAndTheOrderIsTheSeeds) {
   EXPECT_EQ(over[2], 0.0);
 }
 
+// Held-out images (validation, calibration) are the stream's images without the training-only randomisation:
+// with procedural backgrounds and distractors on, the same pixels as with them off (second path: the config
+// without them), and without the augmentations (against the stream's own image, which has them).
+TEST(Sources, HeldOutImagesAreTheStreamsWithoutAugmentationOrProceduralParts) {
+  const std::vector<std::string> base = {"width=160", "height=120", "fx=143.1", "fy=143.4", "cx=80.1", "cy=60.0", "renderers=1"};
+  auto with_args = base;
+  with_args.insert(with_args.end(), {"background_procedural=0.5", "distractor_primitives=3"});
+  const auto with = generator::loadConfig("", with_args).take(), without = generator::loadConfig("", base).take();
+  auto held_with = generator::Generator::create(heldOutConfig(with), /*seed=*/7777).take();
+  auto held_without = generator::Generator::create(heldOutConfig(without), /*seed=*/7777).take();
+  auto stream = generator::Generator::create(without, /*seed=*/7777).take();
+  const std::vector<std::int64_t> idx = {0, 1, 2, 3, 4, 5};
+  const auto a = held_with.generate(idx).take(), b = held_without.generate(idx).take(), c = stream.generate(idx).take();
+  for (size_t i = 0; i < idx.size(); ++i) {
+    EXPECT_EQ(cv::norm(a[i].rgb, b[i].rgb, cv::NORM_INF), 0.0) << "image " << i;
+    EXPECT_GT(cv::norm(b[i].rgb, c[i].rgb, cv::NORM_L1) / static_cast<double>(b[i].rgb.total()), 1.0) << "image " << i << ": augmented alike";
+  }
+  const auto h = heldOutConfig(with);
+  EXPECT_EQ(h.distractor_primitives, 0);
+  EXPECT_EQ(h.background_procedural, 0.0);
+  EXPECT_EQ(h.targets_per_image, with.targets_per_image);
+  EXPECT_EQ(h.negatives, with.negatives);  // validation keeps the stream's negatives (calibration drops them)
+}
+
 TEST(Sources, DataListParsesBothForms) {
   auto cli = parseDataSources("bop:/d/lm/train_pbr@0.5,bop:/d/lm/test@0.3,stream@0.2").take();
   ASSERT_EQ(cli.size(), 3u);

@@ -120,6 +120,18 @@ std::vector<double> normaliseWeights(const std::vector<double>& w) {
   return out;
 }
 
+generator::GeneratorConfig heldOutConfig(const generator::GeneratorConfig& stream) {
+  generator::GeneratorConfig vc = stream;
+  vc.hsv_h = vc.hsv_s = vc.hsv_v = 0;
+  vc.blur_prob = 0;
+  vc.noise_std = 0;
+  vc.inplane_rotation = 0;
+  vc.zoom = 0;
+  vc.background_procedural = 0;
+  vc.distractor_primitives = 0;
+  return vc;
+}
+
 int sourceOfDraw(const std::vector<double>& shares, std::uint64_t seed, std::int64_t i) {
   const std::uint64_t h = generator::imageSeed(seed ^ 0x6d69785f736f7572ull, i);  // "mix_sour": its own stream
   const double u = static_cast<double>(h >> 11) * 0x1.0p-53;

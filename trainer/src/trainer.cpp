@@ -350,16 +350,7 @@ class Trainer {
     validator_ = std::make_unique<Validator>(std::move(vd), objects_, std::move(models), vo);
   }
 
-  // The stream's look without augmentation: validation and calibration images.
-  generator::GeneratorConfig heldOutConfig() const {
-    generator::GeneratorConfig vc = gen_cfg_;
-    vc.hsv_h = vc.hsv_s = vc.hsv_v = 0;
-    vc.blur_prob = 0;
-    vc.noise_std = 0;
-    vc.inplane_rotation = 0;
-    vc.zoom = 0;
-    return vc;
-  }
+  generator::GeneratorConfig heldOutConfig() const { return trainer::heldOutConfig(gen_cfg_); }
 
   // The stream's targets as scoring takes them (declared symmetries; hints stay out of scoring), named as the classes.
   std::map<int, ScoringModel> streamScoringModels() const {

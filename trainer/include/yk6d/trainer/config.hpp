@@ -46,7 +46,7 @@ struct TrainConfig {
   int imgsz = 640;
   double visib_min = 0.1;
   double calib_visib = 0.5;  // score calibration: the true detections to keep are of instances at least this visible
-  int calib_images = 200;    // stream: best.pt's threshold from this many held-out images with one target each; 0 = validation's
+  int calib_images = 1000;   // stream: best.pt's threshold from this many held-out images with one target each; 0 = validation's
   bool kpt = true;
   int rot_ch = -1;  // rotation branch's hidden channels; -1 = the model YAML's
   int depth_ch = -1;  // depth (sigma) branch's hidden channels; -1 = the model YAML's

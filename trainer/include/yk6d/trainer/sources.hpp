@@ -30,6 +30,12 @@ std::vector<double> normaliseWeights(const std::vector<double>& weights);
 // The source of draw i for a seed (cumulative shares against a uniform draw from (seed, i)).
 int sourceOfDraw(const std::vector<double>& shares, std::uint64_t seed, std::int64_t i);
 
+// The stream's config for held-out images (validation, calibration): no augmentation and none of the
+// training-only randomisation (procedural backgrounds and distractors, drawn last: the images are those of the
+// same config without them). They look like what predict is given, and runs that differ only in those keys are
+// validated on the same images.
+generator::GeneratorConfig heldOutConfig(const generator::GeneratorConfig& stream);
+
 struct MixPart {
   std::shared_ptr<generator::Generator> stream;        // a stream part, or
   std::shared_ptr<const generator::BopSource> bop;     // a BOP part
