@@ -940,6 +940,10 @@ TEST(Train, RecalibratesBestOnHeldOutImagesWithOneTargetEach) {
   ASSERT_GT(ref.calibration->true_detections, 0) << "the 4-epoch model detects nothing: the test needs a longer run";
   EXPECT_EQ(meta.score_calibration, "calibration (12 held-out stream images with one target each, seed 8891)");
   EXPECT_NEAR(meta.score_threshold, ref.calibration->threshold, 1e-6);
+  // The finished run resumed with another calib_images: only the recalibration runs, on that many images.
+  const auto again = resumeTraining((fs::path(r.run_dir) / "weights" / "last.pt").string(), {"calib_images=6"}).take();
+  EXPECT_TRUE(again.epoch_losses.empty());
+  EXPECT_EQ(readCheckpointMeta(best_pt).take().score_calibration, "calibration (6 held-out stream images with one target each, seed 8891)");
 }
 
 TEST(Train, NonFiniteLossStopsWithACheckpoint) {

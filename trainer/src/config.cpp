@@ -239,11 +239,13 @@ Result<bool> applyOverride(TrainConfig& cfg, const std::string& o, bool resume) 
   const auto eq = o.find('=');
   if (eq == std::string::npos || eq == 0) return makeError("override '" + clipped(o) + "': expected key=value");
   const std::string key = o.substr(0, eq), value = o.substr(eq + 1);
-  // A resumed run may run longer and on another machine (threads, workers, device, dist_timeout); anything else
-  // would change what the checkpoint was trained for.
-  static const std::set<std::string> kResumeKeys = {"epochs", "time", "threads", "workers", "device", "dist_timeout", "dist_bucket_mb"};
+  // A resumed run may run longer and on another machine (threads, workers, device, dist_timeout), and a finished
+  // one may be recalibrated on more images (calib_images); anything else would change what the checkpoint was
+  // trained for.
+  static const std::set<std::string> kResumeKeys = {"epochs", "time", "threads", "workers", "device", "dist_timeout", "dist_bucket_mb", "calib_images"};
   if (resume && !kResumeKeys.count(key))
-    return makeError("--resume: only epochs=, time=, threads=, workers=, device=, dist_timeout= and dist_bucket_mb= may change (got '" + o + "')");
+    return makeError("--resume: only epochs=, time=, threads=, workers=, device=, dist_timeout=, dist_bucket_mb= and calib_images= may change (got '" +
+                     o + "')");
   if (key.rfind("gen.", 0) == 0) {
     cfg.gen_overrides.push_back(key.substr(4) + "=" + value);
     return true;
