@@ -28,7 +28,7 @@ cmake --build "$TMP/example" >"$TMP/build.log" 2>&1 || { tail -20 "$TMP/build.lo
 
 cd "$TMP"
 gen=(width=160 height=120 fx=143.1 fy=143.4 cx=80 cy=60 d_min=0.3 d_max=0.5 renderers=1)
-"$YK6D" train imgsz=64 batch=2 epochs=1 epoch_images=2 val_images=1 project=runs name=tiny "${gen[@]/#/gen.}" >/dev/null 2>err ||
+"$YK6D" train imgsz=64 batch=2 epochs=1 epoch_images=2 val_images=1 calib_images=8 project=runs name=tiny "${gen[@]/#/gen.}" >/dev/null 2>err ||
   { cat err >&2; fail "tiny train"; }
 "$YK6D" generate --out data --count 1 --seed 5 "${gen[@]}" >/dev/null 2>err || { cat err >&2; fail "generate"; }
 img=$(find data -path '*/rgb/*' -type f | head -n1)

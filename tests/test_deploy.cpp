@@ -91,7 +91,7 @@ class Deploy : public ::testing::Test {
     const std::string gen = " width=160 height=120 fx=143.1 fy=143.4 cx=80 cy=60 d_min=0.3 d_max=0.5 renderers=1";
     std::string err;
     ASSERT_EQ(run("train imgsz=64 batch=2 epochs=1 epoch_images=2 val_images=1 project=" + (dir_ / "runs").string() +
-                      " name=tiny gen.width=160 gen.height=120 gen.fx=143.1 gen.fy=143.4 gen.cx=80 gen.cy=60 gen.d_min=0.3 gen.d_max=0.5 gen.renderers=1",
+                      " name=tiny calib_images=8 gen.width=160 gen.height=120 gen.fx=143.1 gen.fy=143.4 gen.cx=80 gen.cy=60 gen.d_min=0.3 gen.d_max=0.5 gen.renderers=1",
                   &err),
               0)
         << err;
