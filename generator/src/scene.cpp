@@ -78,13 +78,16 @@ SceneSpec SceneSampler::sample(std::uint64_t image_seed) const {
   };
   for (int i = 0; i < cfg_.targets_per_image; ++i)
     s.targets.push_back(place(uniformInt(rng, 0, n_targets_ - 1), cfg_.d_min, cfg_.d_max, cfg_.margin));
-  for (int i = 0; i < cfg_.distractors_per_image && n_distractors_ > 0; ++i) {
-    s.distractors.push_back(place(uniformInt(rng, 0, n_distractors_ - 1), cfg_.distractor_d_min, cfg_.distractor_d_max,
-                                  cfg_.distractor_margin));
-    // Resized to a random diameter: a 40 cm teddy bear 30 cm from the lens would hide everything.
+  // A distractor resized to a random diameter: a 40 cm teddy bear 30 cm from the lens would hide everything.
+  auto placeDistractor = [&](int object, double diameter) {
+    PlacedObject o = place(object, cfg_.distractor_d_min, cfg_.distractor_d_max, cfg_.distractor_margin);
     const double size = uniform(rng, cfg_.distractor_size_min, cfg_.distractor_size_max);
-    const double d = distractor_diameters_[static_cast<size_t>(s.distractors.back().object)];
-    if (cfg_.distractor_size_max > 0 && d > 0) s.distractors.back().scale = size / d;
+    if (cfg_.distractor_size_max > 0 && diameter > 0) o.scale = size / diameter;
+    s.distractors.push_back(o);
+  };
+  for (int i = 0; i < cfg_.distractors_per_image && n_distractors_ > 0; ++i) {
+    const int k = uniformInt(rng, 0, n_distractors_ - 1);
+    placeDistractor(k, distractor_diameters_[static_cast<size_t>(k)]);
   }
   const int n_lights = uniformInt(rng, cfg_.lights_min, cfg_.lights_max);
   for (int i = 0; i < n_lights; ++i) {
@@ -117,11 +120,7 @@ SceneSpec SceneSampler::sample(std::uint64_t image_seed) const {
   const int n_primitives = static_cast<int>(primitive_diameters_.size());
   for (int i = 0; i < cfg_.distractor_primitives && n_primitives > 0; ++i) {
     const int k = uniformInt(rng, 0, n_primitives - 1);
-    PlacedObject o = place(n_distractors_ + k, cfg_.distractor_d_min, cfg_.distractor_d_max, cfg_.distractor_margin);
-    const double size = uniform(rng, cfg_.distractor_size_min, cfg_.distractor_size_max);
-    const double d = primitive_diameters_[static_cast<size_t>(k)];
-    if (cfg_.distractor_size_max > 0 && d > 0) o.scale = size / d;
-    s.distractors.push_back(o);
+    placeDistractor(n_distractors_ + k, primitive_diameters_[static_cast<size_t>(k)]);
   }
   return s;
 }
