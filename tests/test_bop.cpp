@@ -185,7 +185,9 @@ struct Built {
 };
 
 // Renders one scene and writes its BOP files. Masks come from the renderer directly: each instance alone
-// (amodal) and everything together, distractors included, by instance id (visible).
+// (amodal) and everything together, distractors included, by instance id (visible). scene_gt_info.json as
+// bop_toolkit's calc_gt_info computes it: each instance alone on a canvas 3x the image (the image in the
+// middle), so that px_count_all, visib_fract and bbox_obj cover the silhouette beyond the border too.
 void writeScene(renderer::Renderer& r, const std::map<int, renderer::MeshHandle>& meshes,
                 const std::map<int, model::Model>& models, const fs::path& dir, const std::vector<Image>& images,
                 bool full) {
@@ -218,8 +220,17 @@ void writeScene(renderer::Renderer& r, const std::map<int, renderer::MeshHandle>
       all.instances.push_back(inst);
     }
     frames.push_back(all);
+    const std::size_t n = im.gt.size();
+    for (std::size_t k = 0; k < n; ++k) {
+      renderer::Frame wide = frames[k];
+      wide.camera.K(0, 2) += kWidth;
+      wide.camera.K(1, 2) += kHeight;
+      wide.camera.width = 3 * kWidth;
+      wide.camera.height = 3 * kHeight;
+      frames.push_back(wide);
+    }
     const std::vector<renderer::FrameResult> res = r.render(frames).take();
-    const renderer::FrameResult& full_res = res.back();
+    const renderer::FrameResult& full_res = res[n];
     const cv::Mat ids_all(kHeight, kWidth, CV_16U, const_cast<std::uint16_t*>(full_res.ids.data()));
     const cv::Mat depth_all(kHeight, kWidth, CV_32F, const_cast<float*>(full_res.depth.data()));
     const cv::Mat rgba(kHeight, kWidth, CV_8UC4, const_cast<std::uint8_t*>(full_res.rgba.data()));
@@ -249,11 +260,15 @@ void writeScene(renderer::Renderer& r, const std::map<int, renderer::MeshHandle>
       const cv::Mat visib = ids_all == static_cast<int>(k + 1);
       ASSERT_TRUE(cv::imwrite((dir / "mask" / generator::bop::maskName(im.im_id, static_cast<int>(k))).string(), mask));
       ASSERT_TRUE(cv::imwrite((dir / "mask_visib" / generator::bop::maskName(im.im_id, static_cast<int>(k))).string(), visib));
-      const int n_all = cv::countNonZero(mask), n_vis = cv::countNonZero(visib);
-      info[key].push_back({{"bbox_obj", boxJson(mask)},
+      const cv::Mat silhouette = cv::Mat(3 * kHeight, 3 * kWidth, CV_16U, const_cast<std::uint16_t*>(res[n + 1 + k].ids.data())) != 0;
+      const int n_all = cv::countNonZero(silhouette), n_vis = cv::countNonZero(visib);
+      json bbox_obj = boxJson(silhouette);
+      if (n_vis == 0) bbox_obj = {-1, -1, -1, -1};
+      else bbox_obj[0] = bbox_obj[0].get<int>() - kWidth, bbox_obj[1] = bbox_obj[1].get<int>() - kHeight;
+      info[key].push_back({{"bbox_obj", bbox_obj},
                            {"bbox_visib", boxJson(visib)},
                            {"px_count_all", n_all},
-                           {"px_count_valid", n_all},
+                           {"px_count_valid", cv::countNonZero(mask)},
                            {"px_count_visib", n_vis},
                            {"visib_fract", n_all > 0 ? static_cast<double>(n_vis) / n_all : 0.0}});
       // Keypoints as the writer defines them (labels.hpp): outside, occluded (depth nearer by > 10 mm), visible.
@@ -465,16 +480,25 @@ TEST(BopReader, RoundTripsWhatWasWritten) {
         const cv::Mat mask = cv::imread((dir / "mask" / mask_name).string(), cv::IMREAD_GRAYSCALE);
         const cv::Mat visib = cv::imread((dir / "mask_visib" / mask_name).string(), cv::IMREAD_GRAYSCALE);
         ASSERT_FALSE(mask.empty());
-        EXPECT_EQ(*g.px_count_all, cv::countNonZero(mask));
+        // The whole silhouette: more than the mask only for the bar across the border (image 2).
+        if (w.im_id == 2 && k == 0) EXPECT_GT(*g.px_count_all, cv::countNonZero(mask) + 100);
+        else EXPECT_EQ(*g.px_count_all, cv::countNonZero(mask));
         EXPECT_EQ(*g.px_count_valid, cv::countNonZero(mask));
         EXPECT_EQ(*g.px_count_visib, cv::countNonZero(visib));
         EXPECT_GT(*g.px_count_all, 200);
         EXPECT_NEAR(*g.visib_fract, static_cast<double>(*g.px_count_visib) / *g.px_count_all, 1e-15);
         const cv::Rect r = cv::boundingRect(mask);
-        EXPECT_EQ(g.bbox_obj->x, r.x);
-        EXPECT_EQ(g.bbox_obj->y, r.y);
-        EXPECT_EQ(g.bbox_obj->w, r.width - 1);
-        EXPECT_EQ(g.bbox_obj->h, r.height - 1);
+        if (w.im_id != 2 || k != 0) {
+          EXPECT_EQ(g.bbox_obj->x, r.x);
+          EXPECT_EQ(g.bbox_obj->y, r.y);
+          EXPECT_EQ(g.bbox_obj->w, r.width - 1);
+          EXPECT_EQ(g.bbox_obj->h, r.height - 1);
+        } else {  // the whole bar's box holds the mask's
+          EXPECT_LT(g.bbox_obj->x, r.x);
+          EXPECT_LE(g.bbox_obj->y, r.y);
+          EXPECT_GE(g.bbox_obj->x + g.bbox_obj->w, r.x + r.width - 1);
+          EXPECT_GE(g.bbox_obj->y + g.bbox_obj->h, r.y + r.height - 1);
+        }
         const geometry::Keypoints2 uv =
             geometry::projectKeypoints(geometry::modelKeypoints(b.models.at(g.obj_id).box), w.gt[k].pose, w.cam);
         for (int j = 0; j < geometry::kNumKeypoints; ++j) EXPECT_NEAR(((*g.keypoints)[j].uv - uv[j]).norm(), 0.0, 1e-9);
@@ -485,7 +509,7 @@ TEST(BopReader, RoundTripsWhatWasWritten) {
   const auto s0 = reader->scene(0).take();
   EXPECT_LT(*s0[0].instances[1].visib_fract, 0.95);  // the plate behind the bar
   EXPECT_LT(*s0[1].instances[0].visib_fract, 0.95);  // the bar behind the unlabelled plate
-  EXPECT_EQ(s0[2].instances[0].bbox_obj->x, 0);      // the bar crosses the left border
+  EXPECT_LT(s0[2].instances[0].bbox_obj->x, -10);    // the bar crosses the left border
   EXPECT_LT(*s0[3].instances[0].visib_fract, 0.9);   // the bar under the touching plate
   int outside = 0, occluded = 0;
   for (const auto& im : s0)
@@ -876,6 +900,33 @@ TEST(CheckLabels, FailsWhenInfoOrKeypointsDisagree) {
   EXPECT_TRUE(anyExampleHas(rep, "image 1 gt 1 (obj 2): keypoints off by 0.05 px")) << text(rep);
   EXPECT_TRUE(anyExampleHas(rep, "image 2 gt 1 (obj 2): 1 keypoint visibility flags wrong")) << text(rep);
   EXPECT_GT(object(rep, 1).iou_mask_min.value(), 0.999);  // the masks still agree
+}
+
+// bop_toolkit counts the silhouette beyond the image border in px_count_all, visib_fract and bbox_obj; info
+// that stops at the border (as yk6d wrote it before) is caught, and only on the instance that crosses it.
+TEST(CheckLabels, FailsWhenInfoStopsAtTheBorder) {
+  const fs::path dir = copyOf("clipped");
+  const fs::path scene = dir / "test" / "000000";
+  const cv::Mat mask = cv::imread((scene / "mask" / generator::bop::maskName(2, 0)).string(), cv::IMREAD_GRAYSCALE);
+  const cv::Mat visib = cv::imread((scene / "mask_visib" / generator::bop::maskName(2, 0)).string(), cv::IMREAD_GRAYSCALE);
+  ASSERT_FALSE(mask.empty());
+  json info = readJson(scene / "scene_gt_info.json");
+  json& bar = info["2"][0];
+  ASSERT_LT(bar["bbox_obj"][0].get<int>(), 0);  // the fixture is bop_toolkit's
+  const int n_in = cv::countNonZero(mask);
+  EXPECT_GT(bar["px_count_all"].get<int>(), n_in);
+  bar["px_count_all"] = n_in;
+  bar["visib_fract"] = static_cast<double>(cv::countNonZero(visib)) / n_in;
+  bar["bbox_obj"] = boxJson(mask);
+  writeJson(scene / "scene_gt_info.json", info);
+  const generator::CheckLabelsReport rep = check(dir);
+  EXPECT_FALSE(rep.passed);
+  EXPECT_EQ(rep.failed_instances, 1) << text(rep);
+  EXPECT_TRUE(anyExampleHas(rep, "image 2 gt 0 (obj 1): px_count_all " + std::to_string(n_in) +
+                                     " but the silhouette (mask/ and beyond the border) has"))
+      << text(rep);
+  EXPECT_TRUE(anyExampleHas(rep, "bbox_obj does not bound the silhouette (beyond the border too)")) << text(rep);
+  EXPECT_TRUE(anyExampleHas(rep, "visib_fract off by")) << text(rep);
 }
 
 TEST(CheckLabels, BadInputIsAnError) {

@@ -17,6 +17,7 @@
 #include <set>
 #include <thread>
 
+#include "yk6d/generator/augment.hpp"
 #include "yk6d/generator/bop.hpp"
 #include "yk6d/generator/bop_source.hpp"
 #include "yk6d/generator/config.hpp"
@@ -27,6 +28,7 @@
 #include "yk6d/geometry/keypoints.hpp"
 #include "yk6d/model/model.hpp"
 #include "yk6d/model/simplify.hpp"
+#include "yk6d/renderer/renderer.hpp"
 
 using namespace yk6d;
 namespace fs = std::filesystem;
@@ -288,7 +290,12 @@ TEST(Generator, LabelsAgreeWithTheFilesOnDisk) {
         const cv::Mat visib = cv::imread((scene / "mask_visib" / mname).string(), cv::IMREAD_GRAYSCALE);
         ASSERT_FALSE(mask.empty());
         const json& in = info[im][g];
-        EXPECT_EQ(in["px_count_all"].get<int>(), cv::countNonZero(mask));
+        // px_count_all holds the silhouette beyond the border too (bop_toolkit's): more than the mask only
+        // where the mask reaches the border (Generator.TruncatedTargets… checks how much more).
+        const cv::Rect bm = cv::boundingRect(mask);
+        const bool at_border = bm.x == 0 || bm.y == 0 || bm.x + bm.width == mask.cols || bm.y + bm.height == mask.rows;
+        if (at_border) EXPECT_GE(in["px_count_all"].get<int>(), cv::countNonZero(mask));
+        else EXPECT_EQ(in["px_count_all"].get<int>(), cv::countNonZero(mask));
         EXPECT_EQ(in["px_count_visib"].get<int>(), cv::countNonZero(visib));
         EXPECT_EQ(cv::countNonZero(visib & ~mask), 0) << "visible pixels outside the amodal mask";
         const cv::Rect bv = cv::boundingRect(visib);
@@ -296,7 +303,7 @@ TEST(Generator, LabelsAgreeWithTheFilesOnDisk) {
           EXPECT_EQ(in["bbox_visib"], json::array({bv.x, bv.y, bv.width - 1, bv.height - 1}));  // bop_toolkit's w
         }
         if (cv::countNonZero(mask) > 0) {
-          EXPECT_NEAR(in["visib_fract"].get<double>(), static_cast<double>(cv::countNonZero(visib)) / cv::countNonZero(mask), 1e-9);
+          EXPECT_NEAR(in["visib_fract"].get<double>(), static_cast<double>(cv::countNonZero(visib)) / in["px_count_all"].get<int>(), 1e-9);
         }
         // Keypoints: the GT pose projected through K (a second code path: JSON numbers, not generator state).
         const auto expect = geometry::projectKeypoints(kps_model, pose, cam);
@@ -724,6 +731,118 @@ void expectSameTargets(const generator::BopSource& src, const std::vector<genera
 }
 
 }  // namespace
+
+// Targets across the image border: px_count_all, visib_fract and bbox_obj count the whole silhouette, as
+// bop_toolkit's calc_gt_info does. Second path: the written model (PLY, mm) and pose rendered alone on its
+// canvas of 3 x 3 images, where the generator renders the tiles around the image one by one.
+TEST(Generator, TruncatedTargetsCountTheSilhouetteBeyondTheBorder) {
+  const fs::path dir = tempDir("truncated");
+  // Near and large: most targets cross the border. No augmentation: the labels are exact, not warped.
+  ASSERT_EQ(runCli({"generate", "--out", dir.string(), "--count", "12", "--seed", "3", "width=320", "height=240", "fx=286.2",
+                    "fy=286.8", "cx=162.6", "cy=121.0", "d_min=0.2", "d_max=0.3", "margin=0.02", "distractors_per_image=1"}),
+            0);
+  model::LoadOptions lo;
+  lo.unit = model::Unit::Millimetre;
+  lo.recentre = false;
+  lo.load_textures = false;
+  const model::Model m = model::loadModel((dir / "models" / "obj_000001.ply").string(), lo).take();
+  auto ren = renderer::RendererBuilder().maxFramesInFlight(1).build().take();
+  const renderer::MeshHandle mesh = ren.addMesh(m.mesh).take();
+  const fs::path scene = dir / "train_synt" / "000000";
+  const json gt = json::parse(readFile(scene / "scene_gt.json"));
+  const json info = json::parse(readFile(scene / "scene_gt_info.json"));
+  const json cams = json::parse(readFile(scene / "scene_camera.json"));
+  int truncated = 0, checked = 0;
+  for (const auto& [im, gts] : gt.items()) {
+    Eigen::Matrix3d K;
+    for (int i = 0; i < 9; ++i) K(i / 3, i % 3) = cams[im]["cam_K"][i];
+    renderer::Frame f;
+    f.camera = geometry::PinholeCamera::fromIntrinsics(K(0, 0), K(1, 1), K(0, 2) + 320, K(1, 2) + 240, 3 * 320, 3 * 240);
+    f.read_color = f.read_depth = false;
+    for (size_t g = 0; g < gts.size(); ++g) {
+      renderer::Instance inst;
+      inst.mesh = mesh;
+      for (int i = 0; i < 9; ++i) inst.pose.R_m2c(i / 3, i % 3) = gts[g]["cam_R_m2c"][i];
+      for (int i = 0; i < 3; ++i) inst.pose.t_m2c[i] = gts[g]["cam_t_m2c"][i].get<double>() * 1e-3;
+      f.instances = {inst};
+      const auto res = ren.render({f}).take();
+      const cv::Mat canvas = cv::Mat(3 * 240, 3 * 320, CV_16U, const_cast<std::uint16_t*>(res[0].ids.data())) != 0;
+      const int n_all = cv::countNonZero(canvas), n_in = cv::countNonZero(canvas(cv::Rect(320, 240, 320, 240)));
+      const json& in = info[im][g];
+      SCOPED_TRACE("image " + im + " gt " + std::to_string(g));
+      EXPECT_NEAR(in["px_count_all"].get<int>(), n_all, 2 + n_all / 1000);
+      if (in["px_count_visib"].get<int>() > 0) {
+        const cv::Rect r = cv::boundingRect(canvas);
+        EXPECT_NEAR(in["bbox_obj"][0].get<int>(), r.x - 320, 1);
+        EXPECT_NEAR(in["bbox_obj"][1].get<int>(), r.y - 240, 1);
+        EXPECT_NEAR(in["bbox_obj"][2].get<int>(), r.width - 1, 1);
+        EXPECT_NEAR(in["bbox_obj"][3].get<int>(), r.height - 1, 1);
+        EXPECT_NEAR(in["visib_fract"].get<double>(), in["px_count_visib"].get<double>() / n_all, 1e-3);
+      } else {
+        EXPECT_EQ(in["bbox_obj"], json::array({-1, -1, -1, -1}));  // bop_toolkit: no box without a visible pixel
+      }
+      truncated += n_all > n_in + 50;
+      ++checked;
+    }
+  }
+  EXPECT_EQ(checked, 12);
+  EXPECT_GE(truncated, 3) << "too few targets across the border to test anything";
+  fs::remove_all(dir);
+}
+
+namespace {
+
+// A disc of radius r (pixels) at centre c, drawn on bop_toolkit's canvas for a W x H image: the label of an
+// unoccluded instance with the part beyond the border on the canvas.
+generator::Sample discSample(Eigen::Vector2d c, double r, int W, int H) {
+  generator::Sample s;
+  s.rgb = cv::Mat(H, W, CV_8UC3, cv::Scalar::all(90));
+  s.camera = geometry::PinholeCamera::fromIntrinsics(300, 300, W / 2.0, H / 2.0, W, H);
+  generator::InstanceLabel l;
+  l.mask_canvas = cv::Mat::zeros(3 * H, 3 * W, CV_8U);
+  for (int v = 0; v < 3 * H; ++v)  // the pixels whose centres lie in the disc: pi r^2 of them, up to the rim
+    for (int u = 0; u < 3 * W; ++u)
+      if ((Eigen::Vector2d(u - W, v - H) - c).squaredNorm() <= r * r) l.mask_canvas.at<std::uint8_t>(v, u) = 255;
+  l.mask = l.mask_canvas(cv::Rect(W, H, W, H)).clone();
+  l.mask_visib = l.mask.clone();
+  if (cv::countNonZero(l.mask_canvas) == cv::countNonZero(l.mask)) l.mask_canvas = cv::Mat();
+  generator::updateMaskStatistics(l);
+  s.instances.push_back(l);
+  return s;
+}
+
+}  // namespace
+
+// Warps carry the silhouette beyond the border: its area follows the map (pi r^2 z^2 for a zoom by z, pi r^2
+// for a rotation), whether the part outside was there before, is pushed out, or comes back in.
+TEST(Labels, WarpsKeepTheSilhouetteBeyondTheBorder) {
+  constexpr int W = 160, H = 120;
+  constexpr double kPi = 3.14159265358979;
+  auto area = [](double r) { return kPi * r * r; };
+  // Half out of the right border.
+  generator::Sample s = discSample({W - 1.0, 60.0}, 20.0, W, H);
+  const generator::InstanceLabel& a = s.instances[0];
+  EXPECT_NEAR(a.px_count_all, area(20), 0.02 * area(20));
+  EXPECT_NEAR(a.visib_fract, 0.5, 0.03);
+  EXPECT_NEAR(a.bbox_obj.x + a.bbox_obj.w, W - 1 + 20, 1);  // beyond the last column
+  // A rotation about the principal point keeps the area, while the part in the image changes.
+  generator::rotateInPlane(s, 0.5, 0.01);
+  EXPECT_NEAR(s.instances[0].px_count_all, area(20), 0.02 * area(20));
+  // Zooming out by 2 about the top-left corner brings the whole disc in: nothing left outside.
+  generator::zoomImage(s, 0.5, {-0.5, -0.5}, 0.01);
+  EXPECT_TRUE(s.instances[0].mask_canvas.empty());
+  EXPECT_EQ(s.instances[0].truncation.px_outside, 0);
+  EXPECT_NEAR(s.instances[0].px_count_all, area(10), 0.05 * area(10));
+  // A disc wholly in the image, zoomed in by 2 about the image centre so that it crosses the border.
+  generator::Sample t = discSample({120.0, 60.0}, 10.0, W, H);
+  EXPECT_TRUE(t.instances[0].mask_canvas.empty());
+  generator::zoomImage(t, 2.0, {W / 2.0 - 0.5, H / 2.0 - 0.5}, 0.01);
+  const generator::InstanceLabel& b = t.instances[0];  // centre now (160.5, 60.5), radius 20: over half of it outside
+  EXPECT_FALSE(b.mask_canvas.empty());
+  EXPECT_NEAR(b.px_count_all, area(20), 0.03 * area(20));
+  EXPECT_LT(cv::countNonZero(b.mask), 0.5 * b.px_count_all);
+  EXPECT_NEAR(b.bbox_obj.x + b.bbox_obj.w, 160.5 + 20, 1.5);
+}
 
 TEST(BopSource, GivesTheStreamsTargetsWithAndWithoutKeypointFiles) {
   const auto stream = streamSamples();

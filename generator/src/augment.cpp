@@ -94,12 +94,13 @@ void rotateInPlane(Sample& s, double theta_rad, double visib_tolerance_m) {
   const bool has_depth = !s.depth.empty();  // BOP images may come without depth
   if (has_depth) cv::warpPerspective(s.depth, s.depth, Hcv, size, cv::INTER_NEAREST, cv::BORDER_CONSTANT, 0);
   for (auto& l : s.instances) {
-    cv::warpPerspective(l.mask, l.mask, Hcv, size, cv::INTER_NEAREST, cv::BORDER_CONSTANT, 0);
     cv::warpPerspective(l.mask_visib, l.mask_visib, Hcv, size, cv::INTER_NEAREST, cv::BORDER_CONSTANT, 0);
+    warpSilhouette(l, H, /*area_scale=*/1.0, /*affine=*/false);  // K Rz K^-1 keeps areas (determinant 1)
     l.pose = geometry::rotatePoseInPlane(l.pose, theta_rad);
     for (auto& kp : l.keypoints) kp.uv = geometry::applyHomography(H, kp.uv);  // z is unchanged by R_z
     updateKeypointVisibility(s, l, visib_tolerance_m);
     updateMaskStatistics(l);
+    if (has_depth) l.px_count_valid = cv::countNonZero(l.mask & (s.depth > 0));  // none where the grey border came in
   }
 }
 
@@ -134,11 +135,12 @@ void zoomImage(Sample& s, double z, const Eigen::Vector2d& centre, double visib_
   if (has_depth) cv::warpAffine(s.depth, s.depth, Acv, size, cv::INTER_NEAREST, cv::BORDER_CONSTANT, 0);
   s.camera.K = A * s.camera.K;
   for (auto& l : s.instances) {
-    cv::warpAffine(l.mask, l.mask, Acv, size, cv::INTER_NEAREST, cv::BORDER_CONSTANT, 0);
     cv::warpAffine(l.mask_visib, l.mask_visib, Acv, size, cv::INTER_NEAREST, cv::BORDER_CONSTANT, 0);
+    warpSilhouette(l, A, /*area_scale=*/z * z, /*affine=*/true);
     for (auto& kp : l.keypoints) kp.uv = z * (kp.uv - centre) + centre;
     updateKeypointVisibility(s, l, visib_tolerance_m);
     updateMaskStatistics(l);
+    if (has_depth) l.px_count_valid = cv::countNonZero(l.mask & (s.depth > 0));  // none where the grey border came in
   }
 }
 

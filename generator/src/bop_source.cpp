@@ -213,6 +213,9 @@ Result<Sample> BopSource::load(size_t i) const {
     } else {
       l.mask = l.mask_visib.clone();
     }
+    // The silhouette beyond the border is only in scene_gt_info.json (bop_toolkit counts it in px_count_all).
+    if (has_amodal && g.px_count_all && touchesBorder(l.mask))
+      l.truncation = {*g.px_count_all - cv::countNonZero(l.mask), g.bbox_obj.value_or(BoxXywh{})};
     updateMaskStatistics(l);
     if (!has_amodal && g.visib_fract) l.visib_fract = *g.visib_fract;  // the amodal extent is only in scene_gt_info.json
     if (has_depth) l.px_count_valid = cv::countNonZero(l.mask & (s.depth > 0));

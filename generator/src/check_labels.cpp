@@ -41,7 +41,14 @@ struct ObjectAcc {
 
 struct LoadedModel {
   bop::ModelInfo info;
-  renderer::MeshHandle mesh = 0;
+  renderer::MeshHandle mesh = 0;       // on the image-sized renderer
+  renderer::MeshHandle wide_mesh = 0;  // on the one for bop_toolkit's 3x canvas
+};
+
+// Two renderers: one for image-sized frames, one for truncated instances alone on bop_toolkit's canvas
+// (3 x 3 images, the image in the middle; one frame in flight, so that its large targets exist once).
+struct Renderers {
+  std::optional<renderer::Renderer> image, wide;
 };
 
 struct SceneImages {
@@ -86,17 +93,13 @@ double iou(const cv::Mat& a, const cv::Mat& b) {
 
 // The stored box against the mask's own, both as bop_toolkit writes them (w = x_max - x_min), so a correct box
 // matches exactly and the tolerance is real slack.
-bool boxMatches(const BoxXywh& stored, const cv::Mat& mask, int tol) {
-  const BoxXywh r = maskBox(mask);
+bool boxesMatch(const BoxXywh& stored, const BoxXywh& r, int tol) {
   if (r.empty()) return stored.empty();
   return std::abs(stored.x - r.x) <= tol && std::abs(stored.y - r.y) <= tol && std::abs(stored.w - r.w) <= tol &&
          std::abs(stored.h - r.h) <= tol;
 }
 
-bool touchesBorder(const cv::Mat& mask) {
-  const cv::Rect r = cv::boundingRect(mask);
-  return r.width > 0 && (r.x == 0 || r.y == 0 || r.x + r.width == mask.cols || r.y + r.height == mask.rows);
-}
+bool boxMatches(const BoxXywh& stored, const cv::Mat& mask, int tol) { return boxesMatch(stored, maskBox(mask), tol); }
 
 std::string fmt(const char* f, double v) {
   char buf[64];
@@ -259,18 +262,20 @@ Reasons checkModelInfo(int obj_id, const bop::ModelInfo& info, const model::Mode
 // bop_toolkit.
 Result<std::map<int, LoadedModel>> loadModels(const fs::path& models_dir, const std::map<int, bop::ModelInfo>& infos,
                                               const std::vector<SceneImages>& scenes, const std::vector<ImageRef>& todo,
-                                              const CheckLabelsOptions& opts, std::optional<renderer::Renderer>& ren,
-                                              std::vector<std::string>& problems) {
+                                              const CheckLabelsOptions& opts, Renderers& ren, std::vector<std::string>& problems) {
   std::map<int, LoadedModel> models;
   for (const auto& [s, i] : todo)
     for (const auto& g : scenes[s].images[i].instances) {
       if (models.count(g.obj_id)) continue;
-      if (!ren) {
+      if (!ren.image) {
         renderer::RendererBuilder builder;
         if (!opts.device.empty()) builder.device(opts.device);
         auto r = builder.build();
         if (!r) return Error{r.error()};
-        ren.emplace(std::move(r).value());
+        ren.image.emplace(std::move(r).value());
+        auto w = builder.maxFramesInFlight(1).build();
+        if (!w) return Error{w.error()};
+        ren.wide.emplace(std::move(w).value());
       }
       char name[32];
       std::snprintf(name, sizeof name, "obj_%06d.ply", g.obj_id);
@@ -282,9 +287,12 @@ Result<std::map<int, LoadedModel>> loadModels(const fs::path& models_dir, const 
       if (!m) return Error{m.error()};
       LoadedModel lm;
       lm.info = infos.at(g.obj_id);
-      auto h = ren->addMesh(m->mesh);
+      auto h = ren.image->addMesh(m->mesh);
       if (!h) return Error{h.error()};
       lm.mesh = *h;
+      auto hw = ren.wide->addMesh(m->mesh);
+      if (!hw) return Error{hw.error()};
+      lm.wide_mesh = *hw;
       for (auto& why : checkModelInfo(g.obj_id, lm.info, *m, name, opts)) problems.push_back(std::move(why));
       models[g.obj_id] = lm;
     }
@@ -325,6 +333,52 @@ Result<std::vector<renderer::FrameResult>> renderImage(renderer::Renderer& ren, 
   return results;
 }
 
+// The silhouette beyond the border of each instance whose render alone (renderImage's first n results) touches
+// it, as bop_toolkit's calc_gt_info finds it: the instance alone on a canvas of 3 x 3 images, the image in the
+// middle. Independent of the generator, which renders the eight tiles around the image one by one.
+Result<std::vector<Truncation>> renderTruncation(renderer::Renderer& wide, const bop::ImageGt& im,
+                                                 const std::map<int, LoadedModel>& models,
+                                                 const std::vector<renderer::FrameResult>& alone) {
+  const int n = static_cast<int>(im.instances.size()), W = im.camera.width, H = im.camera.height;
+  std::vector<Truncation> out(static_cast<size_t>(n));
+  std::vector<renderer::Frame> frames;
+  std::vector<int> which;
+  for (int k = 0; k < n; ++k) {
+    const cv::Mat ids(H, W, CV_16U, const_cast<std::uint16_t*>(alone[static_cast<size_t>(k)].ids.data()));
+    if (!touchesBorder(ids != 0)) continue;
+    const bop::GtInstance& g = im.instances[static_cast<size_t>(k)];
+    const double d = models.at(g.obj_id).info.diameter;
+    renderer::Frame f;
+    f.camera = im.camera;
+    f.camera.K(0, 2) += W;
+    f.camera.K(1, 2) += H;
+    f.camera.width = 3 * W;
+    f.camera.height = 3 * H;
+    f.near_m = std::clamp(0.5 * (g.pose.t_m2c.z() - d / 2), 0.001, 0.05);
+    f.far_m = std::max(1.0, 2.0 * (g.pose.t_m2c.z() + d));
+    f.read_color = f.read_depth = false;
+    renderer::Instance inst;
+    inst.mesh = models.at(g.obj_id).wide_mesh;
+    inst.pose = g.pose;
+    inst.id = 1;
+    f.instances = {inst};
+    frames.push_back(std::move(f));
+    which.push_back(k);
+  }
+  if (frames.empty()) return out;
+  std::vector<renderer::FrameResult> results;
+  auto ok = wide.render(frames, results);
+  if (!ok) return Error{ok.error()};
+  for (size_t j = 0; j < which.size(); ++j) {
+    const cv::Mat big = cv::Mat(3 * H, 3 * W, CV_16U, results[j].ids.data()) != 0;
+    Truncation& t = out[static_cast<size_t>(which[j])];
+    t.px_outside = cv::countNonZero(big) - cv::countNonZero(big(cv::Rect(W, H, W, H)));
+    t.bbox_full = maskBox(big);
+    t.bbox_full.x -= W, t.bbox_full.y -= H;
+  }
+  return out;
+}
+
 // The image's depth in metres (0 = no measurement); empty when the dataset has none or its size is wrong (a
 // problem, reported once: usually every image of a dataset is affected).
 Result<cv::Mat> readDepth(const bop::ImageGt& im, int& bad_size_images, std::vector<std::string>& problems) {
@@ -348,6 +402,7 @@ Result<cv::Mat> readDepth(const bop::ImageGt& im, int& bad_size_images, std::vec
 struct RenderedInstance {
   cv::Mat amodal, visible, unsure;
   std::optional<double> depth_ratio;
+  Truncation truncation;  // the silhouette beyond the border (renderTruncation)
 };
 
 RenderedInstance renderedInstance(const std::vector<renderer::FrameResult>& results, int n, int k, const cv::Mat& depth_m,
@@ -424,26 +479,35 @@ Reasons checkMasks(const fs::path& scene_dir, const std::string& stem, const Sce
   return why;
 }
 
-// scene_gt_info.json (pixel counts, visib_fract, boxes) against the stored masks.
-Reasons checkInfo(const bop::GtInstance& g, const StoredMasks& stored, const cv::Mat& depth_m, const CheckLabelsOptions& opts,
-                  ObjectCheck& c) {
+// scene_gt_info.json (pixel counts, visib_fract, boxes) against the stored masks, and for the silhouette
+// beyond the border against the render on bop_toolkit's canvas.
+Reasons checkInfo(const bop::GtInstance& g, const StoredMasks& stored, const Truncation& outside, const cv::Mat& depth_m,
+                  const CheckLabelsOptions& opts, ObjectCheck& c) {
   Reasons why;
-  auto count_check = [&](const char* name, const std::optional<int>& stored_count, int counted) {
+  auto count_check = [&](const char* name, const std::optional<int>& stored_count, int counted, int slack = 0,
+                         const char* counted_in = "the mask") {
     if (!stored_count) return;
     const int err = std::abs(*stored_count - counted);
-    keepMax(c.px_count_max_error, err);
-    if (err > opts.max_px_count_error)
-      why.push_back(std::string(name) + " " + std::to_string(*stored_count) + " but the mask has " + std::to_string(counted));
+    keepMax(c.px_count_max_error, std::max(0, err - slack));
+    if (err > opts.max_px_count_error + slack)
+      why.push_back(std::string(name) + " " + std::to_string(*stored_count) + " but " + counted_in + " has " + std::to_string(counted));
   };
   if (!stored.mask.empty()) {
-    const int n_all = cv::countNonZero(stored.mask);
-    count_check("px_count_all", g.px_count_all, n_all);
+    // The part beyond the border comes from another render (and after an augmentation, from warping the
+    // generator's): 1% of the silhouette, or a pixel of its box, may differ at its edges.
+    const int n_all = cv::countNonZero(stored.mask) + outside.px_outside;
+    count_check("px_count_all", g.px_count_all, n_all, outside.px_outside > 0 ? n_all / 100 : 0,
+                outside.px_outside > 0 ? "the silhouette (mask/ and beyond the border)" : "the mask");
     if (!depth_m.empty()) count_check("px_count_valid", g.px_count_valid, cv::countNonZero(stored.mask & (depth_m > 0)));
-    // bop_toolkit's box is of the unclipped projection; only a mask inside the image bounds it.
-    if (g.bbox_obj && !touchesBorder(stored.mask) && !boxMatches(*g.bbox_obj, stored.mask, opts.max_bbox_error_px))
-      why.push_back("bbox_obj does not bound mask/");
-    if (!stored.mask_visib.empty()) {
-      const int n_vis = cv::countNonZero(stored.mask_visib);
+    const int n_vis = stored.mask_visib.empty() ? -1 : cv::countNonZero(stored.mask_visib);
+    // bop_toolkit's box is of the whole silhouette, and -1s when nothing is visible.
+    if (g.bbox_obj && !(n_vis == 0 && g.bbox_obj->empty())) {
+      const bool ok = outside.px_outside > 0 ? boxesMatch(*g.bbox_obj, outside.bbox_full, opts.max_bbox_error_px + 1)
+                                             : boxMatches(*g.bbox_obj, stored.mask, opts.max_bbox_error_px);
+      if (!ok) why.push_back(outside.px_outside > 0 ? "bbox_obj does not bound the silhouette (beyond the border too)"
+                                                    : "bbox_obj does not bound mask/");
+    }
+    if (n_vis >= 0) {
       count_check("px_count_visib", g.px_count_visib, n_vis);
       if (g.visib_fract) {
         const double err = std::abs(*g.visib_fract - (n_all > 0 ? static_cast<double>(n_vis) / n_all : 0.0));
@@ -534,7 +598,7 @@ Result<CheckLabelsReport> checkLabels(const std::string& dataset_dir, const Chec
   checkCompleteness(root, rep.splits, *scenes, rep);
   append(rep.problems, checkTranslationUnits(*scenes, rep.median_translation_mm));
   const std::vector<ImageRef> todo = pickImages(*scenes, opts.max_images);
-  std::optional<renderer::Renderer> ren;
+  Renderers ren;
   auto models = loadModels(models_dir, *infos, *scenes, todo, opts, ren, rep.problems);
   if (!models) return Error{models.error()};
 
@@ -553,8 +617,10 @@ Result<CheckLabelsReport> checkLabels(const std::string& dataset_dir, const Chec
     if (s != last_scene) countMissing(scene_dir, im, files, missing);
     last_scene = s;
     const int W = im.camera.width, H = im.camera.height;
-    auto results = renderImage(*ren, im, *models);
+    auto results = renderImage(*ren.image, im, *models);
     if (!results) return Error{results.error()};
+    auto truncation = renderTruncation(*ren.wide, im, *models, *results);
+    if (!truncation) return Error{truncation.error()};
     auto depth_m = readDepth(im, bad_depth_images, rep.problems);
     if (!depth_m) return Error{depth_m.error()};
 
@@ -566,11 +632,12 @@ Result<CheckLabelsReport> checkLabels(const std::string& dataset_dir, const Chec
       ++rep.instances;
       Reasons why;
       if (g.pose.t_m2c.z() <= 0) why.push_back("behind the camera (t_z " + fmt("%.4g", g.pose.t_m2c.z() * 1e3) + " mm)");
-      const RenderedInstance rendered = renderedInstance(*results, static_cast<int>(im.instances.size()), k, *depth_m, W, H, opts);
+      RenderedInstance rendered = renderedInstance(*results, static_cast<int>(im.instances.size()), k, *depth_m, W, H, opts);
+      rendered.truncation = (*truncation)[static_cast<size_t>(k)];
       if (rendered.depth_ratio) depth_ratios.push_back(*rendered.depth_ratio);
       StoredMasks stored;
       append(why, checkMasks(scene_dir, bop::maskName(im.im_id, k), files, rendered, W, H, opts, a, stored));
-      append(why, checkInfo(g, stored, *depth_m, opts, a.c));
+      append(why, checkInfo(g, stored, rendered.truncation, *depth_m, opts, a.c));
       append(why, checkKeypoints(g, models->at(g.obj_id).info.box, im.camera, *depth_m, opts, a.c));
       any_geometry_check |= !stored.mask.empty() || !stored.mask_visib.empty() || g.keypoints.has_value();
       if (why.empty()) continue;

@@ -202,8 +202,12 @@ Result<std::vector<RenderedImage>> Generator::render(const std::vector<std::int6
   std::vector<RenderedImage> out(indices.size());
   std::vector<cv::Mat> backgrounds(indices.size());
   std::vector<renderer::Frame> frames;
+  // A target rendered alone, on one image-sized tile of bop_toolkit's canvas (3x3 images, the image in the
+  // middle): the middle tile for its amodal mask when another instance may hide part of it, the others for
+  // the part of its silhouette beyond the border, which BOP's px_count_all, visib_fract and bbox_obj count.
   struct AmodalJob {
     size_t image, target, frame;
+    int tile_x, tile_y;  // -1, 0, 1: the tile's offset in image widths and heights
   };
   std::vector<AmodalJob> amodal_jobs;
   try {
@@ -249,14 +253,22 @@ Result<std::vector<RenderedImage>> Generator::render(const std::vector<std::int6
       bool overlap = false;
       for (size_t o = 0; o < bounds.size() && !overlap; ++o)
         overlap = o != t && (bounds[o] & bounds[t]).area() > 0 && z_near[o] < z_far[t];
-      if (overlap) amodal_jobs.push_back({i, t, 0});
+      if (overlap) amodal_jobs.push_back({i, t, 0, 0, 0});
+      // Tiles around the image that the projected box reaches.
+      const double W = s.camera.width, H = s.camera.height;
+      for (int ty = -1; ty <= 1; ++ty)
+        for (int tx = -1; tx <= 1; ++tx)
+          if ((tx != 0 || ty != 0) && (bounds[t] & cv::Rect2d(tx * W - 0.5, ty * H - 0.5, W, H)).area() > 0)
+            amodal_jobs.push_back({i, t, 0, tx, ty});
     }
   }
-  // Amodal frames go after the visible ones so that frames of one size batch together.
+  // Amodal frames go after the visible ones (all image-sized, so they batch together).
   for (auto& job : amodal_jobs) {
     job.frame = frames.size();
     renderer::Frame alone;
     alone.camera = frames[job.image].camera;
+    alone.camera.K(0, 2) -= job.tile_x * alone.camera.width;  // the tile's pixel (0, 0) is the image's (tile_x W, tile_y H)
+    alone.camera.K(1, 2) -= job.tile_y * alone.camera.height;
     alone.instances = {frames[job.image].instances[job.target]};
     alone.read_color = alone.read_depth = false;  // only the mask is needed
     frames.push_back(alone);
@@ -273,12 +285,20 @@ Result<std::vector<RenderedImage>> Generator::render(const std::vector<std::int6
     ri.depth = cv::Mat(H, W, CV_32F, res.depth.data()).clone();
     ri.ids = cv::Mat(H, W, CV_16U, res.ids.data()).clone();
     ri.amodal.resize(ri.spec.targets.size());
+    ri.canvas.assign(ri.spec.targets.size(), cv::Mat());
     for (size_t t = 0; t < ri.spec.targets.size(); ++t) ri.amodal[t] = (ri.ids == static_cast<int>(t + 1));
   }
   for (const auto& job : amodal_jobs) {
     const renderer::FrameResult& res = results[job.frame];
-    const cv::Mat ids(H, W, CV_16U, const_cast<std::uint16_t*>(res.ids.data()));
-    out[job.image].amodal[job.target] = (ids != 0);
+    const cv::Mat silhouette = cv::Mat(H, W, CV_16U, const_cast<std::uint16_t*>(res.ids.data())) != 0;
+    if (job.tile_x == 0 && job.tile_y == 0) {
+      out[job.image].amodal[job.target] = silhouette;
+      continue;
+    }
+    if (cv::countNonZero(silhouette) == 0) continue;
+    cv::Mat& canvas = out[job.image].canvas[job.target];
+    if (canvas.empty()) canvas = cv::Mat::zeros(3 * H, 3 * W, CV_8U);  // finish() fills the middle with the mask
+    silhouette.copyTo(canvas(cv::Rect((job.tile_x + 1) * W, (job.tile_y + 1) * H, W, H)));
   }
   g.stats.amodal_renders += static_cast<std::int64_t>(amodal_jobs.size());
   g.stats.render_us += std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::steady_clock::now() - t_start).count();
@@ -303,6 +323,10 @@ Sample Generator::finish(RenderedImage&& r) const {
     l.pose = o.pose;
     l.mask = std::move(r.amodal[t]);
     l.mask_visib = (r.ids == static_cast<int>(t + 1));
+    if (!r.canvas[t].empty()) {
+      l.mask_canvas = std::move(r.canvas[t]);
+      l.mask.copyTo(l.mask_canvas(cv::Rect(s.camera.width, s.camera.height, s.camera.width, s.camera.height)));
+    }
     const auto kps_cam = geometry::keypointsInCamera(g.target_kps[o.object], o.pose);
     for (int k = 0; k < geometry::kNumKeypoints; ++k) {
       l.keypoints[k].z = kps_cam[k].z();

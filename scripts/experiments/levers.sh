@@ -32,8 +32,13 @@ declare -A overrides=(
   [s28_prim3]="gen.distractor_primitives=3"
   [s28_prim3_neg10]="gen.distractor_primitives=3 gen.negatives=0.1"
   [s28_recipe]=""  # the demo recipe as it is, calibrated on 1000 images
+  # 2026-12-18, fifth session: the seed-to-seed spread of the recipe and of negatives 0.1 (seed 0 is s28_recipe, s27_neg10)
+  [s29_recipe_seed1]="seed=1"
+  [s29_neg10_seed1]="seed=1 gen.negatives=0.1"
+  [s29_recipe_seed2]="seed=2"
+  [s29_neg10_seed2]="seed=2 gen.negatives=0.1"
 )
-order=(s22_base s22_lr6 s22_ema300 s22_rotch64 s22_rot4 s22_topk20 s22_img320 s26_warmup2 s26_topk20 s26_rot4 s26_img192 s26_symhints s26_demo_bce64 s27_neg10 s27_proc30 s27_neg10_cls15 s27_neg20 s28_prim3 s28_prim3_neg10 s28_recipe)
+order=(s22_base s22_lr6 s22_ema300 s22_rotch64 s22_rot4 s22_topk20 s22_img320 s26_warmup2 s26_topk20 s26_rot4 s26_img192 s26_symhints s26_demo_bce64 s27_neg10 s27_proc30 s27_neg10_cls15 s27_neg20 s28_prim3 s28_prim3_neg10 s28_recipe s29_recipe_seed1 s29_neg10_seed1 s29_recipe_seed2 s29_neg10_seed2)
 (($#)) && order=("$@")
 for name in "${order[@]}"; do
   [[ -v overrides[$name] ]] || { echo "levers.sh: unknown run '$name' (one of: ${!overrides[*]})" >&2; exit 2; }

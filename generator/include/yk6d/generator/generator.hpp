@@ -31,6 +31,7 @@ struct RenderedImage {
   cv::Mat depth;                // CV_32F metres
   cv::Mat ids;                  // CV_16U instance ids: targets 1..n, distractors after
   std::vector<cv::Mat> amodal;  // per target: CV_8U 0/255 amodal mask (rendered alone, or = visible if unoccluded)
+  std::vector<cv::Mat> canvas;  // per target: its whole silhouette on bop_toolkit's canvas (InstanceLabel::mask_canvas), or empty
 };
 
 struct GeneratorStats {

@@ -35,15 +35,28 @@ struct BoxXywh {
   Eigen::Vector4d edges() const { return {x - 0.5, y - 0.5, x + w + 0.5, y + h + 0.5}; }
 };
 
+// The part of an amodal silhouette beyond the image border. bop_toolkit's calc_gt_info renders each object
+// alone on a canvas 3x the image (the image in its middle), so its px_count_all, visib_fract and bbox_obj cover
+// the whole silhouette, truncated part included; ours do the same.
+struct Truncation {
+  int px_outside = 0;  // silhouette pixels outside the image (within the 3x canvas)
+  BoxXywh bbox_full;   // box of the whole silhouette in image coordinates (x, y may be < 0); used when px_outside > 0
+};
+
 struct InstanceLabel {
   int obj_id = 0;                 // BOP object id (1-based)
   geometry::Pose pose;            // model -> camera, metres
-  BoxXywh bbox_obj;               // of the amodal mask (clipped to the image; bop_toolkit does not clip)
+  BoxXywh bbox_obj;               // of the whole amodal silhouette, outside the image too (bop_toolkit's); -1s when nothing is visible
   BoxXywh bbox_visib;             // of the visible mask
-  int px_count_all = 0;           // amodal mask pixels
-  int px_count_valid = 0;         // amodal pixels with valid depth (= px_count_all for synthetic data)
+  int px_count_all = 0;           // amodal silhouette pixels: the mask's plus truncation.px_outside
+  int px_count_valid = 0;         // amodal pixels in the image with valid depth (= the mask's for synthetic data)
   int px_count_visib = 0;         // visible mask pixels
   double visib_fract = 0.0;       // px_count_visib / px_count_all (0 when px_count_all is 0)
+  // The whole amodal silhouette on bop_toolkit's canvas (3 x 3 images, this image in the middle, which holds
+  // `mask`) when part of it is beyond the border; else empty. Warps move it with the image.
+  cv::Mat mask_canvas;            // CV_8U 0/255, 3 width x 3 height
+  Truncation truncation;          // what of the silhouette the image does not hold: from mask_canvas, or from
+                                  // scene_gt_info.json for a BOP image (which has no canvas)
   std::array<Keypoint, geometry::kNumKeypoints> keypoints;
   cv::Mat mask;                   // CV_8U 0/255, amodal
   cv::Mat mask_visib;             // CV_8U 0/255, visible
@@ -62,11 +75,24 @@ struct Sample {
 
 // Box of the non-zero pixels of a CV_8U mask.
 BoxXywh maskBox(const cv::Mat& mask);
+// Smallest box holding both (an empty one adds nothing).
+BoxXywh boxUnion(const BoxXywh& a, const BoxXywh& b);
 
 // Visibility of a keypoint at `uv` with camera depth `z` against a rendered depth map (metres, 0 = empty).
 KeypointVisibility keypointVisibility(const Eigen::Vector2d& uv, double z, const cv::Mat& depth_m, double tolerance_m);
 
-// Fills bbox_obj, bbox_visib, px_count_* and visib_fract from the instance's two masks.
+// True when the mask has a pixel on the image's outermost row or column (the silhouette may go on beyond it).
+bool touchesBorder(const cv::Mat& mask);
+
+// Fills bbox_obj, bbox_visib, px_count_* and visib_fract from the instance's two masks and its truncation.
 void updateMaskStatistics(InstanceLabel& label);
+
+// Warps the instance's amodal silhouette like the image, by the homography H (pixels, old -> new; with
+// warpAffine when `affine`, as for a zoom), with nearest-neighbour sampling: the mask alone while the silhouette stays in the image, else the whole
+// silhouette on bop_toolkit's canvas, so that what the warp moves out (or in) is still counted. A BOP image's
+// truncation (known only as counts) is moved as an estimate: its area scaled by `area_scale` (z^2 for a zoom
+// by z, 1 for an in-plane rotation), its box's corners mapped by H. Call it after warping mask_visib (whose
+// pixels it keeps in the mask), and updateMaskStatistics after it.
+void warpSilhouette(InstanceLabel& label, const Eigen::Matrix3d& H, double area_scale, bool affine);
 
 }  // namespace yk6d::generator
