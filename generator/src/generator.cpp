@@ -158,10 +158,14 @@ Result<Generator> Generator::create(const GeneratorConfig& cfg, std::uint64_t se
   if (!photos) return Error{photos.error()};
   impl->backgrounds = std::make_unique<BackgroundPhotos>(std::move(photos).value());
   // Procedural distractors go after the distractor models: the sampler numbers them so.
-  const size_t n_model_distractors = impl->distractors.size();
+  std::vector<double> distractor_diameters, primitive_diameters;
+  for (const auto& m : impl->distractors) distractor_diameters.push_back(m.diameter);
   auto pool = primitivePool(cfg, seed, *impl->backgrounds);
   if (!pool) return Error{pool.error()};
-  for (auto& m : pool.value()) impl->distractors.push_back(std::move(m));
+  for (auto& m : pool.value()) {
+    primitive_diameters.push_back(m.diameter);
+    impl->distractors.push_back(std::move(m));
+  }
 
   for (int k = 0; k < cfg.renderers; ++k) {
     // "auto" defers to $YK6D_VK_DEVICE, then the renderer's own preference (GPU, else lavapipe).
@@ -184,9 +188,6 @@ Result<Generator> Generator::create(const GeneratorConfig& cfg, std::uint64_t se
     impl->render_mu.push_back(std::make_unique<std::mutex>());
   }
   for (const auto& m : impl->targets) impl->target_kps.push_back(geometry::modelKeypoints(m.box));
-  std::vector<double> distractor_diameters, primitive_diameters;
-  for (size_t k = 0; k < impl->distractors.size(); ++k)
-    (k < n_model_distractors ? distractor_diameters : primitive_diameters).push_back(impl->distractors[k].diameter);
   impl->sampler = std::make_unique<SceneSampler>(cfg, static_cast<int>(impl->targets.size()),
                                                  static_cast<int>(impl->backgrounds->files().size()), distractor_diameters,
                                                  primitive_diameters);
