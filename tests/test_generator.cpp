@@ -787,6 +787,19 @@ TEST(Generator, TruncatedTargetsCountTheSilhouetteBeyondTheBorder) {
   }
   EXPECT_EQ(checked, 12);
   EXPECT_GE(truncated, 3) << "too few targets across the border to test anything";
+  // Read back as a training source: the part beyond the border is only in scene_gt_info.json, and kept.
+  const auto src = generator::BopSource::open((dir / "train_synt").string()).take();
+  int read_truncated = 0;
+  for (size_t i = 0; i < src.size(); ++i) {
+    const generator::Sample smp = src.load(i).take();
+    const json& in = info[std::to_string(src.image(i).im_id)];
+    for (size_t g = 0; g < smp.instances.size(); ++g) {
+      EXPECT_EQ(smp.instances[g].px_count_all, in[g]["px_count_all"].get<int>());
+      EXPECT_NEAR(smp.instances[g].visib_fract, in[g]["visib_fract"].get<double>(), 1e-12);
+      read_truncated += smp.instances[g].truncation.px_outside > 50;
+    }
+  }
+  EXPECT_EQ(read_truncated, truncated);
   fs::remove_all(dir);
 }
 
