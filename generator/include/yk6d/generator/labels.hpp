@@ -88,8 +88,9 @@ bool touchesBorder(const cv::Mat& mask);
 void updateMaskStatistics(InstanceLabel& label);
 
 // Warps the instance's amodal silhouette like the image, by the homography H (pixels, old -> new; with
-// warpAffine when `affine`, as for a zoom), with nearest-neighbour sampling: the mask alone while the silhouette stays in the image, else the whole
-// silhouette on bop_toolkit's canvas, so that what the warp moves out (or in) is still counted. A BOP image's
+// warpAffine when `affine`, as for a zoom), with nearest-neighbour sampling: the mask alone while the
+// silhouette stays in the image, else the whole silhouette on bop_toolkit's canvas, so that what the warp moves
+// out (or in) is still counted. A BOP image's
 // truncation (known only as counts) is moved as an estimate: its area scaled by `area_scale` (z^2 for a zoom
 // by z, 1 for an in-plane rotation), its box's corners mapped by H. Call it after warping mask_visib (whose
 // pixels it keeps in the mask), and updateMaskStatistics after it.
