@@ -402,7 +402,6 @@ Result<cv::Mat> readDepth(const bop::ImageGt& im, int& bad_size_images, std::vec
 struct RenderedInstance {
   cv::Mat amodal, visible, unsure;
   std::optional<double> depth_ratio;
-  Truncation truncation;  // the silhouette beyond the border (renderTruncation)
 };
 
 RenderedInstance renderedInstance(const std::vector<renderer::FrameResult>& results, int n, int k, const cv::Mat& depth_m,
@@ -632,12 +631,11 @@ Result<CheckLabelsReport> checkLabels(const std::string& dataset_dir, const Chec
       ++rep.instances;
       Reasons why;
       if (g.pose.t_m2c.z() <= 0) why.push_back("behind the camera (t_z " + fmt("%.4g", g.pose.t_m2c.z() * 1e3) + " mm)");
-      RenderedInstance rendered = renderedInstance(*results, static_cast<int>(im.instances.size()), k, *depth_m, W, H, opts);
-      rendered.truncation = (*truncation)[static_cast<size_t>(k)];
+      const RenderedInstance rendered = renderedInstance(*results, static_cast<int>(im.instances.size()), k, *depth_m, W, H, opts);
       if (rendered.depth_ratio) depth_ratios.push_back(*rendered.depth_ratio);
       StoredMasks stored;
       append(why, checkMasks(scene_dir, bop::maskName(im.im_id, k), files, rendered, W, H, opts, a, stored));
-      append(why, checkInfo(g, stored, rendered.truncation, *depth_m, opts, a.c));
+      append(why, checkInfo(g, stored, (*truncation)[static_cast<size_t>(k)], *depth_m, opts, a.c));
       append(why, checkKeypoints(g, models->at(g.obj_id).info.box, im.camera, *depth_m, opts, a.c));
       any_geometry_check |= !stored.mask.empty() || !stored.mask_visib.empty() || g.keypoints.has_value();
       if (why.empty()) continue;

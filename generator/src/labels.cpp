@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <utility>
+#include <opencv2/core/eigen.hpp>
 #include <opencv2/imgproc.hpp>
 
 namespace yk6d::generator {
@@ -14,12 +15,17 @@ BoxXywh maskBox(const cv::Mat& mask) {
   return {r.x, r.y, r.width - 1, r.height - 1};
 }
 
+namespace {
+
+// Smallest box holding both (an empty one adds nothing).
 BoxXywh boxUnion(const BoxXywh& a, const BoxXywh& b) {
   if (a.empty()) return b;
   if (b.empty()) return a;
   const int x0 = std::min(a.x, b.x), y0 = std::min(a.y, b.y);
   return {x0, y0, std::max(a.x + a.w, b.x + b.w) - x0, std::max(a.y + a.h, b.y + b.h) - y0};
 }
+
+}  // namespace
 
 KeypointVisibility keypointVisibility(const Eigen::Vector2d& uv, double z, const cv::Mat& depth_m, double tolerance_m) {
   // floor(x + 0.5): the pixel whose square [u - 0.5, u + 0.5) holds the point (conventions.hpp).
@@ -58,9 +64,8 @@ namespace {
 
 // warpAffine or warpPerspective (as the image's own warp), nearest neighbour, zeros coming in.
 cv::Mat warpMask(const cv::Mat& src, const Eigen::Matrix3d& H, cv::Size size, bool affine) {
-  cv::Mat Hcv(3, 3, CV_64F);
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 3; ++c) Hcv.at<double>(r, c) = H(r, c);
+  cv::Mat Hcv;
+  cv::eigen2cv(H, Hcv);
   cv::Mat dst;
   if (affine)
     cv::warpAffine(src, dst, Hcv.rowRange(0, 2), size, cv::INTER_NEAREST, cv::BORDER_CONSTANT, 0);

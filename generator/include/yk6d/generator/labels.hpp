@@ -40,7 +40,7 @@ struct BoxXywh {
 // the whole silhouette, truncated part included; ours do the same.
 struct Truncation {
   int px_outside = 0;  // silhouette pixels outside the image (within the 3x canvas)
-  BoxXywh bbox_full;   // box of the whole silhouette in image coordinates (x, y may be < 0); used when px_outside > 0
+  BoxXywh bbox_full;   // box of the whole silhouette in image coordinates (x, y may be < 0); updateMaskStatistics keeps it
 };
 
 struct InstanceLabel {
@@ -75,8 +75,6 @@ struct Sample {
 
 // Box of the non-zero pixels of a CV_8U mask.
 BoxXywh maskBox(const cv::Mat& mask);
-// Smallest box holding both (an empty one adds nothing).
-BoxXywh boxUnion(const BoxXywh& a, const BoxXywh& b);
 
 // Visibility of a keypoint at `uv` with camera depth `z` against a rendered depth map (metres, 0 = empty).
 KeypointVisibility keypointVisibility(const Eigen::Vector2d& uv, double z, const cv::Mat& depth_m, double tolerance_m);
@@ -90,10 +88,9 @@ void updateMaskStatistics(InstanceLabel& label);
 // Warps the instance's amodal silhouette like the image, by the homography H (pixels, old -> new; with
 // warpAffine when `affine`, as for a zoom), with nearest-neighbour sampling: the mask alone while the
 // silhouette stays in the image, else the whole silhouette on bop_toolkit's canvas, so that what the warp moves
-// out (or in) is still counted. A BOP image's
-// truncation (known only as counts) is moved as an estimate: its area scaled by `area_scale` (z^2 for a zoom
-// by z, 1 for an in-plane rotation), its box's corners mapped by H. Call it after warping mask_visib (whose
-// pixels it keeps in the mask), and updateMaskStatistics after it.
+// out (or in) is still counted. A BOP image's truncation (known only as counts) is moved as an estimate: its
+// area scaled by `area_scale` (z^2 for a zoom by z, 1 for an in-plane rotation), its box's corners mapped by H.
+// Call it after warping mask_visib (whose pixels it keeps in the mask), and updateMaskStatistics after it.
 void warpSilhouette(InstanceLabel& label, const Eigen::Matrix3d& H, double area_scale, bool affine);
 
 }  // namespace yk6d::generator
