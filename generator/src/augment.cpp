@@ -2,6 +2,7 @@
 
 #include <map>
 #include <mutex>
+#include <opencv2/core/eigen.hpp>
 #include <opencv2/imgproc.hpp>
 #include <tuple>
 
@@ -84,9 +85,8 @@ void updateKeypointVisibility(const Sample& s, InstanceLabel& l, double visib_to
 void rotateInPlane(Sample& s, double theta_rad, double visib_tolerance_m) {
   if (theta_rad == 0) return;
   const Eigen::Matrix3d H = geometry::inPlaneHomography(s.camera, theta_rad);
-  cv::Mat Hcv(3, 3, CV_64F);
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 3; ++c) Hcv.at<double>(r, c) = H(r, c);
+  cv::Mat Hcv;
+  cv::eigen2cv(H, Hcv);
   // warpPerspective maps with the pixel-centre convention of conventions.hpp (OpenCV's own), so H applies as is.
   const cv::Size size = s.rgb.size();
   // Uncovered corners get Ultralytics' grey: reflecting would mirror objects in without labels.
@@ -126,9 +126,9 @@ Eigen::Matrix3d zoomMatrix(double z, const Eigen::Vector2d& centre_fraction, int
 void zoomImage(Sample& s, double z, const Eigen::Vector2d& centre, double visib_tolerance_m) {
   if (z == 1) return;
   const Eigen::Matrix3d A = zoomAbout(z, centre);
-  cv::Mat Acv(2, 3, CV_64F);
-  for (int r = 0; r < 2; ++r)
-    for (int c = 0; c < 3; ++c) Acv.at<double>(r, c) = A(r, c);
+  cv::Mat A3;
+  cv::eigen2cv(A, A3);
+  const cv::Mat Acv = A3.rowRange(0, 2);  // the affine rows
   const cv::Size size = s.rgb.size();
   cv::warpAffine(s.rgb, s.rgb, Acv, size, cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar::all(114));
   const bool has_depth = !s.depth.empty();

@@ -12,6 +12,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <map>
+#include <memory>
 #include <optional>
 
 #include "yk6d/core/stats.hpp"
@@ -41,15 +42,44 @@ struct ObjectAcc {
 
 struct LoadedModel {
   bop::ModelInfo info;
-  renderer::MeshHandle mesh = 0;       // on the image-sized renderer
-  renderer::MeshHandle wide_mesh = 0;  // on the one for bop_toolkit's 3x canvas
+  renderer::MeshHandle mesh = 0;  // on the image-sized renderer
+  // For bop_toolkit's 3x canvas: the mesh, uploaded there only when one of its instances reaches the border.
+  std::shared_ptr<const model::Mesh> geometry;
+  std::optional<renderer::MeshHandle> wide_mesh;
 };
 
 // Two renderers: one for image-sized frames, one for truncated instances alone on bop_toolkit's canvas
-// (3 x 3 images, the image in the middle; one frame in flight, so that its large targets exist once).
+// (3 x 3 images, the image in the middle; one frame in flight, so that its large targets exist once). The
+// second is built on first need: most datasets have nothing at the border.
 struct Renderers {
+  std::string device;  // empty: the builder's default
   std::optional<renderer::Renderer> image, wide;
 };
+
+// The renderer in slot, built on first need (frames_in_flight 0: the builder's default).
+Result<renderer::Renderer*> buildRenderer(std::optional<renderer::Renderer>& slot, const std::string& device,
+                                          int frames_in_flight) {
+  if (!slot) {
+    renderer::RendererBuilder builder;
+    if (!device.empty()) builder.device(device);
+    if (frames_in_flight > 0) builder.maxFramesInFlight(frames_in_flight);
+    auto r = builder.build();
+    if (!r) return Error{r.error()};
+    slot.emplace(std::move(r).value());
+  }
+  return &*slot;
+}
+
+// Model lm's mesh on the 3x-canvas renderer, both made on first need.
+Result<renderer::MeshHandle> wideMesh(Renderers& ren, LoadedModel& lm) {
+  if (lm.wide_mesh) return *lm.wide_mesh;
+  auto wide = buildRenderer(ren.wide, ren.device, /*frames_in_flight=*/1);
+  if (!wide) return Error{wide.error()};
+  auto h = (*wide)->addMesh(*lm.geometry);
+  if (!h) return Error{h.error()};
+  lm.wide_mesh = *h;
+  return *h;
+}
 
 struct SceneImages {
   std::string split;
@@ -267,16 +297,8 @@ Result<std::map<int, LoadedModel>> loadModels(const fs::path& models_dir, const 
   for (const auto& [s, i] : todo)
     for (const auto& g : scenes[s].images[i].instances) {
       if (models.count(g.obj_id)) continue;
-      if (!ren.image) {
-        renderer::RendererBuilder builder;
-        if (!opts.device.empty()) builder.device(opts.device);
-        auto r = builder.build();
-        if (!r) return Error{r.error()};
-        ren.image.emplace(std::move(r).value());
-        auto w = builder.maxFramesInFlight(1).build();
-        if (!w) return Error{w.error()};
-        ren.wide.emplace(std::move(w).value());
-      }
+      auto image = buildRenderer(ren.image, ren.device, /*frames_in_flight=*/0);
+      if (!image) return Error{image.error()};
       char name[32];
       std::snprintf(name, sizeof name, "obj_%06d.ply", g.obj_id);
       model::LoadOptions lo;
@@ -287,13 +309,11 @@ Result<std::map<int, LoadedModel>> loadModels(const fs::path& models_dir, const 
       if (!m) return Error{m.error()};
       LoadedModel lm;
       lm.info = infos.at(g.obj_id);
-      auto h = ren.image->addMesh(m->mesh);
+      auto h = (*image)->addMesh(m->mesh);
       if (!h) return Error{h.error()};
       lm.mesh = *h;
-      auto hw = ren.wide->addMesh(m->mesh);
-      if (!hw) return Error{hw.error()};
-      lm.wide_mesh = *hw;
       for (auto& why : checkModelInfo(g.obj_id, lm.info, *m, name, opts)) problems.push_back(std::move(why));
+      lm.geometry = std::make_shared<const model::Mesh>(std::move(m->mesh));
       models[g.obj_id] = lm;
     }
   return models;
@@ -336,8 +356,7 @@ Result<std::vector<renderer::FrameResult>> renderImage(renderer::Renderer& ren, 
 // The silhouette beyond the border of each instance whose render alone (renderImage's first n results) touches
 // it, as bop_toolkit's calc_gt_info finds it: the instance alone on a canvas of 3 x 3 images, the image in the
 // middle. Independent of the generator, which renders the eight tiles around the image one by one.
-Result<std::vector<Truncation>> renderTruncation(renderer::Renderer& wide, const bop::ImageGt& im,
-                                                 const std::map<int, LoadedModel>& models,
+Result<std::vector<Truncation>> renderTruncation(Renderers& ren, const bop::ImageGt& im, std::map<int, LoadedModel>& models,
                                                  const std::vector<renderer::FrameResult>& alone) {
   const int n = static_cast<int>(im.instances.size()), W = im.camera.width, H = im.camera.height;
   std::vector<Truncation> out(static_cast<size_t>(n));
@@ -358,7 +377,9 @@ Result<std::vector<Truncation>> renderTruncation(renderer::Renderer& wide, const
     f.far_m = std::max(1.0, 2.0 * (g.pose.t_m2c.z() + d));
     f.read_color = f.read_depth = false;
     renderer::Instance inst;
-    inst.mesh = models.at(g.obj_id).wide_mesh;
+    auto mesh = wideMesh(ren, models.at(g.obj_id));
+    if (!mesh) return Error{mesh.error()};
+    inst.mesh = *mesh;
     inst.pose = g.pose;
     inst.id = 1;
     f.instances = {inst};
@@ -367,7 +388,7 @@ Result<std::vector<Truncation>> renderTruncation(renderer::Renderer& wide, const
   }
   if (frames.empty()) return out;
   std::vector<renderer::FrameResult> results;
-  auto ok = wide.render(frames, results);
+  auto ok = ren.wide->render(frames, results);
   if (!ok) return Error{ok.error()};
   for (size_t j = 0; j < which.size(); ++j) {
     const cv::Mat big = cv::Mat(3 * H, 3 * W, CV_16U, results[j].ids.data()) != 0;
@@ -598,6 +619,7 @@ Result<CheckLabelsReport> checkLabels(const std::string& dataset_dir, const Chec
   append(rep.problems, checkTranslationUnits(*scenes, rep.median_translation_mm));
   const std::vector<ImageRef> todo = pickImages(*scenes, opts.max_images);
   Renderers ren;
+  ren.device = opts.device;
   auto models = loadModels(models_dir, *infos, *scenes, todo, opts, ren, rep.problems);
   if (!models) return Error{models.error()};
 
@@ -618,7 +640,7 @@ Result<CheckLabelsReport> checkLabels(const std::string& dataset_dir, const Chec
     const int W = im.camera.width, H = im.camera.height;
     auto results = renderImage(*ren.image, im, *models);
     if (!results) return Error{results.error()};
-    auto truncation = renderTruncation(*ren.wide, im, *models, *results);
+    auto truncation = renderTruncation(ren, im, *models, *results);
     if (!truncation) return Error{truncation.error()};
     auto depth_m = readDepth(im, bad_depth_images, rep.problems);
     if (!depth_m) return Error{depth_m.error()};
