@@ -319,23 +319,29 @@ Result<std::map<int, LoadedModel>> loadModels(const fs::path& models_dir, const 
   return models;
 }
 
+// Clip planes that hold the instances gs: near half-way to the nearest surface (at most 5 cm), far at twice the
+// farthest (at least 1 m).
+void fitClipPlanes(renderer::Frame& f, const std::vector<bop::GtInstance>& gs, const std::map<int, LoadedModel>& models) {
+  double far_m = 1.0, nearest_m = 1e9;
+  for (const auto& g : gs) {
+    const double d = models.at(g.obj_id).info.diameter;  // m
+    far_m = std::max(far_m, 2.0 * (g.pose.t_m2c.z() + d));
+    nearest_m = std::min(nearest_m, g.pose.t_m2c.z() - d / 2);
+  }
+  f.near_m = std::clamp(0.5 * nearest_m, 0.001, 0.05);
+  f.far_m = far_m;
+}
+
 // Each instance alone (amodal), then, with several, all together with ids k + 1 (visible): n or n + 1 results.
 Result<std::vector<renderer::FrameResult>> renderImage(renderer::Renderer& ren, const bop::ImageGt& im,
                                                        const std::map<int, LoadedModel>& models) {
   std::vector<renderer::FrameResult> results;
   const int n = static_cast<int>(im.instances.size());
   if (n == 0) return results;
-  double far_m = 1.0, nearest_m = 1e9;
-  for (const auto& g : im.instances) {
-    const double d = models.at(g.obj_id).info.diameter;
-    far_m = std::max(far_m, 2.0 * (g.pose.t_m2c.z() + d));
-    nearest_m = std::min(nearest_m, g.pose.t_m2c.z() - d / 2);
-  }
   std::vector<renderer::Frame> frames;
   renderer::Frame all;
   all.camera = im.camera;
-  all.near_m = std::clamp(0.5 * nearest_m, 0.001, 0.05);
-  all.far_m = far_m;
+  fitClipPlanes(all, im.instances, models);
   for (int k = 0; k < n; ++k) {
     renderer::Instance inst;
     inst.mesh = models.at(im.instances[k].obj_id).mesh;
@@ -366,15 +372,13 @@ Result<std::vector<Truncation>> renderTruncation(Renderers& ren, const bop::Imag
     const cv::Mat ids(H, W, CV_16U, const_cast<std::uint16_t*>(alone[static_cast<size_t>(k)].ids.data()));
     if (!touchesBorder(ids != 0)) continue;
     const bop::GtInstance& g = im.instances[static_cast<size_t>(k)];
-    const double d = models.at(g.obj_id).info.diameter;
     renderer::Frame f;
     f.camera = im.camera;
     f.camera.K(0, 2) += W;
     f.camera.K(1, 2) += H;
     f.camera.width = 3 * W;
     f.camera.height = 3 * H;
-    f.near_m = std::clamp(0.5 * (g.pose.t_m2c.z() - d / 2), 0.001, 0.05);
-    f.far_m = std::max(1.0, 2.0 * (g.pose.t_m2c.z() + d));
+    fitClipPlanes(f, {g}, models);
     f.read_color = f.read_depth = false;
     renderer::Instance inst;
     auto mesh = wideMesh(ren, models.at(g.obj_id));
