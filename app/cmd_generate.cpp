@@ -82,6 +82,14 @@ void registerGenerate(CLI::App& app) {
 
     const std::int64_t S = cfg.images_per_scene;
     const std::int64_t n_scenes = (o->count + S - 1) / S;
+    // Temporaries a killed run left: with the lock held none is live, in the whole folder (a whole run) or in
+    // this shard's scenes (other shards may be writing theirs, and the shared files beside them).
+    int stale = 0;
+    if (shard.count == 1) stale = removeAtomicTemps(o->out).take();
+    else
+      for (std::int64_t k = shard.index; k < n_scenes; k += shard.count)
+        stale += removeAtomicTemps(fs::path(writer.splitDir()) / generator::bop::sceneDirName(static_cast<int>(k))).take();
+    if (stale) std::fprintf(stderr, "resuming: removed %d temporary file(s) a killed run left\n", stale);
     std::vector<std::int64_t> pending;
     std::int64_t skipped = 0, in_shard = 0;
     for (std::int64_t k = shard.index; k < n_scenes; k += shard.count) {

@@ -1089,6 +1089,23 @@ TEST(AtomicFile, AWriterKilledMidWriteLeavesTheOldFileWhole) {
   EXPECT_NE(yk6d::atomicTempName(p), other_thread);
   EXPECT_NE(yk6d::atomicTempName(p).find(".tmp." + std::to_string(::getpid()) + "."), std::string::npos);
   EXPECT_EQ(fs::path(yk6d::atomicTempName(p)).parent_path(), dir) << "beside the target, so rename is atomic";
+
+  // The killed writer's temporary is still there; a resumed run removes it and nothing else.
+  EXPECT_EQ(filesIn(dir), 2u);
+  EXPECT_TRUE(yk6d::isAtomicTempName(fs::path(yk6d::atomicTempName(p)).filename().string()));
+  EXPECT_TRUE(yk6d::isAtomicTempName(fs::path(other_thread).filename().string()));
+  const std::vector<std::string> kept = {"notes.tmp", "a.tmp.12", "a.tmp.12.x", "a.tmp.x.12", ".tmp.1.2", "a.tmp..2", "a.tmp.1."};
+  for (const auto& name : kept) {
+    EXPECT_FALSE(yk6d::isAtomicTempName(name)) << name;
+    std::ofstream(dir / name) << "not a temporary";
+  }
+  fs::create_directories(dir / "sub");
+  std::ofstream(dir / "sub" / "000001.png.tmp.41.7") << "half";
+  EXPECT_EQ(yk6d::removeAtomicTemps(dir).take(), 2) << "the killed writer's, and one in a subfolder";
+  EXPECT_EQ(slurp(p), "complete checkpoint");
+  EXPECT_EQ(filesIn(dir), 2u + kept.size()) << "last.pt, the kept names and sub/";
+  EXPECT_TRUE(fs::is_empty(dir / "sub"));
+  EXPECT_EQ(yk6d::removeAtomicTemps(dir / "missing").take(), 0);
 }
 
 // ---------------------------------------------------------------------------------------------- one writer per folder

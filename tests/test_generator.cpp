@@ -124,6 +124,15 @@ TEST(Generator, ShardsAreDisjointAndComplete) {
       ++n;
     }
   EXPECT_EQ(n, ref.size());
+  // A shard resumed after a kill removes the temporaries left in its own scenes only: the other shards of the
+  // job may be writing theirs into the same folder.
+  const fs::path own = s0 / split / "000000" / "rgb" / "000001.jpg.tmp.4242.7", other = s0 / split / "000001" / "000003.png.tmp.4243.7";
+  fs::create_directories(other.parent_path());
+  std::ofstream(own) << "half";
+  std::ofstream(other) << "live";
+  ASSERT_EQ(runCli(generateArgs(s0, {"threads=1", "--shard", "0/2"})), 0);
+  EXPECT_FALSE(fs::exists(own));
+  EXPECT_TRUE(fs::exists(other));
   fs::remove_all(s0);
   fs::remove_all(s1);
 }
@@ -239,9 +248,14 @@ TEST(Generator, ResumesAfterSigkillToTheIdenticalDataset) {
   waitpid(pid, &status, 0);
   ASSERT_TRUE(killed && WIFSIGNALED(status)) << "the run finished before it could be killed";
   EXPECT_FALSE(fs::exists(d / "train_synt" / "000002" / "scene_gt.json"));
+  // A kill between a temporary's open and its rename leaves it (the kill above does so by chance): planted here
+  // in a scene and in models/, the resume must remove them.
+  fs::create_directories(d / "train_synt" / "000001" / "rgb");
+  std::ofstream(d / "train_synt" / "000001" / "rgb" / "000003.jpg.tmp.4242.139882160703168") << "half an image";
+  std::ofstream(d / "models" / "models_info.json.tmp.4242.1") << "{";
   ASSERT_EQ(runCli(args), 0);  // same arguments: resume
   auto a = tree(reference()), b = tree(d);
-  ASSERT_EQ(a.size(), b.size());
+  for (const auto& [path, bytes] : b) EXPECT_TRUE(a.count(path)) << path << " is left after the resume (the uninterrupted run has no such file)";
   for (const auto& [path, bytes] : a) {
     ASSERT_TRUE(b.count(path)) << path;
     EXPECT_TRUE(b[path] == bytes) << path << " differs after resume";

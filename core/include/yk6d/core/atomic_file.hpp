@@ -3,6 +3,8 @@
 
 #include <unistd.h>
 
+#include <algorithm>
+#include <cctype>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
@@ -10,6 +12,7 @@
 #include <sstream>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "yk6d/core/result.hpp"
 
@@ -65,6 +68,34 @@ Result<bool> writeAtomicWith(const std::filesystem::path& path, WriteFn&& write)
     return makeError(path.string(), std::string("cannot rename into place (") + std::strerror(errno) + ")");
   }
   return true;
+}
+
+// Whether a file name is one of atomicTempName's: TARGET.tmp.PID.TID, both numbers decimal.
+inline bool isAtomicTempName(const std::string& name) {
+  const auto at = name.rfind(".tmp.");
+  if (at == std::string::npos || at == 0) return false;
+  const std::string ids = name.substr(at + 5);
+  const auto dot = ids.find('.');
+  const auto decimal = [](const std::string& s) {
+    return !s.empty() && std::all_of(s.begin(), s.end(), [](unsigned char c) { return std::isdigit(c) != 0; });
+  };
+  return dot != std::string::npos && decimal(ids.substr(0, dot)) && decimal(ids.substr(dot + 1));
+}
+
+// Removes the temporaries under `dir` (recursively) that killed writers left: a SIGKILL between a temporary's
+// open and its rename leaves one behind, which a resumed run would never overwrite. Call it only while no other
+// writer can be writing there (with the folder's lock held). Returns how many it removed.
+inline Result<int> removeAtomicTemps(const std::filesystem::path& dir) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) return 0;
+  std::vector<fs::path> stale;
+  for (auto it = fs::recursive_directory_iterator(dir, ec); !ec && it != fs::recursive_directory_iterator(); it.increment(ec))
+    if (it->is_regular_file(ec) && isAtomicTempName(it->path().filename().string())) stale.push_back(it->path());
+  if (ec) return makeError(dir.string(), "cannot list the folder (" + ec.message() + ")");
+  for (const auto& p : stale)
+    if (!fs::remove(p, ec) && ec) return makeError(p.string(), "cannot remove this temporary a killed run left (" + ec.message() + ")");
+  return static_cast<int>(stale.size());
 }
 
 }  // namespace yk6d
