@@ -12,7 +12,6 @@
 #include <cstdio>
 #include <filesystem>
 #include <map>
-#include <memory>
 #include <optional>
 
 #include "yk6d/core/stats.hpp"
@@ -44,7 +43,7 @@ struct LoadedModel {
   bop::ModelInfo info;
   renderer::MeshHandle mesh = 0;  // on the image-sized renderer
   // For bop_toolkit's 3x canvas: the mesh, uploaded there only when one of its instances reaches the border.
-  std::shared_ptr<const model::Mesh> geometry;
+  model::Mesh geometry;
   std::optional<renderer::MeshHandle> wide_mesh;
 };
 
@@ -75,7 +74,7 @@ Result<renderer::MeshHandle> wideMesh(Renderers& ren, LoadedModel& lm) {
   if (lm.wide_mesh) return *lm.wide_mesh;
   auto wide = buildRenderer(ren.wide, ren.device, /*frames_in_flight=*/1);
   if (!wide) return Error{wide.error()};
-  auto h = (*wide)->addMesh(*lm.geometry);
+  auto h = (*wide)->addMesh(lm.geometry);
   if (!h) return Error{h.error()};
   lm.wide_mesh = *h;
   return *h;
@@ -313,8 +312,8 @@ Result<std::map<int, LoadedModel>> loadModels(const fs::path& models_dir, const 
       if (!h) return Error{h.error()};
       lm.mesh = *h;
       for (auto& why : checkModelInfo(g.obj_id, lm.info, *m, name, opts)) problems.push_back(std::move(why));
-      lm.geometry = std::make_shared<const model::Mesh>(std::move(m->mesh));
-      models[g.obj_id] = lm;
+      lm.geometry = std::move(m->mesh);
+      models[g.obj_id] = std::move(lm);
     }
   return models;
 }
