@@ -541,6 +541,50 @@ TEST(Formats, PlyInBopFolderWithSymmetries) {
   EXPECT_LT((c.offset - Eigen::Vector3d(0, 0, -0.05)).norm(), 1e-7);
 }
 
+// LoadOptions::diameter scales about the box centre: in the file's frame (no re-centring) the centre stays put,
+// the box shrinks by k about it, and each declared symmetry still maps the scaled cube onto itself.
+TEST(Formats, DiameterOptionScalesAboutTheBoxCentre) {
+  TempDir dir;
+  dir.write("obj_000001.ply", plyCube({10, 20, 30}, {50, 60, 70}));
+  dir.write("obj_000002.ply", plyCube({10, 20, 30}, {50, 60, 70}));
+  const json info = {
+      {"1", {{"diameter", 69.282},
+             {"symmetries_discrete", {{0, -1, 0, 70, 1, 0, 0, 10, 0, 0, 1, 0, 0, 0, 0, 1},
+                                      {1, 0, 0, 0, 0, -1, 0, 80, 0, 0, -1, 100, 0, 0, 0, 1}}}}},
+      {"2", {{"diameter", 69.282}, {"symmetries_continuous", {{{"axis", {0, 0, 1}}, {"offset", {30, 40, 0}}}}}}}};
+  dir.write("models_info.json", info.dump(1));
+  m::LoadOptions o;
+  o.recentre = false;
+  o.diameter = 0.1;
+  const auto r = m::loadModel(dir.file("obj_000001.ply"), o);
+  ASSERT_TRUE(r.ok()) << r.error();
+  const double k = 0.1 / (0.04 * std::sqrt(3.0));  // hand-computed: the 40 mm cube's diameter is 40 sqrt(3) mm
+  const Eigen::Vector3d c(0.03, 0.04, 0.05);
+  EXPECT_NEAR(r->diameter, 0.1, 1e-7);
+  EXPECT_LT((r->box.min - (c - Eigen::Vector3d::Constant(0.02 * k))).cwiseAbs().maxCoeff(), 1e-7);
+  EXPECT_LT((r->box.max - (c + Eigen::Vector3d::Constant(0.02 * k))).cwiseAbs().maxCoeff(), 1e-7);
+  ASSERT_EQ(r->symmetries.discrete.size(), 2u);
+  const std::vector<Eigen::Vector3d> pts = r->points();
+  ASSERT_EQ(pts.size(), 8u);
+  for (const auto& S : r->symmetries.discrete)
+    for (const auto& p : pts) EXPECT_TRUE(containsPoint(pts, S.apply(p), 1e-7)) << p.transpose();
+  // The continuous axis still passes through the centre's (x, y).
+  const auto r2 = m::loadModel(dir.file("obj_000002.ply"), o);
+  ASSERT_TRUE(r2.ok()) << r2.error();
+  ASSERT_EQ(r2->symmetries.continuous.size(), 1u);
+  const auto& a = r2->symmetries.continuous[0];
+  EXPECT_NEAR(a.offset.x(), 0.03, 1e-7);
+  EXPECT_NEAR(a.offset.y(), 0.04, 1e-7);
+  // Re-centred: every vertex is k times the unscaled one's.
+  const auto plain = m::loadModel(dir.file("obj_000001.ply"));
+  o.recentre = true;
+  const auto scaled = m::loadModel(dir.file("obj_000001.ply"), o);
+  ASSERT_TRUE(plain.ok() && scaled.ok());
+  ASSERT_EQ(plain->mesh.positions.size(), scaled->mesh.positions.size());
+  for (size_t i = 0; i < plain->mesh.positions.size(); ++i)
+    EXPECT_LT((scaled->mesh.positions[i].cast<double>() - k * plain->mesh.positions[i].cast<double>()).norm(), 1e-6);
+}
+
 TEST(Formats, PlyWithoutMetadataGuessesUnit) {
   TempDir dir;
   const auto r = m::loadModel(dir.write("cube.ply", plyCube({10, 20, 30}, {50, 60, 70})));
@@ -618,6 +662,12 @@ TEST(Formats, ObjWithTexture) {
   EXPECT_EQ(t.rgba, (std::vector<std::uint8_t>{255, 0, 0, 255, 0, 255, 0, 255}));
   EXPECT_EQ(r->mesh.triangleCount(), 12u);
   EXPECT_NEAR(r->diameter, 2.0 * std::sqrt(3.0), 1e-6);
+  // Blanks after the file name (as some exporters write them) name the same file.
+  dir.write("blanks.mtl", "newmtl m\nKd 1 1 1\nmap_Kd tex.bmp  \t\n");
+  const auto b = m::loadModel(dir.write("blanks.obj", objCube("blanks.mtl", "m")), m::LoadOptions{m::Unit::Metre});
+  ASSERT_TRUE(b.ok()) << b.error();
+  ASSERT_EQ(b->mesh.textures.size(), 1u);
+  EXPECT_EQ(b->mesh.textures[0].rgba, t.rgba);
 }
 
 // ---------------------------------------------------------------------------------------------------------

@@ -180,6 +180,12 @@ Result<Model> loadAssimp(const std::string& path, const std::string& ext, const 
         } else {
           std::string rel = key;
           std::replace(rel.begin(), rel.end(), '\\', '/');
+          // Exporters leave trailing blanks after map_Kd's file name ("Plain001.jpg  "), which assimp keeps.
+          std::error_code ec;
+          if (!fs::exists(dir / rel, ec)) {
+            const auto last = rel.find_last_not_of(" \t\r");
+            if (last != std::string::npos) rel.erase(last + 1);
+          }
           tex = loadTextureFile((dir / rel).string());
         }
         if (!tex) return makeError(path, tex.error());

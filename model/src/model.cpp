@@ -174,6 +174,20 @@ Result<Model> finalise(Model m, const LoadOptions& opts, const FileMetadata& met
       d.t_m2c = d.t_m2c + d.R_m2c * m.recentre_offset - m.recentre_offset;  // S' = T(-o) S T(o)
     }
   }
+  // A uniform scale about the box centre c (with recentre, the origin): A p = c + k (p - c). Box, diameter
+  // and symmetries follow: a symmetry p -> R p + t becomes A S A^-1, t' = k t + (1 - k)(c - R c).
+  if (opts.diameter > 0) {
+    const double k = opts.diameter / m.diameter;
+    const Eigen::Vector3d c = m.box.centre();
+    for (auto& p : mesh.positions) p = ((p.cast<double>() - c) * k + c).cast<float>();
+    for (auto& p : pts) p = (p - c) * k + c;
+    m.box = geometry::Box3::fromPoints(pts);
+    m.diameter = exactDiameter(pts);
+    for (geometry::Symmetries* sym : {&m.symmetries, &m.symmetry_hint}) {
+      for (auto& a : sym->continuous) a.offset = c + (a.offset - c) * k;
+      for (auto& d : sym->discrete) d.t_m2c = d.t_m2c * k + (c - d.R_m2c * c) * (1 - k);
+    }
+  }
   if (!meta.name.empty()) m.name = meta.name;
   return m;
 }

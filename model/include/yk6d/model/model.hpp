@@ -42,6 +42,7 @@ struct LoadOptions {
   std::optional<Unit> unit;  // overrides any declaration; default: asset metadata, then the format's own
   bool recentre = true;      // move the origin to the 3D box centre (as BOP models are)
   bool load_textures = true;
+  double diameter = 0;       // > 0: scaled uniformly (about the box centre) to this diameter, metres; 0 keeps the real size
 };
 
 // Loads OBJ/MTL, PLY, STL, FBX, ... (assimp) and glTF/GLB (tinygltf). Errors name the file and the problem.
