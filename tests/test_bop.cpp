@@ -24,6 +24,8 @@
 #include "yk6d/core/atomic_file.hpp"
 #include "yk6d/core/file_lock.hpp"
 #include "yk6d/generator/bop.hpp"
+#include "yk6d/generator/bop_source.hpp"
+#include "yk6d/generator/generator.hpp"
 #include "yk6d/generator/check_labels.hpp"
 #include "yk6d/geometry/keypoints.hpp"
 #include "yk6d/geometry/so3.hpp"
@@ -927,6 +929,71 @@ TEST(CheckLabels, FailsWhenInfoStopsAtTheBorder) {
       << text(rep);
   EXPECT_TRUE(anyExampleHas(rep, "bbox_obj does not bound the silhouette (beyond the border too)")) << text(rep);
   EXPECT_TRUE(anyExampleHas(rep, "visib_fract off by")) << text(rep);
+}
+
+// A model of two parts far apart (a shower head and its hose): one part can lie beyond the border while the
+// in-image mask stays inside. check-labels must still find the silhouette beyond the border (not only where the
+// mask touches it), and a BOP source must still take px_count_all's visib_fract.
+TEST(CheckLabels, APartBeyondTheBorderWithTheMaskInside) {
+  yk6d::test::TempDir dir("yk6d_test_dumbbell");
+  std::string obj;
+  int v0 = 1;
+  for (double cx : {0.0, 0.3}) {  // two 3 cm cubes, 30 cm apart (metres)
+    for (int c = 0; c < 8; ++c)
+      obj += "v " + std::to_string(cx + (c & 1 ? 0.015 : -0.015)) + " " + std::to_string(c & 2 ? 0.015 : -0.015) + " " +
+             std::to_string(c & 4 ? 0.015 : -0.015) + "\n";
+    const int f[12][3] = {{0, 2, 3}, {0, 3, 1}, {4, 5, 7}, {4, 7, 6}, {0, 1, 5}, {0, 5, 4},
+                          {2, 6, 7}, {2, 7, 3}, {0, 4, 6}, {0, 6, 2}, {1, 3, 7}, {1, 7, 5}};
+    for (const auto& t : f) obj += "f " + std::to_string(v0 + t[0]) + " " + std::to_string(v0 + t[1]) + " " + std::to_string(v0 + t[2]) + "\n";
+    v0 += 8;
+  }
+  const std::string mesh = dir.write("dumbbell.obj", obj);
+  auto gc = generator::loadConfig("", {"objects=" + mesh + ":m", "width=160", "height=120", "fx=143.1", "fy=143.4", "cx=79.5",
+                                       "cy=59.5", "d_min=0.3", "d_max=0.4", "distractors_per_image=0", "renderers=1", "hsv_h=0",
+                                       "hsv_s=0", "hsv_v=0", "noise_std=0", "blur_prob=0", "split=test"})
+                .take();
+  auto g = generator::Generator::create(gc, 21).take();
+  auto w = g.createWriter((dir.path() / "data").string()).take();
+  std::vector<std::int64_t> idx;
+  for (int i = 0; i < 40; ++i) idx.push_back(i);
+  for (const auto& smp : g.generate(idx).take()) ASSERT_TRUE(w.write(smp).ok());
+  ASSERT_TRUE(w.closeScene(0, 40).ok());
+  const fs::path scene = dir.path() / "data" / "test" / "000000";
+  const json info = readJson(scene / "scene_gt_info.json");
+  int cases = 0;
+  std::vector<double> file_fract;  // visib_fract of each such instance, in BopSource's image order
+  std::vector<std::pair<int, int>> where;
+  for (const auto& [key, list] : info.items()) {
+    const json& e = list[0];
+    const json& b = e["bbox_obj"];
+    if (e["px_count_visib"].get<int>() == 0) continue;
+    const bool leaves = b[0].get<int>() < 0 || b[1].get<int>() < 0 || b[0].get<int>() + b[2].get<int>() > 160 ||
+                        b[1].get<int>() + b[3].get<int>() > 120;
+    const cv::Mat mask = cv::imread((scene / "mask" / generator::bop::maskName(std::stoi(key), 0)).string(), cv::IMREAD_GRAYSCALE);
+    const cv::Rect r = cv::boundingRect(mask);
+    const bool touches = r.x == 0 || r.y == 0 || r.x + r.width == 160 || r.y + r.height == 120;
+    if (leaves && !touches) {
+      ++cases;
+      where.emplace_back(std::stoi(key), 0);
+      file_fract.push_back(e["visib_fract"].get<double>());
+    }
+  }
+  ASSERT_GT(cases, 0) << "no image with a part beyond the border and the mask inside: the test would prove nothing";
+  const generator::CheckLabelsReport rep = check(dir.path() / "data");
+  EXPECT_TRUE(rep.passed) << text(rep);
+  EXPECT_EQ(rep.failed_instances, 0) << text(rep);
+  const auto src = generator::BopSource::open((dir.path() / "data" / "test").string()).take();
+  int seen = 0;
+  for (size_t i = 0; i < src.size(); ++i)
+    for (size_t k = 0; k < where.size(); ++k)
+      if (src.image(i).im_id == where[k].first) {
+        const generator::Sample smp = src.load(i).take();
+        ASSERT_EQ(smp.instances.size(), 1u);
+        EXPECT_NEAR(smp.instances[0].visib_fract, file_fract[k], 1e-9) << "image " << where[k].first;
+        EXPECT_LT(smp.instances[0].visib_fract, 1.0) << "image " << where[k].first;
+        ++seen;
+      }
+  EXPECT_EQ(seen, cases);
 }
 
 TEST(CheckLabels, BadInputIsAnError) {

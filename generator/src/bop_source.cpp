@@ -214,7 +214,12 @@ Result<Sample> BopSource::load(size_t i) const {
       l.mask = l.mask_visib.clone();
     }
     // The silhouette beyond the border is only in scene_gt_info.json (bop_toolkit counts it in px_count_all).
-    if (has_amodal && g.px_count_all && touchesBorder(l.mask))
+    // It exists where the mask touches the border, or where bbox_obj leaves the image with the mask inside
+    // (a model of disconnected parts).
+    const bool box_leaves = g.bbox_obj && g.bbox_obj->w > 0 &&
+                            (g.bbox_obj->x < 0 || g.bbox_obj->y < 0 || g.bbox_obj->x + g.bbox_obj->w > size.width ||
+                             g.bbox_obj->y + g.bbox_obj->h > size.height);
+    if (has_amodal && g.px_count_all && (touchesBorder(l.mask) || box_leaves))
       l.truncation = {*g.px_count_all - cv::countNonZero(l.mask), g.bbox_obj.value_or(BoxXywh{})};
     updateMaskStatistics(l);
     if (!has_amodal && g.visib_fract) l.visib_fract = *g.visib_fract;  // the amodal extent is only in scene_gt_info.json

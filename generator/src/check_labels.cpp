@@ -358,9 +358,23 @@ Result<std::vector<renderer::FrameResult>> renderImage(renderer::Renderer& ren, 
   return results;
 }
 
+// Whether the projected 3D box (a superset of the silhouette) leaves the image or straddles the camera plane.
+// The in-image mask touching the border is not enough: a model of disconnected parts (a shower head and its
+// hose) can reach beyond the border with a mask that stays inside.
+bool boxLeavesImage(const geometry::Box3& box, const geometry::Pose& pose, const geometry::PinholeCamera& cam) {
+  for (int i = 0; i < geometry::kNumCorners; ++i) {
+    const Eigen::Vector3d p = pose.apply(box.corner(i));
+    if (p.z() <= 1e-6) return true;
+    const Eigen::Vector2d uv = cam.project(p);
+    if (uv.x() < -0.5 || uv.y() < -0.5 || uv.x() > cam.width - 0.5 || uv.y() > cam.height - 0.5) return true;
+  }
+  return false;
+}
+
 // The silhouette beyond the border of each instance whose render alone (renderImage's first n results) touches
-// it, as bop_toolkit's calc_gt_info finds it: the instance alone on a canvas of 3 x 3 images, the image in the
-// middle. Independent of the generator, which renders the eight tiles around the image one by one.
+// it, or whose 3D box leaves the image, as bop_toolkit's calc_gt_info finds it: the instance alone on a canvas
+// of 3 x 3 images, the image in the middle. Independent of the generator, which renders the eight tiles around
+// the image one by one.
 Result<std::vector<Truncation>> renderTruncation(Renderers& ren, const bop::ImageGt& im, std::map<int, LoadedModel>& models,
                                                  const std::vector<renderer::FrameResult>& alone) {
   const int n = static_cast<int>(im.instances.size()), W = im.camera.width, H = im.camera.height;
@@ -369,8 +383,8 @@ Result<std::vector<Truncation>> renderTruncation(Renderers& ren, const bop::Imag
   std::vector<int> which;
   for (int k = 0; k < n; ++k) {
     const cv::Mat ids(H, W, CV_16U, const_cast<std::uint16_t*>(alone[static_cast<size_t>(k)].ids.data()));
-    if (!touchesBorder(ids != 0)) continue;
     const bop::GtInstance& g = im.instances[static_cast<size_t>(k)];
+    if (!touchesBorder(ids != 0) && !boxLeavesImage(models.at(g.obj_id).info.box, g.pose, im.camera)) continue;
     renderer::Frame f;
     f.camera = im.camera;
     f.camera.K(0, 2) += W;
