@@ -419,6 +419,35 @@ TEST(Generator, BadConfigIsAClearError) {
   fs::remove_all(empty);
 }
 
+// target_size: each target scaled to that diameter about its box centre, so the labels' keypoints are the
+// scaled box's corners (projected here by hand: u = fx x / z + cx); distractors keep their own sizing.
+TEST(Generator, TargetSizeScalesTheTargetsAndTheirLabels) {
+  const auto plain = model::loadModel(std::string(YK6D_ASSETS_DIR) + "/models/woodToy/woodToy.obj").take();
+  auto cfg = generator::loadConfig("", {"target_size=0.1", "width=160", "height=120", "fx=143.1", "fy=143.4", "cx=79.5", "cy=59.5",
+                                        "d_min=0.3", "d_max=0.5", "distractors_per_image=1", "renderers=1"})
+                 .take();
+  auto g = generator::Generator::create(cfg, 3).take();
+  ASSERT_EQ(g.targets().size(), 1u);
+  const double k = 0.1 / plain.diameter;
+  EXPECT_NEAR(g.targets()[0].diameter, 0.1, 1e-9);
+  EXPECT_LT((g.targets()[0].box.size() - k * plain.box.size()).cwiseAbs().maxCoeff(), 1e-7);
+  int checked = 0;
+  for (const auto& smp : g.generate({0, 1, 2, 3}).take())
+    for (const auto& inst : smp.instances) {
+      const geometry::Box3& b = g.targets()[0].box;
+      for (int c = 0; c < 8; ++c) {  // the 8 corners (keypoint 8 is the centre)
+        const Eigen::Vector3d p_model = geometry::modelKeypoints(b)[static_cast<size_t>(c)];
+        ASSERT_TRUE(((p_model - b.min).cwiseAbs().array() < 1e-12 || (p_model - b.max).cwiseAbs().array() < 1e-12).all());
+        const Eigen::Vector3d p_cam = inst.pose.R_m2c * p_model + inst.pose.t_m2c;
+        const Eigen::Vector2d uv(143.1 * p_cam.x() / p_cam.z() + 79.5, 143.4 * p_cam.y() / p_cam.z() + 59.5);
+        EXPECT_LT((inst.keypoints[static_cast<size_t>(c)].uv - uv).norm(), 1e-6);
+      }
+      ++checked;
+    }
+  EXPECT_EQ(checked, 4);
+  EXPECT_FALSE(generator::loadConfig("", {"target_size=-1"}).ok());
+}
+
 TEST(Generator, SimplifiedDistractorsKeepTheirShape) {
   // kitchenaid (50k triangles) aimed at 6000; the error bound (2% of the extent) may stop it earlier. Its 3D box
   // stays within 2% of the diameter.

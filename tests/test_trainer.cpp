@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <fstream>
 #include <random>
+#include <set>
 #include <sstream>
 
 #include <unistd.h>
@@ -1344,6 +1345,75 @@ TEST(Train, FineTuningStartsFromTheCheckpointsLoss) {
   for (const auto& p : started->named_parameters())
     if (a_params.contains(p.key())) same += torch::equal(p.value(), a_params[p.key()]) ? 1 : 0;
   EXPECT_EQ(same, static_cast<int>(a_params.size())) << "every tensor the checkpoint has must be taken over";
+}
+
+// Class rows follow obj_id (object 2's row moves from class 1 to class 0, object 7's starts afresh), or with
+// keep_classes=false all start afresh whatever the ids (a start trained on other objects); the rest is copied.
+TEST(Checkpoint, ClassRowsMatchByObjIdOrStartAfresh) {
+  const fs::path dir = tempDir("classrows");
+  auto table = [](std::vector<int> ids) {
+    ObjectTable t;
+    for (int id : ids) {
+      ObjectInfo o;
+      o.obj_id = id;
+      o.name = "obj" + std::to_string(id);
+      o.box.min = Eigen::Vector3d::Constant(-0.05);
+      o.box.max = Eigen::Vector3d::Constant(0.05);
+      o.diameter = 0.17;
+      expandSymmetries(o);
+      t.objects.push_back(o);
+    }
+    return t;
+  };
+  torch::manual_seed(1);
+  const ModelSpec spec2 = loadModelSpec("yk6d11n", 2).take();
+  Yk6dNet src(spec2);
+  CheckpointMeta meta;
+  meta.model_name = spec2.name;
+  meta.model_yaml = spec2.yaml_text;
+  meta.scale = spec2.scale;
+  meta.nc = 2;
+  meta.keypoints = spec2.keypoints;
+  meta.objects = table({1, 2});
+  const std::string pt = (dir / "src.pt").string();
+  ASSERT_TRUE(saveCheckpoint(pt, meta, src, nullptr, nullptr).ok());
+  const auto src_params = src->named_parameters();
+  // Class tensors, told apart independently of the loader: those whose shape changes with the class count.
+  std::set<std::string> class_keys;
+  const auto three = Yk6dNet(loadModelSpec("yk6d11n", 3).take())->named_parameters();
+  for (const auto& p : src_params)
+    if (three[p.key()].sizes() != p.value().sizes()) class_keys.insert(p.key());
+  ASSERT_FALSE(class_keys.empty());
+  const ObjectTable other = table({2, 7});
+  for (bool keep : {true, false}) {
+    torch::manual_seed(2);
+    Yk6dNet dst(spec2);
+    std::map<std::string, torch::Tensor> fresh;
+    for (const auto& p : dst->named_parameters()) fresh[p.key()] = p.value().clone();
+    // Another class set is refused when strict and matching classes, accepted without class matching.
+    const auto wt = loadWeightsForFineTuning(pt, dst, other, /*strict=*/true, /*keep_classes=*/keep);
+    if (keep) {
+      ASSERT_FALSE(wt.ok());
+      EXPECT_NE(wt.error().find(pt), std::string::npos) << wt.error();
+      ASSERT_TRUE(loadWeightsForFineTuning(pt, dst, other, /*strict=*/false, /*keep_classes=*/true).ok());
+    } else {
+      ASSERT_TRUE(wt.ok()) << wt.error();
+      EXPECT_GT(wt->reordered, 0);
+    }
+    int class_tensors = 0;
+    for (const auto& p : dst->named_parameters()) {
+      const torch::Tensor& s_t = src_params[p.key()];
+      if (!class_keys.count(p.key())) {
+        EXPECT_TRUE(torch::equal(p.value(), s_t)) << p.key();
+        continue;
+      }
+      ++class_tensors;
+      // Row 0 (object 2): the source's row 1 when matching, fresh otherwise; row 1 (object 7) always fresh.
+      EXPECT_TRUE(torch::equal(p.value()[0], keep ? s_t[1] : fresh[p.key()][0])) << p.key();
+      EXPECT_TRUE(torch::equal(p.value()[1], fresh[p.key()][1])) << p.key();
+    }
+    EXPECT_EQ(class_tensors, static_cast<int>(class_keys.size()));
+  }
 }
 
 TEST(Sources, PerObjectModelsTurnOtherObjectsIntoBackground) {

@@ -54,7 +54,7 @@ FieldRef field(T& v) {
 std::map<std::string, FieldRef> fields(GeneratorConfig& c) {
   return {
       {"assets", field(c.assets)}, {"objects", field(c.objects)}, {"obj_ids", field(c.obj_ids)},
-      {"distractors", field(c.distractors)}, {"targets_per_image", field(c.targets_per_image)},
+      {"distractors", field(c.distractors)}, {"targets_per_image", field(c.targets_per_image)}, {"target_size", field(c.target_size)},
       {"distractors_per_image", field(c.distractors_per_image)}, {"negatives", field(c.negatives)}, {"width", field(c.width)}, {"height", field(c.height)},
       {"fx", field(c.fx)}, {"fy", field(c.fy)}, {"cx", field(c.cx)}, {"cy", field(c.cy)}, {"k_jitter", field(c.k_jitter)},
       {"d_min", field(c.d_min)}, {"d_max", field(c.d_max)}, {"rotation", field(c.rotation)},
@@ -110,6 +110,7 @@ Result<bool> GeneratorConfig::validate() const {
   for (int id : obj_ids)
     if (id <= 0) return bad("obj_ids", "BOP object ids are positive");
   if (targets_per_image < 1) return bad("targets_per_image", "must be >= 1");
+  if (!(target_size >= 0 && target_size <= 100)) return bad("target_size", "must be in [0, 100] metres (0 keeps the models' real sizes)");
   if (distractors_per_image < 0) return bad("distractors_per_image", "must be >= 0");
   if (!(negatives >= 0 && negatives <= 1)) return bad("negatives", "must be in [0, 1] (a fraction of the images)");
   if (distractors_per_image > 0 && distractors.empty()) return bad("distractors", "empty but distractors_per_image > 0");

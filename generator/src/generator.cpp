@@ -28,9 +28,10 @@ namespace fs = std::filesystem;
 namespace {
 
 // "name", "path/to/mesh.ply" or "path/to/mesh.obj:cm".
-Result<model::Model> resolveModel(const std::string& spec, const model::AssetRegistry* registry) {
+Result<model::Model> resolveModel(const std::string& spec, const model::AssetRegistry* registry, double diameter = 0) {
   std::string name = spec;
   model::LoadOptions opts;
+  opts.diameter = diameter;
   const auto colon = spec.rfind(':');
   if (colon != std::string::npos) {
     if (auto u = model::parseUnit(spec.substr(colon + 1))) {
@@ -142,7 +143,7 @@ Result<Generator> Generator::create(const GeneratorConfig& cfg, std::uint64_t se
   if (auto r = model::AssetRegistry::open(root)) registry = std::move(r).value();
   else if (!cfg.assets.empty()) return Error{r.error()};
   for (const auto& name : cfg.objects) {
-    auto m = resolveModel(name, registry ? &*registry : nullptr);
+    auto m = resolveModel(name, registry ? &*registry : nullptr, cfg.target_size);
     if (!m) return makeError("objects", m.error());
     impl->targets.push_back(std::move(m).value());
   }

@@ -291,7 +291,7 @@ bool hasOptimizerState(const std::string& path) {
   return ar && ar.value().try_read("optimizer", oa);
 }
 
-Result<WeightTransfer> loadWeightsForFineTuning(const std::string& path, Yk6dNet& net, const ObjectTable& objects, bool strict) {
+Result<WeightTransfer> loadWeightsForFineTuning(const std::string& path, Yk6dNet& net, const ObjectTable& objects, bool strict, bool keep_classes) {
   auto meta_r = readCheckpointMeta(path);
   if (!meta_r) return Error{meta_r.error()};
   const CheckpointMeta meta = std::move(meta_r).take();
@@ -311,7 +311,7 @@ Result<WeightTransfer> loadWeightsForFineTuning(const std::string& path, Yk6dNet
   std::vector<int> a = old_ids, b = new_ids;
   std::sort(a.begin(), a.end());
   std::sort(b.begin(), b.end());
-  if (strict && a != b)
+  if (strict && keep_classes && a != b)
     return makeError(path, "trained for objects " + list(old_ids) + ", this run has " + list(new_ids) +
                                " (weights_strict=false keeps the matching class rows and re-initialises the others)");
   // Class tensors: the last layer of each cls branch ("...cls<level>.<last>.conv.weight|bias").
@@ -326,7 +326,7 @@ Result<WeightTransfer> loadWeightsForFineTuning(const std::string& path, Yk6dNet
     return std::regex_search(name, m, cls_re) && std::stoi(m[3]) == last_of_branch[m[2]];
   };
   std::vector<int> row_of(new_ids.size(), -1);  // new class -> old class
-  for (size_t c = 0; c < new_ids.size(); ++c)
+  for (size_t c = 0; c < new_ids.size() && keep_classes; ++c)
     for (size_t k = 0; k < old_ids.size(); ++k)
       if (old_ids[k] == new_ids[c]) row_of[c] = static_cast<int>(k);
   WeightTransfer wt;
@@ -341,6 +341,7 @@ Result<WeightTransfer> loadWeightsForFineTuning(const std::string& path, Yk6dNet
     }
     if (!buffer && isClassTensor(name) && src.dim() >= 1 && src.size(0) == static_cast<std::int64_t>(old_ids.size()) &&
         dst.size(0) == static_cast<std::int64_t>(new_ids.size()) && src.sizes().slice(1) == dst.sizes().slice(1)) {
+      // Rows without a match (all of them without keep_classes) keep their fresh initialisation.
       for (size_t c = 0; c < new_ids.size(); ++c)
         if (row_of[c] >= 0) dst[static_cast<std::int64_t>(c)].copy_(src[row_of[c]]);
       ++wt.reordered;
@@ -364,7 +365,8 @@ Result<WeightTransfer> loadWeightsForFineTuning(const std::string& path, Yk6dNet
   for (auto& bf : net->named_buffers())
     if (auto r = load(bf.key(), bf.value(), true); !r) return Error{r.error()};
   for (size_t c = 0; c < new_ids.size(); ++c)
-    if (row_of[c] < 0) wt.notes.push_back("class rows of object " + std::to_string(new_ids[c]) + " (not in the checkpoint)");
+    if (row_of[c] < 0)
+      wt.notes.push_back("class rows of object " + std::to_string(new_ids[c]) + (keep_classes ? " (not in the checkpoint)" : " (weights_classes=false)"));
   return wt;
 }
 

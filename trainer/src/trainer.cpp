@@ -439,7 +439,7 @@ class Trainer {
     meta_.train_args = cfg_.yaml();
     if (!cfg_.weights.empty() && resume_from_.empty()) {
       const auto src = readCheckpointMeta(cfg_.weights).take();
-      const WeightTransfer wt = loadWeightsForFineTuning(cfg_.weights, net_, objects_, cfg_.weights_strict).take();
+      const WeightTransfer wt = loadWeightsForFineTuning(cfg_.weights, net_, objects_, cfg_.weights_strict, cfg_.weights_classes).take();
       std::fprintf(stderr, "train: weights from %s (%s, %d object(s)): %d tensors copied, %d class tensors matched by obj_id, %d re-initialised\n",
                    cfg_.weights.c_str(), src.model_name.c_str(), src.nc, wt.copied, wt.reordered, wt.reinitialised);
       for (const auto& n : wt.notes) std::fprintf(stderr, "  re-initialised: %s\n", n.c_str());

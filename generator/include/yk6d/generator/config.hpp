@@ -16,6 +16,7 @@ struct GeneratorConfig {
   std::vector<int> obj_ids;
   std::vector<std::string> distractors;
   int targets_per_image = 1;
+  double target_size = 0.0;  // > 0: every target model scaled to this diameter (metres); 0 keeps real sizes
   int distractors_per_image = 2;
   double negatives = 0.0;  // fraction of images drawn without targets (distractors and background only)
   // camera

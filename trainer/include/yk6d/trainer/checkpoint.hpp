@@ -66,14 +66,16 @@ bool hasOptimizerState(const std::string& path);
 // Classes are matched by obj_id (class rows are reordered to this run's order). A checkpoint of another
 // network (scale, keypoint head) or another class set is an error naming the file, unless strict is false:
 // then the class rows of objects the checkpoint lacks, and every tensor whose shape differs, keep their fresh
-// initialisation, and `notes` says what was re-initialised.
+// initialisation, and `notes` says what was re-initialised. With keep_classes false the class sets need not
+// match: every class row keeps its fresh initialisation (the checkpoint's obj_ids name other objects).
 struct WeightTransfer {
   int copied = 0;          // tensors copied as they are
   int reordered = 0;       // class tensors whose rows were matched by obj_id
   int reinitialised = 0;   // tensors (or class rows) left at their initial values
   std::vector<std::string> notes;
 };
-Result<WeightTransfer> loadWeightsForFineTuning(const std::string& path, Yk6dNet& net, const ObjectTable& objects, bool strict);
+Result<WeightTransfer> loadWeightsForFineTuning(const std::string& path, Yk6dNet& net, const ObjectTable& objects, bool strict,
+                                                bool keep_classes = true);
 
 // A network ready for inference from a checkpoint (eval mode; on the GPU when this LibTorch has CUDA and one is visible). `model_cfg` non-empty rebuilds from that config
 // instead of the one stored (a mismatch is then an error).

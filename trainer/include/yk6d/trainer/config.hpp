@@ -52,6 +52,7 @@ struct TrainConfig {
   int depth_ch = -1;  // depth (sigma) branch's hidden channels; -1 = the model YAML's
   std::string weights;
   bool weights_strict = true;
+  bool weights_classes = true;  // false: every class row starts afresh (a start trained on other objects)
   // --- schedule
   int epochs = 30, epoch_images = 2000, batch = 16;
   double time = 0;

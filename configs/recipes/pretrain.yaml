@@ -1,0 +1,21 @@
+# The pretrained start (issue 10 item 9): yk6d11n trained once on a stream of ~165 fetched CC0 models
+# (configs/recipes/pretrain_generate.yaml), so that a per-object run (the demo) starts from weights that know
+# objects, views and depth instead of from noise. Made by scripts/pretrain.sh, which fills in the objects and
+# copies the EMA weights to assets/pretrained/yk6d11n-stream.pt. The demo's network and branch widths (a start must
+# have the same shapes); no calibration (its classes are not what the fine-tuned run detects). Keys as configs/train.yaml.
+model: yk6d11n
+generate: configs/recipes/pretrain_generate.yaml
+imgsz: 256
+batch: 16
+epochs: 50
+epoch_images: 960
+val_images: 64
+calib_images: 0
+warmup_epochs: 0.5
+lr0: 0.003
+rot: 2.0
+depth: 20.0
+rot_frame: ray                 # as the demo: the rotation branch transfers only in the same frame
+rot_ch: 64                     # as the demo: the same shapes
+gen: [targets_per_image=3]     # three objects per image, drawn from all of them
+name: pretrain
