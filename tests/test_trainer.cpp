@@ -19,6 +19,7 @@
 #include "yk6d/geometry/camera.hpp"
 #include "yk6d/geometry/keypoints.hpp"
 #include "yk6d/geometry/so3.hpp"
+#include "yk6d/core/file_lock.hpp"
 #include "yk6d/trainer/assigner.hpp"
 #include "yk6d/trainer/checkpoint.hpp"
 #include "yk6d/trainer/decode.hpp"
@@ -860,7 +861,26 @@ TEST(Train, ResumeReproducesTheUninterruptedRun) {
   const auto part = train(smallConfig(dir, {"epochs=3", "epoch_images=8", "name=part", "time=0.0001"})).take();
   ASSERT_EQ(part.epoch_losses.size(), 1u);  // stopped by the time limit after epoch 1, checkpoint kept
   EXPECT_DOUBLE_EQ(part.epoch_losses[0], full.epoch_losses[0]);
-  const auto resumed = resumeTraining((fs::path(part.run_dir) / "weights" / "last.pt").string(), {"time=0"}).take();
+  const std::string last = (fs::path(part.run_dir) / "weights" / "last.pt").string();
+  // A run killed between an atomic write's open and its rename leaves NAME.tmp.PID.TID; resuming removes them.
+  const fs::path stale_pt = fs::path(part.run_dir) / "weights" / "last.pt.tmp.4242.4243";
+  const fs::path stale_csv = fs::path(part.run_dir) / "results.csv.tmp.4242.4244";
+  std::ofstream(stale_pt) << "half";
+  std::ofstream(stale_csv) << "half";
+  {
+    // One trainer per folder: while another holds the run's lock, resuming is refused, naming the lock.
+    const fs::path lock_path = fs::path(part.run_dir) / ".yk6d_train.lock";
+    const auto held = FileLock::acquire(lock_path, FileLock::Mode::kExclusive, "another yk6d train");
+    ASSERT_TRUE(held.ok()) << held.error();
+    const auto refused = resumeTraining(last, {"time=0"});
+    ASSERT_FALSE(refused.ok());
+    EXPECT_NE(refused.error().find(lock_path.string()), std::string::npos) << refused.error();
+    EXPECT_TRUE(fs::exists(stale_pt)) << "a refused run must not touch the folder";
+  }
+  const auto resumed = resumeTraining(last, {"time=0"}).take();
+  EXPECT_FALSE(fs::exists(stale_pt));
+  EXPECT_FALSE(fs::exists(stale_csv));
+  EXPECT_FALSE(fs::exists(fs::path(part.run_dir) / ".yk6d_train.lock")) << "released (and removed) when training ends";
   ASSERT_EQ(resumed.epoch_losses.size(), 2u);
   EXPECT_NEAR(resumed.epoch_losses[0], full.epoch_losses[1], 1e-6 * std::abs(full.epoch_losses[1]));
   EXPECT_NEAR(resumed.epoch_losses[1], full.epoch_losses[2], 1e-6 * std::abs(full.epoch_losses[2]));
@@ -1533,7 +1553,26 @@ TEST(Train, ResumeOnABopFolderReproducesTheUninterruptedRun) {
   const auto part = train(smallConfig(dir, part_cfg)).take();
   ASSERT_EQ(part.epoch_losses.size(), 1u);
   EXPECT_DOUBLE_EQ(part.epoch_losses[0], full.epoch_losses[0]);
-  const auto resumed = resumeTraining((fs::path(part.run_dir) / "weights" / "last.pt").string(), {"time=0"}).take();
+  const std::string last = (fs::path(part.run_dir) / "weights" / "last.pt").string();
+  // A run killed between an atomic write's open and its rename leaves NAME.tmp.PID.TID; resuming removes them.
+  const fs::path stale_pt = fs::path(part.run_dir) / "weights" / "last.pt.tmp.4242.4243";
+  const fs::path stale_csv = fs::path(part.run_dir) / "results.csv.tmp.4242.4244";
+  std::ofstream(stale_pt) << "half";
+  std::ofstream(stale_csv) << "half";
+  {
+    // One trainer per folder: while another holds the run's lock, resuming is refused, naming the lock.
+    const fs::path lock_path = fs::path(part.run_dir) / ".yk6d_train.lock";
+    const auto held = FileLock::acquire(lock_path, FileLock::Mode::kExclusive, "another yk6d train");
+    ASSERT_TRUE(held.ok()) << held.error();
+    const auto refused = resumeTraining(last, {"time=0"});
+    ASSERT_FALSE(refused.ok());
+    EXPECT_NE(refused.error().find(lock_path.string()), std::string::npos) << refused.error();
+    EXPECT_TRUE(fs::exists(stale_pt)) << "a refused run must not touch the folder";
+  }
+  const auto resumed = resumeTraining(last, {"time=0"}).take();
+  EXPECT_FALSE(fs::exists(stale_pt));
+  EXPECT_FALSE(fs::exists(stale_csv));
+  EXPECT_FALSE(fs::exists(fs::path(part.run_dir) / ".yk6d_train.lock")) << "released (and removed) when training ends";
   ASSERT_EQ(resumed.epoch_losses.size(), 2u);
   EXPECT_NEAR(resumed.epoch_losses[0], full.epoch_losses[1], 1e-6 * std::abs(full.epoch_losses[1]));
   EXPECT_NEAR(resumed.epoch_losses[1], full.epoch_losses[2], 1e-6 * std::abs(full.epoch_losses[2]));

@@ -21,6 +21,7 @@
 #include "validator.hpp"
 #include "yk6d/core/atomic_file.hpp"
 #include "yk6d/core/csv.hpp"
+#include "yk6d/core/file_lock.hpp"
 #include "yk6d/core/progress.hpp"
 #include "yk6d/generator/generator.hpp"
 #include "yk6d/model/assets.hpp"
@@ -539,6 +540,14 @@ class Trainer {
       std::error_code ec;
       fs::create_directories(run_ / "weights", ec);
       if (ec) throw Failure(meta_.run_dir + ": cannot create run folder: " + ec.message());
+      // One trainer per run folder: a second `train exist_ok=true` or `--resume` into it is refused, naming
+      // the first. Then a killed run's half-written files (atomic temporaries) go: no writer owns them now.
+      auto lock = FileLock::acquire(run_ / ".yk6d_train.lock", FileLock::Mode::kExclusive, "yk6d train");
+      if (!lock) throw Failure(lock.error());
+      run_lock_ = std::move(lock).take();
+      int stale = 0;
+      for (const fs::path& d : {run_, run_ / "weights"}) stale += removeAtomicTemps(d).take();
+      if (stale) std::fprintf(stderr, "train: removed %d half-written file(s) of a killed run in %s\n", stale, meta_.run_dir.c_str());
       writeTextAtomic(run_ / "args.yaml", cfg_.yaml()).take();
       // The untrained (or fine-tuning start) network, as a baseline for `yk6d eval --weights weights/init.pt`.
       if (resume_from_.empty()) saveCheckpoint((run_ / "weights" / "init.pt").string(), meta_, net_, nullptr, nullptr).take();
@@ -767,6 +776,7 @@ class Trainer {
   BatchOptions bo_;
   CheckpointMeta meta_;
   fs::path run_;
+  FileLock run_lock_;  // held while training (lead rank)
   double elapsed_before_ = 0;
   std::shared_ptr<Distributed> dist_;  // data-parallel group; null with one process
   std::vector<torch::Tensor> trained_params_;  // with dist_: the parameters whose gradients the ranks sum
