@@ -253,17 +253,33 @@ void registerBenchNetwork(CLI::App& bench) {
 }
 
 void registerExport(CLI::App& app) {
-  auto* cmd = app.add_subcommand("export", "Export a checkpoint for deployment: ONNX, up to the raw head outputs (docs/deploy.md)");
+  auto* cmd = app.add_subcommand("export", "Export a checkpoint for deployment: ONNX, up to the raw head outputs (docs/deploy.md), or pt: weights only");
   struct Opts {
     std::string weights, format = "onnx", out;
     int imgsz = 0;
   };
   auto o = std::make_shared<Opts>();
   cmd->add_option("--weights", o->weights, "Checkpoint (weights/best.pt)")->required();
-  cmd->add_option("--format", o->format, "Export format")->capture_default_str()->check(CLI::IsMember({"onnx"}));
+  cmd->add_option("--format", o->format, "onnx, or pt: the weights alone (a last.pt's EMA, as best.pt keeps them; no optimiser)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"onnx", "pt"}));
   cmd->add_option("--imgsz", o->imgsz, "Static input side (default: the training one)");
-  cmd->add_option("--out", o->out, "Output file (default: the weights' path with .onnx)");
+  cmd->add_option("--out", o->out, "Output file (default: the weights' path with .onnx, or NAME_weights.pt)");
   cmd->callback([o]() {
+    if (o->format == "pt") {
+      // Ultralytics' strip_optimizer: a checkpoint that fine-tuning and predict read, a quarter of last.pt.
+      const trainer::CheckpointMeta meta = trainer::readCheckpointMeta(o->weights).take();
+      trainer::Yk6dNet net(trainer::specOf(meta));
+      const bool ema = trainer::loadWeights(o->weights, net, "ema").ok();
+      if (!ema) trainer::loadWeights(o->weights, net, "model").take();
+      const fs::path w(o->weights);
+      const std::string out = o->out.empty() ? (w.parent_path() / (w.stem().string() + "_weights.pt")).string() : o->out;
+      if (fs::weakly_canonical(out) == fs::weakly_canonical(w)) throw Failure(out + ": is the input; name another --out");
+      trainer::saveCheckpoint(out, meta, net, nullptr, nullptr).take();
+      std::printf("export: %s (%s weights of %s, epoch %d, %lld bytes)\n", out.c_str(), ema ? "EMA" : "raw", o->weights.c_str(), meta.epoch,
+                  static_cast<long long>(fs::file_size(out)));
+      return;
+    }
     trainer::LoadedNet ln = trainer::loadNet(o->weights).take();
     const std::string out = o->out.empty() ? trainer::defaultOnnxPath(o->weights) : o->out;
     trainer::exportOnnx(ln, out, o->imgsz).take();

@@ -52,6 +52,7 @@ done
 rc=$?
 [[ $rc -eq 0 ]] && pass || fail "eval --weights exited $rc: $(tail -3 err)"
 grep -q '^mean' out && pass || fail "eval --weights printed no mean row: $(cat out)"
+cp out eval_best.txt
 for k in add_s_01d proj2d_5px cm5deg5 rot_err_med_deg trans_err_med_mm; do
   grep -q "\"$k\"" eval.json && pass || fail "eval.json has no $k"
 done
@@ -72,6 +73,15 @@ rc=$?
 grep -q "OpenCV DNN matches LibTorch" out && pass || fail "export did not check its file: $(cat out)"
 "$YK6D" export --weights runs/train/tiny/weights/best.pt --imgsz 96 --out tiny96.onnx >/dev/null 2>err && [[ -s tiny96.onnx ]] && pass ||
   fail "export --imgsz 96 --out: $(cat err)"
+# --format pt: last.pt's EMA alone, which after one epoch is what best.pt holds: the same figures, a smaller file.
+"$YK6D" export --weights runs/train/tiny/weights/last.pt --format pt >out 2>err || fail "export --format pt: $(cat err)"
+[[ -s runs/train/tiny/weights/last_weights.pt ]] && pass || fail "export --format pt wrote no last_weights.pt"
+(( $(stat -c %s runs/train/tiny/weights/last_weights.pt) < $(stat -c %s runs/train/tiny/weights/last.pt) / 2 )) && pass ||
+  fail "last_weights.pt is not much smaller than last.pt (optimiser state kept?)"
+"$YK6D" eval --weights runs/train/tiny/weights/last_weights.pt --data data --project runs/eval --name e_pt >out 2>err || fail "eval of last_weights.pt: $(cat err)"
+[[ "$(grep '^mean' out)" == "$(grep '^mean' eval_best.txt)" ]] && pass ||
+  fail "last_weights.pt scores differently from best.pt: $(grep '^mean' out) against $(grep '^mean' eval_best.txt)"
+expect_error "is the input" export --weights runs/train/tiny/weights/last.pt --format pt --out runs/train/tiny/weights/last.pt
 for w in best.pt best.onnx; do
   "$YK6D" predict --weights runs/train/tiny/weights/$w --camera data/camera.json --source data/train_synt/000000/rgb --conf 0 \
     --save-csv --project runs/predict --name "x_$w" >/dev/null 2>err || fail "predict --weights $w: $(cat err)"
