@@ -30,7 +30,7 @@ rot_ch: -1                     # rotation branch's hidden channels (-1 = the mod
 depth_ch: -1                   # depth (sigma) branch's hidden channels (-1 = the model YAML's depth_ch; 0 = automatic, 16 for yk6d11n)
 weights: ""                    # start from this checkpoint's weights (fine-tuning); classes matched by obj_id
 weights_strict: true           # false: layers whose shape differs (another scale or class set) start afresh instead of failing
-weights_classes: true          # false: every class row starts afresh and the class sets need not match (a start trained on other objects, e.g. assets/pretrained)
+weights_classes: true          # false: every class row (and the class branch) starts afresh and the class sets need not match: a start trained on other objects (scripts/pretrain.sh)
 
 # --- schedule
 epochs: 30                     # epochs

@@ -1434,6 +1434,36 @@ TEST(Checkpoint, ClassRowsMatchByObjIdOrStartAfresh) {
     }
     EXPECT_EQ(class_tensors, static_cast<int>(class_keys.size()));
   }
+  // Past 64 classes the class branch itself widens (YOLO11's min(nc, 100)): a start of 70 objects still loads
+  // strictly into a 1-object network without class matching, the branch afresh and every other tensor copied.
+  std::vector<int> ids70;
+  for (int i = 1; i <= 70; ++i) ids70.push_back(100 + i);
+  const ModelSpec spec70 = loadModelSpec("yk6d11n", 70).take();
+  Yk6dNet wide(spec70);
+  meta.nc = 70;
+  meta.objects = table(ids70);
+  const std::string pt70 = (dir / "src70.pt").string();
+  ASSERT_TRUE(saveCheckpoint(pt70, meta, wide, nullptr, nullptr).ok());
+  const ModelSpec spec1 = loadModelSpec("yk6d11n", 1).take();
+  Yk6dNet one(spec1);
+  EXPECT_FALSE(loadWeightsForFineTuning(pt70, one, table({1}), /*strict=*/true, /*keep_classes=*/true).ok());
+  Yk6dNet one_b(spec1);
+  ASSERT_TRUE(loadWeightsForFineTuning(pt70, one_b, table({1}), /*strict=*/true, /*keep_classes=*/false).ok());
+  const auto wide_params = wide->named_parameters();
+  int copied = 0, differ = 0;
+  for (const auto& p : one_b->named_parameters()) {
+    if (wide_params[p.key()].sizes() != p.value().sizes()) {
+      EXPECT_NE(p.key().find("cls"), std::string::npos) << p.key() << ": only the class branch may differ";
+      ++differ;
+      continue;
+    }
+    if (p.key().find("cls") == std::string::npos) {
+      EXPECT_TRUE(torch::equal(p.value(), wide_params[p.key()])) << p.key();
+      ++copied;
+    }
+  }
+  EXPECT_GT(differ, 1) << "the class branch did not widen: the case is not exercised";
+  EXPECT_GT(copied, 100);
 }
 
 TEST(Sources, PerObjectModelsTurnOtherObjectsIntoBackground) {

@@ -347,6 +347,13 @@ Result<WeightTransfer> loadWeightsForFineTuning(const std::string& path, Yk6dNet
       ++wt.reordered;
       return true;
     }
+    // The class branch's hidden width follows the class count (min(nc, 100), as YOLO11's): without class
+    // matching it starts afresh with the class rows.
+    if (!keep_classes && std::regex_search(name, cls_re) && src.sizes() != dst.sizes()) {
+      ++wt.reinitialised;
+      wt.notes.push_back(name + " (class branch, weights_classes=false)");
+      return true;
+    }
     if (src.sizes() != dst.sizes()) {
       std::ostringstream os;
       os << "weights from another network (" << meta.model_name << " scale " << meta.scale << "): '" << name << "' has shape " << src.sizes()

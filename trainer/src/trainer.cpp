@@ -441,8 +441,9 @@ class Trainer {
     if (!cfg_.weights.empty() && resume_from_.empty()) {
       const auto src = readCheckpointMeta(cfg_.weights).take();
       const WeightTransfer wt = loadWeightsForFineTuning(cfg_.weights, net_, objects_, cfg_.weights_strict, cfg_.weights_classes).take();
-      std::fprintf(stderr, "train: weights from %s (%s, %d object(s)): %d tensors copied, %d class tensors matched by obj_id, %d re-initialised\n",
-                   cfg_.weights.c_str(), src.model_name.c_str(), src.nc, wt.copied, wt.reordered, wt.reinitialised);
+      std::fprintf(stderr, "train: weights from %s (%s, %d object(s)): %d tensors copied, %d class tensors %s, %d re-initialised\n",
+                   cfg_.weights.c_str(), src.model_name.c_str(), src.nc, wt.copied, wt.reordered,
+                   cfg_.weights_classes ? "matched by obj_id" : "started afresh (weights_classes=false)", wt.reinitialised);
       for (const auto& n : wt.notes) std::fprintf(stderr, "  re-initialised: %s\n", n.c_str());
       coding_from_checkpoint_ = true;
       meta_.coding = src.coding;
