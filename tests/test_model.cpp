@@ -495,20 +495,27 @@ TEST(Formats, GltfUnitOverride) {
   EXPECT_NEAR(r->diameter, 0.01 * std::sqrt(0.17), 1e-8);
 }
 
-TEST(Formats, PlyInBopFolderWithSymmetries) {
-  TempDir dir;
-  // 40 mm cube from (10, 20, 30) to (50, 60, 70) mm, centre (30, 40, 50).
+namespace {
+
+// A BOP models folder of two 40 mm cubes from (10, 20, 30) to (50, 60, 70) mm, centre (30, 40, 50):
+// object 1 with 90 deg about z through (30, 40) (t = c - R c = (70, 10, 0)) and 180 deg about x through
+// (y, z) = (40, 50) (t = (0, 80, 100)); object 2 continuous about z through (30, 40, 0).
+void writeSymmetricCubes(const TempDir& dir) {
   dir.write("obj_000001.ply", plyCube({10, 20, 30}, {50, 60, 70}));
   dir.write("obj_000002.ply", plyCube({10, 20, 30}, {50, 60, 70}));
-  // Object 1: 90 deg about z through (30, 40): t = c - R c = (70, 10, 0);
-  //           180 deg about x through (y, z) = (40, 50): t = (0, 80, 100).
-  // Object 2: continuous about z through (30, 40, 0).
   const json info = {
       {"1", {{"diameter", 69.282},
              {"symmetries_discrete", {{0, -1, 0, 70, 1, 0, 0, 10, 0, 0, 1, 0, 0, 0, 0, 1},
                                       {1, 0, 0, 0, 0, -1, 0, 80, 0, 0, -1, 100, 0, 0, 0, 1}}}}},
       {"2", {{"diameter", 69.282}, {"symmetries_continuous", {{{"axis", {0, 0, 1}}, {"offset", {30, 40, 0}}}}}}}};
   dir.write("models_info.json", info.dump(1));
+}
+
+}  // namespace
+
+TEST(Formats, PlyInBopFolderWithSymmetries) {
+  TempDir dir;
+  writeSymmetricCubes(dir);
 
   const auto r = m::loadModel(dir.file("obj_000001.ply"));
   ASSERT_TRUE(r.ok()) << r.error();
@@ -545,14 +552,7 @@ TEST(Formats, PlyInBopFolderWithSymmetries) {
 // the box shrinks by k about it, and each declared symmetry still maps the scaled cube onto itself.
 TEST(Formats, DiameterOptionScalesAboutTheBoxCentre) {
   TempDir dir;
-  dir.write("obj_000001.ply", plyCube({10, 20, 30}, {50, 60, 70}));
-  dir.write("obj_000002.ply", plyCube({10, 20, 30}, {50, 60, 70}));
-  const json info = {
-      {"1", {{"diameter", 69.282},
-             {"symmetries_discrete", {{0, -1, 0, 70, 1, 0, 0, 10, 0, 0, 1, 0, 0, 0, 0, 1},
-                                      {1, 0, 0, 0, 0, -1, 0, 80, 0, 0, -1, 100, 0, 0, 0, 1}}}}},
-      {"2", {{"diameter", 69.282}, {"symmetries_continuous", {{{"axis", {0, 0, 1}}, {"offset", {30, 40, 0}}}}}}}};
-  dir.write("models_info.json", info.dump(1));
+  writeSymmetricCubes(dir);
   m::LoadOptions o;
   o.recentre = false;
   o.diameter = 0.1;

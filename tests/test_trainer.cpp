@@ -854,6 +854,35 @@ TrainConfig smallConfig(const fs::path& project, std::vector<std::string> extra)
 
 }  // namespace
 
+// Resumes a stopped run's last.pt with a killed run's temporaries (NAME.tmp.PID.TID, left between an atomic
+// write's open and its rename) planted in it: first while another trainer holds the run's lock (refused, naming
+// the lock, folder untouched), then for real (temporaries removed, lock released when training ends).
+namespace {
+
+TrainResult resumeCleaningUp(const std::string& run_dir) {
+  const std::string last = (fs::path(run_dir) / "weights" / "last.pt").string();
+  const fs::path stale_pt = fs::path(run_dir) / "weights" / "last.pt.tmp.4242.4243";
+  const fs::path stale_csv = fs::path(run_dir) / "results.csv.tmp.4242.4244";
+  std::ofstream(stale_pt) << "half";
+  std::ofstream(stale_csv) << "half";
+  const fs::path lock_path = fs::path(run_dir) / ".yk6d_train.lock";
+  {
+    const auto held = FileLock::acquire(lock_path, FileLock::Mode::kExclusive, "another yk6d train");
+    EXPECT_TRUE(held.ok()) << held.error();
+    const auto refused = resumeTraining(last, {"time=0"});
+    EXPECT_FALSE(refused.ok());
+    if (!refused.ok()) EXPECT_NE(refused.error().find(lock_path.string()), std::string::npos) << refused.error();
+    EXPECT_TRUE(fs::exists(stale_pt)) << "a refused run must not touch the folder";
+  }
+  TrainResult resumed = resumeTraining(last, {"time=0"}).take();
+  EXPECT_FALSE(fs::exists(stale_pt));
+  EXPECT_FALSE(fs::exists(stale_csv));
+  EXPECT_FALSE(fs::exists(lock_path)) << "released (and removed) when training ends";
+  return resumed;
+}
+
+}  // namespace
+
 TEST(Train, ResumeReproducesTheUninterruptedRun) {
   const fs::path dir = tempDir("resume");
   const auto full = train(smallConfig(dir, {"epochs=3", "epoch_images=8", "name=full"})).take();
@@ -861,26 +890,7 @@ TEST(Train, ResumeReproducesTheUninterruptedRun) {
   const auto part = train(smallConfig(dir, {"epochs=3", "epoch_images=8", "name=part", "time=0.0001"})).take();
   ASSERT_EQ(part.epoch_losses.size(), 1u);  // stopped by the time limit after epoch 1, checkpoint kept
   EXPECT_DOUBLE_EQ(part.epoch_losses[0], full.epoch_losses[0]);
-  const std::string last = (fs::path(part.run_dir) / "weights" / "last.pt").string();
-  // A run killed between an atomic write's open and its rename leaves NAME.tmp.PID.TID; resuming removes them.
-  const fs::path stale_pt = fs::path(part.run_dir) / "weights" / "last.pt.tmp.4242.4243";
-  const fs::path stale_csv = fs::path(part.run_dir) / "results.csv.tmp.4242.4244";
-  std::ofstream(stale_pt) << "half";
-  std::ofstream(stale_csv) << "half";
-  {
-    // One trainer per folder: while another holds the run's lock, resuming is refused, naming the lock.
-    const fs::path lock_path = fs::path(part.run_dir) / ".yk6d_train.lock";
-    const auto held = FileLock::acquire(lock_path, FileLock::Mode::kExclusive, "another yk6d train");
-    ASSERT_TRUE(held.ok()) << held.error();
-    const auto refused = resumeTraining(last, {"time=0"});
-    ASSERT_FALSE(refused.ok());
-    EXPECT_NE(refused.error().find(lock_path.string()), std::string::npos) << refused.error();
-    EXPECT_TRUE(fs::exists(stale_pt)) << "a refused run must not touch the folder";
-  }
-  const auto resumed = resumeTraining(last, {"time=0"}).take();
-  EXPECT_FALSE(fs::exists(stale_pt));
-  EXPECT_FALSE(fs::exists(stale_csv));
-  EXPECT_FALSE(fs::exists(fs::path(part.run_dir) / ".yk6d_train.lock")) << "released (and removed) when training ends";
+  const TrainResult resumed = resumeCleaningUp(part.run_dir);
   ASSERT_EQ(resumed.epoch_losses.size(), 2u);
   EXPECT_NEAR(resumed.epoch_losses[0], full.epoch_losses[1], 1e-6 * std::abs(full.epoch_losses[1]));
   EXPECT_NEAR(resumed.epoch_losses[1], full.epoch_losses[2], 1e-6 * std::abs(full.epoch_losses[2]));
@@ -1583,26 +1593,7 @@ TEST(Train, ResumeOnABopFolderReproducesTheUninterruptedRun) {
   const auto part = train(smallConfig(dir, part_cfg)).take();
   ASSERT_EQ(part.epoch_losses.size(), 1u);
   EXPECT_DOUBLE_EQ(part.epoch_losses[0], full.epoch_losses[0]);
-  const std::string last = (fs::path(part.run_dir) / "weights" / "last.pt").string();
-  // A run killed between an atomic write's open and its rename leaves NAME.tmp.PID.TID; resuming removes them.
-  const fs::path stale_pt = fs::path(part.run_dir) / "weights" / "last.pt.tmp.4242.4243";
-  const fs::path stale_csv = fs::path(part.run_dir) / "results.csv.tmp.4242.4244";
-  std::ofstream(stale_pt) << "half";
-  std::ofstream(stale_csv) << "half";
-  {
-    // One trainer per folder: while another holds the run's lock, resuming is refused, naming the lock.
-    const fs::path lock_path = fs::path(part.run_dir) / ".yk6d_train.lock";
-    const auto held = FileLock::acquire(lock_path, FileLock::Mode::kExclusive, "another yk6d train");
-    ASSERT_TRUE(held.ok()) << held.error();
-    const auto refused = resumeTraining(last, {"time=0"});
-    ASSERT_FALSE(refused.ok());
-    EXPECT_NE(refused.error().find(lock_path.string()), std::string::npos) << refused.error();
-    EXPECT_TRUE(fs::exists(stale_pt)) << "a refused run must not touch the folder";
-  }
-  const auto resumed = resumeTraining(last, {"time=0"}).take();
-  EXPECT_FALSE(fs::exists(stale_pt));
-  EXPECT_FALSE(fs::exists(stale_csv));
-  EXPECT_FALSE(fs::exists(fs::path(part.run_dir) / ".yk6d_train.lock")) << "released (and removed) when training ends";
+  const TrainResult resumed = resumeCleaningUp(part.run_dir);
   ASSERT_EQ(resumed.epoch_losses.size(), 2u);
   EXPECT_NEAR(resumed.epoch_losses[0], full.epoch_losses[1], 1e-6 * std::abs(full.epoch_losses[1]));
   EXPECT_NEAR(resumed.epoch_losses[1], full.epoch_losses[2], 1e-6 * std::abs(full.epoch_losses[2]));
