@@ -365,8 +365,7 @@ bool boxLeavesImage(const geometry::Box3& box, const geometry::Pose& pose, const
   for (int i = 0; i < geometry::kNumCorners; ++i) {
     const Eigen::Vector3d p = pose.apply(box.corner(i));
     if (p.z() <= 1e-6) return true;
-    const Eigen::Vector2d uv = cam.project(p);
-    if (uv.x() < -0.5 || uv.y() < -0.5 || uv.x() > cam.width - 0.5 || uv.y() > cam.height - 0.5) return true;
+    if (!cam.inImage(cam.project(p))) return true;
   }
   return false;
 }

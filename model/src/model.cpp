@@ -180,9 +180,9 @@ Result<Model> finalise(Model m, const LoadOptions& opts, const FileMetadata& met
     const double k = opts.diameter / m.diameter;
     const Eigen::Vector3d c = m.box.centre();
     for (auto& p : mesh.positions) p = ((p.cast<double>() - c) * k + c).cast<float>();
-    for (auto& p : pts) p = (p - c) * k + c;
-    m.box = geometry::Box3::fromPoints(pts);
-    m.diameter = exactDiameter(pts);
+    m.box.min = c + (m.box.min - c) * k;
+    m.box.max = c + (m.box.max - c) * k;
+    m.diameter = opts.diameter;  // = k x the exact diameter above: no second all-pairs pass
     for (geometry::Symmetries* sym : {&m.symmetries, &m.symmetry_hint}) {
       for (auto& a : sym->continuous) a.offset = c + (a.offset - c) * k;
       for (auto& d : sym->discrete) d.t_m2c = d.t_m2c * k + (c - d.R_m2c * c) * (1 - k);

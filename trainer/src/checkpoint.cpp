@@ -326,9 +326,10 @@ Result<WeightTransfer> loadWeightsForFineTuning(const std::string& path, Yk6dNet
     return std::regex_search(name, m, cls_re) && std::stoi(m[3]) == last_of_branch[m[2]];
   };
   std::vector<int> row_of(new_ids.size(), -1);  // new class -> old class
-  for (size_t c = 0; c < new_ids.size() && keep_classes; ++c)
-    for (size_t k = 0; k < old_ids.size(); ++k)
-      if (old_ids[k] == new_ids[c]) row_of[c] = static_cast<int>(k);
+  if (keep_classes)
+    for (size_t c = 0; c < new_ids.size(); ++c)
+      for (size_t k = 0; k < old_ids.size(); ++k)
+        if (old_ids[k] == new_ids[c]) row_of[c] = static_cast<int>(k);
   WeightTransfer wt;
   torch::NoGradGuard ng;
   auto load = [&](const std::string& name, torch::Tensor& dst, bool buffer) -> Result<bool> {
