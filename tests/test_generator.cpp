@@ -419,6 +419,31 @@ TEST(Generator, BadConfigIsAClearError) {
   fs::remove_all(empty);
 }
 
+// Packages ship MTLs that name texture files they lack: as a distractor such a model is clutter all the same
+// (drawn in its material's colour, with a warning); as a target it is an error naming the file.
+TEST(Generator, ADistractorWithoutItsTextureFileStillLoadsAndRenders) {
+  const fs::path dir = tempDir("distractor_tex");
+  fs::create_directories(dir);
+  std::ofstream(dir / "box.mtl") << "newmtl red\nKd 0.9 0.1 0.1\nmap_Kd lost.jpg\n";
+  std::ofstream(dir / "box.obj") << "mtllib box.mtl\nusemtl red\n"
+                                    "v -1 -1 -1\nv 1 -1 -1\nv 1 1 -1\nv -1 1 -1\nv -1 -1 1\nv 1 -1 1\nv 1 1 1\nv -1 1 1\n"
+                                    "f 1 3 2\nf 1 4 3\nf 5 6 7\nf 5 7 8\nf 1 2 6\nf 1 6 5\nf 2 3 7\nf 2 7 6\nf 3 4 8\nf 3 8 7\nf 4 1 5\nf 4 5 8\n";
+  const std::string mesh = (dir / "box.obj").string() + ":cm";
+  auto cfg = generator::loadConfig("", {"distractors=[" + mesh + "]", "distractors_per_image=1", "width=160", "height=120",
+                                        "renderers=1"})
+                 .take();
+  auto g = generator::Generator::create(cfg, 0);
+  ASSERT_TRUE(g.ok()) << g.error();
+  const auto samples = g->generate({0, 1}).take();
+  EXPECT_EQ(samples.size(), 2u);
+  cfg = generator::loadConfig("", {"objects=[" + mesh + "]", "distractors=[]", "distractors_per_image=0", "width=160", "height=120"}).take();
+  auto as_target = generator::Generator::create(cfg, 0);
+  ASSERT_FALSE(as_target.ok());
+  EXPECT_NE(as_target.error().find("lost.jpg"), std::string::npos) << as_target.error();
+  EXPECT_NE(as_target.error().find("texture file not found"), std::string::npos) << as_target.error();
+  fs::remove_all(dir);
+}
+
 // target_size: each target scaled to that diameter about its box centre, so the labels' keypoints are the
 // scaled box's corners (projected here by hand: u = fx x / z + cx); distractors keep their own sizing.
 TEST(Generator, TargetSizeScalesTheTargetsAndTheirLabels) {

@@ -751,6 +751,34 @@ TEST(BadFiles, ObjTextureMissingOrCorrupt) {
   const auto r_ok = m::loadModel(p, no_tex);
   ASSERT_TRUE(r_ok.ok()) << r_ok.error();
   EXPECT_FALSE(r_ok->textured);
+  EXPECT_TRUE(r_ok->warnings.empty());
+  // missing_textures_ok (distractors): the material keeps its diffuse colour, untextured, and one warning names
+  // the model, the material and the file; a texture that is there still loads beside it.
+  dir.write("two.mtl", "newmtl gone\nKd 0.8 0.1 0.2\nmap_Kd not_there.png\nnewmtl here\nKd 1 1 1\nmap_Kd here.ppm\n");
+  dir.write("here.ppm", "P3\n2 2\n255\n10 20 30 10 20 30 10 20 30 10 20 30\n");
+  const std::string two = dir.write("two_tex.obj", "mtllib two.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\n"
+                                                   "usemtl gone\nf 1 2 3\nusemtl here\nf 1 2 4\n");
+  expectCleanError(loadNoThrow(two), two);
+  m::LoadOptions lenient;
+  lenient.missing_textures_ok = true;
+  const auto r_lenient = m::loadModel(two, lenient);
+  ASSERT_TRUE(r_lenient.ok()) << r_lenient.error();
+  ASSERT_EQ(r_lenient->warnings.size(), 1u);
+  EXPECT_NE(r_lenient->warnings[0].find(two), std::string::npos) << r_lenient->warnings[0];
+  EXPECT_NE(r_lenient->warnings[0].find("'gone'"), std::string::npos) << r_lenient->warnings[0];
+  EXPECT_NE(r_lenient->warnings[0].find("not_there.png"), std::string::npos) << r_lenient->warnings[0];
+  EXPECT_TRUE(r_lenient->textured);  // the other material's texture
+  ASSERT_EQ(r_lenient->mesh.textures.size(), 1u);
+  int gone_seen = 0;
+  for (const auto& mat : r_lenient->mesh.materials) {
+    if (mat.name != "gone") continue;
+    ++gone_seen;
+    EXPECT_EQ(mat.texture, -1);
+    EXPECT_NEAR(mat.diffuse.x(), 0.8f, 1e-6f);
+    EXPECT_NEAR(mat.diffuse.y(), 0.1f, 1e-6f);
+    EXPECT_NEAR(mat.diffuse.z(), 0.2f, 1e-6f);
+  }
+  EXPECT_EQ(gone_seen, 1);
 
   dir.write("bad.png", "\x89PNG\r\n\x1a\nthis is not really a png image at all, just bytes");
   dir.write("corrupt.mtl", "newmtl m\nKd 1 1 1\nmap_Kd bad.png\n");

@@ -28,10 +28,12 @@ namespace fs = std::filesystem;
 namespace {
 
 // "name", "path/to/mesh.ply" or "path/to/mesh.obj:cm".
-Result<model::Model> resolveModel(const std::string& spec, const model::AssetRegistry* registry, double diameter = 0) {
+Result<model::Model> resolveModel(const std::string& spec, const model::AssetRegistry* registry, double diameter = 0,
+                                  bool missing_textures_ok = false) {
   std::string name = spec;
   model::LoadOptions opts;
   opts.diameter = diameter;
+  opts.missing_textures_ok = missing_textures_ok;
   const auto colon = spec.rfind(':');
   if (colon != std::string::npos) {
     if (auto u = model::parseUnit(spec.substr(colon + 1))) {
@@ -43,6 +45,15 @@ Result<model::Model> resolveModel(const std::string& spec, const model::AssetReg
     if (const model::AssetEntry* e = registry->find(name)) return model::loadModel(e->path, opts);
   }
   return model::loadModelByNameOrPath(name, opts);
+}
+
+// Each loader warning once per process: training opens three generators (stream, validation, calibration).
+void warnOnce(const std::vector<std::string>& warnings) {
+  static std::mutex mu;
+  static std::set<std::string> said;
+  const std::lock_guard<std::mutex> lock(mu);
+  for (const auto& w : warnings)
+    if (said.insert(w).second) std::fprintf(stderr, "warning: %s\n", w.c_str());
 }
 
 // Pixel bounds of the projected 3D box (a superset of the silhouette); empty if any corner is behind the camera.
@@ -148,8 +159,10 @@ Result<Generator> Generator::create(const GeneratorConfig& cfg, std::uint64_t se
     impl->targets.push_back(std::move(m).value());
   }
   for (const auto& name : cfg.distractors) {
-    auto m = resolveModel(name, registry ? &*registry : nullptr);
+    // A distractor whose package lacks a texture file is still clutter: drawn in its material colours.
+    auto m = resolveModel(name, registry ? &*registry : nullptr, /*diameter=*/0, /*missing_textures_ok=*/true);
     if (!m) return makeError("distractors", m.error());
+    warnOnce(m->warnings);
     impl->distractors.push_back(std::move(m).value());
   }
   impl->obj_ids = cfg.obj_ids;

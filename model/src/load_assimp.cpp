@@ -186,7 +186,15 @@ Result<Model> loadAssimp(const std::string& path, const std::string& ext, const 
             const auto last = rel.find_last_not_of(" \t\r");
             if (last != std::string::npos) rel.erase(last + 1);
           }
-          tex = loadTextureFile((dir / rel).string());
+          const fs::path file = dir / rel;
+          if (opts.missing_textures_ok && !fs::exists(file, ec)) {
+            // Packages ship MTLs naming textures they lack; a distractor only needs some plausible look.
+            m.warnings.push_back(path + ": texture file not found, material '" + mat.name + "' drawn in its diffuse colour: " +
+                                 file.string());
+            mesh.materials.push_back(mat);
+            continue;
+          }
+          tex = loadTextureFile(file.string());
         }
         if (!tex) return makeError(path, tex.error());
         mat.texture = static_cast<int>(mesh.textures.size());

@@ -33,6 +33,7 @@ struct Model {
   std::size_t unique_vertices = 0;  // distinct positions
   bool textured = false;
   bool vertex_colors = false;
+  std::vector<std::string> warnings;  // what loaded with a fallback (LoadOptions::missing_textures_ok), one line each
 
   // Distinct vertex positions in metres (model frame), for metrics and diameters.
   std::vector<Eigen::Vector3d> points() const;
@@ -42,6 +43,8 @@ struct LoadOptions {
   std::optional<Unit> unit;  // overrides any declaration; default: asset metadata, then the format's own
   bool recentre = true;      // move the origin to the 3D box centre (as BOP models are)
   bool load_textures = true;
+  bool missing_textures_ok = false;  // true: a texture file that is not there leaves its material untextured
+                                     // (its diffuse colour) with a warning; false: an error (a target must look right)
   double diameter = 0;       // > 0: scaled uniformly (about the box centre) to this diameter, metres; 0 keeps the real size
 };
 
