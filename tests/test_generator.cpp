@@ -444,6 +444,39 @@ TEST(Generator, ADistractorWithoutItsTextureFileStillLoadsAndRenders) {
   fs::remove_all(dir);
 }
 
+// distractor_assets: every model of a pack joins the training images' clutter, the targets excepted; validation
+// and calibration (heldOutConfig) keep the plain pool.
+TEST(Generator, DistractorAssetsAddAPacksModelsButTheTargets) {
+  const fs::path pack = tempDir("distractor_pack");
+  fs::create_directories(pack / "models" / "cube");
+  std::ofstream(pack / "models" / "cube" / "cube.obj")
+      << "v -1 -1 -1\nv 1 -1 -1\nv 1 1 -1\nv -1 1 -1\nv -1 -1 1\nv 1 -1 1\nv 1 1 1\nv -1 1 1\n"
+         "f 1 3 2\nf 1 4 3\nf 5 6 7\nf 5 7 8\nf 1 2 6\nf 1 6 5\nf 2 3 7\nf 2 7 6\nf 3 4 8\nf 3 8 7\nf 4 1 5\nf 4 5 8\n";
+  std::ofstream(pack / "models" / "models.json") << R"([{"name": "cube", "path": "models/cube/cube.obj", "unit": "cm"}])";
+  const std::vector<std::string> small = {"width=160", "height=120", "renderers=1", "distractors=[]", "distractors_per_image=2",
+                                          "distractor_assets=" + pack.string()};
+  // woodToy as the target: the cube is the whole pool.
+  auto cfg = generator::loadConfig("", small).take();
+  auto g = generator::Generator::create(cfg, 0);
+  ASSERT_TRUE(g.ok()) << g.error();
+  EXPECT_EQ(g->generate({0, 1}).take().size(), 2u);
+  // The cube as the target, by path: a pack of targets only is no clutter, and says so.
+  std::vector<std::string> own = small;
+  own.push_back("objects=[" + (pack / "models" / "cube" / "cube.obj").string() + ":cm]");
+  auto only_targets = generator::Generator::create(generator::loadConfig("", own).take(), 0);
+  ASSERT_FALSE(only_targets.ok());
+  EXPECT_NE(only_targets.error().find("no model besides the targets"), std::string::npos) << only_targets.error();
+  // A folder that is no pack is an error naming the key.
+  std::vector<std::string> none = small;
+  none.back() = "distractor_assets=" + (pack / "models").string();
+  auto no_pack = generator::Generator::create(generator::loadConfig("", none).take(), 0);
+  ASSERT_FALSE(no_pack.ok());
+  EXPECT_NE(no_pack.error().find("distractor_assets"), std::string::npos) << no_pack.error();
+  // Without the pack (and no distractors) the config itself is refused.
+  EXPECT_FALSE(generator::loadConfig("", {"distractors=[]", "distractors_per_image=2"}).ok());
+  fs::remove_all(pack);
+}
+
 // target_size: each target scaled to that diameter about its box centre, so the labels' keypoints are the
 // scaled box's corners (projected here by hand: u = fx x / z + cx); distractors keep their own sizing.
 TEST(Generator, TargetSizeScalesTheTargetsAndTheirLabels) {

@@ -871,7 +871,9 @@ TrainResult resumeCleaningUp(const std::string& run_dir) {
     EXPECT_TRUE(held.ok()) << held.error();
     const auto refused = resumeTraining(last, {"time=0"});
     EXPECT_FALSE(refused.ok());
-    if (!refused.ok()) EXPECT_NE(refused.error().find(lock_path.string()), std::string::npos) << refused.error();
+    if (!refused.ok()) {
+      EXPECT_NE(refused.error().find(lock_path.string()), std::string::npos) << refused.error();
+    }
     EXPECT_TRUE(fs::exists(stale_pt)) << "a refused run must not touch the folder";
   }
   TrainResult resumed = resumeTraining(last, {"time=0"}).take();
@@ -1221,12 +1223,13 @@ TEST(Sources, MixingWeightsHoldAndTheOrderIsTheSeeds) {
 }
 
 // Held-out images (validation, calibration) are the stream's images without the training-only randomisation:
-// with procedural backgrounds and distractors on, the same pixels as with them off (second path: the config
+// with procedural backgrounds, procedural distractors and a distractor pack on, the same pixels as with them off (second path: the config
 // without them), and without the augmentations (against the stream's own image, which has them).
 TEST(Sources, HeldOutImagesAreTheStreamsWithoutAugmentationOrProceduralParts) {
   const std::vector<std::string> base = {"width=160", "height=120", "fx=143.1", "fy=143.4", "cx=80.1", "cy=60.0", "renderers=1"};
   auto with_args = base;
-  with_args.insert(with_args.end(), {"background_procedural=0.5", "distractor_primitives=3"});
+  with_args.insert(with_args.end(), {"background_procedural=0.5", "distractor_primitives=3",
+                                     "distractor_assets=" + std::string(YK6D_ASSETS_DIR)});
   const auto with = generator::loadConfig("", with_args).take(), without = generator::loadConfig("", base).take();
   auto held_with = generator::Generator::create(heldOutConfig(with), /*seed=*/7777).take();
   auto held_without = generator::Generator::create(heldOutConfig(without), /*seed=*/7777).take();
@@ -1239,6 +1242,7 @@ TEST(Sources, HeldOutImagesAreTheStreamsWithoutAugmentationOrProceduralParts) {
   }
   const auto h = heldOutConfig(with);
   EXPECT_EQ(h.distractor_primitives, 0);
+  EXPECT_TRUE(h.distractor_assets.empty());
   EXPECT_EQ(h.background_procedural, 0.0);
   EXPECT_EQ(h.targets_per_image, with.targets_per_image);
   EXPECT_EQ(h.negatives, with.negatives);  // validation keeps the stream's negatives (calibration drops them)

@@ -63,6 +63,7 @@ std::map<std::string, FieldRef> fields(GeneratorConfig& c) {
       {"distractor_d_max", field(c.distractor_d_max)}, {"distractor_margin", field(c.distractor_margin)},
       {"distractor_size_min", field(c.distractor_size_min)}, {"distractor_size_max", field(c.distractor_size_max)},
       {"distractor_max_triangles", field(c.distractor_max_triangles)}, {"distractor_primitives", field(c.distractor_primitives)},
+      {"distractor_assets", field(c.distractor_assets)},
       {"primitive_pool", field(c.primitive_pool)},
       {"lights_min", field(c.lights_min)}, {"lights_max", field(c.lights_max)},
       {"light_distance_min", field(c.light_distance_min)}, {"light_distance_max", field(c.light_distance_max)},
@@ -113,7 +114,8 @@ Result<bool> GeneratorConfig::validate() const {
   if (!(target_size >= 0 && target_size <= 100)) return bad("target_size", "must be in [0, 100] metres (0 keeps the models' real sizes)");
   if (distractors_per_image < 0) return bad("distractors_per_image", "must be >= 0");
   if (!(negatives >= 0 && negatives <= 1)) return bad("negatives", "must be in [0, 1] (a fraction of the images)");
-  if (distractors_per_image > 0 && distractors.empty()) return bad("distractors", "empty but distractors_per_image > 0");
+  if (distractors_per_image > 0 && distractors.empty() && distractor_assets.empty())
+    return bad("distractors", "empty but distractors_per_image > 0 (and no distractor_assets)");
   if (width <= 0 || height <= 0 || width > 8192 || height > 8192) return bad("width/height", "must be in 1..8192");
   if (!(fx > 0 && fy > 0)) return bad("fx/fy", "must be positive");
   if (!(k_jitter >= 0 && k_jitter < 0.5)) return bad("k_jitter", "must be in [0, 0.5)");

@@ -165,6 +165,26 @@ Result<Generator> Generator::create(const GeneratorConfig& cfg, std::uint64_t se
     warnOnce(m->warnings);
     impl->distractors.push_back(std::move(m).value());
   }
+  if (!cfg.distractor_assets.empty()) {
+    // Every model of another pack as clutter: the more kinds of not-the-object, the fewer false positives.
+    auto pack = model::AssetRegistry::open(cfg.distractor_assets);
+    if (!pack) return makeError("distractor_assets", pack.error());
+    std::set<std::string> target_paths;
+    for (const auto& t : impl->targets) target_paths.insert(fs::weakly_canonical(t.path).string());
+    int added = 0;
+    for (const auto& e : pack->entries()) {
+      std::error_code ec;
+      if (target_paths.count(fs::weakly_canonical(e.path, ec).string()) ||
+          std::find(cfg.objects.begin(), cfg.objects.end(), e.name) != cfg.objects.end())
+        continue;  // a target is never its own clutter
+      auto m = resolveModel(e.name, &*pack, /*diameter=*/0, /*missing_textures_ok=*/true);
+      if (!m) return makeError("distractor_assets", m.error());
+      warnOnce(m->warnings);
+      impl->distractors.push_back(std::move(m).value());
+      ++added;
+    }
+    if (added == 0) return makeError("distractor_assets", cfg.distractor_assets + ": no model besides the targets");
+  }
   impl->obj_ids = cfg.obj_ids;
   if (impl->obj_ids.empty())
     for (size_t i = 0; i < cfg.objects.size(); ++i) impl->obj_ids.push_back(static_cast<int>(i) + 1);

@@ -129,6 +129,7 @@ generator::GeneratorConfig heldOutConfig(const generator::GeneratorConfig& strea
   vc.zoom = 0;
   vc.background_procedural = 0;
   vc.distractor_primitives = 0;
+  vc.distractor_assets.clear();
   return vc;
 }
 

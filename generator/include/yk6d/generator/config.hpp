@@ -33,6 +33,8 @@ struct GeneratorConfig {
   double distractor_size_min = 0.05, distractor_size_max = 0.25;
   int distractor_max_triangles = 6000;
   int distractor_primitives = 0;  // procedural distractors per image (boxes, cylinders, cones, ellipsoids)
+  std::string distractor_assets;  // asset folder (models/models.json) whose models, but the targets, join the
+                                  // distractor pool in training images ("" = none)
   int primitive_pool = 32;        // distinct procedural distractors (shape, proportions, texture) drawn from
   // lights and materials
   int lights_min = 1, lights_max = 4;
