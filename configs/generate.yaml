@@ -64,7 +64,7 @@ background_procedural: 0.0     # fraction of images over a procedural texture (c
 hsv_h: 0.015                   # hue gain (fraction of the hue circle), as Ultralytics
 hsv_s: 0.7                     # saturation gain
 hsv_v: 0.4                     # value gain
-inplane_rotation: 0.0          # image rotated by theta in +- this about the principal axis (H = K Rz K^-1)
+inplane_rotation: 0.0          # image turned by theta in +- this about the principal axis (H = K Rz K^-1): a rendered scene turns its objects and lights (exact, background upright), a BOP image is warped
 zoom: 0.0                      # image scaled by z in [1/(1+zoom), 1+zoom] (log-uniform) about a random point: K' = A K, the pose is unchanged
 blur_prob: 0.1                 # probability of a Gaussian blur
 blur_sigma_max: 1.2            # blur sigma (pixels) drawn from (0, this]

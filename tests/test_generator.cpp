@@ -20,6 +20,7 @@
 #include "yk6d/generator/augment.hpp"
 #include "yk6d/generator/bop.hpp"
 #include "yk6d/generator/bop_source.hpp"
+#include "yk6d/generator/check_labels.hpp"
 #include "yk6d/generator/config.hpp"
 #include "yk6d/generator/backgrounds.hpp"
 #include "yk6d/generator/generator.hpp"
@@ -441,6 +442,23 @@ TEST(Generator, ADistractorWithoutItsTextureFileStillLoadsAndRenders) {
   ASSERT_FALSE(as_target.ok());
   EXPECT_NE(as_target.error().find("lost.jpg"), std::string::npos) << as_target.error();
   EXPECT_NE(as_target.error().find("texture file not found"), std::string::npos) << as_target.error();
+  fs::remove_all(dir);
+}
+
+// An in-plane turn of a rendered scene turns the scene, not the image: parts beyond the border that the turn
+// brings in are rendered, so check-labels (a second path: it re-renders each pose) agrees on every mask.
+// As an image warp, 14 of these instances failed.
+TEST(Generator, InPlaneTurnsOfRenderedScenesPassCheckLabels) {
+  const fs::path dir = tempDir("inplane_check");
+  std::vector<std::string> args = {"generate", "--out", dir.string(), "--count", "24", "--seed", "5"};
+  args.insert(args.end(), kArgs.begin(), kArgs.end());
+  args.insert(args.end(), {"inplane_rotation=90", "margin=0.0"});
+  ASSERT_EQ(runCli(args), 0);
+  auto rep = generator::checkLabels(dir.string());
+  ASSERT_TRUE(rep.ok()) << rep.error();
+  EXPECT_GE(rep->instances, 24);
+  EXPECT_EQ(rep->failed_instances, 0) << generator::formatReport(*rep, {});
+  EXPECT_TRUE(rep->passed);
   fs::remove_all(dir);
 }
 

@@ -3,6 +3,7 @@
 #include <Eigen/Geometry>
 
 #include "yk6d/generator/augment.hpp"
+#include "yk6d/geometry/inplane.hpp"
 #include "yk6d/geometry/so3.hpp"
 
 namespace yk6d::generator {
@@ -121,6 +122,18 @@ SceneSpec SceneSampler::sample(std::uint64_t image_seed) const {
   for (int i = 0; i < cfg_.distractor_primitives && n_primitives > 0; ++i) {
     const int k = uniformInt(rng, 0, n_primitives - 1);
     placeDistractor(n_distractors_ + k, primitive_diameters_[static_cast<size_t>(k)]);
+  }
+  if (s.augment.inplane_theta != 0) {
+    // Like the zoom, an in-plane turn is exact on a rendered scene: the image under H = K Rz K^-1 is the render
+    // of the scene turned by Rz about the optical axis. So every object (the procedural ones too: this comes
+    // last) and light turns, and the background stays whole: no grey corners where parts beyond the border
+    // would come in unrendered. A BOP image's turn stays a warp.
+    const double theta = s.augment.inplane_theta;
+    for (auto* objects : {&s.targets, &s.distractors})
+      for (auto& o : *objects) o.pose = geometry::rotatePoseInPlane(o.pose, theta);
+    const Eigen::Matrix3d Rz = geometry::rotatePoseInPlane(geometry::Pose{}, theta).R_m2c;
+    for (auto& l : s.lights) l.position_cam = Rz * l.position_cam;
+    s.augment.inplane_theta = 0;
   }
   return s;
 }
