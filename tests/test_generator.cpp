@@ -477,7 +477,27 @@ TEST(Generator, DistractorAssetsAddAPacksModelsButTheTargets) {
   auto cfg = generator::loadConfig("", small).take();
   auto g = generator::Generator::create(cfg, 0);
   ASSERT_TRUE(g.ok()) << g.error();
-  EXPECT_EQ(g->generate({0, 1}).take().size(), 2u);
+  for (const auto& r : g->render({0, 1}).take()) {
+    ASSERT_EQ(r.spec.distractors.size(), 2u);  // an empty pool would place none
+    EXPECT_GT(cv::countNonZero(r.ids > 1), 0) << "the pack's cubes are drawn";
+  }
+  // woodToy named with a unit is still left out of a pack that holds a copy of it (a cache copies the bundled
+  // models): the pack's other 7 models are the pool, after the configured distractors.
+  const fs::path copy = tempDir("distractor_pack_copy");
+  fs::create_directories(copy);
+  fs::copy(fs::path(YK6D_ASSETS_DIR) / "models", copy / "models", fs::copy_options::recursive);
+  auto with_copy = generator::loadConfig("", {"width=160", "height=120", "renderers=1", "distractors=[tetrapak]",
+                                              "objects=[woodToy:mm]", "distractor_assets=" + copy.string()})
+                       .take();
+  auto gc = generator::Generator::create(with_copy, 0);
+  ASSERT_TRUE(gc.ok()) << gc.error();
+  std::vector<std::string> names;
+  for (const auto& d : gc->distractors()) names.push_back(d.name);
+  EXPECT_EQ(names.size(), 8u);
+  EXPECT_EQ(names.front(), "tetrapak");
+  EXPECT_EQ(std::count(names.begin(), names.end(), "woodToy"), 0);
+  EXPECT_EQ(std::count(names.begin(), names.end(), "tetrapak"), 2);  // the configured one and the pack's copy
+  fs::remove_all(copy);
   // The cube as the target, by path: a pack of targets only is no clutter, and says so.
   std::vector<std::string> own = small;
   own.push_back("objects=[" + (pack / "models" / "cube" / "cube.obj").string() + ":cm]");

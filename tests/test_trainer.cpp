@@ -1243,6 +1243,11 @@ TEST(Sources, HeldOutImagesAreTheStreamsWithoutAugmentationOrProceduralParts) {
   const auto h = heldOutConfig(with);
   EXPECT_EQ(h.distractor_primitives, 0);
   EXPECT_TRUE(h.distractor_assets.empty());
+  // A pack as the only clutter: held-out images have none, and their config is valid.
+  auto only_pack = generator::loadConfig("", {"distractors=[]", "distractor_assets=" + std::string(YK6D_ASSETS_DIR)}).take();
+  const auto h_pack = heldOutConfig(only_pack);
+  EXPECT_EQ(h_pack.distractors_per_image, 0);
+  EXPECT_TRUE(h_pack.validate().ok()) << h_pack.validate().error();
   EXPECT_EQ(h.background_procedural, 0.0);
   EXPECT_EQ(h.targets_per_image, with.targets_per_image);
   EXPECT_EQ(h.negatives, with.negatives);  // validation keeps the stream's negatives (calibration drops them)

@@ -169,15 +169,20 @@ Result<Generator> Generator::create(const GeneratorConfig& cfg, std::uint64_t se
     // Every model of another pack as clutter: the more kinds of not-the-object, the fewer false positives.
     auto pack = model::AssetRegistry::open(cfg.distractor_assets);
     if (!pack) return makeError("distractor_assets", pack.error());
-    std::set<std::string> target_paths;
-    for (const auto& t : impl->targets) target_paths.insert(fs::weakly_canonical(t.path).string());
+    std::set<std::string> target_paths, target_names;
+    for (const auto& t : impl->targets) {
+      std::error_code ec;
+      target_paths.insert(fs::weakly_canonical(t.path, ec).string());
+      target_names.insert(t.name);
+    }
+    model::LoadOptions opts;
+    opts.missing_textures_ok = true;
     int added = 0;
     for (const auto& e : pack->entries()) {
       std::error_code ec;
-      if (target_paths.count(fs::weakly_canonical(e.path, ec).string()) ||
-          std::find(cfg.objects.begin(), cfg.objects.end(), e.name) != cfg.objects.end())
-        continue;  // a target is never its own clutter
-      auto m = resolveModel(e.name, &*pack, /*diameter=*/0, /*missing_textures_ok=*/true);
+      // A target is never its own clutter, by file or by name (a cache holds copies of the bundled models).
+      if (target_names.count(e.name) || target_paths.count(fs::weakly_canonical(e.path, ec).string())) continue;
+      auto m = model::loadModel(e.path, opts);
       if (!m) return makeError("distractor_assets", m.error());
       warnOnce(m->warnings);
       impl->distractors.push_back(std::move(m).value());
@@ -404,6 +409,7 @@ Result<bop::Writer> Generator::createWriter(const std::string& dataset_dir) cons
 const GeneratorConfig& Generator::config() const { return impl_->cfg; }
 const std::vector<model::Model>& Generator::targets() const { return impl_->targets; }
 const std::vector<int>& Generator::objIds() const { return impl_->obj_ids; }
+const std::vector<model::Model>& Generator::distractors() const { return impl_->distractors; }
 const std::vector<std::string>& Generator::backgroundFiles() const { return impl_->backgrounds->files(); }
 const GeneratorStats& Generator::stats() const { return impl_->stats; }
 std::string Generator::deviceName() const { return impl_->renderers.front()->device().name; }

@@ -132,7 +132,10 @@ SceneSpec SceneSampler::sample(std::uint64_t image_seed) const {
     for (auto* objects : {&s.targets, &s.distractors})
       for (auto& o : *objects) o.pose = geometry::rotatePoseInPlane(o.pose, theta);
     const Eigen::Matrix3d Rz = geometry::rotatePoseInPlane(geometry::Pose{}, theta).R_m2c;
-    for (auto& l : s.lights) l.position_cam = Rz * l.position_cam;
+    for (auto& l : s.lights) {
+      l.position_cam = Rz * l.position_cam;
+      l.direction_cam = Rz * l.direction_cam;
+    }
     s.augment.inplane_theta = 0;
   }
   return s;

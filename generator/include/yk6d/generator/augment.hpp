@@ -18,7 +18,8 @@ void applyNoise(cv::Mat& bgr, double std_0_255, std::uint64_t seed);
 
 // In-plane rotation by theta about the optical axis (paper, eq. homo): the image, depth and masks move by
 // H = K R_z(theta) K^-1 (depth values are unchanged, since R_z keeps every z), poses become (R_z R, R_z t),
-// keypoints move by H, and their visibility and the mask statistics are recomputed. K is unchanged.
+// keypoints move by H, and their visibility and the mask statistics are recomputed. K is unchanged. For BOP
+// images: a rendered scene turns its objects and lights instead (SceneSampler::sample), which is exact.
 void rotateInPlane(Sample& s, double theta_rad, double visib_tolerance_m);
 
 // Zoom (a valid 6D augmentation beyond the paper): the image, depth and masks scale by `z` about `centre`

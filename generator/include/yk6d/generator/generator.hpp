@@ -71,6 +71,9 @@ class Generator {
   // Target models and their BOP obj_ids, in config order.
   const std::vector<model::Model>& targets() const;
   const std::vector<int>& objIds() const;
+  // Distractor models (config `distractors`, then `distractor_assets`, then the procedural pool), in the
+  // sampler's numbering.
+  const std::vector<model::Model>& distractors() const;
   const std::vector<std::string>& backgroundFiles() const;
   const GeneratorStats& stats() const;
   std::string deviceName() const;

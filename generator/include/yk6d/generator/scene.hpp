@@ -24,7 +24,8 @@ struct PlacedObject {
 };
 
 // Random augmentation parameters of one image (paper, section Augmentations). The generator's images and
-// BOP images read for training draw them the same way (drawAugment) and apply them the same way (augment.hpp).
+// BOP images read for training draw them the same way (drawAugment). BOP images apply them as augment.hpp does;
+// a rendered scene folds the zoom into K and the in-plane turn into its poses and lights (SceneSampler::sample).
 struct AugmentDraw {
   double hsv_gain[3] = {0, 1, 1};          // h shift (fraction of the circle, in [-hsv_h, hsv_h]), s and v gains
   double inplane_theta = 0;                // radians

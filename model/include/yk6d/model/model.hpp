@@ -43,8 +43,9 @@ struct LoadOptions {
   std::optional<Unit> unit;  // overrides any declaration; default: asset metadata, then the format's own
   bool recentre = true;      // move the origin to the 3D box centre (as BOP models are)
   bool load_textures = true;
-  bool missing_textures_ok = false;  // true: a texture file that is not there leaves its material untextured
-                                     // (its diffuse colour) with a warning; false: an error (a target must look right)
+  bool missing_textures_ok = false;  // OBJ/MTL and other assimp formats: true, a texture file that is not there
+                                     // leaves its material untextured (its diffuse colour) with a warning; false,
+                                     // an error (a target must look right). glTF images are always required.
   double diameter = 0;       // > 0: scaled uniformly (about the box centre) to this diameter, metres; 0 keeps the real size
 };
 
