@@ -420,15 +420,18 @@ TEST(Generator, BadConfigIsAClearError) {
   fs::remove_all(empty);
 }
 
+// A closed cube of side 2 (file units), outward faces: the distractor tests' mesh.
+constexpr const char* kCubeObj =
+    "v -1 -1 -1\nv 1 -1 -1\nv 1 1 -1\nv -1 1 -1\nv -1 -1 1\nv 1 -1 1\nv 1 1 1\nv -1 1 1\n"
+    "f 1 3 2\nf 1 4 3\nf 5 6 7\nf 5 7 8\nf 1 2 6\nf 1 6 5\nf 2 3 7\nf 2 7 6\nf 3 4 8\nf 3 8 7\nf 4 1 5\nf 4 5 8\n";
+
 // Packages ship MTLs that name texture files they lack: as a distractor such a model is clutter all the same
 // (drawn in its material's colour, with a warning); as a target it is an error naming the file.
 TEST(Generator, ADistractorWithoutItsTextureFileStillLoadsAndRenders) {
   const fs::path dir = tempDir("distractor_tex");
   fs::create_directories(dir);
   std::ofstream(dir / "box.mtl") << "newmtl red\nKd 0.9 0.1 0.1\nmap_Kd lost.jpg\n";
-  std::ofstream(dir / "box.obj") << "mtllib box.mtl\nusemtl red\n"
-                                    "v -1 -1 -1\nv 1 -1 -1\nv 1 1 -1\nv -1 1 -1\nv -1 -1 1\nv 1 -1 1\nv 1 1 1\nv -1 1 1\n"
-                                    "f 1 3 2\nf 1 4 3\nf 5 6 7\nf 5 7 8\nf 1 2 6\nf 1 6 5\nf 2 3 7\nf 2 7 6\nf 3 4 8\nf 3 8 7\nf 4 1 5\nf 4 5 8\n";
+  std::ofstream(dir / "box.obj") << "mtllib box.mtl\nusemtl red\n" << kCubeObj;
   const std::string mesh = (dir / "box.obj").string() + ":cm";
   auto cfg = generator::loadConfig("", {"distractors=[" + mesh + "]", "distractors_per_image=1", "width=160", "height=120",
                                         "renderers=1"})
@@ -467,9 +470,7 @@ TEST(Generator, InPlaneTurnsOfRenderedScenesPassCheckLabels) {
 TEST(Generator, DistractorAssetsAddAPacksModelsButTheTargets) {
   const fs::path pack = tempDir("distractor_pack");
   fs::create_directories(pack / "models" / "cube");
-  std::ofstream(pack / "models" / "cube" / "cube.obj")
-      << "v -1 -1 -1\nv 1 -1 -1\nv 1 1 -1\nv -1 1 -1\nv -1 -1 1\nv 1 -1 1\nv 1 1 1\nv -1 1 1\n"
-         "f 1 3 2\nf 1 4 3\nf 5 6 7\nf 5 7 8\nf 1 2 6\nf 1 6 5\nf 2 3 7\nf 2 7 6\nf 3 4 8\nf 3 8 7\nf 4 1 5\nf 4 5 8\n";
+  std::ofstream(pack / "models" / "cube" / "cube.obj") << kCubeObj;
   std::ofstream(pack / "models" / "models.json") << R"([{"name": "cube", "path": "models/cube/cube.obj", "unit": "cm"}])";
   const std::vector<std::string> small = {"width=160", "height=120", "renderers=1", "distractors=[]", "distractors_per_image=2",
                                           "distractor_assets=" + pack.string()};

@@ -131,7 +131,7 @@ SceneSpec SceneSampler::sample(std::uint64_t image_seed) const {
     const double theta = s.augment.inplane_theta;
     for (auto* objects : {&s.targets, &s.distractors})
       for (auto& o : *objects) o.pose = geometry::rotatePoseInPlane(o.pose, theta);
-    const Eigen::Matrix3d Rz = geometry::rotatePoseInPlane(geometry::Pose{}, theta).R_m2c;
+    const Eigen::Matrix3d Rz = geometry::rotZ(theta);  // rotatePoseInPlane's turn
     for (auto& l : s.lights) {
       l.position_cam = Rz * l.position_cam;
       l.direction_cam = Rz * l.direction_cam;
