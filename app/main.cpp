@@ -5,13 +5,32 @@
 #include <exception>
 #include <malloc.h>
 #include <string>
+#include <unistd.h>
 
 #include "commands.hpp"
 #include "yk6d/core/result.hpp"
 #include "yk6d/trainer/distributed.hpp"
 #include "yk6d_version.hpp"
 
+namespace {
+
+// Training renders its stream on threads beside LibTorch's OpenMP threads, on the same cores. libgomp's default
+// wait policy spins at every barrier and so takes cores from the renderer; PASSIVE gave 11-25% more images/s
+// on 2 cores (docs/experiments.md, "Training step cost"). libgomp reads the variable when it is loaded, before
+// main(), so a training command runs itself again once with it set. A value the user set is kept.
+void passiveOpenMpForTraining(char** argv) {
+  if (std::getenv("OMP_WAIT_POLICY")) return;
+  const std::string a1 = argv[1] ? argv[1] : "", a2 = argv[1] && argv[2] ? argv[2] : "";
+  if (a1 != "train" && a1 != "launch" && !(a1 == "bench" && a2 == "train")) return;
+  ::setenv("OMP_WAIT_POLICY", "PASSIVE", /*overwrite=*/1);
+  ::execv("/proc/self/exe", argv);  // returns only on failure: go on with the default policy
+  ::unsetenv("OMP_WAIT_POLICY");
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
+  if (argc > 1) passiveOpenMpForTraining(argv);
   // Frames are a few MB each; without this glibc maps and unmaps every one, and the page faults cost ~20%
   // of the generator's throughput.
   mallopt(M_MMAP_THRESHOLD, 64 << 20);

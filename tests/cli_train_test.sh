@@ -46,6 +46,14 @@ rc=$?
 for f in args.yaml results.csv results.png weights/init.pt weights/last.pt weights/best.pt; do
   [[ -s runs/train/tiny/$f ]] && pass || fail "train did not write $f"
 done
+# Training runs itself again with libgomp's PASSIVE wait policy unless the user chose one (app/main.cpp), and lays
+# the network out channels-last on the CPU; its first line says both.
+if [[ -z "${OMP_WAIT_POLICY:-}" ]]; then
+  grep -q "^train: .*channels-last, OpenMP wait PASSIVE)" err && pass || fail "train without OMP_WAIT_POLICY: $(head -n1 err)"
+fi
+OMP_WAIT_POLICY=ACTIVE "$YK6D" train imgsz=64 batch=2 epochs=1 epoch_images=2 val_images=0 memory_format=contiguous \
+  project=runs/train name=active "${gen[@]}" >out 2>err || fail "train with OMP_WAIT_POLICY=ACTIVE: $(tail -3 err)"
+grep -q "^train: .*contiguous, OpenMP wait ACTIVE)" err && pass || fail "train with OMP_WAIT_POLICY=ACTIVE, memory_format=contiguous: $(head -n1 err)"
 "$YK6D" generate --out data --count 3 --seed 5 width=160 height=120 fx=143.1 fy=143.4 cx=80 cy=60 d_min=0.3 d_max=0.5 renderers=1 >/dev/null 2>err ||
   fail "generate: $(cat err)"
 "$YK6D" eval --weights runs/train/tiny/weights/best.pt --data data --project runs/eval --name e --json eval.json >out 2>err
@@ -222,6 +230,7 @@ expect_error nonsense train nonsense=1
 expect_error imgsz train imgsz=100
 expect_error Lion train optimizer=Lion
 expect_error tpu train device=tpu
+expect_error "memory_format" train memory_format=nhwc
 expect_error "$TMP/none.pt" eval --weights "$TMP/none.pt" --data data
 mkdir -p nomodels/train_synt && cp -r data/train_synt/000000 nomodels/train_synt/
 expect_error "nomodels/models/models_info.json" eval --weights runs/train/tiny/weights/best.pt --data nomodels

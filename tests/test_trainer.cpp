@@ -821,6 +821,48 @@ TEST(Network, ChannelsLastInferenceEqualsContiguous) {
   }
 }
 
+// Training runs channels-last on the CPU too (memory_format auto): one step's loss, gradients and BatchNorm
+// statistics equal the contiguous layout's, and the gradients come out NHWC, so AdamW's moments keep the layout.
+TEST(Network, ChannelsLastTrainingStepEqualsContiguous) {
+  const ModelSpec spec = loadModelSpec("yk6d11n", /*nc=*/2).take();
+  torch::manual_seed(7);
+  Yk6dNet contiguous(spec), last(spec);
+  {
+    torch::NoGradGuard ng;
+    auto src = contiguous->parameters(), dst = last->parameters();
+    for (size_t i = 0; i < src.size(); ++i) dst[i].copy_(src[i]);
+  }
+  last->setMemoryFormat(torch::MemoryFormat::ChannelsLast);
+  EXPECT_EQ(last->memoryFormat(), torch::MemoryFormat::ChannelsLast);
+  const torch::Tensor x = torch::rand({2, 3, 128, 96});
+  std::vector<double> losses;
+  for (Yk6dNet* net : {&contiguous, &last}) {
+    (*net)->train();
+    const HeadOutput out = (*net)->forward(x);  // a contiguous input: forward lays it out as the weights
+    torch::manual_seed(8);                       // the same random weighting of every output, for both
+    torch::Tensor loss = torch::zeros({});
+    for (const torch::Tensor& t : {out.box, out.cls, out.rot, out.depth, out.kp}) loss = loss + (t * torch::randn(t.sizes())).sum();
+    loss.backward();
+    losses.push_back(loss.item<double>());
+  }
+  // Tolerances: a sum over random weights of every output, through training-mode BatchNorm, cancels a lot.
+  EXPECT_NEAR(losses[1], losses[0], 1e-4 * std::max(1.0, std::abs(losses[0])));
+  const auto pc = contiguous->named_parameters(), pl = last->named_parameters();
+  int nhwc_grads = 0;
+  for (size_t i = 0; i < pc.size(); ++i) {
+    const torch::Tensor gc = pc[i].value().grad(), gl = pl[i].value().grad();
+    ASSERT_TRUE(gc.defined() && gl.defined()) << pc[i].key();
+    EXPECT_LT((gc - gl).abs().max().item<double>(), 1e-3 * std::max(1.0, gc.abs().max().item<double>())) << pc[i].key();
+    if (gl.dim() == 4 && gl.size(2) > 1) nhwc_grads += gl.is_contiguous(torch::MemoryFormat::ChannelsLast) && !gl.is_contiguous() ? 1 : 0;
+  }
+  EXPECT_GT(nhwc_grads, 10);
+  const auto bc = contiguous->buffers(), bl = last->buffers();
+  for (size_t i = 0; i < bc.size(); ++i)
+    if (bc[i].is_floating_point()) {
+      EXPECT_LT((bc[i] - bl[i]).abs().max().item<double>(), 1e-5 * std::max(1.0, bc[i].abs().max().item<double>()));
+    }
+}
+
 TEST(Network, BadConfigsAreErrors) {
   const fs::path dir = tempDir("cfg");
   EXPECT_FALSE(loadModelSpec((dir / "none.yaml").string()).ok());
@@ -899,6 +941,33 @@ TEST(Train, ResumeReproducesTheUninterruptedRun) {
   EXPECT_EQ(resumed.run_dir, part.run_dir);
   for (const char* f : {"args.yaml", "results.csv", "results.png", "weights/last.pt", "weights/best.pt", "val_pred.jpg"})
     EXPECT_TRUE(fs::exists(fs::path(full.run_dir) / f)) << f;
+}
+
+// memory_format only changes the layout: a channels-last run's first step has the contiguous run's loss, and its
+// checkpoints hold contiguous tensors, as the contiguous run's do. Later steps drift apart by more than float
+// rounding (the assigner's top-k over near-equal scores of a fresh network flips on it), so they are only checked
+// to stay close.
+TEST(Train, ChannelsLastRunMatchesTheContiguousOne) {
+  const fs::path dir = tempDir("memfmt");
+  const auto c = train(smallConfig(dir, {"epochs=2", "epoch_images=8", "name=contiguous", "memory_format=contiguous", "calib_images=0"})).take();
+  const auto l = train(smallConfig(dir, {"epochs=2", "epoch_images=8", "name=last", "memory_format=channels-last", "calib_images=0"})).take();
+  ASSERT_EQ(c.epoch_losses.size(), 2u);
+  ASSERT_EQ(l.epoch_losses.size(), 2u);
+  EXPECT_NEAR(l.first_loss, c.first_loss, 1e-5 * std::abs(c.first_loss));
+  for (size_t e = 0; e < 2; ++e) EXPECT_NEAR(l.epoch_losses[e], c.epoch_losses[e], 0.05 * std::abs(c.epoch_losses[e])) << "epoch " << e + 1;
+  torch::serialize::InputArchive ac, al;
+  ac.load_from((fs::path(c.run_dir) / "weights" / "last.pt").string());
+  al.load_from((fs::path(l.run_dir) / "weights" / "last.pt").string());
+  Yk6dNet probe(loadModelSpec("yk6d11n", /*nc=*/1).take());
+  int convs = 0;
+  for (const auto& p : probe->named_parameters()) {
+    torch::Tensor wc, wl;
+    ASSERT_TRUE(ac.try_read("model/" + p.key(), wc) && al.try_read("model/" + p.key(), wl)) << p.key();
+    EXPECT_TRUE(wl.is_contiguous()) << p.key();
+    EXPECT_LT((wc - wl).abs().max().item<double>(), 0.05 * std::max(1.0, wc.abs().max().item<double>())) << p.key();
+    convs += wc.dim() == 4;
+  }
+  EXPECT_GT(convs, 50);
 }
 
 TEST(Train, OverfitsAFixedSet) {

@@ -137,7 +137,8 @@ namespace {
 
 void writeState(torch::serialize::OutputArchive& ar, const std::string& prefix, Yk6dNet& net) {
   // CPU copies: a checkpoint written on a GPU loads anywhere.
-  for (const auto& p : net->named_parameters()) ar.write(prefix + p.key(), p.value().detach().cpu());
+  // Contiguous whatever the training layout: the same weights make the same file.
+  for (const auto& p : net->named_parameters()) ar.write(prefix + p.key(), p.value().detach().cpu().contiguous());
   for (const auto& b : net->named_buffers()) ar.write(prefix + b.key(), b.value().cpu(), /*is_buffer=*/true);
 }
 
@@ -227,7 +228,7 @@ Result<bool> loadOptimizer(const std::string& path, torch::optim::Optimizer& opt
 HeadOutput LoadedNet::forward(const torch::Tensor& images) {
   if (onnx) return onnx->forward(images);
   const auto device = net->parameters().front().device();
-  HeadOutput out = net->forward(images.to(device).contiguous(memory_format));
+  HeadOutput out = net->forward(images.to(device).contiguous(net->memoryFormat()));
   if (device.is_cuda()) {  // decoding runs on the CPU
     for (torch::Tensor* t : {&out.box, &out.cls, &out.rot, &out.depth, &out.kp, &out.anchors, &out.strides})
       if (t->defined()) *t = t->cpu();
@@ -275,13 +276,8 @@ Result<LoadedNet> loadNet(const std::string& path, const std::string& model_cfg)
 }
 
 void LoadedNet::setMemoryFormat(torch::MemoryFormat format, bool fold) {
-  memory_format = format;
   if (!net) return;
-  {
-    torch::NoGradGuard ng;
-    for (auto& p : net->parameters())
-      if (p.dim() == 4) p.set_data(p.contiguous(format));
-  }
+  net->setMemoryFormat(format);
   if (fold) net->fuse();  // eval, BatchNorm folded into the convolutions; the folded weights keep the format
 }
 

@@ -202,7 +202,7 @@ std::vector<std::pair<std::string, Field>> fields(TrainConfig& c) {
       {"box", f(c.box)}, {"cls", f(c.cls)}, {"dfl", f(c.dfl)}, {"rot", f(c.rot)}, {"depth", f(c.depth)}, {"depth_loss", f(c.depth_loss)}, {"kp", f(c.kp)}, {"kobj", f(c.kobj)},
       {"sym_min", f(c.sym_min)}, {"sym_targets", f(c.sym_targets)}, {"sym_hints", f(c.sym_hints)}, {"kp_mask", f(c.kp_mask)}, {"topk", f(c.topk)}, {"tal_alpha", f(c.tal_alpha)}, {"tal_beta", f(c.tal_beta)},
       {"conf", f(c.conf)}, {"iou", f(c.iou)}, {"max_det", f(c.max_det)}, {"overlays", f(c.overlays)},
-      {"project", f(c.project)}, {"name", f(c.name)}, {"exist_ok", f(c.exist_ok)}, {"device", f(c.device)}, {"threads", f(c.threads)},
+      {"project", f(c.project)}, {"name", f(c.name)}, {"exist_ok", f(c.exist_ok)}, {"device", f(c.device)}, {"memory_format", f(c.memory_format)}, {"threads", f(c.threads)},
       {"workers", f(c.workers)}, {"dist_timeout", f(c.dist_timeout)}, {"dist_bucket_mb", f(c.dist_bucket_mb)}, {"freeze_bn", f(c.freeze_bn)}, {"gen", f(c.gen_overrides)},
   };
 }
@@ -242,9 +242,9 @@ Result<bool> applyOverride(TrainConfig& cfg, const std::string& o, bool resume) 
   // A resumed run may run longer and on another machine (threads, workers, device, dist_timeout), and a finished
   // one may be recalibrated on more images (calib_images); anything else would change what the checkpoint was
   // trained for.
-  static const std::set<std::string> kResumeKeys = {"epochs", "time", "threads", "workers", "device", "dist_timeout", "dist_bucket_mb", "calib_images"};
+  static const std::set<std::string> kResumeKeys = {"epochs", "time", "threads", "workers", "device", "memory_format", "dist_timeout", "dist_bucket_mb", "calib_images"};
   if (resume && !kResumeKeys.count(key))
-    return makeError("--resume: only epochs=, time=, threads=, workers=, device=, dist_timeout=, dist_bucket_mb= and calib_images= may change (got '" +
+    return makeError("--resume: only epochs=, time=, threads=, workers=, device=, memory_format=, dist_timeout=, dist_bucket_mb= and calib_images= may change (got '" +
                      o + "')");
   if (key.rfind("gen.", 0) == 0) {
     cfg.gen_overrides.push_back(key.substr(4) + "=" + value);
@@ -285,6 +285,8 @@ Result<bool> check(const TrainConfig& c) {
   if (!c.val_list.empty() && c.val_data.empty()) return bad("val_list needs val_data=bop:DIR");
   if (c.device != "auto" && c.device != "cpu" && c.device != "cuda" && c.device.rfind("cuda:", 0) != 0)
     return bad("device must be auto, cpu, cuda or cuda:N (got " + c.device + ")");
+  if (c.memory_format != "auto" && c.memory_format != "contiguous" && c.memory_format != "channels-last")
+    return bad("memory_format must be auto, contiguous or channels-last (got " + c.memory_format + ")");
   if (c.data.empty()) return bad("data needs at least one source");
   int streams = 0;
   for (const auto& s : c.data) streams += s.kind == "stream";

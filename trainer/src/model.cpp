@@ -672,16 +672,24 @@ void Yk6dNetImpl::build() {
 }
 
 HeadOutput Yk6dNetImpl::forward(const torch::Tensor& images) {
+  const torch::Tensor x = images.contiguous(memory_format_);  // a no-op when the caller laid it out so
   std::vector<torch::Tensor> outs(layers_.size());  // kept only where a later layer reads them
   for (size_t i = 0; i + 1 < layers_.size(); ++i) {
     std::vector<torch::Tensor> in;
-    for (int f : info_[i].from) in.push_back(i == 0 ? images : outs[static_cast<size_t>(f)]);
+    for (int f : info_[i].from) in.push_back(i == 0 ? x : outs[static_cast<size_t>(f)]);
     auto y = layers_[i]->forward(in);
     if (keep_[i]) outs[i] = std::move(y);
   }
   std::vector<torch::Tensor> levels;
   for (int f : info_.back().from) levels.push_back(outs[static_cast<size_t>(f)]);
   return std::static_pointer_cast<Pose6DHead>(layers_.back())->run(levels);
+}
+
+void Yk6dNetImpl::setMemoryFormat(torch::MemoryFormat format) {
+  memory_format_ = format;
+  torch::NoGradGuard ng;
+  for (auto& p : parameters())
+    if (p.dim() == 4) p.set_data(p.contiguous(format));  // the same values; an optimiser built after this follows
 }
 
 void Yk6dNetImpl::fuse() {

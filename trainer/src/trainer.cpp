@@ -453,8 +453,12 @@ class Trainer {
       coding_from_checkpoint_ = true;
     }
     net_->to(device_);
+    const bool channels_last = cfg_.memory_format == "channels-last" || (cfg_.memory_format == "auto" && device_.is_cpu());
+    const auto format = channels_last ? torch::MemoryFormat::ChannelsLast : torch::MemoryFormat::Contiguous;
+    net_->setMemoryFormat(format);  // before the optimiser: its moments take the parameters' layout
     ema_.net = Yk6dNet(spec);
     ema_.net->to(device_);
+    ema_.net->setMemoryFormat(format);
     ema_.decay = cfg_.ema_decay;
     ema_.tau = cfg_.ema_tau;
     copyWeights(ema_.net, net_);
@@ -569,14 +573,16 @@ class Trainer {
       if (parts_[k].bop) data += " (" + std::to_string(parts_[k].bop->size()) + " images)";
     }
     std::fprintf(stderr,
-                 "train: %s (%lld parameters), %zu object(s), imgsz %d, batch %s, %d epochs x %lld iterations, on %s (%d LibTorch threads) -> %s\n"
+                 "train: %s (%lld parameters), %zu object(s), imgsz %d, batch %s, %d epochs x %lld iterations, on %s (%d LibTorch threads, %s, OpenMP wait %s) -> %s\n"
                  "       data: %s; depth %.3f..%.3f m; validation: %s\n",
                  meta_.model_name.c_str(), static_cast<long long>(n_params), objects_.objects.size(), cfg_.imgsz,
                  (std::to_string(cfg_.batch) + (world_ > 1 ? " per rank x " + std::to_string(world_) + " ranks = " + std::to_string(cfg_.batch * world_) +
                                                                  " (data-parallel, " + dist_env_source_ + ")"
                                                            : std::string())).c_str(),
                  cfg_.epochs,
-                 static_cast<long long>(ipe_), device_.str().c_str(), at::get_num_threads(), meta_.run_dir.c_str(), data.c_str(), coding_.depth.d_min,
+                 static_cast<long long>(ipe_), device_.str().c_str(), at::get_num_threads(),
+                 net_->memoryFormat() == torch::MemoryFormat::ChannelsLast ? "channels-last" : "contiguous",
+                 std::getenv("OMP_WAIT_POLICY") ? std::getenv("OMP_WAIT_POLICY") : "default", meta_.run_dir.c_str(), data.c_str(), coding_.depth.d_min,
                  coding_.depth.d_max, validator_->empty() ? "none" : validator_->data().name.c_str());
   }
 
@@ -617,7 +623,8 @@ class Trainer {
       setLr(lrAt(ni));
       // The call's first step waits for the loaders to start: not a step's cost, so not timed.
       TrainResult::StepTimes untimed;
-      auto& tm = (it == 0 && epoch == meta_.epoch) ? untimed : result.times;
+      const bool call_first = result.times.steps == 0 && untimed_images_ == 0;  // not every epoch's first
+      auto& tm = call_first ? untimed : result.times;
       Stopwatch sw;
       std::vector<generator::Sample> samples;
       for (int k = 0; k < cfg_.batch; ++k) samples.push_back(mix_->next());
@@ -651,7 +658,7 @@ class Trainer {
         for (size_t i = 0; i < loss.parts.size(); ++i) parts += std::string(i ? ", " : "") + kLossNames[i] + " " + std::to_string(loss.parts[i]);
         return makeError("training stopped: non-finite loss at iteration " + std::to_string(ni) + " (" + parts + "); the weights before this step are in " + path);
       }
-      if (it == 0 && epoch == meta_.epoch) result.first_loss = lt;
+      if (call_first) result.first_loss = lt;
       opt_->zero_grad();
       // The ranks' shares add up to the global loss, so the sum of their gradients is its gradient: summed in
       // buckets while backward runs (dist_bucket_mb > 0), or in one bucket once backward has made them all.
@@ -672,7 +679,8 @@ class Trainer {
       ++tm.steps;
       tm.images += cfg_.batch;  // this rank's
       if (step_log) *step_log << std::setprecision(10) << lt << "\n" << std::flush;
-      result.memory.sample(result.times.images + untimed.images);
+      if (call_first) untimed_images_ = untimed.images;
+      result.memory.sample(result.times.images + untimed_images_);
       ++meta_.iteration;
       for (size_t i = 0; i < sums.size(); ++i) sums[i] += loss.parts[i];
       total_sum += lt / (cfg_.batch * world_);
@@ -769,6 +777,7 @@ class Trainer {
   ValOptions val_opts_;
   torch::Device device_ = torch::kCPU;
   Yk6dNet net_{nullptr};
+  std::int64_t untimed_images_ = 0;  // images of this call's first step, which result.times leaves out
   Ema ema_;
   std::unique_ptr<torch::optim::Optimizer> opt_;
   bool sgd_ = false, coding_from_checkpoint_ = false;

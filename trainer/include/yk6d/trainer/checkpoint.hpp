@@ -85,14 +85,10 @@ struct LoadedNet {
   CheckpointMeta meta;
   Yk6dNet net{nullptr};           // LibTorch (a .pt checkpoint)
   std::shared_ptr<OnnxNet> onnx;  // or OpenCV DNN (an .onnx export); meta.imgsz is its static input size
-  // Layout of the convolution weights and of the input forward() hands the network: channels-last on the CPU
-  // (oneDNN's NHWC kernels then run without a reorder around every convolution; docs/deploy.md), contiguous
-  // on a GPU. The outputs are the same up to float rounding.
-  torch::MemoryFormat memory_format = torch::MemoryFormat::Contiguous;
   // Raw head outputs for letterboxed images (B, 3, S, S) on the CPU.
   HeadOutput forward(const torch::Tensor& images);
-  // Re-lays the weights out in `format` and, with `fold`, folds BatchNorm again (LibTorch networks; a no-op for
-  // ONNX). fold = false keeps BatchNorm separate, as in training (bench infer --no-fuse).
+  // Re-lays the weights out in `format` (Yk6dNetImpl::setMemoryFormat; loadNet picks channels-last on the CPU,
+  // contiguous on a GPU) and, with `fold`, folds BatchNorm again (LibTorch networks; a no-op for ONNX). fold = false keeps BatchNorm separate, as in training (bench infer --no-fuse).
   void setMemoryFormat(torch::MemoryFormat format, bool fold = true);
 };
 Result<LoadedNet> loadNet(const std::string& path, const std::string& model_cfg = "");

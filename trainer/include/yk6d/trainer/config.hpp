@@ -79,6 +79,7 @@ struct TrainConfig {
   std::string project = "runs/train", name = "exp";
   bool exist_ok = false;
   std::string device = "auto";
+  std::string memory_format = "auto";  // auto (channels-last on the CPU, contiguous on a GPU), contiguous or channels-last
   int threads = 0, workers = 1;
   double dist_timeout = 600;   // seconds: data-parallel rendezvous and every collective (a silent rank ends the run)
   double dist_bucket_mb = 0;   // MiB per gradient all-reduce bucket, started while backward runs (0: one all-reduce after it)

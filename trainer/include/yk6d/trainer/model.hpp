@@ -67,6 +67,11 @@ class Yk6dNetImpl : public torch::nn::Module {
  public:
   explicit Yk6dNetImpl(const ModelSpec& spec);
   HeadOutput forward(const torch::Tensor& images);
+  // Lays the convolution weights out in `format` and makes forward() hand the first layer its input so.
+  // Channels-last is what oneDNN's NHWC kernels read on the CPU, without a reorder around every convolution
+  // (docs/deploy.md; training and inference). Outputs equal the contiguous layout's to float rounding.
+  void setMemoryFormat(torch::MemoryFormat format);
+  torch::MemoryFormat memoryFormat() const { return memory_format_; }
   // Inference only: eval mode, every convolution runs with its BatchNorm folded in, and per level the head
   // branches' first convolutions run as one (the parameters, and so checkpoints, are left alone). Training
   // after fuse() would not update what runs.
@@ -89,6 +94,7 @@ class Yk6dNetImpl : public torch::nn::Module {
   std::vector<std::shared_ptr<LayerImpl>> layers_;
   std::vector<LayerInfo> info_;
   std::vector<bool> keep_;  // outputs referenced by later layers
+  torch::MemoryFormat memory_format_ = torch::MemoryFormat::Contiguous;
 };
 TORCH_MODULE(Yk6dNet);
 
