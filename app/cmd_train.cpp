@@ -395,7 +395,7 @@ void registerBenchTrain(CLI::App& bench) {
     const double outside = total - t.forward - t.backward;
     const char* wait_policy = std::getenv("OMP_WAIT_POLICY");
     nlohmann::json j{{"model", cfg.model}, {"imgsz", cfg.imgsz}, {"batch", cfg.batch}, {"threads", at::get_num_threads()},
-                     {"memory_format", cfg.memory_format}, {"omp_wait_policy", wait_policy ? wait_policy : "default"},
+                     {"memory_format", r->memory_format}, {"omp_wait_policy", wait_policy ? wait_policy : "default"},
                      {"steps", t.steps}, {"images", t.images}, {"seconds", total}, {"images_per_s", t.images / total},
                      {"share", {{"data", t.data / total}, {"targets", t.targets / total}, {"forward", t.forward / total},
                                 {"assignment", t.assignment / total}, {"loss", (t.loss - t.assignment) / total}, {"backward", t.backward / total}}},

@@ -78,7 +78,7 @@ project: runs/train            # runs go to PROJECT/NAME
 name: exp                      # run name (exp, exp2, ... when taken, unless exist_ok)
 exist_ok: false
 device: auto                   # auto (CUDA if this LibTorch has it and a GPU is visible), cpu, cuda or cuda:N
-memory_format: auto            # weights' and activations' layout: auto (channels-last on the CPU: oneDNN's NHWC kernels, ~10% more images/s; contiguous on a GPU), contiguous or channels-last
+memory_format: auto            # weights' and activations' layout: auto (channels-last on the CPU: oneDNN's NHWC kernels, ~15% more images/s; contiguous on a GPU), contiguous or channels-last
 threads: 0                     # LibTorch threads (0 = number of cores)
 workers: 1                     # generator CPU workers for the stream
 dist_timeout: 600              # seconds; data-parallel (WORLD_SIZE > 1): rendezvous and each collective, so a silent rank ends the run

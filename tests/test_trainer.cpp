@@ -943,17 +943,25 @@ TEST(Train, ResumeReproducesTheUninterruptedRun) {
     EXPECT_TRUE(fs::exists(fs::path(full.run_dir) / f)) << f;
 }
 
-// memory_format only changes the layout: a channels-last run's first step has the contiguous run's loss, and its
-// checkpoints hold contiguous tensors, as the contiguous run's do. Later steps drift apart by more than float
-// rounding (the assigner's top-k over near-equal scores of a fresh network flips on it), so they are only checked
-// to stay close.
+// memory_format only changes the layout: a channels-last run (its weights really NHWC) has the contiguous run's
+// loss at its first step, and its checkpoints hold contiguous weights, as the contiguous run's do. Later steps
+// drift apart by more than float rounding (the assigner's top-k over near-equal scores of a fresh network flips
+// on it), so they are only checked to stay close. Also: first_loss and the timed steps are the call's, not an
+// epoch's (a one-epoch run has the same first loss; every step but the first is timed). Resuming with the other
+// layout goes on from the saved optimiser state.
 TEST(Train, ChannelsLastRunMatchesTheContiguousOne) {
   const fs::path dir = tempDir("memfmt");
   const auto c = train(smallConfig(dir, {"epochs=2", "epoch_images=8", "name=contiguous", "memory_format=contiguous", "calib_images=0"})).take();
   const auto l = train(smallConfig(dir, {"epochs=2", "epoch_images=8", "name=last", "memory_format=channels-last", "calib_images=0"})).take();
   ASSERT_EQ(c.epoch_losses.size(), 2u);
   ASSERT_EQ(l.epoch_losses.size(), 2u);
-  EXPECT_NEAR(l.first_loss, c.first_loss, 1e-5 * std::abs(c.first_loss));
+  EXPECT_EQ(c.memory_format, "contiguous");
+  EXPECT_EQ(l.memory_format, "channels-last");
+  EXPECT_NEAR(l.first_loss, c.first_loss, 1e-4 * std::abs(c.first_loss));
+  const auto one = train(smallConfig(dir, {"epochs=1", "epoch_images=8", "name=one", "memory_format=contiguous", "calib_images=0"})).take();
+  EXPECT_EQ(one.first_loss, c.first_loss);
+  EXPECT_EQ(c.times.steps, 3);  // 2 epochs x 2 steps, less the first (it waits for the loaders)
+  EXPECT_EQ(c.times.images, 12);
   for (size_t e = 0; e < 2; ++e) EXPECT_NEAR(l.epoch_losses[e], c.epoch_losses[e], 0.05 * std::abs(c.epoch_losses[e])) << "epoch " << e + 1;
   torch::serialize::InputArchive ac, al;
   ac.load_from((fs::path(c.run_dir) / "weights" / "last.pt").string());
@@ -968,6 +976,10 @@ TEST(Train, ChannelsLastRunMatchesTheContiguousOne) {
     convs += wc.dim() == 4;
   }
   EXPECT_GT(convs, 50);
+  const TrainResult resumed = resumeTraining((fs::path(c.run_dir) / "weights" / "last.pt").string(), {"epochs=3", "memory_format=channels-last"}).take();
+  EXPECT_EQ(resumed.memory_format, "channels-last");
+  ASSERT_EQ(resumed.epoch_losses.size(), 1u);
+  EXPECT_TRUE(std::isfinite(resumed.epoch_losses[0]));
 }
 
 TEST(Train, OverfitsAFixedSet) {

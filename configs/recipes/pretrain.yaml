@@ -1,7 +1,7 @@
 # The pretrained start (issue 10 item 9): yk6d11n trained once on a stream of the 159 fetched CC0 models outside
 # the bundled pack (configs/recipes/pretrain_generate.yaml), as a start for per-object runs
 # (weights=runs/pretrain/yk6d11n-stream.pt weights_classes=false). Made by scripts/pretrain.sh, which fills in
-# the objects and exports the last EMA weights; 50 epochs took 73 minutes on 2 cores. On the demo's 20 epochs
+# the objects and exports the last EMA weights; 50 epochs took 73 minutes on 2 cores. On the demo recipe at 20 epochs
 # it bought nothing, so the demo does not use it (docs/experiments.md, "A pretrained start"). The demo's network
 # and branch widths (a start must have the same shapes); no calibration. Keys as configs/train.yaml.
 model: yk6d11n

@@ -49,7 +49,7 @@ declare -A overrides=(
   [s32_distractor_pack]="gen.distractor_assets=${XDG_CACHE_HOME:-$HOME/.cache}/yk6d/assets"
   [s32_distractor_pack_neg10]="gen.distractor_assets=${XDG_CACHE_HOME:-$HOME/.cache}/yk6d/assets gen.negatives=0.1"
   [s32_distractor_pack_seed1]="seed=1 gen.distractor_assets=${XDG_CACHE_HOME:-$HOME/.cache}/yk6d/assets"  # against s29_recipe_seed1
-  # 2026-12-20, third session: the demo recipe on channels-last training with OpenMP's PASSIVE wait (25-40% more
+  # 2026-12-20, third session: the demo recipe on channels-last training with OpenMP's PASSIVE wait (21-40% more
   # images/s): 26 epochs in about the 16 minutes 20 took before
   [s33_e26]="epochs=26"
   [s33_e22]="epochs=22"  # what fits the demo's 16 minutes of training on these cores now (42 s per epoch)

@@ -149,6 +149,12 @@ class Trainer {
     setup();
     TrainResult result;
     if (lead()) result.run_dir = meta_.run_dir;  // "" on the other ranks: they wrote nothing
+    result.memory_format = "contiguous";  // as the weights are, not as configured
+    for (const auto& p : net_->parameters())
+      if (p.dim() == 4 && p.size(2) > 1) {
+        if (!p.is_contiguous() && p.is_contiguous(torch::MemoryFormat::ChannelsLast)) result.memory_format = "channels-last";
+        break;
+      }
     const auto t_start = Clock::now();
     for (int epoch = meta_.epoch; epoch < cfg_.epochs; ++epoch) {
       auto stats = trainEpoch(epoch, result);
@@ -507,12 +513,33 @@ class Trainer {
     bo_.visib_tolerance = gen_cfg_.visib_tolerance;
   }
 
+  // AdamW's moments (SGD's momentum) come back from last.pt in the layout they were saved in; a resume with
+  // another memory_format, on another device, or from an older checkpoint lays them out as their parameters.
+  void matchOptimizerLayout() {
+    torch::NoGradGuard ng;
+    for (auto& group : opt_->param_groups())
+      for (auto& p : group.params()) {
+        const auto it = opt_->state().find(c10::guts::to_string(p.unsafeGetTensorImpl()));
+        if (it == opt_->state().end()) continue;
+        const auto format = p.suggest_memory_format();
+        auto relaid = [&](const torch::Tensor& t) { return t.defined() && t.dim() == 4 ? t.contiguous(format) : t; };
+        if (auto* a = dynamic_cast<torch::optim::AdamWParamState*>(it->second.get())) {
+          a->exp_avg(relaid(a->exp_avg()));
+          a->exp_avg_sq(relaid(a->exp_avg_sq()));
+          a->max_exp_avg_sq(relaid(a->max_exp_avg_sq()));
+        } else if (auto* s = dynamic_cast<torch::optim::SGDParamState*>(it->second.get())) {
+          s->momentum_buffer(relaid(s->momentum_buffer()));
+        }
+      }
+  }
+
   void setupRun() {
     if (!resume_from_.empty()) {
       const CheckpointMeta& old = *resumed_;
       loadWeights(resume_from_, net_, "model").take();
       loadWeights(resume_from_, ema_.net, "ema").take();
       loadOptimizer(resume_from_, *opt_).take();
+      matchOptimizerLayout();
       meta_.epoch = old.epoch;
       meta_.iteration = old.iteration;
       meta_.ema_updates = old.ema_updates;

@@ -18,6 +18,7 @@ struct TrainResult {
   int epochs_done = 0;
   double best_fitness = 0;
   double first_loss = 0;             // total loss of this call's first step (before it changed the weights)
+  std::string memory_format;         // the trained convolution weights' layout: "channels-last" or "contiguous"
   double last_loss = 0;              // mean total loss (per image) of the last epoch
   std::vector<double> epoch_losses;  // mean total loss of each epoch run in this call
   // Validation of the last epoch.
