@@ -156,8 +156,7 @@ void registerBenchNetwork(CLI::App& bench) {
     const torch::Device device = cuda ? torch::Device(torch::kCUDA) : torch::Device(torch::kCPU);
     ln.net->to(device);
     ln.net->eval();
-    const bool channels_last = o->memory_format == "channels-last" || (o->memory_format == "auto" && !cuda);
-    const auto format = channels_last ? torch::MemoryFormat::ChannelsLast : torch::MemoryFormat::Contiguous;
+    const auto format = trainer::memoryFormatFor(o->memory_format, device);
     ln.setMemoryFormat(format, /*fold=*/o->fuse);  // after the move: the folded weights follow the device and the format
     torch::InferenceMode im;
 
@@ -232,7 +231,7 @@ void registerBenchNetwork(CLI::App& bench) {
     j["device"] = device.str();
     j["threads"] = at::get_num_threads();
     j["batchnorm_folded"] = o->fuse;
-    j["memory_format"] = channels_last ? "channels-last" : "contiguous";
+    j["memory_format"] = trainer::weightLayout(ln.net);
     j["opencv_threads"] = cv::getNumThreads();
     j["image"] = "640x480";
     j["runs"] = runs;

@@ -228,7 +228,7 @@ Result<bool> loadOptimizer(const std::string& path, torch::optim::Optimizer& opt
 HeadOutput LoadedNet::forward(const torch::Tensor& images) {
   if (onnx) return onnx->forward(images);
   const auto device = net->parameters().front().device();
-  HeadOutput out = net->forward(images.to(device).contiguous(net->memoryFormat()));
+  HeadOutput out = net->forward(images.to(device));  // forward() lays the input out as the weights
   if (device.is_cuda()) {  // decoding runs on the CPU
     for (torch::Tensor* t : {&out.box, &out.cls, &out.rot, &out.depth, &out.kp, &out.anchors, &out.strides})
       if (t->defined()) *t = t->cpu();

@@ -692,6 +692,18 @@ void Yk6dNetImpl::setMemoryFormat(torch::MemoryFormat format) {
     if (p.dim() == 4) p.set_data(p.contiguous(format));  // the same values; an optimiser built after this follows
 }
 
+torch::MemoryFormat memoryFormatFor(const std::string& setting, const torch::Device& device) {
+  const bool channels_last = setting == "channels-last" || (setting == "auto" && device.is_cpu());
+  return channels_last ? torch::MemoryFormat::ChannelsLast : torch::MemoryFormat::Contiguous;
+}
+
+std::string weightLayout(Yk6dNet& net) {
+  for (const auto& p : net->parameters())
+    if (p.dim() == 4 && p.size(2) > 1)  // a 1x1 kernel is contiguous in both layouts
+      return !p.is_contiguous() && p.is_contiguous(torch::MemoryFormat::ChannelsLast) ? "channels-last" : "contiguous";
+  return "contiguous";
+}
+
 void Yk6dNetImpl::fuse() {
   eval();
   for (const auto& m : modules(/*include_self=*/false))

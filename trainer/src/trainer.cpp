@@ -149,12 +149,7 @@ class Trainer {
     setup();
     TrainResult result;
     if (lead()) result.run_dir = meta_.run_dir;  // "" on the other ranks: they wrote nothing
-    result.memory_format = "contiguous";  // as the weights are, not as configured
-    for (const auto& p : net_->parameters())
-      if (p.dim() == 4 && p.size(2) > 1) {
-        if (!p.is_contiguous() && p.is_contiguous(torch::MemoryFormat::ChannelsLast)) result.memory_format = "channels-last";
-        break;
-      }
+    result.memory_format = weightLayout(net_);  // as the weights are, not as configured
     const auto t_start = Clock::now();
     for (int epoch = meta_.epoch; epoch < cfg_.epochs; ++epoch) {
       auto stats = trainEpoch(epoch, result);
@@ -459,8 +454,7 @@ class Trainer {
       coding_from_checkpoint_ = true;
     }
     net_->to(device_);
-    const bool channels_last = cfg_.memory_format == "channels-last" || (cfg_.memory_format == "auto" && device_.is_cpu());
-    const auto format = channels_last ? torch::MemoryFormat::ChannelsLast : torch::MemoryFormat::Contiguous;
+    const auto format = memoryFormatFor(cfg_.memory_format, device_);
     net_->setMemoryFormat(format);  // before the optimiser: its moments take the parameters' layout
     ema_.net = Yk6dNet(spec);
     ema_.net->to(device_);
@@ -608,7 +602,7 @@ class Trainer {
                                                            : std::string())).c_str(),
                  cfg_.epochs,
                  static_cast<long long>(ipe_), device_.str().c_str(), at::get_num_threads(),
-                 net_->memoryFormat() == torch::MemoryFormat::ChannelsLast ? "channels-last" : "contiguous",
+                 weightLayout(net_).c_str(),
                  std::getenv("OMP_WAIT_POLICY") ? std::getenv("OMP_WAIT_POLICY") : "default", meta_.run_dir.c_str(), data.c_str(), coding_.depth.d_min,
                  coding_.depth.d_max, validator_->empty() ? "none" : validator_->data().name.c_str());
   }

@@ -98,6 +98,12 @@ class Yk6dNetImpl : public torch::nn::Module {
 };
 TORCH_MODULE(Yk6dNet);
 
+// The layout a memory_format setting asks for on `device`: "auto" (channels-last on the CPU, contiguous on a
+// GPU), "channels-last" or "contiguous" (train's key, bench infer's --memory-format).
+torch::MemoryFormat memoryFormatFor(const std::string& setting, const torch::Device& device);
+// "channels-last" when the network's first spatial convolution weight really is NHWC, else "contiguous".
+std::string weightLayout(Yk6dNet& net);
+
 struct ModelSummary {
   std::int64_t parameters = 0;
   std::int64_t gradients = 0;   // trainable parameters
