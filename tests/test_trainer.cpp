@@ -219,6 +219,33 @@ TEST(Assigner, PositivesAreInsideTheBoxAndTheBestAlignedGetsItsIoU) {
   EXPECT_TRUE(torch::allclose(a.target_boxes[0][anchorAt(3, 3)], gt[0][0]));
 }
 
+TEST(Assigner, PresenceTargetsGiveTheBestAnchorOneAndKeepTheRatios) {
+  const auto anchors = gridAnchors();
+  const auto gt = torch::tensor({2.0f, 2.0f, 6.0f, 6.0f}).view({1, 1, 4});
+  // No anchor predicts the GT exactly: the best, (3, 3), is off by half a cell, so its IoU is below 1.
+  auto pd_boxes = torch::tensor({3.0f, 3.0f, 7.0f, 7.0f}).repeat({1, 100, 1});
+  const auto best_box = torch::tensor({2.5f, 2.0f, 6.0f, 6.0f}), second_box = torch::tensor({2.0f, 2.0f, 5.2f, 6.0f});
+  pd_boxes[0][anchorAt(3, 3)] = best_box;
+  pd_boxes[0][anchorAt(4, 3)] = second_box;
+  const auto scores = torch::full({1, 100, 1}, 0.5f);
+  AssignerOptions o;
+  const auto labels = torch::zeros({1, 1, 1}, torch::kLong);
+  const Assignment iou = taskAlignedAssign(scores, pd_boxes, anchors, labels, gt, torch::ones({1, 1, 1}), o);
+  o.presence_targets = true;
+  const Assignment one = taskAlignedAssign(scores, pd_boxes, anchors, labels, gt, torch::ones({1, 1, 1}), o);
+  const float ciou_best = ciou(best_box, gt[0][0]).item<float>(), ciou_second = ciou(second_box, gt[0][0]).item<float>();
+  ASSERT_GT(ciou_best, ciou_second);
+  ASSERT_LT(ciou_best, 0.95f);
+  // Same positives either way; only the scale of the class targets differs.
+  EXPECT_TRUE(torch::equal(iou.fg_mask, one.fg_mask));
+  EXPECT_NEAR(iou.target_scores[0][anchorAt(3, 3)][0].item<float>(), ciou_best, 1e-4);
+  EXPECT_NEAR(one.target_scores[0][anchorAt(3, 3)][0].item<float>(), 1.0f, 1e-5);
+  // Equal class scores, so the alignment ratio is (CIoU_second / CIoU_best)^6 in both.
+  const float ratio = std::pow(ciou_second / ciou_best, 6.0f);
+  EXPECT_NEAR(one.target_scores[0][anchorAt(4, 3)][0].item<float>(), ratio, 1e-4);
+  EXPECT_NEAR(iou.target_scores[0][anchorAt(4, 3)][0].item<float>(), ratio * ciou_best, 1e-4);
+}
+
 TEST(Assigner, TopKLimitsPositives) {
   const auto anchors = gridAnchors();
   const auto gt = torch::tensor({0.0f, 0.0f, 10.0f, 10.0f}).view({1, 1, 4});
@@ -1240,6 +1267,10 @@ TEST(Network, DepthBranchWidthByKeyAndByHand) {
   EXPECT_TRUE(loadTrainConfig("", {"depth_ch=64"}).ok());
   EXPECT_FALSE(loadTrainConfig("", {"depth_ch=-2"}).ok());
   EXPECT_TRUE(loadTrainConfig("", {"depth_loss=bce"}).ok());
+  EXPECT_TRUE(loadTrainConfig("", {"cls_target=one"}).ok());
+  auto bad_target = loadTrainConfig("", {"cls_target=1"});
+  ASSERT_FALSE(bad_target.ok());
+  EXPECT_NE(bad_target.error().find("cls_target must be iou or one"), std::string::npos) << bad_target.error();
   auto bad = loadTrainConfig("", {"depth_loss=l2"});
   ASSERT_FALSE(bad.ok());
   EXPECT_NE(bad.error().find("depth_loss must be smooth_l1 or bce"), std::string::npos) << bad.error();

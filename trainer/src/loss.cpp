@@ -153,7 +153,8 @@ Assignment taskAlignedAssign(const torch::Tensor& pd_scores, const torch::Tensor
 
   align = align * mask_pos;
   const auto pos_align = std::get<0>(align.max(-1, /*keepdim=*/true));             // (B, M, 1)
-  const auto pos_overlap = std::get<0>((overlaps * mask_pos).max(-1, true));        // (B, M, 1)
+  const auto pos_overlap = o.presence_targets ? torch::ones_like(pos_align)
+                                              : std::get<0>((overlaps * mask_pos).max(-1, true));  // (B, M, 1)
   const auto norm = std::get<0>((align * pos_overlap / (pos_align + o.eps)).max(-2)).unsqueeze(-1);  // (B, A, 1)
   r.target_scores = t_scores * norm;
   r.target_gt_idx = gt_idx;

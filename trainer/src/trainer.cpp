@@ -498,6 +498,7 @@ class Trainer {
     lo_.sym_min = cfg_.sym_min;
     lo_.kp_inside = cfg_.kp_mask == "inside";
     lo_.assigner.topk = cfg_.topk;
+    lo_.assigner.presence_targets = cfg_.cls_target == "one";
     lo_.assigner.alpha = cfg_.tal_alpha;
     lo_.assigner.beta = cfg_.tal_beta;
     bo_.imgsz = cfg_.imgsz;

@@ -1,7 +1,7 @@
 // Task-aligned assignment (TOOD; Ultralytics' TaskAlignedAssigner): which anchors learn which object.
 // For each GT box, the anchors whose centres lie inside it are ranked by  t = score^alpha * IoU^beta  and the
 // top k become positives; an anchor claimed by several GTs goes to the one it overlaps most. Class targets are
-// the alignment t, normalised per GT so that its best anchor gets that anchor's IoU.
+// the alignment t, normalised per GT so that its best anchor gets that anchor's IoU (or 1: presence_targets).
 #pragma once
 
 #include <torch/torch.h>
@@ -12,6 +12,9 @@ struct AssignerOptions {
   int topk = 10;        // positives per GT, at most
   double alpha = 0.5;   // weight of the class score in the alignment
   double beta = 6.0;    // weight of the IoU
+  // false (Ultralytics): each GT's best anchor has its IoU as class target, so the score also grades the box;
+  // true: it has 1, so the score says "the object is here" however well the box fits (cls_target: one).
+  bool presence_targets = false;
   double eps = 1e-9;
 };
 
