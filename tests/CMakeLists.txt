@@ -15,7 +15,7 @@ yk6d_add_test(test_geometry test_geometry.cpp)
 target_link_libraries(test_geometry PRIVATE yk6d_geometry opencv_core opencv_calib3d opencv_imgproc)
 
 yk6d_add_test(test_model test_model.cpp)
-target_link_libraries(test_model PRIVATE yk6d_model nlohmann_json::nlohmann_json)
+target_link_libraries(test_model PRIVATE yk6d_model nlohmann_json::nlohmann_json opencv_core opencv_imgcodecs)
 
 # CLI behaviour: help, `info --json` keys and values, exit code 2 and a one-line error on bad input.
 add_test(NAME cli_help COMMAND yk6d --help)

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
 
 #include <Eigen/Dense>
 #include <array>
@@ -483,6 +484,147 @@ TEST(Formats, GlbUpperCaseExtension) {
   expectLoadedGltfCube(r.value());
 }
 
+// Signed volume of a mesh by the divergence theorem: the solid's volume when every triangle winds outward, its
+// negative when every one winds inward, something between when they disagree.
+double signedVolume(const m::Mesh& mesh) {
+  double v = 0;
+  for (size_t i = 0; i + 2 < mesh.indices.size(); i += 3) {
+    const Eigen::Vector3d a = mesh.positions[mesh.indices[i]].cast<double>(), b = mesh.positions[mesh.indices[i + 1]].cast<double>(),
+                          c = mesh.positions[mesh.indices[i + 2]].cast<double>();
+    v += a.dot(b.cross(c)) / 6.0;
+  }
+  return v;
+}
+
+TEST(Formats, GltfSparseAccessorsAreApplied) {
+  TempDir dir;
+  // Sparse substitution on top of a buffer view: vertex 7 (the hi corner) moves from z 0.3 to z 0.5.
+  std::string buf = cubeBuffer();  // 168 bytes
+  append<std::uint8_t>(buf, 7);
+  buf += std::string(3, '\0');  // values aligned to 4
+  for (float v : {0.1f, 0.2f, 0.5f}) append<float>(buf, v);
+  // A POSITION accessor without a buffer view (zeros by the spec) whose sparse values give all 8 corners.
+  for (int i = 0; i < 8; ++i) append<std::uint16_t>(buf, static_cast<std::uint16_t>(i));
+  for (int i = 0; i < 8; ++i) {
+    const Eigen::Vector3d p = corner({0, 0, 0}, {0.1, 0.2, 0.3}, i);
+    for (int k = 0; k < 3; ++k) append<float>(buf, static_cast<float>(p[k]));
+  }
+  ASSERT_EQ(buf.size(), 168u + 16u + 16u + 96u);
+  auto doc = [&](bool from_zeros) {
+    json j = cubeGltf("data:application/octet-stream;base64," + base64(buf), true);
+    j["buffers"][0]["byteLength"] = buf.size();
+    j["bufferViews"].push_back({{"buffer", 0}, {"byteOffset", 168}, {"byteLength", 4}});
+    j["bufferViews"].push_back({{"buffer", 0}, {"byteOffset", 172}, {"byteLength", 12}});
+    j["bufferViews"].push_back({{"buffer", 0}, {"byteOffset", 184}, {"byteLength", 16}});
+    j["bufferViews"].push_back({{"buffer", 0}, {"byteOffset", 200}, {"byteLength", 96}});
+    json& pos = j["accessors"][0];
+    if (from_zeros) {
+      pos.erase("bufferView");
+      pos["sparse"] = {{"count", 8}, {"indices", {{"bufferView", 4}, {"componentType", 5123}}}, {"values", {{"bufferView", 5}}}};
+    } else {
+      pos["sparse"] = {{"count", 1}, {"indices", {{"bufferView", 2}, {"componentType", 5121}}}, {"values", {{"bufferView", 3}}}};
+      pos["max"] = {0.1, 0.2, 0.5};
+    }
+    return j.dump();
+  };
+  const auto zeros = m::loadModel(dir.write("zeros.gltf", doc(true)));
+  ASSERT_TRUE(zeros.ok()) << zeros.error();
+  expectLoadedGltfCube(zeros.value());
+  const auto moved = m::loadModel(dir.write("moved.gltf", doc(false)));
+  ASSERT_TRUE(moved.ok()) << moved.error();
+  // World box (1, 2, 3)-(1.2, 2.2, 3.5): the child's x scale 2, the parent's translation.
+  EXPECT_LT((moved->box.size() - Eigen::Vector3d(0.2, 0.2, 0.5)).cwiseAbs().maxCoeff(), 1e-6);
+  EXPECT_LT((moved->recentre_offset - Eigen::Vector3d(1.1, 2.1, 3.25)).cwiseAbs().maxCoeff(), 1e-6);
+  // A sparse index past the accessor's count is a clean error, not a write past the vertices.
+  json bad = json::parse(doc(false));
+  buf[168] = 9;
+  bad["buffers"][0]["uri"] = "data:application/octet-stream;base64," + base64(buf);
+  const std::string p = dir.write("badsparse.gltf", bad.dump());
+  expectCleanError(loadNoThrow(p), p);
+}
+
+TEST(Formats, GltfTriangleStripsAndFansWindLikeTheTriangleList) {
+  TempDir dir;
+  // The cube's six faces, each quad (a, b, c, d) as one primitive: the list (a b c, a c d), a fan (a b c d) and a
+  // strip (b c a d), which the spec's winding rule turns into (b c a) and (c d a).
+  std::string buf = cubeBuffer().substr(0, 96);
+  for (const auto& q : kQuads)
+    for (int idx : {q[0], q[1], q[2], q[3]}) append<std::uint16_t>(buf, static_cast<std::uint16_t>(idx));  // fans
+  for (const auto& q : kQuads)
+    for (int idx : {q[1], q[2], q[0], q[3]}) append<std::uint16_t>(buf, static_cast<std::uint16_t>(idx));  // strips
+  auto doc = [&](int mode) {
+    json j = cubeGltf("data:application/octet-stream;base64," + base64(cubeBuffer() + buf.substr(96)), true);
+    j["buffers"][0]["byteLength"] = 168 + 96;
+    json prims = json::array();
+    for (int f = 0; f < 6; ++f) {
+      j["bufferViews"].push_back({{"buffer", 0}, {"byteOffset", 168 + (mode == 5 ? 48 : 0) + f * 8}, {"byteLength", 8}});
+      j["accessors"].push_back({{"bufferView", j["bufferViews"].size() - 1}, {"componentType", 5123}, {"count", 4}, {"type", "SCALAR"}});
+      prims.push_back({{"attributes", {{"POSITION", 0}}}, {"indices", j["accessors"].size() - 1}, {"mode", mode}});
+    }
+    j["meshes"][0]["primitives"] = prims;
+    return j.dump();
+  };
+  const auto list = m::loadModel(dir.write("list.gltf", cubeGltf("data:application/octet-stream;base64," + base64(cubeBuffer()), true).dump()));
+  ASSERT_TRUE(list.ok()) << list.error();
+  const double volume = signedVolume(list->mesh);
+  ASSERT_NEAR(std::abs(volume), 0.2 * 0.2 * 0.3, 1e-6);  // consistently wound
+  for (int mode : {5, 6}) {
+    SCOPED_TRACE(mode == 5 ? "strip" : "fan");
+    const auto r = m::loadModel(dir.write("mode.gltf", doc(mode)));
+    ASSERT_TRUE(r.ok()) << r.error();
+    expectLoadedGltfCube(r.value());
+    EXPECT_NEAR(signedVolume(r->mesh), volume, 1e-6);  // same winding as the list, face for face
+  }
+}
+
+TEST(Formats, GltfTexturesSixteenBitGreyAndSpecularGlossiness) {
+  TempDir dir;
+  // Two UV sets: the material's texture names set 1, whose UVs are all (0.25, 0.75); set 0 is all zeros.
+  std::string buf = cubeBuffer();
+  for (int i = 0; i < 8; ++i) append<float>(buf, 0.0f), append<float>(buf, 0.0f);
+  for (int i = 0; i < 8; ++i) append<float>(buf, 0.25f), append<float>(buf, 0.75f);
+  auto png = [](const cv::Mat& img) {
+    std::vector<uchar> bytes;
+    cv::imencode(".png", img, bytes);
+    return "data:image/png;base64," + base64(std::string(bytes.begin(), bytes.end()));
+  };
+  cv::Mat rgb16(1, 2, CV_16UC3), grey(1, 2, CV_8UC1);
+  rgb16.at<cv::Vec<std::uint16_t, 3>>(0, 0) = {0x1234, 0x5678, 0x9abc};  // B, G, R as OpenCV orders them
+  rgb16.at<cv::Vec<std::uint16_t, 3>>(0, 1) = {0xffff, 0x00ff, 0x0100};
+  grey.at<uchar>(0, 0) = 17;
+  grey.at<uchar>(0, 1) = 200;
+  json j = cubeGltf("data:application/octet-stream;base64," + base64(buf), true);
+  j["buffers"][0]["byteLength"] = buf.size();
+  j["bufferViews"].push_back({{"buffer", 0}, {"byteOffset", 168}, {"byteLength", 64}});
+  j["bufferViews"].push_back({{"buffer", 0}, {"byteOffset", 232}, {"byteLength", 64}});
+  j["accessors"].push_back({{"bufferView", 2}, {"componentType", 5126}, {"count", 8}, {"type", "VEC2"}});
+  j["accessors"].push_back({{"bufferView", 3}, {"componentType", 5126}, {"count", 8}, {"type", "VEC2"}});
+  j["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_0"] = 2;
+  j["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_1"] = 3;
+  j["meshes"][0]["primitives"][0]["material"] = 0;
+  j["images"] = json::array({{{"uri", png(rgb16)}}, {{"uri", png(grey)}}});
+  j["textures"] = json::array({{{"source", 0}}, {{"source", 1}}});
+  json metal_rough, spec_gloss;
+  metal_rough["pbrMetallicRoughness"]["baseColorTexture"] = {{"index", 0}, {"texCoord", 1}};
+  spec_gloss["extensions"]["KHR_materials_pbrSpecularGlossiness"]["diffuseFactor"] = {0.5, 0.25, 0.125, 1.0};
+  spec_gloss["extensions"]["KHR_materials_pbrSpecularGlossiness"]["diffuseTexture"]["index"] = 1;
+  j["materials"] = json::array({metal_rough, spec_gloss});
+  j["extensionsUsed"] = {"KHR_materials_pbrSpecularGlossiness"};
+  const auto r = m::loadModel(dir.write("tex.gltf", j.dump()));
+  ASSERT_TRUE(r.ok()) << r.error();
+  ASSERT_EQ(r->mesh.textures.size(), 2u);
+  // 16 bits per channel keep their high byte, in R, G, B order.
+  EXPECT_EQ(r->mesh.textures[0].rgba, (std::vector<std::uint8_t>{0x9a, 0x56, 0x12, 255, 0x01, 0x00, 0xff, 255}));
+  ASSERT_FALSE(r->mesh.uvs.empty());
+  for (const auto& uv : r->mesh.uvs) EXPECT_EQ(uv, Eigen::Vector2f(0.25f, 0.75f));  // TEXCOORD_1, as the material says
+  // Grey fills R, G and B; the specular-glossiness material takes its diffuse colour and texture.
+  EXPECT_EQ(r->mesh.textures[1].rgba, (std::vector<std::uint8_t>{17, 17, 17, 255, 200, 200, 200, 255}));
+  ASSERT_EQ(r->mesh.materials.size(), 2u);
+  EXPECT_EQ(r->mesh.materials[0].texture, 0);
+  EXPECT_EQ(r->mesh.materials[1].texture, 1);
+  EXPECT_LT((r->mesh.materials[1].diffuse - Eigen::Vector3f(0.5f, 0.25f, 0.125f)).norm(), 1e-6);
+}
+
 TEST(Formats, GltfUnitOverride) {
   TempDir dir;
   const std::string p = dir.write(
@@ -850,6 +992,18 @@ TEST(BadFiles, GltfStructuralErrors) {
     j["nodes"][1]["children"] = {1};
     const std::string p = dir.write("cycle.gltf", j.dump());
     expectCleanError(loadNoThrow(p), p);
+  }
+  {  // compressed geometry that nothing here decodes: the error names the extension
+    SCOPED_TRACE("KHR_draco_mesh_compression required");
+    json j = cubeGltf(uri, true);
+    j["extensionsUsed"] = {"KHR_draco_mesh_compression"};
+    j["extensionsRequired"] = {"KHR_draco_mesh_compression"};
+    const std::string p = dir.write("draco.gltf", j.dump());
+    const auto r = loadNoThrow(p);
+    expectCleanError(r, p);
+    if (!r.ok()) {
+      EXPECT_NE(r.error().find("KHR_draco_mesh_compression"), std::string::npos) << r.error();
+    }
   }
   {  // buffer file that is not there
     SCOPED_TRACE("buffer file that is not there");

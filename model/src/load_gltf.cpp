@@ -5,6 +5,9 @@
 #include <algorithm>
 #include <cctype>
 #include <functional>
+#include <optional>
+#include <type_traits>
+#include <vector>
 
 #include "loaders.hpp"
 
@@ -12,52 +15,87 @@ namespace yk6d::model::detail {
 
 namespace {
 
-// Index i of an index accessor, read as an integer (a float would lose indices above 2^24).
-std::uint32_t readIndex(const tinygltf::Model& g, const tinygltf::Accessor& acc, size_t i) {
-  const tinygltf::BufferView& view = g.bufferViews[acc.bufferView];
-  const int size = tinygltf::GetComponentSizeInBytes(acc.componentType);
-  const size_t stride = view.byteStride ? view.byteStride : static_cast<size_t>(size);
-  const unsigned char* p = g.buffers[view.buffer].data.data() + view.byteOffset + acc.byteOffset + i * stride;
-  switch (acc.componentType) {
+// One element component of type `type` at p, as float (normalised integers mapped as the spec says).
+float decodeComponent(const unsigned char* p, int type, bool normalized) {
+  switch (type) {
+    case TINYGLTF_COMPONENT_TYPE_FLOAT: { float v; std::memcpy(&v, p, 4); return v; }
+    case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE: return normalized ? *p / 255.0f : *p;
+    case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: {
+      std::uint16_t v; std::memcpy(&v, p, 2); return normalized ? v / 65535.0f : v;
+    }
+    case TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT: { std::uint32_t v; std::memcpy(&v, p, 4); return static_cast<float>(v); }
+    case TINYGLTF_COMPONENT_TYPE_BYTE: { std::int8_t v; std::memcpy(&v, p, 1); return normalized ? std::max(v / 127.0f, -1.0f) : v; }
+    case TINYGLTF_COMPONENT_TYPE_SHORT: { std::int16_t v; std::memcpy(&v, p, 2); return normalized ? std::max(v / 32767.0f, -1.0f) : v; }
+    default: return 0.0f;
+  }
+}
+
+// Index-typed value at p (a float would lose indices above 2^24).
+std::uint32_t decodeIndex(const unsigned char* p, int type) {
+  switch (type) {
     case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE: return *p;
     case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: { std::uint16_t v; std::memcpy(&v, p, 2); return v; }
     default: { std::uint32_t v; std::memcpy(&v, p, 4); return v; }
   }
 }
 
-// Reads accessor element i, component c as float (handles strides, normalised integers).
-float readComponent(const tinygltf::Model& g, const tinygltf::Accessor& acc, size_t i, int c) {
-  const tinygltf::BufferView& view = g.bufferViews[acc.bufferView];
-  const tinygltf::Buffer& buf = g.buffers[view.buffer];
-  const int comp_size = tinygltf::GetComponentSizeInBytes(acc.componentType);
-  const int n_comp = tinygltf::GetNumComponentsInType(acc.type);
-  const size_t stride = view.byteStride ? view.byteStride : static_cast<size_t>(comp_size * n_comp);
-  const unsigned char* p = buf.data.data() + view.byteOffset + acc.byteOffset + i * stride + c * comp_size;
-  switch (acc.componentType) {
-    case TINYGLTF_COMPONENT_TYPE_FLOAT: { float v; std::memcpy(&v, p, 4); return v; }
-    case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE: return acc.normalized ? *p / 255.0f : *p;
-    case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: {
-      std::uint16_t v; std::memcpy(&v, p, 2); return acc.normalized ? v / 65535.0f : v;
-    }
-    case TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT: { std::uint32_t v; std::memcpy(&v, p, 4); return static_cast<float>(v); }
-    case TINYGLTF_COMPONENT_TYPE_BYTE: { std::int8_t v; std::memcpy(&v, p, 1); return acc.normalized ? std::max(v / 127.0f, -1.0f) : v; }
-    case TINYGLTF_COMPONENT_TYPE_SHORT: { std::int16_t v; std::memcpy(&v, p, 2); return acc.normalized ? std::max(v / 32767.0f, -1.0f) : v; }
-    default: return 0.0f;
-  }
+// Start of `count` elements of `elem` bytes with stride `stride` at (view, offset), or nullptr if they do not fit.
+const unsigned char* viewSpan(const tinygltf::Model& g, int view_idx, size_t offset, size_t count, size_t elem, size_t stride) {
+  if (view_idx < 0 || view_idx >= static_cast<int>(g.bufferViews.size())) return nullptr;
+  const auto& view = g.bufferViews[view_idx];
+  if (view.buffer < 0 || view.buffer >= static_cast<int>(g.buffers.size())) return nullptr;
+  const size_t end = view.byteOffset + offset + (count ? (count - 1) * stride + elem : 0);
+  if (end > g.buffers[view.buffer].data.size() || (view.byteLength && offset + (count ? (count - 1) * stride + elem : 0) > view.byteLength))
+    return nullptr;
+  return g.buffers[view.buffer].data.data() + view.byteOffset + offset;
 }
 
-bool accessorValid(const tinygltf::Model& g, int idx) {
-  if (idx < 0 || idx >= static_cast<int>(g.accessors.size())) return false;
+// Accessor `idx` as count x components floats, or as count indices: its buffer view (zeros when it has none, as
+// the spec says) with its sparse substitutions applied (morph-target and CAD exporters write those). nullopt
+// when it is missing or reaches past its buffer.
+template <typename T>
+std::optional<std::vector<T>> readAccessor(const tinygltf::Model& g, int idx) {
+  if (idx < 0 || idx >= static_cast<int>(g.accessors.size())) return std::nullopt;
   const auto& acc = g.accessors[idx];
-  if (acc.bufferView < 0 || acc.bufferView >= static_cast<int>(g.bufferViews.size())) return false;
-  const auto& view = g.bufferViews[acc.bufferView];
-  if (view.buffer < 0 || view.buffer >= static_cast<int>(g.buffers.size())) return false;
-  const size_t comp = tinygltf::GetComponentSizeInBytes(acc.componentType) *
-                      static_cast<size_t>(tinygltf::GetNumComponentsInType(acc.type));
-  const size_t stride = view.byteStride ? view.byteStride : comp;
-  const size_t end = view.byteOffset + acc.byteOffset + (acc.count ? (acc.count - 1) * stride + comp : 0);
-  return end <= g.buffers[view.buffer].data.size();
+  const int comp_size = tinygltf::GetComponentSizeInBytes(acc.componentType);
+  const int n_comp = tinygltf::GetNumComponentsInType(acc.type);
+  if (comp_size <= 0 || n_comp <= 0) return std::nullopt;
+  const size_t elem = static_cast<size_t>(comp_size) * n_comp;
+  auto decode = [&](const unsigned char* p, T* out) {
+    for (int c = 0; c < n_comp; ++c) {
+      if constexpr (std::is_same_v<T, float>)
+        out[c] = decodeComponent(p + c * comp_size, acc.componentType, acc.normalized);
+      else
+        out[c] = decodeIndex(p + c * comp_size, acc.componentType);
+    }
+  };
+  std::vector<T> out(acc.count * n_comp, T(0));
+  if (acc.bufferView >= 0) {
+    const auto& view = acc.bufferView < static_cast<int>(g.bufferViews.size()) ? g.bufferViews[acc.bufferView] : tinygltf::BufferView{};
+    const size_t stride = view.byteStride ? view.byteStride : elem;
+    const unsigned char* base = viewSpan(g, acc.bufferView, acc.byteOffset, acc.count, elem, stride);
+    if (!base) return std::nullopt;
+    for (size_t i = 0; i < acc.count; ++i) decode(base + i * stride, &out[i * n_comp]);
+  }
+  if (acc.sparse.isSparse && acc.sparse.count > 0) {
+    const auto n = static_cast<size_t>(acc.sparse.count);
+    const int isize = tinygltf::GetComponentSizeInBytes(acc.sparse.indices.componentType);
+    if (isize <= 0) return std::nullopt;
+    const unsigned char* ip = viewSpan(g, acc.sparse.indices.bufferView, acc.sparse.indices.byteOffset, n, isize, isize);
+    const unsigned char* vp = viewSpan(g, acc.sparse.values.bufferView, acc.sparse.values.byteOffset, n, elem, elem);
+    if (!ip || !vp) return std::nullopt;
+    for (size_t k = 0; k < n; ++k) {
+      const std::uint32_t at = decodeIndex(ip + k * isize, acc.sparse.indices.componentType);
+      if (at >= acc.count) return std::nullopt;
+      decode(vp + k * elem, &out[at * n_comp]);
+    }
+  }
+  return out;
 }
+
+// Extensions without which a file's geometry or textures cannot be read; tinygltf (and we) decode none of them.
+const char* const kUndecodedExtensions[] = {"KHR_draco_mesh_compression", "EXT_meshopt_compression",
+                                            "KHR_texture_basisu", "EXT_texture_webp"};
 
 Eigen::Matrix4d nodeMatrix(const tinygltf::Node& n) {
   Eigen::Matrix4d M = Eigen::Matrix4d::Identity();
@@ -91,6 +129,12 @@ Result<Model> loadGltf(const std::string& path, const LoadOptions& opts, FileMet
   }
   if (!meta.unit) meta.unit = Unit::Metre;  // glTF 2.0 specifies metres
 
+  for (const auto& e : g.extensionsRequired)
+    for (const char* undecoded : kUndecodedExtensions)
+      if (e == undecoded)
+        return makeError(path, "needs glTF extension " + e + ", which yk6d cannot decode (re-export it without compression, "
+                               "with PNG or JPEG textures)");
+
   Model m;
   Mesh& mesh = m.mesh;
   for (size_t ti = 0; ti < g.textures.size(); ++ti) {
@@ -98,34 +142,66 @@ Result<Model> loadGltf(const std::string& path, const LoadOptions& opts, FileMet
     const int src = g.textures[ti].source;
     if (opts.load_textures && src >= 0 && src < static_cast<int>(g.images.size())) {
       const tinygltf::Image& img = g.images[src];
-      if (img.image.empty() || img.width <= 0 || img.component < 3)
+      const size_t px = img.width > 0 && img.height > 0 ? static_cast<size_t>(img.width) * img.height : 0;
+      const int bytes = img.bits == 16 ? 2 : 1;
+      if (!px || img.component < 1 || img.component > 4 || (img.bits != 8 && img.bits != 16) ||
+          img.image.size() < px * img.component * bytes)
         return makeError(path, "texture image " + std::to_string(src) + " cannot be decoded");
       t.width = img.width;
       t.height = img.height;
       t.source = img.uri.empty() ? path + " <embedded " + std::to_string(src) + ">" : img.uri;
-      t.rgba.resize(static_cast<size_t>(img.width) * img.height * 4);
-      for (size_t p = 0; p < static_cast<size_t>(img.width) * img.height; ++p)
-        for (int c = 0; c < 4; ++c)
-          t.rgba[p * 4 + c] = c < img.component ? img.image[p * img.component + c] : 255;
+      t.rgba.resize(px * 4);
+      // 8 bits per channel: 16-bit PNGs keep their high byte. Grey (and grey + alpha) fills R, G and B.
+      auto channel = [&](size_t p, int c) -> std::uint8_t {
+        const size_t at = (p * img.component + c) * bytes;
+        if (bytes == 1) return img.image[at];
+        std::uint16_t v;
+        std::memcpy(&v, &img.image[at], 2);
+        return static_cast<std::uint8_t>(v >> 8);
+      };
+      const bool grey = img.component <= 2;
+      for (size_t p = 0; p < px; ++p) {
+        for (int c = 0; c < 3; ++c) t.rgba[p * 4 + c] = channel(p, grey ? 0 : c);
+        const int alpha = grey ? 1 : 3;
+        t.rgba[p * 4 + 3] = img.component > alpha ? channel(p, alpha) : 255;
+      }
     }
     mesh.textures.push_back(std::move(t));
   }
+  std::vector<int> uv_sets;  // per material: the TEXCOORD_n its colour texture reads
   for (const auto& gm : g.materials) {
     Material mat;
     mat.name = gm.name;
     const auto& pbr = gm.pbrMetallicRoughness;
-    if (pbr.baseColorFactor.size() == 4) {
-      mat.diffuse = Eigen::Vector3f(pbr.baseColorFactor[0], pbr.baseColorFactor[1], pbr.baseColorFactor[2]);
-      mat.opacity = static_cast<float>(pbr.baseColorFactor[3]);
+    std::vector<double> colour = pbr.baseColorFactor;
+    int ti = pbr.baseColorTexture.index, uv_set = pbr.baseColorTexture.texCoord;
+    double rough = pbr.roughnessFactor;
+    // Older exporters (Sketchfab, Blender < 2.8 add-ons) write the specular-glossiness model instead.
+    auto sg = gm.extensions.find("KHR_materials_pbrSpecularGlossiness");
+    if (sg != gm.extensions.end() && sg->second.IsObject()) {
+      const tinygltf::Value& v = sg->second;
+      if (v.Has("diffuseFactor") && v.Get("diffuseFactor").IsArray() && v.Get("diffuseFactor").ArrayLen() == 4) {
+        colour.assign(4, 1.0);
+        for (int c = 0; c < 4; ++c) colour[c] = v.Get("diffuseFactor").Get(c).GetNumberAsDouble();
+      }
+      if (v.Has("diffuseTexture") && v.Get("diffuseTexture").Has("index")) {
+        ti = v.Get("diffuseTexture").Get("index").GetNumberAsInt();
+        uv_set = v.Get("diffuseTexture").Has("texCoord") ? v.Get("diffuseTexture").Get("texCoord").GetNumberAsInt() : 0;
+      }
+      if (v.Has("glossinessFactor")) rough = 1.0 - v.Get("glossinessFactor").GetNumberAsDouble();
+    }
+    if (colour.size() == 4) {
+      mat.diffuse = Eigen::Vector3f(colour[0], colour[1], colour[2]);
+      mat.opacity = static_cast<float>(colour[3]);
     }
     if (gm.alphaMode == "OPAQUE") mat.opacity = 1.0f;
     // Rough PBR -> Phong: shinier and more specular as roughness falls.
-    const float rough = static_cast<float>(pbr.roughnessFactor);
-    mat.shininess = 2.0f + 126.0f * (1.0f - rough) * (1.0f - rough);
-    mat.specular = Eigen::Vector3f::Constant(0.04f + 0.5f * (1.0f - rough));
-    const int ti = pbr.baseColorTexture.index;
+    const float r = static_cast<float>(std::clamp(rough, 0.0, 1.0));
+    mat.shininess = 2.0f + 126.0f * (1.0f - r) * (1.0f - r);
+    mat.specular = Eigen::Vector3f::Constant(0.04f + 0.5f * (1.0f - r));
     if (ti >= 0 && ti < static_cast<int>(mesh.textures.size()) && !mesh.textures[ti].rgba.empty()) mat.texture = ti;
     mesh.materials.push_back(mat);
+    uv_sets.push_back(std::max(uv_set, 0));
   }
   const int default_material = static_cast<int>(mesh.materials.size());
   bool need_default = false;
@@ -139,33 +215,44 @@ Result<Model> loadGltf(const std::string& path, const LoadOptions& opts, FileMet
     const Eigen::Matrix3d N = M.topLeftCorner<3, 3>().inverse().transpose();
     if (node.mesh >= 0 && node.mesh < static_cast<int>(g.meshes.size())) {
       for (const auto& prim : g.meshes[node.mesh].primitives) {
-        if (prim.mode != TINYGLTF_MODE_TRIANGLES && prim.mode != -1) continue;  // lines, points, strips skipped
+        const int mode = prim.mode == -1 ? TINYGLTF_MODE_TRIANGLES : prim.mode;
+        if (mode != TINYGLTF_MODE_TRIANGLES && mode != TINYGLTF_MODE_TRIANGLE_STRIP && mode != TINYGLTF_MODE_TRIANGLE_FAN)
+          continue;  // points and lines have no surface
         auto pos_it = prim.attributes.find("POSITION");
-        if (pos_it == prim.attributes.end() || !accessorValid(g, pos_it->second))
-          return makeError(path, "primitive without valid POSITION data");
-        const auto& pos = g.accessors[pos_it->second];
-        auto attr = [&](const char* name) -> const tinygltf::Accessor* {
+        if (pos_it == prim.attributes.end()) return makeError(path, "primitive without POSITION data");
+        const size_t pos_count = pos_it->second >= 0 && pos_it->second < static_cast<int>(g.accessors.size())
+                                     ? g.accessors[pos_it->second].count : 0;
+        // Attributes with as many elements as POSITION, each as floats; UVs from the set the material names.
+        auto attr = [&](const std::string& name, int min_comp, int max_comp) -> std::optional<std::vector<float>> {
           auto it = prim.attributes.find(name);
-          if (it == prim.attributes.end() || !accessorValid(g, it->second)) return nullptr;
-          const auto* a = &g.accessors[it->second];
-          return a->count == pos.count ? a : nullptr;
+          if (it == prim.attributes.end()) return std::nullopt;
+          auto v = readAccessor<float>(g, it->second);
+          if (!v) return std::nullopt;
+          const int nc = tinygltf::GetNumComponentsInType(g.accessors[it->second].type);
+          if (nc < min_comp || nc > max_comp || v->size() != pos_count * static_cast<size_t>(nc)) return std::nullopt;
+          return v;
         };
-        const auto* nrm = attr("NORMAL");
-        const auto* uv = attr("TEXCOORD_0");
-        const auto* col = attr("COLOR_0");
+        const auto pos = attr("POSITION", 3, 3);
+        if (!pos)
+          return makeError(path, "primitive without valid POSITION data (an accessor missing or past its buffer's end)");
+        const auto nrm = attr("NORMAL", 3, 3);
+        const bool has_material = prim.material >= 0 && prim.material < default_material;
+        const int uv_set = has_material ? uv_sets[prim.material] : 0;
+        const auto uv = attr("TEXCOORD_" + std::to_string(uv_set), 2, 2);
+        const auto col = attr("COLOR_0", 3, 4);
+        const int col_nc = col ? static_cast<int>(col->size() / std::max<size_t>(pos_count, 1)) : 0;
         const auto base = static_cast<std::uint32_t>(mesh.positions.size());
-        for (size_t v = 0; v < pos.count; ++v) {
-          const Eigen::Vector4d p(readComponent(g, pos, v, 0), readComponent(g, pos, v, 1), readComponent(g, pos, v, 2), 1.0);
-          mesh.positions.push_back((M * p).head<3>().cast<float>());
+        for (size_t v = 0; v < pos_count; ++v) {
+          const float* p = &(*pos)[v * 3];
+          mesh.positions.push_back((M * Eigen::Vector4d(p[0], p[1], p[2], 1.0)).head<3>().cast<float>());
           if (nrm) {
-            Eigen::Vector3d n(readComponent(g, *nrm, v, 0), readComponent(g, *nrm, v, 1), readComponent(g, *nrm, v, 2));
-            mesh.normals.push_back((N * n).normalized().cast<float>());
+            const float* n = &(*nrm)[v * 3];
+            mesh.normals.push_back((N * Eigen::Vector3d(n[0], n[1], n[2])).normalized().cast<float>());
           }
-          mesh.uvs.push_back(uv ? Eigen::Vector2f(readComponent(g, *uv, v, 0), readComponent(g, *uv, v, 1)) : Eigen::Vector2f::Zero());
+          mesh.uvs.push_back(uv ? Eigen::Vector2f((*uv)[v * 2], (*uv)[v * 2 + 1]) : Eigen::Vector2f::Zero());
           if (col) {
-            const int nc = tinygltf::GetNumComponentsInType(col->type);
-            mesh.colors.emplace_back(readComponent(g, *col, v, 0), readComponent(g, *col, v, 1), readComponent(g, *col, v, 2),
-                                     nc == 4 ? readComponent(g, *col, v, 3) : 1.0f);
+            const float* c = &(*col)[v * col_nc];
+            mesh.colors.emplace_back(c[0], c[1], c[2], col_nc == 4 ? c[3] : 1.0f);
             m.vertex_colors = true;
           } else {
             mesh.colors.emplace_back(1, 1, 1, 1);
@@ -174,25 +261,36 @@ Result<Model> loadGltf(const std::string& path, const LoadOptions& opts, FileMet
         if (!nrm) mesh.normals.resize(mesh.positions.size(), Eigen::Vector3f::Zero());
         SubMesh sm;
         sm.first_index = static_cast<std::uint32_t>(mesh.indices.size());
-        if (prim.material >= 0 && prim.material < default_material) {
+        if (has_material) {
           sm.material = prim.material;
         } else {
           sm.material = default_material;
           need_default = true;
         }
+        std::vector<std::uint32_t> order;  // the vertices in drawing order
         if (prim.indices >= 0) {
-          if (!accessorValid(g, prim.indices)) return makeError(path, "invalid index accessor");
-          const auto& ia = g.accessors[prim.indices];
-          for (size_t k = 0; k < ia.count; ++k) {
-            const std::uint32_t idx = readIndex(g, ia, k);
+          auto idx = readAccessor<std::uint32_t>(g, prim.indices);
+          if (!idx) return makeError(path, "invalid index accessor");
+          for (const std::uint32_t i : *idx)
             // Checked here, before normals are computed from them (ASan found the read past the vertices).
-            if (idx >= pos.count)
-              return makeError(path, "index " + std::to_string(idx) + " beyond its primitive's " + std::to_string(pos.count) +
+            if (i >= pos_count)
+              return makeError(path, "index " + std::to_string(i) + " beyond its primitive's " + std::to_string(pos_count) +
                                          " vertices");
-            mesh.indices.push_back(base + idx);
-          }
+          order = std::move(*idx);
         } else {
-          for (size_t k = 0; k < pos.count; ++k) mesh.indices.push_back(base + static_cast<std::uint32_t>(k));
+          order.resize(pos_count);
+          for (size_t k = 0; k < pos_count; ++k) order[k] = static_cast<std::uint32_t>(k);
+        }
+        if (mode == TINYGLTF_MODE_TRIANGLES) {
+          for (const std::uint32_t i : order) mesh.indices.push_back(base + i);
+        } else {
+          // glTF 2.0, 3.7.2.1: strip triangle i is (v_i, v_i+(1+i%2), v_i+(2-i%2)); fan triangle i is (v_0, v_i+1, v_i+2).
+          for (size_t i = 0; i + 2 < order.size(); ++i) {
+            const bool fan = mode == TINYGLTF_MODE_TRIANGLE_FAN;
+            const std::uint32_t tri[3] = {fan ? order[0] : order[i], order[fan ? i + 1 : i + 1 + i % 2],
+                                          order[fan ? i + 2 : i + 2 - i % 2]};
+            for (const std::uint32_t v : tri) mesh.indices.push_back(base + v);
+          }
         }
         mesh.indices.resize(sm.first_index + (mesh.indices.size() - sm.first_index) / 3 * 3);
         sm.index_count = static_cast<std::uint32_t>(mesh.indices.size()) - sm.first_index;
