@@ -617,6 +617,13 @@ TEST(Formats, GltfTexturesSixteenBitGreyAndSpecularGlossiness) {
   EXPECT_EQ(r->mesh.textures[0].rgba, (std::vector<std::uint8_t>{0x9a, 0x56, 0x12, 255, 0x01, 0x00, 0xff, 255}));
   ASSERT_FALSE(r->mesh.uvs.empty());
   for (const auto& uv : r->mesh.uvs) EXPECT_EQ(uv, Eigen::Vector2f(0.25f, 0.75f));  // TEXCOORD_1, as the material says
+  // KHR_texture_transform: scale (2, 4), a quarter turn, then offset (0.1, 0.2). By hand, for (0.25, 0.75):
+  // S -> (0.5, 3); R(pi/2) = [[0, 1], [-1, 0]] -> (3, -0.5); + offset -> (3.1, -0.3).
+  j["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"]["extensions"]["KHR_texture_transform"] = {
+      {"offset", {0.1, 0.2}}, {"rotation", M_PI / 2}, {"scale", {2.0, 4.0}}};
+  const auto tr = m::loadModel(dir.write("transform.gltf", j.dump()));
+  ASSERT_TRUE(tr.ok()) << tr.error();
+  for (const auto& uv : tr->mesh.uvs) EXPECT_LT((uv - Eigen::Vector2f(3.1f, -0.3f)).norm(), 1e-5) << uv.transpose();
   // Grey fills R, G and B; the specular-glossiness material takes its diffuse colour and texture.
   EXPECT_EQ(r->mesh.textures[1].rgba, (std::vector<std::uint8_t>{17, 17, 17, 255, 200, 200, 200, 255}));
   ASSERT_EQ(r->mesh.materials.size(), 2u);

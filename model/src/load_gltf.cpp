@@ -168,7 +168,8 @@ Result<Model> loadGltf(const std::string& path, const LoadOptions& opts, FileMet
     }
     mesh.textures.push_back(std::move(t));
   }
-  std::vector<int> uv_sets;  // per material: the TEXCOORD_n its colour texture reads
+  std::vector<int> uv_sets;              // per material: the TEXCOORD_n its colour texture reads
+  std::vector<Eigen::Matrix3f> uv_maps;  // and the KHR_texture_transform applied to it (identity without one)
   for (const auto& gm : g.materials) {
     Material mat;
     mat.name = gm.name;
@@ -200,8 +201,31 @@ Result<Model> loadGltf(const std::string& path, const LoadOptions& opts, FileMet
     mat.shininess = 2.0f + 126.0f * (1.0f - r) * (1.0f - r);
     mat.specular = Eigen::Vector3f::Constant(0.04f + 0.5f * (1.0f - r));
     if (ti >= 0 && ti < static_cast<int>(mesh.textures.size()) && !mesh.textures[ti].rgba.empty()) mat.texture = ti;
+    // KHR_texture_transform on the colour texture: uv' = T(offset) R(rotation) S(scale) uv. R = [[c, s], [-s, c]]:
+    // counter-clockwise in glTF's v-down UV space, as the sample model and the viewers have it (the spec's GLSL
+    // listing has the transpose, KhronosGroup/glTF#1563).
+    Eigen::Matrix3f uv_map = Eigen::Matrix3f::Identity();
+    auto tt = pbr.baseColorTexture.extensions.find("KHR_texture_transform");
+    if (tt != pbr.baseColorTexture.extensions.end() && tt->second.IsObject()) {
+      const tinygltf::Value& v = tt->second;
+      auto vec2 = [&](const char* key, float dflt) {
+        Eigen::Vector2f out(dflt, dflt);
+        if (v.Has(key) && v.Get(key).IsArray() && v.Get(key).ArrayLen() == 2)
+          out = Eigen::Vector2f(v.Get(key).Get(0).GetNumberAsDouble(), v.Get(key).Get(1).GetNumberAsDouble());
+        return out;
+      };
+      const Eigen::Vector2f offset = vec2("offset", 0.0f), scale = vec2("scale", 1.0f);
+      const float rot = v.Has("rotation") ? static_cast<float>(v.Get("rotation").GetNumberAsDouble()) : 0.0f;
+      Eigen::Matrix3f T = Eigen::Matrix3f::Identity(), R = T, S = T;
+      T.block<2, 1>(0, 2) = offset;
+      R.topLeftCorner<2, 2>() << std::cos(rot), std::sin(rot), -std::sin(rot), std::cos(rot);
+      S.diagonal().head<2>() = scale;
+      uv_map = T * R * S;
+      if (v.Has("texCoord")) uv_set = v.Get("texCoord").GetNumberAsInt();
+    }
     mesh.materials.push_back(mat);
     uv_sets.push_back(std::max(uv_set, 0));
+    uv_maps.push_back(uv_map);
   }
   const int default_material = static_cast<int>(mesh.materials.size());
   bool need_default = false;
@@ -239,6 +263,7 @@ Result<Model> loadGltf(const std::string& path, const LoadOptions& opts, FileMet
         const bool has_material = prim.material >= 0 && prim.material < default_material;
         const int uv_set = has_material ? uv_sets[prim.material] : 0;
         const auto uv = attr("TEXCOORD_" + std::to_string(uv_set), 2, 2);
+        const Eigen::Matrix3f uv_map = has_material ? uv_maps[prim.material] : Eigen::Matrix3f::Identity();
         const auto col = attr("COLOR_0", 3, 4);
         const int col_nc = col ? static_cast<int>(col->size() / std::max<size_t>(pos_count, 1)) : 0;
         const auto base = static_cast<std::uint32_t>(mesh.positions.size());
@@ -249,7 +274,8 @@ Result<Model> loadGltf(const std::string& path, const LoadOptions& opts, FileMet
             const float* n = &(*nrm)[v * 3];
             mesh.normals.push_back((N * Eigen::Vector3d(n[0], n[1], n[2])).normalized().cast<float>());
           }
-          mesh.uvs.push_back(uv ? Eigen::Vector2f((*uv)[v * 2], (*uv)[v * 2 + 1]) : Eigen::Vector2f::Zero());
+          mesh.uvs.push_back(uv ? (uv_map * Eigen::Vector3f((*uv)[v * 2], (*uv)[v * 2 + 1], 1.0f)).head<2>().eval()
+                                : Eigen::Vector2f::Zero());
           if (col) {
             const float* c = &(*col)[v * col_nc];
             mesh.colors.emplace_back(c[0], c[1], c[2], col_nc == 4 ? c[3] : 1.0f);
