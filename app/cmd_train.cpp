@@ -57,7 +57,7 @@ void printNetworkInfo(const std::string& cfg, int imgsz, int nc, bool json) {
 
 std::string predictToCsv(const std::string& weights, const std::string& data, const std::string& split, const std::string& model_cfg,
                          double conf, int imgsz, const std::string& out_dir, int overlays, const std::vector<std::pair<int, int>>& images,
-                         std::vector<int>* obj_ids, const std::string& pose) {
+                         std::vector<int>* obj_ids, const std::string& pose, bool rect) {
   trainer::setTorchThreads(0);
   trainer::LoadedNet ln = trainer::loadNet(weights, model_cfg).take();
   if (obj_ids)
@@ -66,6 +66,7 @@ std::string predictToCsv(const std::string& weights, const std::string& data, co
   io.decode.conf = conf;
   io.decode.pose = trainer::parsePoseSource(pose).take();
   io.imgsz = imgsz;
+  io.rect = rect;
   io.overlay_dir = overlays > 0 ? (fs::path(out_dir) / "overlays").string() : "";
   io.max_overlays = overlays;
   io.images = images;
@@ -83,13 +84,15 @@ double checkpointConf(const std::string& weights, double conf) {
   return trainer::runScoreThreshold(trainer::readCheckpointMeta(weights).take());
 }
 
-std::vector<double> negativeMaxScores(const std::string& weights, const std::vector<std::string>& images, const std::string& model_cfg, int imgsz) {
+std::vector<double> negativeMaxScores(const std::string& weights, const std::vector<std::string>& images, const std::string& model_cfg, int imgsz,
+                                      bool rect) {
   trainer::setTorchThreads(0);
   trainer::LoadedNet ln = trainer::loadNet(weights, model_cfg).take();
   trainer::InferOptions io;
   io.decode.conf = 0.0;  // every score: the distribution is reported
   io.decode.max_det = 1;
   io.imgsz = imgsz;
+  io.rect = rect;
   // Scores do not depend on K: any camera will do (predictImages scales it to each image).
   const auto dets = trainer::predictImages(ln, images, geometry::PinholeCamera::fromIntrinsics(500, 500, 319.5, 239.5, 640, 480), io).take();
   std::vector<double> max_scores;
@@ -173,16 +176,23 @@ void registerBenchNetwork(CLI::App& bench) {
     using Clock = std::chrono::steady_clock;
     auto ms_since = [](Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); };
 
-    nlohmann::ordered_json runs = nlohmann::ordered_json::array();
-    for (int imgsz : o->imgsz) {
-      std::vector<double> pre, net, post, onnx_net;
+    struct Timing {
+      double pre = 0, net = 0, post = 0;
+      std::string input;  // W x H of the network's input
+    };
+    // Medians over the timed passes, with predict's letterbox (rect: each side padded to a multiple of 32) or
+    // training's (imgsz x imgsz).
+    auto timeRuns = [&](int imgsz, bool rect) {
+      std::vector<double> pre, net, post;
+      Timing t;
       for (int i = 0; i < 3 + o->iters; ++i) {
         auto t0 = Clock::now();
         std::vector<torch::Tensor> images;
         std::vector<geometry::Letterbox> lbs;
         std::vector<geometry::PinholeCamera> cams;
         for (int b = 0; b < o->batch; ++b) {
-          lbs.push_back(geometry::Letterbox::compute(bgr.cols, bgr.rows, imgsz, imgsz));
+          lbs.push_back(rect ? geometry::Letterbox::computeRect(bgr.cols, bgr.rows, imgsz, trainer::kMaxStride)
+                             : geometry::Letterbox::compute(bgr.cols, bgr.rows, imgsz, imgsz));
           cams.push_back(cam);
           images.push_back(trainer::imageTensor(bgr, lbs.back()));
         }
@@ -200,13 +210,28 @@ void registerBenchNetwork(CLI::App& bench) {
           net.push_back(t_net / o->batch);
           post.push_back(t_post / o->batch);
         }
+        t.input = std::to_string(x.size(3)) + "x" + std::to_string(x.size(2));
       }
+      t.pre = median(pre);
+      t.net = median(net);
+      t.post = median(post);
+      return t;
+    };
+
+    nlohmann::ordered_json runs = nlohmann::ordered_json::array();
+    for (int imgsz : o->imgsz) {
+      std::vector<double> onnx_net;
+      const Timing rect = timeRuns(imgsz, /*rect=*/true), square = timeRuns(imgsz, /*rect=*/false);
       nlohmann::ordered_json r;
       r["imgsz"] = imgsz;
-      r["preprocess_ms"] = median(pre);
-      r["network_ms"] = median(net);
-      r["postprocess_ms"] = median(post);
-      r["total_ms"] = median(pre) + median(net) + median(post);
+      r["input"] = rect.input;  // what predict, eval and the API feed the network
+      r["preprocess_ms"] = rect.pre;
+      r["network_ms"] = rect.net;
+      r["postprocess_ms"] = rect.post;
+      r["total_ms"] = rect.pre + rect.net + rect.post;
+      r["square_input"] = square.input;  // training's letterbox, and an ONNX export's static input
+      r["square_network_ms"] = square.net;
+      r["square_total_ms"] = square.pre + square.net + square.post;
       if (o->onnx) {
         const fs::path tmp = fs::temp_directory_path() / ("yk6d_bench_" + std::to_string(::getpid()) + "_" + std::to_string(imgsz) + ".onnx");
         trainer::exportOnnx(ln, tmp.string(), imgsz).take();
@@ -220,7 +245,7 @@ void registerBenchNetwork(CLI::App& bench) {
           if (i >= 3) onnx_net.push_back(ms_since(t0));
         }
         r["opencv_dnn_network_ms"] = median(onnx_net);
-        r["libtorch_over_opencv_dnn"] = median(net) / median(onnx_net);
+        r["libtorch_over_opencv_dnn"] = square.net / median(onnx_net);  // the same square input
       }
       runs.push_back(r);
     }
@@ -240,11 +265,13 @@ void registerBenchNetwork(CLI::App& bench) {
       return;
     }
     for (const auto& r : runs) {
-      std::printf("infer %s %dx%d on %s (%d threads): preprocess %.2f + network %.1f + postprocess %.2f = %.1f ms per image",
-                  j["model"].get<std::string>().c_str(), r["imgsz"].get<int>(), r["imgsz"].get<int>(), device.str().c_str(), at::get_num_threads(),
-                  r["preprocess_ms"].get<double>(), r["network_ms"].get<double>(), r["postprocess_ms"].get<double>(), r["total_ms"].get<double>());
+      std::printf("infer %s at %d (input %s) on %s (%d threads): preprocess %.2f + network %.1f + postprocess %.2f = %.1f ms per image"
+                  "; square %s: %.1f ms",
+                  j["model"].get<std::string>().c_str(), r["imgsz"].get<int>(), r["input"].get<std::string>().c_str(), device.str().c_str(),
+                  at::get_num_threads(), r["preprocess_ms"].get<double>(), r["network_ms"].get<double>(), r["postprocess_ms"].get<double>(),
+                  r["total_ms"].get<double>(), r["square_input"].get<std::string>().c_str(), r["square_total_ms"].get<double>());
       if (r.contains("opencv_dnn_network_ms"))
-        std::printf("; OpenCV DNN network %.1f ms (LibTorch / DNN %.2f)", r["opencv_dnn_network_ms"].get<double>(),
+        std::printf("; OpenCV DNN network %.1f ms on the square input (LibTorch / DNN %.2f)", r["opencv_dnn_network_ms"].get<double>(),
                     r["libtorch_over_opencv_dnn"].get<double>());
       std::printf("\n");
     }
@@ -454,7 +481,7 @@ void registerPredict(CLI::App& app) {
     double conf = -1;  // the checkpoint's calibrated threshold, else 0.25
     int imgsz = 0;
     std::int64_t max_frames = 0;
-    bool save_csv = false;
+    bool save_csv = false, square = false;
   };
   auto o = std::make_shared<Opts>();
   cmd->add_option("--weights", o->weights, "Checkpoint (weights/best.pt)")->required();
@@ -463,6 +490,7 @@ void registerPredict(CLI::App& app) {
   cmd->add_option("--model", o->model, "Network config to rebuild (default: the one in the checkpoint)");
   cmd->add_option("--conf", o->conf, "Minimum detection score (default: the checkpoint's calibrated one, which keeps 99% of the true detections on held-out images; else 0.25)");
   cmd->add_option("--imgsz", o->imgsz, "Network input side (default: the training one)");
+  cmd->add_flag("--square", o->square, "Pad every image to imgsz x imgsz, as training does (default: each side only to a multiple of 32)");
   cmd->add_option("--pose", o->pose, "Pose from the head (the paper), pnp (solvePnP on the keypoints) or fused (PnP from the head's pose)")
       ->capture_default_str()
       ->check(CLI::IsMember({"head", "pnp", "fused"}));
@@ -493,6 +521,7 @@ void registerPredict(CLI::App& app) {
     trainer::LoadedNet ln = trainer::loadNet(o->weights, o->model).take();
     trainer::InferOptions io;
     io.imgsz = trainer::runInputSize(ln, o->imgsz).take();  // checked before any video is opened
+    io.rect = !o->square;
     io.decode.conf = trainer::runScoreThreshold(ln.meta, o->conf);
     const std::string from = o->conf >= 0                      ? ""
                              : ln.meta.score_threshold < 0        ? " (the checkpoint has no calibrated threshold)"

@@ -27,11 +27,12 @@ void printNetworkInfo(const std::string& cfg, int imgsz, int nc, bool json);
 // Runs the network on the split, writes results.csv into out_dir; *obj_ids = the objects the network knows.
 std::string predictToCsv(const std::string& weights, const std::string& data, const std::string& split, const std::string& model_cfg,
                          double conf, int imgsz, const std::string& out_dir, int overlays, const std::vector<std::pair<int, int>>& images,
-                         std::vector<int>* obj_ids, const std::string& pose = "head");
+                         std::vector<int>* obj_ids, const std::string& pose = "head", bool rect = true);
 // The detection threshold when --conf is not given (conf < 0): the checkpoint's calibrated one, else 0.25.
 double checkpointConf(const std::string& weights, double conf);
 // `yk6d eval --negatives DIR`: the highest detection score on each of DIR's photos (0 without any).
-std::vector<double> negativeMaxScores(const std::string& weights, const std::vector<std::string>& images, const std::string& model_cfg, int imgsz);
+std::vector<double> negativeMaxScores(const std::string& weights, const std::vector<std::string>& images, const std::string& model_cfg, int imgsz,
+                                      bool rect = true);
 
 // Thrown by a subcommand that ran to the end but whose verdict is negative (check-labels found bad labels):
 // main() exits with `code` and prints nothing more (the command has printed its report).

@@ -22,6 +22,7 @@ val_set: heldout               # heldout (fresh images, another seed) or train (
 val_data: ""                   # bop:SPLIT_DIR: validate on a BOP split instead of stream images
 val_list: ""                   # with val_data: file of "scene_id im_id" lines to validate on ("" = every image showing an object)
 imgsz: 640                     # network input side, pixels (multiple of 32); images are letterboxed
+rect: true                     # pad each side only to a multiple of 32 (320 x 240 at 256 trains as 256 x 192, a quarter less compute) instead of to imgsz x imgsz; predict does the same
 visib_min: 0.1                 # instances less visible than this are neither targets nor scored
 calib_visib: 0.5               # score calibration (predict's default conf): keep 99% of the detections of instances at least this visible (and visib_min)
 calib_images: 1000             # stream: at the end, best.pt's threshold is recalibrated on this many held-out images with one target each (0 = keep validation's); 200 left its 99% score anywhere in 0.002-0.62 across seeds (docs/experiments.md)

@@ -31,6 +31,13 @@ expect_error() {
 "$YK6D" info --model yk6d11n --json >info.json 2>err || fail "info --model yk6d11n: $(cat err)"
 in_range "$(scalar parameters info.json)" 2800000 2900000 && pass || fail "parameters $(scalar parameters info.json)"
 in_range "$(scalar gflops info.json)" 7.1 7.5 && pass || fail "gflops $(scalar gflops info.json)"
+
+# ---- bench infer: predict's input pads the 640 x 480 image to multiples of 32 (320 x 256 at 320), the square
+# comparison is imgsz x imgsz ---------------------------------------------------------------------------------
+"$YK6D" bench infer --imgsz 320 --iters 1 --no-onnx --json >bench.json 2>err || fail "bench infer: $(cat err)"
+[[ "$(scalar input bench.json)" == '"320x256"' && "$(scalar square_input bench.json)" == '"320x320"' ]] && pass ||
+  fail "bench infer inputs: $(tr -d ' \n' <bench.json)"
+in_range "$(scalar square_network_ms bench.json)" 0.01 100000 && pass || fail "bench infer has no square_network_ms"
 expect_error nosuchnet info --model nosuchnet
 expect_error "--imgsz" info --model yk6d11n --imgsz 100
 printf 'nc: 1\nbackbone:\n  - [-1, x, Conv, [16, 3, 2]]\nhead:\n  - [[0, 0, 0], 1, Pose6D, [nc]]\n' >badnet.yaml

@@ -1017,6 +1017,51 @@ TEST(KUpdate, LetterboxNumbersHandComputed) {
   EXPECT_EQ(lb.pad_top, 64);
 }
 
+TEST(KUpdate, RectLetterboxHandComputed) {
+  // Ultralytics' auto letterbox: the square's scale, each padding reduced modulo the stride.
+  g::Letterbox lb = g::Letterbox::computeRect(640, 480, 640, 32);  // nothing to pad
+  EXPECT_EQ(lb.dst_width, 640);
+  EXPECT_EQ(lb.dst_height, 480);
+  EXPECT_EQ(lb.pad_left, 0);
+  EXPECT_EQ(lb.pad_top, 0);
+  lb = g::Letterbox::computeRect(1280, 720, 640, 32);  // 640 x 360: dh = 280 mod 32 = 24 -> 384, top round(11.9) = 12
+  EXPECT_EQ(lb.resized_height, 360);
+  EXPECT_EQ(lb.dst_width, 640);
+  EXPECT_EQ(lb.dst_height, 384);
+  EXPECT_EQ(lb.pad_top, 12);
+  lb = g::Letterbox::computeRect(100, 51, 64, 32);  // 64 x 33: dh = 31 mod 32 = 31 -> 64, top 15 as the square
+  EXPECT_EQ(lb.dst_height, 64);
+  EXPECT_EQ(lb.pad_top, 15);
+  lb = g::Letterbox::computeRect(480, 640, 640, 32);  // portrait: 480 wide, no padding
+  EXPECT_EQ(lb.dst_width, 480);
+  EXPECT_EQ(lb.dst_height, 640);
+  EXPECT_EQ(lb.pad_left, 0);
+}
+
+TEST(KUpdate, RectLetterboxKeepsTheSquareScaleOnRandomSizes) {
+  std::mt19937 rng(7);
+  std::uniform_int_distribution<int> size(16, 3000), sides(2, 40);
+  for (int i = 0; i < 2000; ++i) {
+    const int W = size(rng), H = size(rng), side = 32 * sides(rng);
+    const g::Letterbox sq = g::Letterbox::compute(W, H, side, side), rect = g::Letterbox::computeRect(W, H, side, 32);
+    SCOPED_TRACE(std::to_string(W) + "x" + std::to_string(H) + " at " + std::to_string(side));
+    EXPECT_EQ(rect.resized_width, sq.resized_width);
+    EXPECT_EQ(rect.resized_height, sq.resized_height);
+    for (const auto& [dst, resized] : {std::pair{rect.dst_width, rect.resized_width}, std::pair{rect.dst_height, rect.resized_height}}) {
+      EXPECT_EQ(dst % 32, 0);
+      EXPECT_LE(dst, side);
+      EXPECT_GE(dst, resized);
+      EXPECT_LT(dst - resized, 32);
+    }
+    EXPECT_TRUE(rect.dst_width == side || rect.dst_height == side);
+    // Same pixel mapping as the square one up to the shift of the padding.
+    const Eigen::Vector2d uv(0.3 * W, 0.7 * H);
+    const Eigen::Vector2d shift(sq.pad_left - rect.pad_left, sq.pad_top - rect.pad_top);
+    EXPECT_LT((sq.forward(uv) - rect.forward(uv) - shift).norm(), 1e-9);
+    EXPECT_LT((rect.inverse(rect.forward(uv)) - uv).norm(), 1e-9);
+  }
+}
+
 TEST(KUpdate, LetterboxCameraMatchesForwardAndInverse) {
   Rng rng(73);
   for (int trial = 0; trial < 200; ++trial) {

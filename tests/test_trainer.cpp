@@ -395,6 +395,7 @@ TEST(Batch, HandMadeSamplesGiveTheirTargets) {
 
   BatchOptions bo;
   bo.imgsz = 64;
+  bo.rect = false;  // imgsz x imgsz (the rect input: Batch.RectInputDropsThePaddingBandsAndShiftsTheTargets)
   bo.visib_min = 0.1;
   bo.sym_canonical = false;  // raw poses: R targets are the labels' own
   bo.coding.depth = {0.4, 1.2};
@@ -430,6 +431,54 @@ TEST(Batch, HandMadeSamplesGiveTheirTargets) {
   EXPECT_NEAR(batch.images[0][2][32][32].item<float>(), 10 / 255.0, 1e-6);
   EXPECT_NEAR(batch.images[0][1][2][32].item<float>(), 114 / 255.0, 1e-6);
   EXPECT_EQ(batch.letterbox[0].pad_top, 16);
+}
+
+// rect (the default): the 200 x 100 images at 64 are 64 x 32, the square input without its 16-row bands; every
+// target moves up by those 16 rows and nothing else changes. An image of another shape in the same batch makes
+// the batch as large as both need, each image centred in it.
+TEST(Batch, RectInputDropsThePaddingBandsAndShiftsTheTargets) {
+  ObjectTable objects;
+  ObjectInfo info;
+  info.obj_id = 1;
+  info.box.min = Eigen::Vector3d::Constant(-0.05);
+  info.box.max = Eigen::Vector3d::Constant(0.05);
+  info.diameter = 0.17;
+  expandSymmetries(info);
+  objects.objects.push_back(info);
+  generator::Sample wide;
+  wide.camera = geometry::PinholeCamera::fromIntrinsics(100, 100, 99.5, 49.5, 200, 100);
+  wide.rgb = cv::Mat(100, 200, CV_8UC3, cv::Scalar(10, 20, 30));
+  generator::InstanceLabel a;
+  a.obj_id = 1;
+  a.pose.t_m2c = {0.01, -0.02, 0.8};
+  a.bbox_visib = {10, 20, 29, 9};
+  a.visib_fract = 0.8;
+  for (int k = 0; k < geometry::kNumKeypoints; ++k) a.keypoints[static_cast<size_t>(k)].uv = {50.0 + k, 40.0};
+  wide.instances = {a};
+  BatchOptions bo;
+  bo.imgsz = 64;
+  bo.coding.depth = {0.4, 1.2};
+  ASSERT_TRUE(bo.rect);
+  const Batch rect = makeBatch({&wide, &wide}, objects, bo);
+  bo.rect = false;
+  const Batch square = makeBatch({&wide, &wide}, objects, bo);
+  EXPECT_EQ(rect.images.sizes(), (std::vector<int64_t>{2, 3, 32, 64}));
+  EXPECT_EQ(rect.letterbox[0].pad_top, 0);
+  EXPECT_TRUE(torch::equal(rect.images, square.images.slice(/*dim=*/2, /*start=*/16, /*end=*/48)));
+  const auto shift = torch::tensor({0.0f, 16.0f, 0.0f, 16.0f});
+  EXPECT_TRUE(torch::allclose(rect.targets.boxes + shift, square.targets.boxes, 0, 1e-5));
+  EXPECT_TRUE(torch::allclose(rect.targets.kp.select(-1, 1) + 16, square.targets.kp.select(-1, 1), 0, 1e-4));
+  EXPECT_TRUE(torch::equal(rect.targets.sigma, square.targets.sigma));  // the same scale, so the same focal length
+  // With a 100 x 200 (portrait) image: 64 x 64, the wide one centred as in the square letterbox.
+  generator::Sample tall = wide;
+  tall.camera = geometry::PinholeCamera::fromIntrinsics(100, 100, 49.5, 99.5, 100, 200);
+  tall.rgb = cv::Mat(200, 100, CV_8UC3, cv::Scalar(10, 20, 30));
+  bo.rect = true;
+  const Batch mixed = makeBatch({&wide, &tall}, objects, bo);
+  EXPECT_EQ(mixed.images.sizes(), (std::vector<int64_t>{2, 3, 64, 64}));
+  EXPECT_EQ(mixed.letterbox[0].pad_top, 16);
+  EXPECT_EQ(mixed.letterbox[1].pad_left, 16);
+  EXPECT_TRUE(torch::equal(mixed.images[0], square.images[0]));
 }
 
 // The network's input: letterboxed RGB in [0, 1], against a second path (a separate resize, cv::copyMakeBorder and

@@ -36,6 +36,7 @@ PoseEstimator PoseEstimator::load(const std::string& checkpoint, const Estimator
     impl->opts.decode.max_det = options.max_det;
     impl->opts.decode.pose = trainer::parsePoseSource(options.pose).take();
     impl->opts.imgsz = options.imgsz;
+    impl->opts.rect = options.rect;
     if (auto imgsz = trainer::runInputSize(impl->net, options.imgsz); !imgsz) throw Failure(checkpoint + ": " + imgsz.error());
     return PoseEstimator(std::move(impl));
   } catch (const std::runtime_error& e) {

@@ -83,6 +83,22 @@ Letterbox Letterbox::compute(int src_width, int src_height, int dst_width, int d
   return lb;
 }
 
+Letterbox Letterbox::computeRect(int src_width, int src_height, int side, int stride) {
+  const Letterbox square = compute(src_width, src_height, side, side);  // the scale and the resized size
+  auto up = [stride, side](int n) { return std::min(side, (n + stride - 1) / stride * stride); };
+  return square.padded(up(square.resized_width), up(square.resized_height));
+}
+
+Letterbox Letterbox::padded(int new_dst_width, int new_dst_height) const {
+  Letterbox lb = *this;
+  lb.dst_width = std::max(new_dst_width, resized_width);
+  lb.dst_height = std::max(new_dst_height, resized_height);
+  // Same split as compute().
+  lb.pad_left = static_cast<int>(std::lround((lb.dst_width - resized_width) / 2.0 - 0.1));
+  lb.pad_top = static_cast<int>(std::lround((lb.dst_height - resized_height) / 2.0 - 0.1));
+  return lb;
+}
+
 PinholeCamera Letterbox::apply(const PinholeCamera& cam) const {
   PinholeCamera out = cam.resized(resized_width, resized_height);
   out.K(0, 2) += pad_left;

@@ -6,6 +6,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "yk6d/geometry/keypoints.hpp"
+#include "yk6d/trainer/strides.hpp"
 
 namespace yk6d::trainer {
 
@@ -37,6 +38,19 @@ torch::Tensor imageTensor(const cv::Mat& bgr, const geometry::Letterbox& lb) {
   cv::cvtColor(padded, rgb, cv::COLOR_BGR2RGB);
   auto t = torch::from_blob(rgb.data, {rgb.rows, rgb.cols, 3}, torch::kUInt8).clone();
   return t.permute({2, 0, 1}).to(torch::kFloat32).div_(255.0);
+}
+
+std::vector<geometry::Letterbox> batchLetterboxes(const std::vector<cv::Size>& sizes, int imgsz, bool rect) {
+  std::vector<geometry::Letterbox> lbs;
+  int w = 0, h = 0;
+  for (const auto& s : sizes) {
+    lbs.push_back(rect ? geometry::Letterbox::computeRect(s.width, s.height, imgsz, kMaxStride)
+                       : geometry::Letterbox::compute(s.width, s.height, imgsz, imgsz));
+    w = std::max(w, lbs.back().dst_width);
+    h = std::max(h, lbs.back().dst_height);
+  }
+  for (auto& lb : lbs) lb = lb.padded(w, h);  // a smaller image of a mixed batch: centred in the shared size
+  return lbs;
 }
 
 InstanceTarget instanceTarget(const generator::Sample& s, const generator::InstanceLabel& inst, const ObjectInfo& object, const BatchOptions& opts) {
@@ -87,9 +101,12 @@ Batch makeBatch(const std::vector<const generator::Sample*>& samples, const Obje
   auto sigma = t.sigma.accessor<float, 3>();
   auto kp = t.kp.accessor<float, 4>();
   auto sym = t.sym.accessor<float, 5>();
+  std::vector<cv::Size> sizes;
+  for (const auto* s : samples) sizes.push_back(s->rgb.size());
+  const std::vector<geometry::Letterbox> lbs = batchLetterboxes(sizes, opts.imgsz, opts.rect);
   for (size_t i = 0; i < samples.size(); ++i) {
     const generator::Sample& s = *samples[i];
-    const auto lb = geometry::Letterbox::compute(s.rgb.cols, s.rgb.rows, opts.imgsz, opts.imgsz);
+    const auto& lb = lbs[i];
     b.letterbox.push_back(lb);
     b.cameras.push_back(s.camera);
     images.push_back(imageTensor(s.rgb, lb));

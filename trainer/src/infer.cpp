@@ -242,14 +242,17 @@ struct Pending {
 };
 
 // Forward + decode for a group of images.
-std::vector<std::vector<Detection>> runGroup(LoadedNet& net, const std::vector<Pending>& group, int imgsz, const DecodeOptions& dopts, double& seconds) {
+std::vector<std::vector<Detection>> runGroup(LoadedNet& net, const std::vector<Pending>& group, int imgsz, bool rect,
+                                             const DecodeOptions& dopts, double& seconds) {
   const auto t0 = std::chrono::steady_clock::now();
   std::vector<torch::Tensor> images;
-  std::vector<geometry::Letterbox> lbs;
+  std::vector<cv::Size> sizes;
+  for (const auto& p : group) sizes.push_back(p.bgr.size());
+  const std::vector<geometry::Letterbox> lbs = batchLetterboxes(sizes, imgsz, rect && !net.onnx);  // ONNX: static square
   std::vector<geometry::PinholeCamera> cams;
-  for (const auto& p : group) {
-    const auto lb = geometry::Letterbox::compute(p.bgr.cols, p.bgr.rows, imgsz, imgsz);
-    lbs.push_back(lb);
+  for (size_t i = 0; i < group.size(); ++i) {
+    const auto& p = group[i];
+    const auto& lb = lbs[i];
     cams.push_back(p.cam);
     images.push_back(imageTensor(p.bgr, lb));
   }
@@ -298,7 +301,7 @@ Result<std::vector<PoseEstimate>> predictBop(LoadedNet& net, const std::string& 
       group.push_back(std::move(p));
     }
     double secs = 0;
-    const auto dets = runGroup(net, group, imgsz, dopts, secs);
+    const auto dets = runGroup(net, group, imgsz, opts.rect, dopts, secs);
     for (size_t j = 0; j < group.size(); ++j) {
       for (const auto& d : dets[j]) {
         PoseEstimate e;
@@ -333,14 +336,14 @@ namespace {
 
 // One image with a run's settings already checked (prepareRun): what predictImage, predictImages and
 // predictStream share, so a video does not re-check its options on every frame.
-Result<std::vector<Detection>> predictPrepared(LoadedNet& net, const cv::Mat& bgr, const geometry::PinholeCamera& camera, int imgsz,
+Result<std::vector<Detection>> predictPrepared(LoadedNet& net, const cv::Mat& bgr, const geometry::PinholeCamera& camera, int imgsz, bool rect,
                                                const DecodeOptions& dopts, double* seconds) {
   if (bgr.empty() || bgr.depth() != CV_8U || bgr.channels() != 3) return makeError("predict: need an 8-bit, 3-channel BGR image");
   Pending p;
   p.bgr = bgr;
   p.cam = (bgr.cols == camera.width && bgr.rows == camera.height) ? camera : camera.resized(bgr.cols, bgr.rows);
   double secs = 0;
-  auto dets = runGroup(net, {p}, imgsz, dopts, secs);
+  auto dets = runGroup(net, {p}, imgsz, rect, dopts, secs);
   if (seconds) *seconds = secs;
   return std::move(dets[0]);
 }
@@ -351,7 +354,7 @@ Result<std::vector<Detection>> predictImage(LoadedNet& net, const cv::Mat& bgr, 
                                             const InferOptions& opts, double* seconds) {
   auto run = prepareRun(net, opts);
   if (!run) return Error{run.error()};
-  return predictPrepared(net, bgr, camera, run->first, run->second, seconds);
+  return predictPrepared(net, bgr, camera, run->first, opts.rect, run->second, seconds);
 }
 
 void drawPredictions(cv::Mat& bgr, const geometry::PinholeCamera& camera, const std::vector<Detection>& dets, const ObjectTable& objects) {
@@ -367,7 +370,7 @@ Result<std::vector<std::vector<Detection>>> predictImages(LoadedNet& net, const 
   for (const auto& path : images) {
     const cv::Mat bgr = cv::imread(path, cv::IMREAD_COLOR);
     if (bgr.empty()) return makeError(path, "cannot read image");
-    auto dets = predictPrepared(net, bgr, camera, run->first, run->second, nullptr);
+    auto dets = predictPrepared(net, bgr, camera, run->first, opts.rect, run->second, nullptr);
     if (!dets) return makeError(path, dets.error());
     if (!opts.overlay_dir.empty()) {
       cv::Mat img = bgr.clone();
@@ -450,7 +453,7 @@ Result<std::int64_t> predictStream(LoadedNet& net, const std::string& source, co
     if (frame.channels() != 3) cv::cvtColor(frame, frame, frame.channels() == 4 ? cv::COLOR_BGRA2BGR : cv::COLOR_GRAY2BGR);
     StreamFrame f;
     f.index = n;
-    auto dets = predictPrepared(net, frame, camera, run->first, run->second, &f.seconds);
+    auto dets = predictPrepared(net, frame, camera, run->first, opts.rect, run->second, &f.seconds);
     if (!dets) return makeError(source, "frame " + std::to_string(n) + ": " + dets.error());
     f.dets = std::move(dets.value());
     if (!stream.video_out.empty()) {

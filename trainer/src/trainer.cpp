@@ -340,6 +340,7 @@ class Trainer {
     }
     ValOptions vo;
     vo.imgsz = cfg_.imgsz;
+    vo.rect = cfg_.rect;
     vo.visib_min = cfg_.visib_min;
     vo.calib_visib = cfg_.calib_visib;
     vo.decode.conf = 0.0;  // the best-scoring detection per object (LINEMOD's protocol), however unsure
@@ -502,6 +503,7 @@ class Trainer {
     lo_.assigner.alpha = cfg_.tal_alpha;
     lo_.assigner.beta = cfg_.tal_beta;
     bo_.imgsz = cfg_.imgsz;
+    bo_.rect = cfg_.rect;
     bo_.visib_min = cfg_.visib_min;
     bo_.coding = coding_;
     bo_.sym_canonical = cfg_.sym_targets == "canonical";

@@ -94,6 +94,7 @@ Result<EvalReport> Validator::run(Yk6dNet& net, const torch::Device& device, con
   std::vector<double> kp_errors;
   BatchOptions bo;
   bo.imgsz = opts_.imgsz;
+  bo.rect = opts_.rect;
   bo.visib_min = opts_.visib_min;
   bo.coding = opts_.decode.coding;
   const size_t n = data_.size();

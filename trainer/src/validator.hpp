@@ -31,6 +31,7 @@ struct ValData {
 
 struct ValOptions {
   int imgsz = 640;
+  bool rect = true;           // as BatchOptions::rect
   double visib_min = 0.1;     // GT instances less visible than this are not scored
   double calib_visib = 0.5;   // score calibration keeps 99% of the detections of instances at least this visible
   DecodeOptions decode;       // conf 0: the best-scoring detection is scored, however unsure

@@ -44,6 +44,11 @@ struct Letterbox {
   int pad_left = 0, pad_top = 0;              // pixels added on the left / top
 
   static Letterbox compute(int src_width, int src_height, int dst_width, int dst_height);
+  // Ultralytics' "auto" letterbox for inference: the scale of compute(W, H, side, side), but each side padded
+  // only up to a multiple of `stride` (640 x 480 stays 640 x 480 at side 640), so no compute is spent on bands.
+  static Letterbox computeRect(int src_width, int src_height, int side, int stride);
+  // The same resize, centred in a canvas of at least the resized size (a batch of mixed sizes shares one).
+  Letterbox padded(int new_dst_width, int new_dst_height) const;
   PinholeCamera apply(const PinholeCamera& cam) const;  // K in the letterboxed image
   Eigen::Vector2d forward(const Eigen::Vector2d& uv_src) const;  // source pixel -> letterboxed pixel
   Eigen::Vector2d inverse(const Eigen::Vector2d& uv_dst) const;  // letterboxed pixel -> source pixel

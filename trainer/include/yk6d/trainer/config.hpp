@@ -71,6 +71,7 @@ struct TrainConfig {
   bool sym_hints = false;
   std::string kp_mask = "inside";
   int topk = 10;
+  bool rect = true;  // letterbox to multiples of 32, not to imgsz x imgsz (BatchOptions::rect)
   std::string cls_target = "iou";  // iou (Ultralytics) or one: the best anchor's class target (AssignerOptions)
   double tal_alpha = 0.5, tal_beta = 6.0;
   // --- validation and prediction

@@ -47,6 +47,7 @@ struct Batch {
 
 struct BatchOptions {
   int imgsz = 640;            // network input side (multiple of 32)
+  bool rect = true;           // input padded to multiples of 32 (batchLetterboxes), not to imgsz x imgsz
   double visib_min = 0.1;     // instances less visible than this are not targets
   PoseCoding coding;          // rotation and sigma targets (sigma recomputed from t_z)
   // Symmetric objects: R, sigma and keypoint targets from the canonical pose (geometry::canonicalPose), so that
@@ -66,7 +67,12 @@ InstanceTarget instanceTarget(const generator::Sample& s, const generator::Insta
 // Letterboxes and stacks. Instances of unknown objects are dropped.
 Batch makeBatch(const std::vector<const generator::Sample*>& samples, const ObjectTable& objects, const BatchOptions& opts);
 
-// Letterboxed image tensor (3, S, S) from a BGR image.
+// Letterboxed image tensor (3, H, W) from a BGR image.
 torch::Tensor imageTensor(const cv::Mat& bgr, const geometry::Letterbox& lb);
+
+// Each image's letterbox into the one input size a batch shares, all at the square letterbox's scale
+// min(imgsz / W, imgsz / H): imgsz x imgsz, or (rect) the smallest multiples of 32 that hold every resized image.
+// rect saves the padding bands' compute: one 640 x 480 image at 640 runs as 640 x 480, at 256 as 256 x 192.
+std::vector<geometry::Letterbox> batchLetterboxes(const std::vector<cv::Size>& sizes, int imgsz, bool rect);
 
 }  // namespace yk6d::trainer

@@ -18,6 +18,9 @@ namespace yk6d::trainer {
 struct InferOptions {
   DecodeOptions decode;        // conf, iou, max_det (depth range comes from the checkpoint)
   int imgsz = 0;               // network input side; 0 = the checkpoint's
+  // true: each side padded only to a multiple of 32 (640 x 480 runs as 640 x 480; Ultralytics' predict does the
+  // same); false: to imgsz x imgsz, as training. The scale is the same either way. ONNX exports are always square.
+  bool rect = true;
   int batch = 8;               // images per forward pass
   std::string overlay_dir;     // "" = no overlays; else images with the predicted 3D boxes (and GT, for BOP)
   int max_overlays = 16;       // at most this many overlay images
