@@ -34,7 +34,7 @@ void registerEval(CLI::App& app) {
     double fp_conf = -1;  // false positives from: the checkpoint's calibrated threshold, else 0.25
     double calib_visib = 0.5;
     int imgsz = 0, overlays = 16;
-    bool square = false;
+    bool square = false, rect = false;
   };
   auto o = std::make_shared<Opts>();
   auto* res = cmd->add_option("--results", o->results, "BOP results CSV: scene_id,im_id,obj_id,score,R,t,time (R row-major, t in mm)");
@@ -43,7 +43,8 @@ void registerEval(CLI::App& app) {
   cmd->add_option("--model", o->model, "With --weights: network config to rebuild (default: the checkpoint's)");
   auto* conf_opt = cmd->add_option("--conf", o->conf, "With --weights: minimum detection score")->capture_default_str();
   cmd->add_option("--imgsz", o->imgsz, "With --weights: network input side (default: the training one)");
-  cmd->add_flag("--square", o->square, "With --weights: pad every image to imgsz x imgsz, as training does (default: each side to a multiple of 32)");
+  auto* sq = cmd->add_flag("--square", o->square, "With --weights: pad every image to imgsz x imgsz (default: as the checkpoint was trained)");
+  cmd->add_flag("--rect", o->rect, "With --weights: pad each side only to a multiple of 32 (default: as the checkpoint was trained)")->excludes(sq);
   auto* pose_opt = cmd->add_option("--pose", o->pose, "With --weights: pose from the head (the paper), pnp (solvePnP on the keypoints) or fused (PnP from the head's pose)")
       ->capture_default_str()
       ->check(CLI::IsMember({"head", "pnp", "fused"}));
@@ -77,7 +78,7 @@ void registerEval(CLI::App& app) {
     if (!o->negatives.empty()) {
       auto photos = generator::listImages(o->negatives);
       if (!photos) throw Failure("--negatives " + photos.error());
-      negatives = trainer::negativeStats(o->negatives, negativeMaxScores(o->weights, photos.value(), o->model, o->imgsz, !o->square), fp_conf);
+      negatives = trainer::negativeStats(o->negatives, negativeMaxScores(o->weights, photos.value(), o->model, o->imgsz, letterboxChoice(o->square, o->rect)), fp_conf);
     }
     trainer::EvalReport r;
     r.negatives = negatives;
@@ -93,7 +94,7 @@ void registerEval(CLI::App& app) {
       trainer::findSplit(o->data, o->split).take();
       generator::bop::readModelsInfo((std::filesystem::path(o->data) / "models" / "models_info.json").string()).take();
       const std::string dir = trainer::newRunDir(o->project, o->name);
-      o->results = predictToCsv(o->weights, o->data, o->split, o->model, o->conf, o->imgsz, dir, o->overlays, images, &o->objects, o->pose, !o->square);
+      o->results = predictToCsv(o->weights, o->data, o->split, o->model, o->conf, o->imgsz, dir, o->overlays, images, &o->objects, o->pose, letterboxChoice(o->square, o->rect));
       std::fprintf(stderr, "eval: estimates in %s\n", o->results.c_str());
     }
     const auto estimates = trainer::readBopResultsCsv(o->results).take();

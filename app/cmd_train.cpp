@@ -57,7 +57,7 @@ void printNetworkInfo(const std::string& cfg, int imgsz, int nc, bool json) {
 
 std::string predictToCsv(const std::string& weights, const std::string& data, const std::string& split, const std::string& model_cfg,
                          double conf, int imgsz, const std::string& out_dir, int overlays, const std::vector<std::pair<int, int>>& images,
-                         std::vector<int>* obj_ids, const std::string& pose, bool rect) {
+                         std::vector<int>* obj_ids, const std::string& pose, std::optional<bool> rect) {
   trainer::setTorchThreads(0);
   trainer::LoadedNet ln = trainer::loadNet(weights, model_cfg).take();
   if (obj_ids)
@@ -85,7 +85,7 @@ double checkpointConf(const std::string& weights, double conf) {
 }
 
 std::vector<double> negativeMaxScores(const std::string& weights, const std::vector<std::string>& images, const std::string& model_cfg, int imgsz,
-                                      bool rect) {
+                                      std::optional<bool> rect) {
   trainer::setTorchThreads(0);
   trainer::LoadedNet ln = trainer::loadNet(weights, model_cfg).take();
   trainer::InferOptions io;
@@ -481,7 +481,7 @@ void registerPredict(CLI::App& app) {
     double conf = -1;  // the checkpoint's calibrated threshold, else 0.25
     int imgsz = 0;
     std::int64_t max_frames = 0;
-    bool save_csv = false, square = false;
+    bool save_csv = false, square = false, rect = false;
   };
   auto o = std::make_shared<Opts>();
   cmd->add_option("--weights", o->weights, "Checkpoint (weights/best.pt)")->required();
@@ -490,7 +490,8 @@ void registerPredict(CLI::App& app) {
   cmd->add_option("--model", o->model, "Network config to rebuild (default: the one in the checkpoint)");
   cmd->add_option("--conf", o->conf, "Minimum detection score (default: the checkpoint's calibrated one, which keeps 99% of the true detections on held-out images; else 0.25)");
   cmd->add_option("--imgsz", o->imgsz, "Network input side (default: the training one)");
-  cmd->add_flag("--square", o->square, "Pad every image to imgsz x imgsz, as training does (default: each side only to a multiple of 32)");
+  auto* sq = cmd->add_flag("--square", o->square, "Pad every image to imgsz x imgsz (default: as the checkpoint was trained; square before 2026-12-20)");
+  cmd->add_flag("--rect", o->rect, "Pad each side only to a multiple of 32, 640 x 480 runs as 640 x 480 (default: as the checkpoint was trained)")->excludes(sq);
   cmd->add_option("--pose", o->pose, "Pose from the head (the paper), pnp (solvePnP on the keypoints) or fused (PnP from the head's pose)")
       ->capture_default_str()
       ->check(CLI::IsMember({"head", "pnp", "fused"}));
@@ -521,7 +522,7 @@ void registerPredict(CLI::App& app) {
     trainer::LoadedNet ln = trainer::loadNet(o->weights, o->model).take();
     trainer::InferOptions io;
     io.imgsz = trainer::runInputSize(ln, o->imgsz).take();  // checked before any video is opened
-    io.rect = !o->square;
+    io.rect = letterboxChoice(o->square, o->rect);
     io.decode.conf = trainer::runScoreThreshold(ln.meta, o->conf);
     const std::string from = o->conf >= 0                      ? ""
                              : ln.meta.score_threshold < 0        ? " (the checkpoint has no calibrated threshold)"

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <CLI/CLI.hpp>
+#include <optional>
 
 namespace yk6d::app {
 
@@ -27,12 +28,14 @@ void printNetworkInfo(const std::string& cfg, int imgsz, int nc, bool json);
 // Runs the network on the split, writes results.csv into out_dir; *obj_ids = the objects the network knows.
 std::string predictToCsv(const std::string& weights, const std::string& data, const std::string& split, const std::string& model_cfg,
                          double conf, int imgsz, const std::string& out_dir, int overlays, const std::vector<std::pair<int, int>>& images,
-                         std::vector<int>* obj_ids, const std::string& pose = "head", bool rect = true);
+                         std::vector<int>* obj_ids, const std::string& pose = "head", std::optional<bool> rect = {});
+// --square / --rect: the letterbox asked for, or unset (the checkpoint's) when neither flag is given.
+inline std::optional<bool> letterboxChoice(bool square, bool rect) { return square || rect ? std::optional<bool>(rect) : std::nullopt; }
 // The detection threshold when --conf is not given (conf < 0): the checkpoint's calibrated one, else 0.25.
 double checkpointConf(const std::string& weights, double conf);
 // `yk6d eval --negatives DIR`: the highest detection score on each of DIR's photos (0 without any).
 std::vector<double> negativeMaxScores(const std::string& weights, const std::vector<std::string>& images, const std::string& model_cfg, int imgsz,
-                                      bool rect = true);
+                                      std::optional<bool> rect = {});
 
 // Thrown by a subcommand that ran to the end but whose verdict is negative (check-labels found bad labels):
 // main() exits with `code` and prints nothing more (the command has printed its report).

@@ -1136,6 +1136,37 @@ TEST(Train, RecalibratesBestOnHeldOutImagesWithOneTargetEach) {
   EXPECT_EQ(readCheckpointMeta(best_pt).take().score_calibration, "calibration (6 held-out stream images with one target each, seed 8891)");
 }
 
+// The checkpoint records the letterbox it was trained on, and predict uses it unless told otherwise: the default
+// equals the explicit choice, and the other one (128 x 96 against 128 x 128 for these 160 x 120 images) differs.
+TEST(Train, CheckpointRecordsItsLetterboxAndPredictFollowsIt) {
+  const fs::path dir = tempDir("rect");
+  cv::Mat bgr(120, 160, CV_8UC3);
+  cv::theRNG().state = 3;
+  cv::randu(bgr, cv::Scalar::all(0), cv::Scalar::all(256));
+  const auto cam = geometry::PinholeCamera::fromIntrinsics(143.1, 143.4, 80.1, 60.0, 160, 120);
+  for (const bool rect : {true, false}) {
+    SCOPED_TRACE(rect ? "rect" : "square");
+    const std::string name = rect ? "rect" : "square";
+    const auto r = train(smallConfig(dir, {"epochs=1", "epoch_images=4", "val_images=0", "calib_images=0", "name=" + name,
+                                           std::string("rect=") + (rect ? "true" : "false")})).take();
+    const std::string last = (fs::path(r.run_dir) / "weights" / "last.pt").string();
+    EXPECT_EQ(readCheckpointMeta(last).take().rect, rect);
+    LoadedNet net = loadNet(last).take();
+    InferOptions io;
+    io.decode.conf = 0;  // every candidate up to max_det
+    const auto dflt = predictImage(net, bgr, cam, io).take();
+    io.rect = rect;
+    const auto same = predictImage(net, bgr, cam, io).take();
+    io.rect = !rect;
+    const auto other = predictImage(net, bgr, cam, io).take();
+    ASSERT_FALSE(dflt.empty());
+    ASSERT_EQ(dflt.size(), same.size());
+    for (size_t i = 0; i < dflt.size(); ++i) EXPECT_EQ(dflt[i].score, same[i].score);
+    ASSERT_FALSE(other.empty());
+    EXPECT_NE(other[0].score, dflt[0].score);
+  }
+}
+
 TEST(Train, NonFiniteLossStopsWithACheckpoint) {
   const fs::path dir = tempDir("nan");
   ::setenv("YK6D_FAULT_NAN_LOSS_AT", "3", 1);

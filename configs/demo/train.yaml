@@ -6,7 +6,7 @@ model: yk6d11n
 generate: configs/demo/generate.yaml
 imgsz: 256
 batch: 16
-epochs: 22                     # 20 until training got 21-40% faster (channels-last, OpenMP's passive wait): the same 16 minutes
+epochs: 25                     # 20, then 22 with channels-last and OpenMP's passive wait, then 25 with the rect letterbox: the same 16 minutes
 epoch_images: 960
 val_images: 64
 warmup_epochs: 0.5

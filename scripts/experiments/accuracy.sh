@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Issue 10 experiments: the demo recipe (configs/demo/train.yaml, 22 epochs x 960 stream images (20 before 2026-12-20), time limit off)
+# Issue 10 experiments: the demo recipe (configs/demo/train.yaml, 25 epochs x 960 stream images (20, then 22, before 2026-12-20), time limit off)
 # with one change per run, scored on the demo's held-out test set (seed 1000) with each pose decoding.
 #   scripts/experiments/accuracy.sh NAME [train overrides...]
 # Results: runs/exp/NAME/ (training), runs/exp/NAME/eval_{head,pnp}.txt; figures go in docs/experiments.md.

@@ -40,6 +40,7 @@ std::string checkpointMetaYaml(const CheckpointMeta& m) {
   e << YAML::Key << "depth_norm" << YAML::Value << toString(m.coding.depth_norm);
   e << YAML::Key << "f_ref" << YAML::Value << m.coding.f_ref;
   e << YAML::Key << "imgsz" << YAML::Value << m.imgsz;
+  e << YAML::Key << "rect" << YAML::Value << m.rect;
   e << YAML::Key << "epoch" << YAML::Value << m.epoch;
   e << YAML::Key << "iteration" << YAML::Value << m.iteration;
   e << YAML::Key << "global_batch" << YAML::Value << m.global_batch;
@@ -98,6 +99,7 @@ Result<CheckpointMeta> parseCheckpointMeta(const std::string& text, const std::s
     m.coding.f_ref = n["f_ref"] ? n["f_ref"].as<double>() : 0.0;
     if (m.coding.depth_norm == DepthNorm::Focal && !(m.coding.f_ref > 0)) return makeError(path, "depth_norm focal needs f_ref > 0");
     m.imgsz = n["imgsz"].as<int>();
+    m.rect = n["rect"] ? n["rect"].as<bool>() : false;  // checkpoints before the rect letterbox trained square
     m.epoch = n["epoch"].as<int>();
     m.iteration = n["iteration"].as<std::int64_t>();
     m.global_batch = n["global_batch"] ? n["global_batch"].as<int>() : 0;  // older checkpoints: train_args' batch

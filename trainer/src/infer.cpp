@@ -301,7 +301,7 @@ Result<std::vector<PoseEstimate>> predictBop(LoadedNet& net, const std::string& 
       group.push_back(std::move(p));
     }
     double secs = 0;
-    const auto dets = runGroup(net, group, imgsz, opts.rect, dopts, secs);
+    const auto dets = runGroup(net, group, imgsz, opts.rect.value_or(net.meta.rect), dopts, secs);
     for (size_t j = 0; j < group.size(); ++j) {
       for (const auto& d : dets[j]) {
         PoseEstimate e;
@@ -354,7 +354,7 @@ Result<std::vector<Detection>> predictImage(LoadedNet& net, const cv::Mat& bgr, 
                                             const InferOptions& opts, double* seconds) {
   auto run = prepareRun(net, opts);
   if (!run) return Error{run.error()};
-  return predictPrepared(net, bgr, camera, run->first, opts.rect, run->second, seconds);
+  return predictPrepared(net, bgr, camera, run->first, opts.rect.value_or(net.meta.rect), run->second, seconds);
 }
 
 void drawPredictions(cv::Mat& bgr, const geometry::PinholeCamera& camera, const std::vector<Detection>& dets, const ObjectTable& objects) {
@@ -370,7 +370,7 @@ Result<std::vector<std::vector<Detection>>> predictImages(LoadedNet& net, const 
   for (const auto& path : images) {
     const cv::Mat bgr = cv::imread(path, cv::IMREAD_COLOR);
     if (bgr.empty()) return makeError(path, "cannot read image");
-    auto dets = predictPrepared(net, bgr, camera, run->first, opts.rect, run->second, nullptr);
+    auto dets = predictPrepared(net, bgr, camera, run->first, opts.rect.value_or(net.meta.rect), run->second, nullptr);
     if (!dets) return makeError(path, dets.error());
     if (!opts.overlay_dir.empty()) {
       cv::Mat img = bgr.clone();
@@ -453,7 +453,7 @@ Result<std::int64_t> predictStream(LoadedNet& net, const std::string& source, co
     if (frame.channels() != 3) cv::cvtColor(frame, frame, frame.channels() == 4 ? cv::COLOR_BGRA2BGR : cv::COLOR_GRAY2BGR);
     StreamFrame f;
     f.index = n;
-    auto dets = predictPrepared(net, frame, camera, run->first, opts.rect, run->second, &f.seconds);
+    auto dets = predictPrepared(net, frame, camera, run->first, opts.rect.value_or(net.meta.rect), run->second, &f.seconds);
     if (!dets) return makeError(source, "frame " + std::to_string(n) + ": " + dets.error());
     f.dets = std::move(dets.value());
     if (!stream.video_out.empty()) {

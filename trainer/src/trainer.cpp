@@ -439,6 +439,7 @@ class Trainer {
     meta_.keypoints = spec.keypoints;
     meta_.objects = objects_;
     meta_.imgsz = cfg_.imgsz;
+    meta_.rect = cfg_.rect;
     meta_.train_args = cfg_.yaml();
     if (!cfg_.weights.empty() && resume_from_.empty()) {
       const auto src = readCheckpointMeta(cfg_.weights).take();

@@ -12,6 +12,7 @@
 
 #include <array>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -40,7 +41,9 @@ struct EstimatorOptions {
   double iou = 0.7;          // NMS IoU, per class
   int max_det = 100;         // poses per image at most
   int imgsz = 0;             // network input side (multiple of 32); 0: the training one
-  bool rect = true;          // pad each side only to a multiple of 32 (640 x 480 runs as 640 x 480), not to a square
+  // Pad each side only to a multiple of 32 (true: 640 x 480 runs as 640 x 480) or to imgsz x imgsz (false);
+  // unset: as the checkpoint was trained (rect since 2026-12-20, square before).
+  std::optional<bool> rect;
   std::string pose = "head"; // head (the paper's direct R, t), pnp (solvePnP on the keypoints), fused
   int threads = 0;           // LibTorch threads, set once per process; 0: leave as they are
 };

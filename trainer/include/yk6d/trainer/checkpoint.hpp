@@ -25,6 +25,7 @@ struct CheckpointMeta {
   ObjectTable objects;           // class index -> object
   PoseCoding coding;             // rotation frame, sigma <-> t_z
   int imgsz = 640;
+  bool rect = false;             // trained on the rect letterbox (BatchOptions::rect); older checkpoints: square
   int epoch = 0;                 // completed epochs
   std::int64_t iteration = 0;    // completed optimiser steps
   int global_batch = 0;          // images per optimiser step over all ranks (batch x world); 0 = unknown (older files)

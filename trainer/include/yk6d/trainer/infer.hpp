@@ -3,6 +3,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -19,8 +20,9 @@ struct InferOptions {
   DecodeOptions decode;        // conf, iou, max_det (depth range comes from the checkpoint)
   int imgsz = 0;               // network input side; 0 = the checkpoint's
   // true: each side padded only to a multiple of 32 (640 x 480 runs as 640 x 480; Ultralytics' predict does the
-  // same); false: to imgsz x imgsz, as training. The scale is the same either way. ONNX exports are always square.
-  bool rect = true;
+  // same); false: to imgsz x imgsz. Unset: as the checkpoint was trained (CheckpointMeta::rect). The scale is the
+  // same either way. ONNX exports are always square.
+  std::optional<bool> rect;
   int batch = 8;               // images per forward pass
   std::string overlay_dir;     // "" = no overlays; else images with the predicted 3D boxes (and GT, for BOP)
   int max_overlays = 16;       // at most this many overlay images
