@@ -309,6 +309,9 @@ void registerExport(CLI::App& app) {
     trainer::LoadedNet ln = trainer::loadNet(o->weights).take();
     const std::string out = o->out.empty() ? trainer::defaultOnnxPath(o->weights) : o->out;
     trainer::exportOnnx(ln, out, o->imgsz).take();
+    if (ln.meta.rect)
+      std::fprintf(stderr, "warning: %s: trained and calibrated on inputs padded to multiples of 32; the ONNX input is square "
+                           "(imgsz x imgsz), so its scores, and the recorded threshold, may differ a little\n", out.c_str());
     // Read back through OpenCV DNN and compared with LibTorch on one input: an export that runs differently
     // is an error, not a file.
     trainer::LoadedNet back = trainer::loadNet(out).take();
@@ -523,6 +526,7 @@ void registerPredict(CLI::App& app) {
     trainer::InferOptions io;
     io.imgsz = trainer::runInputSize(ln, o->imgsz).take();  // checked before any video is opened
     io.rect = letterboxChoice(o->square, o->rect);
+    if (ln.onnx && o->rect) throw Failure("--rect: " + o->weights + " is an ONNX export, whose input is a static imgsz x imgsz (run the .pt for rect)");
     io.decode.conf = trainer::runScoreThreshold(ln.meta, o->conf);
     const std::string from = o->conf >= 0                      ? ""
                              : ln.meta.score_threshold < 0        ? " (the checkpoint has no calibrated threshold)"

@@ -613,8 +613,9 @@ TEST(Formats, GltfTexturesSixteenBitGreyAndSpecularGlossiness) {
   const auto r = m::loadModel(dir.write("tex.gltf", j.dump()));
   ASSERT_TRUE(r.ok()) << r.error();
   ASSERT_EQ(r->mesh.textures.size(), 2u);
-  // 16 bits per channel keep their high byte, in R, G, B order.
-  EXPECT_EQ(r->mesh.textures[0].rgba, (std::vector<std::uint8_t>{0x9a, 0x56, 0x12, 255, 0x01, 0x00, 0xff, 255}));
+  // 16 bits per channel scale by 1/257 and round, as OBJ textures (OpenCV decodes both), in R, G, B order:
+  // 0x9abc / 257 = 154.1, 0x5678 -> 86.1, 0x1234 -> 18.1; 0x0100 -> 1.0, 0x00ff -> 0.99, 0xffff -> 255.
+  EXPECT_EQ(r->mesh.textures[0].rgba, (std::vector<std::uint8_t>{154, 86, 18, 255, 1, 1, 255, 255}));
   ASSERT_FALSE(r->mesh.uvs.empty());
   for (const auto& uv : r->mesh.uvs) EXPECT_EQ(uv, Eigen::Vector2f(0.25f, 0.75f));  // TEXCOORD_1, as the material says
   // KHR_texture_transform: scale (2, 4), a quarter turn, then offset (0.1, 0.2). By hand, for (0.25, 0.75):
@@ -1010,6 +1011,49 @@ TEST(BadFiles, GltfStructuralErrors) {
     expectCleanError(r, p);
     if (!r.ok()) {
       EXPECT_NE(r.error().find("KHR_draco_mesh_compression"), std::string::npos) << r.error();
+    }
+  }
+  {  // counts that would overflow or allocate without bound: refused before anything is allocated or read
+    SCOPED_TRACE("huge accessor counts");
+    for (const std::uint64_t count : {std::uint64_t{1} << 40, (std::uint64_t{1} << 63) / 3 + 1}) {
+      json j = cubeGltf(uri, true);
+      j["accessors"][0]["count"] = count;
+      const std::string p = dir.write("huge.gltf", j.dump());
+      expectCleanError(loadNoThrow(p), p);
+      j = cubeGltf(uri, true);
+      j["accessors"][0].erase("bufferView");  // zeros by the spec: no buffer to bound them
+      j["accessors"][0]["count"] = count;
+      const std::string q = dir.write("huge_zeros.gltf", j.dump());
+      expectCleanError(loadNoThrow(q), q);
+    }
+  }
+  {  // a signed index type (5120, BYTE): indices are unsigned by the spec
+    SCOPED_TRACE("signed index type");
+    json j = cubeGltf(uri, true);
+    j["accessors"][1]["componentType"] = 5120;
+    const std::string p = dir.write("signed.gltf", j.dump());
+    expectCleanError(loadNoThrow(p), p);
+  }
+  {  // a texture that does not decode: named, with its MIME type; a required WebP extension is named too
+    SCOPED_TRACE("undecodable texture");
+    json j = cubeGltf(uri, true);
+    j["images"] = json::array({{{"uri", "data:image/png;base64," + base64("not a png at all")}}});
+    j["textures"] = json::array({{{"source", 0}}});
+    j["materials"] = json::array({{{"pbrMetallicRoughness", {{"baseColorTexture", {{"index", 0}}}}}}});
+    j["meshes"][0]["primitives"][0]["material"] = 0;
+    const std::string p = dir.write("badtex.gltf", j.dump());
+    const auto r = loadNoThrow(p);
+    expectCleanError(r, p);
+    if (!r.ok()) {
+      EXPECT_NE(r.error().find("texture image 0 cannot be decoded"), std::string::npos) << r.error();
+    }
+    j["extensionsUsed"] = {"EXT_texture_webp"};
+    j["extensionsRequired"] = {"EXT_texture_webp"};
+    const std::string q = dir.write("webp.gltf", j.dump());
+    const auto w = loadNoThrow(q);
+    expectCleanError(w, q);
+    if (!w.ok()) {
+      EXPECT_NE(w.error().find("EXT_texture_webp"), std::string::npos) << w.error();
     }
   }
   {  // buffer file that is not there

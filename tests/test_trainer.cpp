@@ -293,12 +293,9 @@ TEST(Assigner, PaddingAndEmptyImagesHaveNoPositives) {
   EXPECT_EQ(e.fg_mask.sum().item<int>(), 0);
 }
 
-// A batch made only of object-free images (issue 15): a finite loss whose only non-zero part is the class
-// term, which pushes every score down; gradients finite. Then one such image beside one with a target.
-TEST(Loss, NegativesOnlyBatchTrainsOnlyTheClassTerm) {
-  torch::manual_seed(0);
-  Yk6dNet net(loadModelSpec("yk6d11n", 1).take());
-  net->train();
+namespace {
+// One object, obj_id 1: a 10 cm cube without symmetries.
+ObjectTable oneBoxObject() {
   ObjectTable objects;
   ObjectInfo info;
   info.obj_id = 1;
@@ -307,6 +304,17 @@ TEST(Loss, NegativesOnlyBatchTrainsOnlyTheClassTerm) {
   info.diameter = 0.17;
   expandSymmetries(info);
   objects.objects.push_back(info);
+  return objects;
+}
+}  // namespace
+
+// A batch made only of object-free images (issue 15): a finite loss whose only non-zero part is the class
+// term, which pushes every score down; gradients finite. Then one such image beside one with a target.
+TEST(Loss, NegativesOnlyBatchTrainsOnlyTheClassTerm) {
+  torch::manual_seed(0);
+  Yk6dNet net(loadModelSpec("yk6d11n", 1).take());
+  net->train();
+  const ObjectTable objects = oneBoxObject();
   std::vector<generator::Sample> samples(2);
   for (auto& s : samples) {
     s.camera = geometry::PinholeCamera::fromIntrinsics(100, 100, 31.5, 23.5, 64, 48);
@@ -437,14 +445,7 @@ TEST(Batch, HandMadeSamplesGiveTheirTargets) {
 // target moves up by those 16 rows and nothing else changes. An image of another shape in the same batch makes
 // the batch as large as both need, each image centred in it.
 TEST(Batch, RectInputDropsThePaddingBandsAndShiftsTheTargets) {
-  ObjectTable objects;
-  ObjectInfo info;
-  info.obj_id = 1;
-  info.box.min = Eigen::Vector3d::Constant(-0.05);
-  info.box.max = Eigen::Vector3d::Constant(0.05);
-  info.diameter = 0.17;
-  expandSymmetries(info);
-  objects.objects.push_back(info);
+  const ObjectTable objects = oneBoxObject();
   generator::Sample wide;
   wide.camera = geometry::PinholeCamera::fromIntrinsics(100, 100, 99.5, 49.5, 200, 100);
   wide.rgb = cv::Mat(100, 200, CV_8UC3, cv::Scalar(10, 20, 30));
@@ -1165,6 +1166,10 @@ TEST(Train, CheckpointRecordsItsLetterboxAndPredictFollowsIt) {
     ASSERT_FALSE(other.empty());
     EXPECT_NE(other[0].score, dflt[0].score);
   }
+  // A run's args from before the key trained square, so a --resume of one goes on square; new args carry it.
+  EXPECT_FALSE(trainConfigFromArgs("epochs: 1\n", "old args.yaml", {}).take().rect);
+  EXPECT_TRUE(trainConfigFromArgs("epochs: 1\nrect: true\n", "args.yaml", {}).take().rect);
+  EXPECT_TRUE(loadTrainConfig("", {}).take().rect);  // a new run: rect
 }
 
 TEST(Train, NonFiniteLossStopsWithACheckpoint) {

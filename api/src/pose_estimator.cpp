@@ -38,6 +38,8 @@ PoseEstimator PoseEstimator::load(const std::string& checkpoint, const Estimator
     impl->opts.imgsz = options.imgsz;
     impl->opts.rect = options.rect;
     if (auto imgsz = trainer::runInputSize(impl->net, options.imgsz); !imgsz) throw Failure(checkpoint + ": " + imgsz.error());
+    if (impl->net.onnx && options.rect.value_or(false))
+      throw Failure(checkpoint + ": rect: an ONNX export has a static imgsz x imgsz input (load the .pt checkpoint for the rect letterbox)");
     return PoseEstimator(std::move(impl));
   } catch (const std::runtime_error& e) {
     throw std::runtime_error(e.what());  // Failure is internal: callers see std::runtime_error

@@ -39,16 +39,27 @@ std::uint32_t decodeIndex(const unsigned char* p, int type) {
   }
 }
 
-// Start of `count` elements of `elem` bytes with stride `stride` at (view, offset), or nullptr if they do not fit.
-const unsigned char* viewSpan(const tinygltf::Model& g, int view_idx, size_t offset, size_t count, size_t elem, size_t stride) {
-  if (view_idx < 0 || view_idx >= static_cast<int>(g.bufferViews.size())) return nullptr;
+// Start of `count` elements of `elem` bytes with stride `stride` at (view, offset), or nullptr if they do not fit
+// in the view and its buffer. Overflow-safe: counts and offsets come from the file.
+const unsigned char* viewSpan(const tinygltf::Model& g, int view_idx, long long offset, size_t count, size_t elem, size_t stride) {
+  if (view_idx < 0 || view_idx >= static_cast<int>(g.bufferViews.size()) || offset < 0 || elem == 0 || stride < elem) return nullptr;
   const auto& view = g.bufferViews[view_idx];
   if (view.buffer < 0 || view.buffer >= static_cast<int>(g.buffers.size())) return nullptr;
-  const size_t end = view.byteOffset + offset + (count ? (count - 1) * stride + elem : 0);
-  if (end > g.buffers[view.buffer].data.size() || (view.byteLength && offset + (count ? (count - 1) * stride + elem : 0) > view.byteLength))
-    return nullptr;
-  return g.buffers[view.buffer].data.data() + view.byteOffset + offset;
+  const size_t buf_size = g.buffers[view.buffer].data.size();
+  if (view.byteOffset > buf_size) return nullptr;
+  const size_t avail = std::min(view.byteLength ? view.byteLength : buf_size - view.byteOffset, buf_size - view.byteOffset);
+  const auto off = static_cast<size_t>(offset);
+  if (count && (off > avail || elem > avail - off || count - 1 > (avail - off - elem) / stride)) return nullptr;
+  return g.buffers[view.buffer].data.data() + view.byteOffset + off;
 }
+
+bool isIndexType(int type) {
+  return type == TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE || type == TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT ||
+         type == TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT;
+}
+
+// Elements of an accessor without a buffer view (zeros, then sparse values) at most: 2^26 (768 MB of VEC3 floats).
+constexpr size_t kMaxViewlessCount = size_t{1} << 26;
 
 // Accessor `idx` as count x components floats, or as count indices: its buffer view (zeros when it has none, as
 // the spec says) with its sparse substitutions applied (morph-target and CAD exporters write those). nullopt
@@ -60,6 +71,8 @@ std::optional<std::vector<T>> readAccessor(const tinygltf::Model& g, int idx) {
   const int comp_size = tinygltf::GetComponentSizeInBytes(acc.componentType);
   const int n_comp = tinygltf::GetNumComponentsInType(acc.type);
   if (comp_size <= 0 || n_comp <= 0) return std::nullopt;
+  if constexpr (!std::is_same_v<T, float>)
+    if (!isIndexType(acc.componentType)) return std::nullopt;  // indices are unsigned (glTF 2.0, 3.7.2.1)
   const size_t elem = static_cast<size_t>(comp_size) * n_comp;
   auto decode = [&](const unsigned char* p, T* out) {
     for (int c = 0; c < n_comp; ++c) {
@@ -69,18 +82,24 @@ std::optional<std::vector<T>> readAccessor(const tinygltf::Model& g, int idx) {
         out[c] = decodeIndex(p + c * comp_size, acc.componentType);
     }
   };
-  std::vector<T> out(acc.count * n_comp, T(0));
+  // Checked before anything is allocated: the count is the file's word.
+  const unsigned char* base = nullptr;
+  size_t stride = elem;
   if (acc.bufferView >= 0) {
-    const auto& view = acc.bufferView < static_cast<int>(g.bufferViews.size()) ? g.bufferViews[acc.bufferView] : tinygltf::BufferView{};
-    const size_t stride = view.byteStride ? view.byteStride : elem;
-    const unsigned char* base = viewSpan(g, acc.bufferView, acc.byteOffset, acc.count, elem, stride);
+    if (acc.bufferView >= static_cast<int>(g.bufferViews.size())) return std::nullopt;
+    if (g.bufferViews[acc.bufferView].byteStride) stride = g.bufferViews[acc.bufferView].byteStride;
+    base = viewSpan(g, acc.bufferView, static_cast<long long>(acc.byteOffset), acc.count, elem, stride);
     if (!base) return std::nullopt;
-    for (size_t i = 0; i < acc.count; ++i) decode(base + i * stride, &out[i * n_comp]);
+  } else if (acc.count > kMaxViewlessCount) {
+    return std::nullopt;
   }
+  std::vector<T> out(acc.count * n_comp, T(0));
+  if (base)
+    for (size_t i = 0; i < acc.count; ++i) decode(base + i * stride, &out[i * n_comp]);
   if (acc.sparse.isSparse && acc.sparse.count > 0) {
     const auto n = static_cast<size_t>(acc.sparse.count);
+    if (!isIndexType(acc.sparse.indices.componentType) || n > acc.count) return std::nullopt;
     const int isize = tinygltf::GetComponentSizeInBytes(acc.sparse.indices.componentType);
-    if (isize <= 0) return std::nullopt;
     const unsigned char* ip = viewSpan(g, acc.sparse.indices.bufferView, acc.sparse.indices.byteOffset, n, isize, isize);
     const unsigned char* vp = viewSpan(g, acc.sparse.values.bufferView, acc.sparse.values.byteOffset, n, elem, elem);
     if (!ip || !vp) return std::nullopt;
@@ -91,6 +110,22 @@ std::optional<std::vector<T>> readAccessor(const tinygltf::Model& g, int idx) {
     }
   }
   return out;
+}
+
+// tinygltf's image callback: decodes with OpenCV, as every other texture (8 or 16 bits, grey, RGB(A); RGBA8 out).
+// An image that does not decode is left empty rather than failing the load, so that loadGltf can say which
+// extension or texture it is.
+bool decodeImage(tinygltf::Image* image, const int /*image_idx*/, std::string* /*err*/, std::string* /*warn*/, int /*req_width*/,
+                 int /*req_height*/, const unsigned char* bytes, int size, void* /*user*/) {
+  auto t = decodeTexture(bytes, static_cast<size_t>(std::max(size, 0)), "glTF image");
+  if (!t) return true;
+  image->width = t->width;
+  image->height = t->height;
+  image->component = 4;
+  image->bits = 8;
+  image->pixel_type = TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE;
+  image->image = std::move(t->rgba);
+  return true;
 }
 
 // Extensions without which a file's geometry or textures cannot be read; tinygltf (and we) decode none of them.
@@ -116,6 +151,7 @@ Eigen::Matrix4d nodeMatrix(const tinygltf::Node& n) {
 
 Result<Model> loadGltf(const std::string& path, const LoadOptions& opts, FileMetadata& meta) {
   tinygltf::TinyGLTF loader;
+  loader.SetImageLoader(&decodeImage, nullptr);
   tinygltf::Model g;
   std::string err, warn;
   std::string ext = path.size() >= 4 ? path.substr(path.size() - 4) : std::string();
@@ -143,28 +179,13 @@ Result<Model> loadGltf(const std::string& path, const LoadOptions& opts, FileMet
     if (opts.load_textures && src >= 0 && src < static_cast<int>(g.images.size())) {
       const tinygltf::Image& img = g.images[src];
       const size_t px = img.width > 0 && img.height > 0 ? static_cast<size_t>(img.width) * img.height : 0;
-      const int bytes = img.bits == 16 ? 2 : 1;
-      if (!px || img.component < 1 || img.component > 4 || (img.bits != 8 && img.bits != 16) ||
-          img.image.size() < px * img.component * bytes)
-        return makeError(path, "texture image " + std::to_string(src) + " cannot be decoded");
+      if (!px || img.component != 4 || img.bits != 8 || img.image.size() != px * 4)  // decodeImage's RGBA8, or empty
+        return makeError(path, "texture image " + std::to_string(src) + " cannot be decoded" +
+                                   (img.mimeType.empty() ? std::string() : " (" + img.mimeType + ")"));
       t.width = img.width;
       t.height = img.height;
-      t.source = img.uri.empty() ? path + " <embedded " + std::to_string(src) + ">" : img.uri;
-      t.rgba.resize(px * 4);
-      // 8 bits per channel: 16-bit PNGs keep their high byte. Grey (and grey + alpha) fills R, G and B.
-      auto channel = [&](size_t p, int c) -> std::uint8_t {
-        const size_t at = (p * img.component + c) * bytes;
-        if (bytes == 1) return img.image[at];
-        std::uint16_t v;
-        std::memcpy(&v, &img.image[at], 2);
-        return static_cast<std::uint8_t>(v >> 8);
-      };
-      const bool grey = img.component <= 2;
-      for (size_t p = 0; p < px; ++p) {
-        for (int c = 0; c < 3; ++c) t.rgba[p * 4 + c] = channel(p, grey ? 0 : c);
-        const int alpha = grey ? 1 : 3;
-        t.rgba[p * 4 + 3] = img.component > alpha ? channel(p, alpha) : 255;
-      }
+      t.source = img.uri.empty() || img.uri.rfind("data:", 0) == 0 ? path + " <embedded " + std::to_string(src) + ">" : img.uri;
+      t.rgba = img.image;
     }
     mesh.textures.push_back(std::move(t));
   }
@@ -177,6 +198,9 @@ Result<Model> loadGltf(const std::string& path, const LoadOptions& opts, FileMet
     std::vector<double> colour = pbr.baseColorFactor;
     int ti = pbr.baseColorTexture.index, uv_set = pbr.baseColorTexture.texCoord;
     double rough = pbr.roughnessFactor;
+    // The colour texture's KHR_texture_transform, if any (tinygltf keeps textureInfo extensions as JSON values).
+    auto tt = pbr.baseColorTexture.extensions.find("KHR_texture_transform");
+    const tinygltf::Value* transform = tt != pbr.baseColorTexture.extensions.end() ? &tt->second : nullptr;
     // Older exporters (Sketchfab, Blender < 2.8 add-ons) write the specular-glossiness model instead.
     auto sg = gm.extensions.find("KHR_materials_pbrSpecularGlossiness");
     if (sg != gm.extensions.end() && sg->second.IsObject()) {
@@ -188,8 +212,12 @@ Result<Model> loadGltf(const std::string& path, const LoadOptions& opts, FileMet
       if (v.Has("diffuseTexture") && v.Get("diffuseTexture").Has("index")) {
         ti = v.Get("diffuseTexture").Get("index").GetNumberAsInt();
         uv_set = v.Get("diffuseTexture").Has("texCoord") ? v.Get("diffuseTexture").Get("texCoord").GetNumberAsInt() : 0;
+        const tinygltf::Value& info = v.Get("diffuseTexture");
+        transform = info.Has("extensions") && info.Get("extensions").Has("KHR_texture_transform")
+                        ? &info.Get("extensions").Get("KHR_texture_transform") : nullptr;
       }
-      if (v.Has("glossinessFactor")) rough = 1.0 - v.Get("glossinessFactor").GetNumberAsDouble();
+      // The extension's defaults: glossiness 1, i.e. roughness 0.
+      rough = 1.0 - (v.Has("glossinessFactor") ? v.Get("glossinessFactor").GetNumberAsDouble() : 1.0);
     }
     if (colour.size() == 4) {
       mat.diffuse = Eigen::Vector3f(colour[0], colour[1], colour[2]);
@@ -205,9 +233,8 @@ Result<Model> loadGltf(const std::string& path, const LoadOptions& opts, FileMet
     // counter-clockwise in glTF's v-down UV space, as the sample model and the viewers have it (the spec's GLSL
     // listing has the transpose, KhronosGroup/glTF#1563).
     Eigen::Matrix3f uv_map = Eigen::Matrix3f::Identity();
-    auto tt = pbr.baseColorTexture.extensions.find("KHR_texture_transform");
-    if (tt != pbr.baseColorTexture.extensions.end() && tt->second.IsObject()) {
-      const tinygltf::Value& v = tt->second;
+    if (transform && transform->IsObject()) {
+      const tinygltf::Value& v = *transform;
       auto vec2 = [&](const char* key, float dflt) {
         Eigen::Vector2f out(dflt, dflt);
         if (v.Has(key) && v.Get(key).IsArray() && v.Get(key).ArrayLen() == 2)

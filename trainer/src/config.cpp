@@ -370,6 +370,7 @@ Result<TrainConfig> trainConfigFromArgs(const std::string& args_yaml, const std:
   cfg.data.clear();
   if (auto r = mergeYaml(cfg, kTrainYaml, "configs/train.yaml"); !r) return Error{r.error()};
   cfg.gen_overrides.clear();
+  cfg.rect = false;  // args from before the rect letterbox have no key: those runs trained square (new args carry it)
   if (auto r = mergeYaml(cfg, args_yaml, where); !r) return Error{r.error()};
   for (const auto& o : overrides)
     if (auto r = applyOverride(cfg, o, true); !r) return Error{r.error()};

@@ -223,6 +223,7 @@ Result<bool> exportOnnx(LoadedNet& net, const std::string& path, int imgsz_in) {
   }
   CheckpointMeta m = net.meta;
   m.imgsz = imgsz;
+  m.rect = false;  // a static imgsz x imgsz input, whatever the training letterbox was
   m.results_csv.clear();  // training history: not needed to decode
   meta(model, "yk6d_version", kYk6dVersion);
   meta(model, "imgsz", std::to_string(imgsz));

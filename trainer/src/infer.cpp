@@ -210,6 +210,8 @@ namespace {
 Result<std::pair<int, DecodeOptions>> prepareRun(const LoadedNet& net, const InferOptions& opts) {
   auto imgsz = runInputSize(net, opts.imgsz);
   if (!imgsz) return Error{imgsz.error()};
+  if (net.onnx && opts.rect.value_or(false))
+    return makeError("--rect: an ONNX export has a static imgsz x imgsz input (run the .pt checkpoint for the rect letterbox)");
   DecodeOptions dopts = opts.decode;
   dopts.coding = net.meta.coding;
   if (!opts.overlay_dir.empty()) {
