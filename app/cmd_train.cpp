@@ -188,14 +188,9 @@ void registerBenchNetwork(CLI::App& bench) {
       for (int i = 0; i < 3 + o->iters; ++i) {
         auto t0 = Clock::now();
         std::vector<torch::Tensor> images;
-        std::vector<geometry::Letterbox> lbs;
-        std::vector<geometry::PinholeCamera> cams;
-        for (int b = 0; b < o->batch; ++b) {
-          lbs.push_back(rect ? geometry::Letterbox::computeRect(bgr.cols, bgr.rows, imgsz, trainer::kMaxStride)
-                             : geometry::Letterbox::compute(bgr.cols, bgr.rows, imgsz, imgsz));
-          cams.push_back(cam);
-          images.push_back(trainer::imageTensor(bgr, lbs.back()));
-        }
+        const std::vector<geometry::Letterbox> lbs = trainer::batchLetterboxes(std::vector<cv::Size>(static_cast<size_t>(o->batch), bgr.size()), imgsz, rect);
+        const std::vector<geometry::PinholeCamera> cams(static_cast<size_t>(o->batch), cam);
+        for (const auto& lb : lbs) images.push_back(trainer::imageTensor(bgr, lb));
         const torch::Tensor x = torch::stack(images).contiguous(format);
         const double t_pre = ms_since(t0);
         t0 = Clock::now();
@@ -524,9 +519,9 @@ void registerPredict(CLI::App& app) {
     trainer::setTorchThreads(0);
     trainer::LoadedNet ln = trainer::loadNet(o->weights, o->model).take();
     trainer::InferOptions io;
-    io.imgsz = trainer::runInputSize(ln, o->imgsz).take();  // checked before any video is opened
     io.rect = letterboxChoice(o->square, o->rect);
-    if (ln.onnx && o->rect) throw Failure("--rect: " + o->weights + " is an ONNX export, whose input is a static imgsz x imgsz (run the .pt for rect)");
+    if (auto imgsz = trainer::runInputSize(ln, o->imgsz, io.rect); !imgsz) throw Failure(o->weights + ": " + imgsz.error());
+    else io.imgsz = imgsz.value();  // checked before any video is opened or a line printed
     io.decode.conf = trainer::runScoreThreshold(ln.meta, o->conf);
     const std::string from = o->conf >= 0                      ? ""
                              : ln.meta.score_threshold < 0        ? " (the checkpoint has no calibrated threshold)"

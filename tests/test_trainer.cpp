@@ -14,6 +14,7 @@
 #include <unistd.h>
 
 #include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "yk6d/geometry/camera.hpp"
@@ -1170,6 +1171,46 @@ TEST(Train, CheckpointRecordsItsLetterboxAndPredictFollowsIt) {
   EXPECT_FALSE(trainConfigFromArgs("epochs: 1\n", "old args.yaml", {}).take().rect);
   EXPECT_TRUE(trainConfigFromArgs("epochs: 1\nrect: true\n", "args.yaml", {}).take().rect);
   EXPECT_TRUE(loadTrainConfig("", {}).take().rect);  // a new run: rect
+}
+
+// A BOP split of mixed image sizes, run rect: each image's estimates are those it gets alone (batch 1), whatever
+// its neighbours' sizes in a batch of 8 (batchLetterboxes would pad a mixed batch to its largest member).
+TEST(Train, RectPredictionOfAMixedSizeSplitDoesNotDependOnTheBatch) {
+  const fs::path dir = tempDir("mixed");
+  const TrainConfig cfg = smallConfig(dir, {"epochs=1", "epoch_images=4", "val_images=0", "calib_images=0", "name=m", "rect=true"});
+  const auto r = train(cfg).take();
+  generator::GeneratorConfig gc = generator::loadConfig(cfg.generate, cfg.gen_overrides).take();
+  gc.jpeg_quality = 0;
+  auto g = generator::Generator::create(gc, 5).take();
+  const fs::path ds = dir / "mixed_bop";
+  auto w = g.createWriter(ds.string()).take();
+  for (const auto& s : g.generate({0, 1, 2, 3, 4}).take()) ASSERT_TRUE(w.write(s).ok());
+  ASSERT_TRUE(w.closeScene(0, 5).ok());
+  int resized = 0;
+  for (const auto& e : fs::directory_iterator(ds / gc.split / "000000" / "rgb")) {
+    const std::string stem = e.path().stem().string();
+    if (stem != "000001" && stem != "000003") continue;
+    cv::Mat img = cv::imread(e.path().string(), cv::IMREAD_COLOR), wide;
+    cv::resize(img, wide, {img.cols + 40, img.rows - 20});  // 200 x 100: 128 x 64 rect at 128, not 128 x 96
+    ASSERT_TRUE(cv::imwrite(e.path().string(), wide));
+    ++resized;
+  }
+  ASSERT_EQ(resized, 2);
+  LoadedNet net = loadNet((fs::path(r.run_dir) / "weights" / "last.pt").string()).take();
+  InferOptions io;
+  io.decode.conf = 0;  // every candidate up to max_det
+  io.batch = 8;
+  const auto batched = predictBop(net, ds.string(), gc.split, io).take();
+  io.batch = 1;
+  const auto alone = predictBop(net, ds.string(), gc.split, io).take();
+  ASSERT_EQ(batched.size(), alone.size());
+  ASSERT_FALSE(batched.empty());
+  for (const auto& b : batched) {  // the same estimate alone (order within an image may swap on float ties)
+    const bool found = std::any_of(alone.begin(), alone.end(), [&](const PoseEstimate& a) {
+      return a.im_id == b.im_id && std::abs(a.score - b.score) < 1e-5 && (a.pose.t_m2c - b.pose.t_m2c).norm() < 1e-5;
+    });
+    EXPECT_TRUE(found) << "image " << b.im_id << ": score " << b.score << " has no match when run alone";
+  }
 }
 
 TEST(Train, NonFiniteLossStopsWithACheckpoint) {

@@ -37,9 +37,7 @@ PoseEstimator PoseEstimator::load(const std::string& checkpoint, const Estimator
     impl->opts.decode.pose = trainer::parsePoseSource(options.pose).take();
     impl->opts.imgsz = options.imgsz;
     impl->opts.rect = options.rect;
-    if (auto imgsz = trainer::runInputSize(impl->net, options.imgsz); !imgsz) throw Failure(checkpoint + ": " + imgsz.error());
-    if (impl->net.onnx && options.rect.value_or(false))
-      throw Failure(checkpoint + ": rect: an ONNX export has a static imgsz x imgsz input (load the .pt checkpoint for the rect letterbox)");
+    if (auto imgsz = trainer::runInputSize(impl->net, options.imgsz, options.rect); !imgsz) throw Failure(checkpoint + ": " + imgsz.error());
     return PoseEstimator(std::move(impl));
   } catch (const std::runtime_error& e) {
     throw std::runtime_error(e.what());  // Failure is internal: callers see std::runtime_error

@@ -194,13 +194,15 @@ std::vector<Detection> detectionsToDraw(const std::vector<Detection>& dets, doub
 
 // ------------------------------------------------------------------------------------------------ running
 
-Result<int> runInputSize(const LoadedNet& net, int requested) {
+Result<int> runInputSize(const LoadedNet& net, int requested, std::optional<bool> rect) {
   const int imgsz = requested > 0 ? requested : net.meta.imgsz;
   if (imgsz % kMaxStride != 0 || imgsz < 64)
     return makeError("--imgsz " + std::to_string(imgsz) + ": must be a multiple of 32, at least 64");
   if (net.onnx && imgsz != net.meta.imgsz)
     return makeError("--imgsz " + std::to_string(imgsz) + ": this ONNX export has a static input of " + std::to_string(net.meta.imgsz) +
                      " (export again with --imgsz)");
+  if (net.onnx && rect.value_or(false))
+    return makeError("--rect: an ONNX export has a static imgsz x imgsz input (run the .pt checkpoint for the rect letterbox)");
   return imgsz;
 }
 
@@ -208,10 +210,8 @@ namespace {
 
 // Input size and decoding settings for a run; creates its overlay folder.
 Result<std::pair<int, DecodeOptions>> prepareRun(const LoadedNet& net, const InferOptions& opts) {
-  auto imgsz = runInputSize(net, opts.imgsz);
+  auto imgsz = runInputSize(net, opts.imgsz, opts.rect);
   if (!imgsz) return Error{imgsz.error()};
-  if (net.onnx && opts.rect.value_or(false))
-    return makeError("--rect: an ONNX export has a static imgsz x imgsz input (run the .pt checkpoint for the rect letterbox)");
   DecodeOptions dopts = opts.decode;
   dopts.coding = net.meta.coding;
   if (!opts.overlay_dir.empty()) {
@@ -288,20 +288,29 @@ Result<std::vector<PoseEstimate>> predictBop(LoadedNet& net, const std::string& 
   std::vector<PoseEstimate> est;
   ProgressBar bar("predict", static_cast<std::int64_t>(all.size()), "img");
   int overlays = 0;
-  for (size_t k = 0; k < all.size(); k += static_cast<size_t>(std::max(1, opts.batch))) {
-    std::vector<Pending> group;
-    for (size_t j = k; j < std::min(all.size(), k + static_cast<size_t>(std::max(1, opts.batch))); ++j) {
+  // Groups of up to opts.batch consecutive images of one size: a rect input then depends on its own image only
+  // (batchLetterboxes pads a mixed group to its largest member).
+  const size_t batch = static_cast<size_t>(std::max(1, opts.batch));
+  std::vector<Pending> group, next;
+  for (size_t n = 0; n <= all.size(); ++n) {
+    if (n < all.size()) {
       Pending p;
-      p.bgr = cv::imread(all[j].rgb_path, cv::IMREAD_COLOR);
-      if (p.bgr.empty()) return makeError(all[j].rgb_path, "cannot read image");
-      p.cam = all[j].camera;
+      p.bgr = cv::imread(all[n].rgb_path, cv::IMREAD_COLOR);
+      if (p.bgr.empty()) return makeError(all[n].rgb_path, "cannot read image");
+      p.cam = all[n].camera;
       p.cam.width = p.bgr.cols;
       p.cam.height = p.bgr.rows;
-      p.scene_id = all[j].scene_id;
-      p.im_id = all[j].im_id;
-      p.gt = all[j].instances;
-      group.push_back(std::move(p));
+      p.scene_id = all[n].scene_id;
+      p.im_id = all[n].im_id;
+      p.gt = all[n].instances;
+      const bool fits = group.empty() || (group.size() < batch && group.front().bgr.size() == p.bgr.size());
+      if (fits) {
+        group.push_back(std::move(p));
+        continue;
+      }
+      next.push_back(std::move(p));
     }
+    if (group.empty()) break;
     double secs = 0;
     const auto dets = runGroup(net, group, imgsz, opts.rect.value_or(net.meta.rect), dopts, secs);
     for (size_t j = 0; j < group.size(); ++j) {
@@ -329,6 +338,8 @@ Result<std::vector<PoseEstimate>> predictBop(LoadedNet& net, const std::string& 
       }
     }
     bar.tick(static_cast<std::int64_t>(group.size()));
+    group = std::move(next);
+    next.clear();
   }
   bar.finish();
   return est;

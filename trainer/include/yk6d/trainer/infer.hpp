@@ -30,8 +30,8 @@ struct InferOptions {
 };
 
 // The network input side for a run on `net`: `requested` (> 0) or the checkpoint's; a multiple of 32 of at
-// least 64, and for an ONNX export its static side.
-Result<int> runInputSize(const LoadedNet& net, int requested);
+// least 64, and for an ONNX export its static side, which also refuses `rect` = true (its input is square).
+Result<int> runInputSize(const LoadedNet& net, int requested, std::optional<bool> rect = std::nullopt);
 
 // Estimates for every image of the split (BOP results rows, time = forward + decode seconds per image).
 Result<std::vector<PoseEstimate>> predictBop(LoadedNet& net, const std::string& dataset_dir, const std::string& split,
