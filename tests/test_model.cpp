@@ -820,6 +820,75 @@ TEST(Formats, ObjWithTexture) {
   EXPECT_EQ(b->mesh.textures[0].rgba, t.rgba);
 }
 
+// BOP's own model files, as their datasets ship them: binary little-endian PLY with uchar vertex colours
+// (LINEMOD, T-LESS) and with a "comment TextureFile" and per-vertex texture_u / texture_v (YCB-V, HOPE).
+TEST(Formats, BopBinaryPlyVertexColoursAndTextureFile) {
+  TempDir dir;
+  const auto header = [](const std::string& comment, const std::string& props) {
+    return "ply\nformat binary_little_endian 1.0\n" + comment + "element vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
+           "property float nx\nproperty float ny\nproperty float nz\n" + props +
+           "element face 2\nproperty list uchar int vertex_indices\nend_header\n";
+  };
+  const float xy[4][2] = {{0, 0}, {100, 0}, {100, 50}, {0, 50}};  // millimetres, a 100 x 50 quad
+  const std::uint8_t rgb[4][3] = {{255, 0, 0}, {0, 255, 0}, {0, 0, 255}, {51, 102, 153}};
+  const float uv[4][2] = {{0.25f, 0.25f}, {0.75f, 0.25f}, {0.75f, 0.75f}, {0.25f, 0.75f}};
+  const auto faces = [](std::string& b) {
+    for (const std::array<int, 3> f : {std::array<int, 3>{0, 1, 2}, std::array<int, 3>{0, 2, 3}}) {
+      append<std::uint8_t>(b, 3);
+      for (int i : f) append<std::int32_t>(b, i);
+    }
+  };
+  std::string coloured = header("", "property uchar red\nproperty uchar green\nproperty uchar blue\n");
+  std::string textured = header("comment TextureFile obj_000002.png\n", "property float texture_u\nproperty float texture_v\n");
+  for (int v = 0; v < 4; ++v) {
+    for (std::string* b : {&coloured, &textured}) {
+      for (float c : {xy[v][0], xy[v][1], 0.0f, 0.0f, 0.0f, 1.0f}) append<float>(*b, c);
+    }
+    for (int c = 0; c < 3; ++c) append<std::uint8_t>(coloured, rgb[v][c]);
+    for (int c = 0; c < 2; ++c) append<float>(textured, uv[v][c]);
+  }
+  faces(coloured);
+  faces(textured);
+  cv::Mat tex(2, 2, CV_8UC3, cv::Scalar(0, 0, 0));
+  tex.at<cv::Vec3b>(0, 0) = {255, 0, 0};  // BGR: blue at the top-left
+  ASSERT_TRUE(cv::imwrite(dir.file("obj_000002.png"), tex));
+
+  const auto c = m::loadModel(dir.write("obj_000001.ply", coloured), m::LoadOptions{m::Unit::Millimetre});
+  ASSERT_TRUE(c.ok()) << c.error();
+  EXPECT_TRUE(c->vertex_colors);
+  EXPECT_FALSE(c->textured);
+  EXPECT_EQ(c->mesh.triangleCount(), 2u);
+  ASSERT_EQ(c->mesh.colors.size(), 4u);
+  for (int v = 0; v < 4; ++v) {
+    // Match by position (a loader may reorder vertices); positions are in metres about the box centre.
+    const Eigen::Vector3f want(xy[v][0] / 1000.0f - 0.05f, xy[v][1] / 1000.0f - 0.025f, 0.0f);
+    int hit = -1;
+    for (size_t i = 0; i < 4; ++i)
+      if ((c->mesh.positions[i] - want).norm() < 1e-6f) hit = static_cast<int>(i);
+    ASSERT_GE(hit, 0) << "vertex " << v;
+    for (int k = 0; k < 3; ++k) EXPECT_NEAR(c->mesh.colors[static_cast<size_t>(hit)][k], rgb[v][k] / 255.0f, 1e-6f) << "vertex " << v;
+  }
+
+  const auto t = m::loadModel(dir.write("obj_000002.ply", textured), m::LoadOptions{m::Unit::Millimetre});
+  ASSERT_TRUE(t.ok()) << t.error();
+  EXPECT_TRUE(t->textured);
+  ASSERT_EQ(t->mesh.textures.size(), 1u);
+  EXPECT_EQ(t->mesh.textures[0].width, 2);
+  EXPECT_EQ((std::vector<std::uint8_t>(t->mesh.textures[0].rgba.begin(), t->mesh.textures[0].rgba.begin() + 4)),
+            (std::vector<std::uint8_t>{0, 0, 255, 255}));
+  ASSERT_EQ(t->mesh.uvs.size(), 4u);
+  for (int v = 0; v < 4; ++v) {
+    const Eigen::Vector3f want(xy[v][0] / 1000.0f - 0.05f, xy[v][1] / 1000.0f - 0.025f, 0.0f);
+    int hit = -1;
+    for (size_t i = 0; i < 4; ++i)
+      if ((t->mesh.positions[i] - want).norm() < 1e-6f) hit = static_cast<int>(i);
+    ASSERT_GE(hit, 0) << "vertex " << v;
+    // Files put uv (0, 0) at the image's bottom-left; the mesh keeps the top-left.
+    EXPECT_NEAR(t->mesh.uvs[static_cast<size_t>(hit)].x(), uv[v][0], 1e-6f);
+    EXPECT_NEAR(t->mesh.uvs[static_cast<size_t>(hit)].y(), 1.0f - uv[v][1], 1e-6f);
+  }
+}
+
 // ---------------------------------------------------------------------------------------------------------
 // Bad input: a one-line error naming the file, never a crash
 // ---------------------------------------------------------------------------------------------------------
