@@ -27,6 +27,7 @@
 #include "yk6d/generator/pipeline.hpp"
 #include "yk6d/generator/shard.hpp"
 #include "yk6d/geometry/keypoints.hpp"
+#include "yk6d/model/assets.hpp"
 #include "yk6d/model/model.hpp"
 #include "yk6d/model/simplify.hpp"
 #include "yk6d/renderer/renderer.hpp"
@@ -761,6 +762,99 @@ TEST(Generator, PrimitiveDistractorsAreRenderedTextured) {
   }
   EXPECT_GE(textured, 3) << "primitives look flat";
   EXPECT_GE(hiding, 1) << "no primitive covered a target: the mask check above tested nothing";
+}
+
+// decoys: numbered after the models and the primitives, drawn last, at the targets' depths, margin and real size.
+TEST(SceneSampler, DecoysArePlacedLikeTargetsAfterEverythingElse) {
+  generator::GeneratorConfig cfg;
+  cfg.distractors = {"a", "b"};
+  cfg.distractor_primitives = 1;
+  const std::vector<double> primitive_diameters = {0.1, 0.3, 0.05};
+  const generator::SceneSampler plain(cfg, 1, 4, {0.1, 0.2}, primitive_diameters, /*n_decoys=*/2);
+  cfg.decoys = 3;
+  const generator::SceneSampler some(cfg, 1, 4, {0.1, 0.2}, primitive_diameters, /*n_decoys=*/2);
+  std::set<int> used;
+  for (int i = 0; i < 300; ++i) {
+    const auto a = plain.sample(generator::imageSeed(4, i)), b = some.sample(generator::imageSeed(4, i));
+    ASSERT_EQ(a.distractors.size(), 3u);
+    ASSERT_EQ(b.distractors.size(), 6u);
+    ASSERT_LT((a.targets[0].pose.t_m2c - b.targets[0].pose.t_m2c).norm(), 1e-15);
+    for (size_t d = 0; d < 3; ++d) {
+      ASSERT_EQ(a.distractors[d].object, b.distractors[d].object);
+      ASSERT_LT((a.distractors[d].pose.t_m2c - b.distractors[d].pose.t_m2c).norm(), 1e-15);
+    }
+    ASSERT_EQ(a.augment.noise_seed, b.augment.noise_seed);
+    for (size_t d = 3; d < 6; ++d) {
+      const auto& o = b.distractors[d];
+      ASSERT_GE(o.object, 5);  // 2 models + 3 primitives first
+      ASSERT_LT(o.object, 7);
+      used.insert(o.object);
+      EXPECT_EQ(o.scale, 1.0);
+      EXPECT_GE(o.pose.t_m2c.z(), cfg.d_min - 1e-12);
+      EXPECT_LE(o.pose.t_m2c.z(), cfg.d_max + 1e-12);
+      const Eigen::Vector2d uv = b.camera.project(o.pose.t_m2c);
+      EXPECT_GE(uv.x(), cfg.margin * cfg.width - 0.5 - 1e-6);
+      EXPECT_LE(uv.x(), (1 - cfg.margin) * cfg.width - 0.5 + 1e-6);
+    }
+  }
+  EXPECT_EQ(used.size(), 2u);
+  for (const char* bad : {"decoys=-1", "decoys=17"}) {
+    auto r = generator::loadConfig("", {bad});
+    ASSERT_FALSE(r.ok()) << bad;
+    EXPECT_NE(r.error().find("decoys"), std::string::npos) << r.error();
+  }
+}
+
+// Rendered: a decoy has the target's shape (its pixels lie inside the target's projected 3D box at the decoy's
+// pose, and fill a good part of it) in another skin, and is no label: the samples carry the targets only, in the
+// same poses as without decoys.
+TEST(Generator, DecoysHaveTheTargetsShapeAndNoLabel) {
+  auto args = kArgs;
+  for (const char* a : {"distractors_per_image=0", "decoys=2"}) args.push_back(a);
+  auto cfg = generator::loadConfig("", args).take();
+  auto with = generator::Generator::create(cfg, /*seed=*/9).take();
+  cfg.decoys = 0;
+  auto without = generator::Generator::create(cfg, /*seed=*/9).take();
+  const std::vector<std::int64_t> indices = {0, 1, 2, 3, 4, 5};
+  const auto a = with.render(indices).take();
+  const auto sa = with.generate(indices).take(), sb = without.generate(indices).take();
+  const model::Model target = model::loadModelByNameOrPath(cfg.objects[0]).take();
+  int seen = 0, skins_differ = 0;
+  for (size_t i = 0; i < indices.size(); ++i) {
+    SCOPED_TRACE("image " + std::to_string(i));
+    ASSERT_EQ(a[i].spec.distractors.size(), 2u);
+    ASSERT_EQ(sa[i].instances.size(), sb[i].instances.size());
+    for (size_t k = 0; k < sa[i].instances.size(); ++k)
+      EXPECT_LT((sa[i].instances[k].pose.t_m2c - sb[i].instances[k].pose.t_m2c).norm(), 1e-12);
+    const cv::Mat target_px = a[i].ids == 1;
+    for (int d = 0; d < 2; ++d) {
+      const auto& o = a[i].spec.distractors[static_cast<size_t>(d)];
+      const cv::Mat px = a[i].ids == (2 + d);
+      const int n = cv::countNonZero(px);
+      if (n < 300) continue;  // hidden or cut off
+      std::vector<cv::Point2f> corners;
+      for (int c = 0; c < 8; ++c) {
+        const Eigen::Vector2d uv = a[i].spec.camera.project(o.pose.apply(target.box.corner(c)));
+        corners.emplace_back(static_cast<float>(uv.x()), static_cast<float>(uv.y()));
+      }
+      std::vector<cv::Point2f> hull;
+      cv::convexHull(corners, hull);
+      std::vector<cv::Point> nz;
+      cv::findNonZero(px, nz);
+      int outside = 0;
+      for (const auto& p : nz) outside += cv::pointPolygonTest(hull, cv::Point2f(p), /*measureDist=*/true) < -1.5;
+      EXPECT_EQ(outside, 0) << "decoy pixels beyond the target's box at the decoy's pose";
+      ++seen;
+      if (cv::countNonZero(target_px) > 300) {
+        cv::Scalar mt, st, md, sd;
+        cv::meanStdDev(a[i].rgb, mt, st, target_px);
+        cv::meanStdDev(a[i].rgb, md, sd, px);
+        skins_differ += std::abs(mt[0] - md[0]) + std::abs(mt[1] - md[1]) + std::abs(mt[2] - md[2]) > 30;
+      }
+    }
+  }
+  EXPECT_GE(seen, 3) << "too few decoys in sight: the shape check tested little";
+  EXPECT_GE(skins_differ, 1) << "every decoy looks like the target";
 }
 
 // The texture is a function of its seed, differs between seeds, and is not flat: each 40 x 40 tile has edges or

@@ -1461,12 +1461,12 @@ TEST(Sources, MixingWeightsHoldAndTheOrderIsTheSeeds) {
 }
 
 // Held-out images (validation, calibration) are the stream's images without the training-only randomisation:
-// with procedural backgrounds, procedural distractors and a distractor pack on, the same pixels as with them off (second path: the config
+// with procedural backgrounds, procedural distractors, decoys and a distractor pack on, the same pixels as with them off (second path: the config
 // without them), and without the augmentations (against the stream's own image, which has them).
 TEST(Sources, HeldOutImagesAreTheStreamsWithoutAugmentationOrProceduralParts) {
   const std::vector<std::string> base = {"width=160", "height=120", "fx=143.1", "fy=143.4", "cx=80.1", "cy=60.0", "renderers=1"};
   auto with_args = base;
-  with_args.insert(with_args.end(), {"background_procedural=0.5", "distractor_primitives=3",
+  with_args.insert(with_args.end(), {"background_procedural=0.5", "distractor_primitives=3", "decoys=2",
                                      "distractor_assets=" + std::string(YK6D_ASSETS_DIR)});
   const auto with = generator::loadConfig("", with_args).take(), without = generator::loadConfig("", base).take();
   auto held_with = generator::Generator::create(heldOutConfig(with), /*seed=*/7777).take();
@@ -1480,6 +1480,7 @@ TEST(Sources, HeldOutImagesAreTheStreamsWithoutAugmentationOrProceduralParts) {
   }
   const auto h = heldOutConfig(with);
   EXPECT_EQ(h.distractor_primitives, 0);
+  EXPECT_EQ(h.decoys, 0);
   EXPECT_TRUE(h.distractor_assets.empty());
   // A pack as the only clutter: held-out images have none, and their config is valid.
   auto only_pack = generator::loadConfig("", {"distractors=[]", "distractor_assets=" + std::string(YK6D_ASSETS_DIR)}).take();

@@ -64,7 +64,7 @@ std::map<std::string, FieldRef> fields(GeneratorConfig& c) {
       {"distractor_size_min", field(c.distractor_size_min)}, {"distractor_size_max", field(c.distractor_size_max)},
       {"distractor_max_triangles", field(c.distractor_max_triangles)}, {"distractor_primitives", field(c.distractor_primitives)},
       {"distractor_assets", field(c.distractor_assets)},
-      {"primitive_pool", field(c.primitive_pool)},
+      {"primitive_pool", field(c.primitive_pool)}, {"decoys", field(c.decoys)},
       {"lights_min", field(c.lights_min)}, {"lights_max", field(c.lights_max)},
       {"light_distance_min", field(c.light_distance_min)}, {"light_distance_max", field(c.light_distance_max)},
       {"light_intensity_min", field(c.light_intensity_min)}, {"light_intensity_max", field(c.light_intensity_max)},
@@ -131,6 +131,7 @@ Result<bool> GeneratorConfig::validate() const {
   if (distractor_max_triangles < 0) return bad("distractor_max_triangles", "must be >= 0 (0 = no limit)");
   if (distractor_primitives < 0 || distractor_primitives > 64) return bad("distractor_primitives", "must be in 0..64");
   if (primitive_pool < 1 || primitive_pool > 1024) return bad("primitive_pool", "must be in 1..1024");
+  if (decoys < 0 || decoys > 16) return bad("decoys", "must be in 0..16");
   if (lights_min < 0 || lights_max > 8 || lights_min > lights_max) return bad("lights_min", "need 0 <= lights_min <= lights_max <= 8");
   if (!(light_distance_min > 0 && light_distance_min <= light_distance_max)) return bad("light_distance_min", "need 0 < min <= max");
   if (!(light_intensity_min >= 0 && light_intensity_min <= light_intensity_max)) return bad("light_intensity_min", "need 0 <= min <= max");

@@ -68,42 +68,85 @@ cv::Rect2d projectedBounds(const geometry::Box3& box, const geometry::Pose& pose
   return {u0 - 1, v0 - 1, u1 - u0 + 2, v1 - v0 + 2};
 }
 
+// A skin for clutter: half the time a crop of a background photo (an object-sized part of it), else a
+// procedural texture.
+model::Texture clutterTexture(std::mt19937_64& rng, BackgroundPhotos& photos) {
+  constexpr int kTexture = 128;  // texture side, pixels
+  auto u01 = [&] { return std::uniform_real_distribution<double>(0.0, 1.0)(rng); };
+  const int n_photos = static_cast<int>(photos.files().size());
+  const bool photo = n_photos > 0 && u01() < 0.5;
+  cv::Mat bgr;
+  if (photo) {
+    BackgroundDraw d;
+    d.photo = std::uniform_int_distribution<int>(0, n_photos - 1)(rng);
+    const double side = 0.15 + 0.45 * u01();
+    const double x0 = u01() * (1 - side);
+    const double y0 = u01() * (1 - side);
+    d.crop = {x0, y0, side, side};
+    bgr = photos.frame(d, kTexture, kTexture);
+  } else {
+    bgr = proceduralBackground(rng() | 1, kTexture, kTexture);
+  }
+  cv::Mat rgba;
+  cv::cvtColor(bgr, rgba, cv::COLOR_BGR2RGBA);
+  model::Texture tex;
+  tex.width = tex.height = kTexture;
+  tex.rgba.assign(rgba.datastart, rgba.dataend);
+  tex.source = photo ? "<crop of a background photo>" : "<procedural texture>";
+  return tex;
+}
+
 // The procedural distractors of one seed (distractor_primitives): the shapes in turn, each in random
-// proportions, half textured with a crop of a background photo and half with a procedural texture.
+// proportions and a clutter skin.
 Result<std::vector<model::Model>> primitivePool(const GeneratorConfig& cfg, std::uint64_t seed, BackgroundPhotos& photos) {
   std::vector<model::Model> pool;
   if (cfg.distractor_primitives <= 0) return pool;
-  constexpr int kTexture = 128;  // texture side, pixels
   std::mt19937_64 rng(imageSeed(seed, -1));  // index -1: the stream of no image
   auto u01 = [&] { return std::uniform_real_distribution<double>(0.0, 1.0)(rng); };
-  const int n_photos = static_cast<int>(photos.files().size());
   try {
     for (int k = 0; k < cfg.primitive_pool; ++k) {
       Eigen::Vector3d size_m;  // the sampler rescales it to a distractor diameter; the proportions stay
       for (int a = 0; a < 3; ++a) size_m[a] = 0.15 * (0.25 + 0.75 * u01());
-      const bool photo = n_photos > 0 && u01() < 0.5;
-      cv::Mat bgr;
-      if (photo) {
-        BackgroundDraw d;
-        d.photo = std::uniform_int_distribution<int>(0, n_photos - 1)(rng);
-        const double side = 0.15 + 0.45 * u01();  // a part of the photo: an object-sized piece of clutter
-        const double x0 = u01() * (1 - side);
-        const double y0 = u01() * (1 - side);
-        d.crop = {x0, y0, side, side};
-        bgr = photos.frame(d, kTexture, kTexture);
-      } else {
-        bgr = proceduralBackground(rng() | 1, kTexture, kTexture);
-      }
-      cv::Mat rgba;
-      cv::cvtColor(bgr, rgba, cv::COLOR_BGR2RGBA);
-      model::Texture tex;
-      tex.width = tex.height = kTexture;
-      tex.rgba.assign(rgba.datastart, rgba.dataend);
-      tex.source = photo ? "<crop of a background photo>" : "<procedural texture>";
+      model::Texture tex = clutterTexture(rng, photos);
       pool.push_back(model::makePrimitive(static_cast<model::Primitive>(k % model::kNumPrimitives), size_m, std::move(tex)));
     }
   } catch (const std::exception& e) {
     return makeError("distractor_primitives", e.what());
+  }
+  return pool;
+}
+
+// The decoys of one seed (decoys): the targets in turn, each with its every material white and drawing one
+// clutter skin. A mesh without texture coordinates gets a planar map (x, y over its box).
+Result<std::vector<model::Model>> decoyPool(const GeneratorConfig& cfg, std::uint64_t seed, const std::vector<model::Model>& targets,
+                                            BackgroundPhotos& photos) {
+  std::vector<model::Model> pool;
+  if (cfg.decoys <= 0 || targets.empty()) return pool;
+  std::mt19937_64 rng(imageSeed(seed, -2));  // index -2: the decoys' own stream
+  try {
+    for (int k = 0; k < cfg.primitive_pool; ++k) {
+      model::Model m = targets[static_cast<size_t>(k) % targets.size()];
+      m.name = "decoy of " + m.name;
+      model::Mesh& mesh = m.mesh;
+      if (!m.textured) {
+        const Eigen::Vector3f lo = m.box.min.cast<float>(), ext = (m.box.max - m.box.min).cast<float>().cwiseMax(1e-6f);
+        for (size_t i = 0; i < mesh.positions.size(); ++i)
+          mesh.uvs[i] = {(mesh.positions[i].x() - lo.x()) / ext.x(), (mesh.positions[i].y() - lo.y()) / ext.y()};
+      }
+      mesh.textures.assign(1, clutterTexture(rng, photos));
+      if (mesh.materials.empty()) mesh.materials.emplace_back();
+      for (auto& mat : mesh.materials) {
+        mat.diffuse = Eigen::Vector3f::Ones();
+        mat.texture = 0;
+        mat.opacity = 1.0f;
+      }
+      mesh.colors.assign(mesh.positions.size(), Eigen::Vector4f::Ones());
+      m.textured = true;
+      m.vertex_colors = false;
+      pool.push_back(std::move(m));
+    }
+  } catch (const std::exception& e) {
+    return makeError("decoys", e.what());
   }
   return pool;
 }
@@ -205,6 +248,10 @@ Result<Generator> Generator::create(const GeneratorConfig& cfg, std::uint64_t se
     primitive_diameters.push_back(m.diameter);
     impl->distractors.push_back(std::move(m));
   }
+  auto decoys = decoyPool(cfg, seed, impl->targets, *impl->backgrounds);  // after the primitives: the sampler numbers them so
+  if (!decoys) return Error{decoys.error()};
+  const int n_decoys = static_cast<int>(decoys->size());
+  for (auto& m : decoys.value()) impl->distractors.push_back(std::move(m));
 
   for (int k = 0; k < cfg.renderers; ++k) {
     // "auto" defers to $YK6D_VK_DEVICE, then the renderer's own preference (GPU, else lavapipe).
@@ -229,7 +276,7 @@ Result<Generator> Generator::create(const GeneratorConfig& cfg, std::uint64_t se
   for (const auto& m : impl->targets) impl->target_kps.push_back(geometry::modelKeypoints(m.box));
   impl->sampler = std::make_unique<SceneSampler>(cfg, static_cast<int>(impl->targets.size()),
                                                  static_cast<int>(impl->backgrounds->files().size()), distractor_diameters,
-                                                 primitive_diameters);
+                                                 primitive_diameters, n_decoys);
   return Generator(std::move(impl));
 }
 

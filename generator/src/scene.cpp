@@ -17,9 +17,9 @@ std::uint64_t imageSeed(std::uint64_t seed, std::int64_t index) {
 }
 
 SceneSampler::SceneSampler(const GeneratorConfig& cfg, int n_targets, int n_backgrounds, std::vector<double> distractor_diameters,
-                           std::vector<double> primitive_diameters)
+                           std::vector<double> primitive_diameters, int n_decoys)
     : cfg_(cfg), n_targets_(n_targets), n_distractors_(static_cast<int>(distractor_diameters.size())),
-      n_backgrounds_(n_backgrounds), distractor_diameters_(std::move(distractor_diameters)),
+      n_backgrounds_(n_backgrounds), n_decoys_(n_decoys), distractor_diameters_(std::move(distractor_diameters)),
       primitive_diameters_(std::move(primitive_diameters)) {}
 
 namespace {
@@ -122,6 +122,11 @@ SceneSpec SceneSampler::sample(std::uint64_t image_seed) const {
   for (int i = 0; i < cfg_.distractor_primitives && n_primitives > 0; ++i) {
     const int k = uniformInt(rng, 0, n_primitives - 1);
     placeDistractor(n_distractors_ + k, primitive_diameters_[static_cast<size_t>(k)]);
+  }
+  // Decoys: at a target's size and depth, so that only their skin tells them from one.
+  for (int i = 0; i < cfg_.decoys && n_decoys_ > 0; ++i) {
+    const int k = uniformInt(rng, 0, n_decoys_ - 1);
+    s.distractors.push_back(place(n_distractors_ + n_primitives + k, cfg_.d_min, cfg_.d_max, cfg_.margin));
   }
   if (s.augment.inplane_theta != 0) {
     // Like the zoom, an in-plane turn is exact on a rendered scene: the image under H = K Rz K^-1 is the render

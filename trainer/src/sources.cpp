@@ -129,6 +129,7 @@ generator::GeneratorConfig heldOutConfig(const generator::GeneratorConfig& strea
   vc.zoom = 0;
   vc.background_procedural = 0;
   vc.distractor_primitives = 0;
+  vc.decoys = 0;
   vc.distractor_assets.clear();
   if (vc.distractors.empty()) vc.distractors_per_image = 0;  // the pack was the only clutter
   return vc;

@@ -65,14 +65,15 @@ class SceneSampler {
  public:
   // Diameters in metres, used to size distractors (distractor_size_min/max). Procedural distractors
   // (distractor_primitives) have object indices after the distractor models: n_distractors + k for pool entry k.
+  // Decoys (cfg.decoys) come after those: n_distractors + n_primitives + k for decoy pool entry k of n_decoys.
   SceneSampler(const GeneratorConfig& cfg, int n_targets, int n_backgrounds, std::vector<double> distractor_diameters,
-               std::vector<double> primitive_diameters = {});
+               std::vector<double> primitive_diameters = {}, int n_decoys = 0);
   SceneSpec sample(std::uint64_t image_seed) const;
 
  private:
   Eigen::Matrix3d sampleRotation(std::mt19937_64& rng) const;
   GeneratorConfig cfg_;
-  int n_targets_, n_distractors_, n_backgrounds_;
+  int n_targets_, n_distractors_, n_backgrounds_, n_decoys_;
   std::vector<double> distractor_diameters_, primitive_diameters_;
 };
 

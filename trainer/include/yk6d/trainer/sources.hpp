@@ -31,7 +31,7 @@ std::vector<double> normaliseWeights(const std::vector<double>& weights);
 int sourceOfDraw(const std::vector<double>& shares, std::uint64_t seed, std::int64_t i);
 
 // The stream's config for held-out images (validation, calibration): no augmentation and none of the
-// training-only randomisation (procedural backgrounds and distractors, drawn last: the images are those of the
+// training-only randomisation (procedural backgrounds and distractors, decoys, drawn last: the images are those of the
 // same config without them). They look like what predict is given, and runs that differ only in those keys are
 // validated on the same images.
 generator::GeneratorConfig heldOutConfig(const generator::GeneratorConfig& stream);
