@@ -681,6 +681,19 @@ TEST(SceneSampler, ProceduralBackgroundsKeepTheRestOfTheScene) {
   }
 }
 
+namespace {
+// What a draw made last leaves alone: the targets, the first `n` distractors, the background and the noise.
+void expectSameSceneUpTo(const generator::SceneSpec& a, const generator::SceneSpec& b, size_t n) {
+  ASSERT_LT((a.targets[0].pose.t_m2c - b.targets[0].pose.t_m2c).norm(), 1e-15);
+  for (size_t d = 0; d < n; ++d) {
+    ASSERT_EQ(a.distractors[d].object, b.distractors[d].object);
+    ASSERT_LT((a.distractors[d].pose.t_m2c - b.distractors[d].pose.t_m2c).norm(), 1e-15);
+  }
+  ASSERT_EQ(a.background.photo, b.background.photo);
+  ASSERT_EQ(a.augment.noise_seed, b.augment.noise_seed);
+}
+}  // namespace
+
 // distractor_primitives: extra distractors numbered after the models, sized to distractor_size_min/max by
 // their own diameters, and drawn after everything else (the rest of the scene is as without them).
 TEST(SceneSampler, PrimitiveDistractorsComeLastAndKeepTheRestOfTheScene) {
@@ -695,13 +708,7 @@ TEST(SceneSampler, PrimitiveDistractorsComeLastAndKeepTheRestOfTheScene) {
     const auto a = plain.sample(generator::imageSeed(2, i)), b = some.sample(generator::imageSeed(2, i));
     ASSERT_EQ(a.distractors.size(), 2u);
     ASSERT_EQ(b.distractors.size(), 5u);
-    ASSERT_LT((a.targets[0].pose.t_m2c - b.targets[0].pose.t_m2c).norm(), 1e-15);
-    for (size_t d = 0; d < 2; ++d) {
-      ASSERT_EQ(a.distractors[d].object, b.distractors[d].object);
-      ASSERT_LT((a.distractors[d].pose.t_m2c - b.distractors[d].pose.t_m2c).norm(), 1e-15);
-    }
-    ASSERT_EQ(a.background.photo, b.background.photo);
-    ASSERT_EQ(a.augment.noise_seed, b.augment.noise_seed);
+    expectSameSceneUpTo(a, b, 2);
     for (size_t d = 2; d < 5; ++d) {
       const auto& o = b.distractors[d];
       ASSERT_GE(o.object, 2);
@@ -778,15 +785,10 @@ TEST(SceneSampler, DecoysArePlacedLikeTargetsAfterEverythingElse) {
     const auto a = plain.sample(generator::imageSeed(4, i)), b = some.sample(generator::imageSeed(4, i));
     ASSERT_EQ(a.distractors.size(), 3u);
     ASSERT_EQ(b.distractors.size(), 6u);
-    ASSERT_LT((a.targets[0].pose.t_m2c - b.targets[0].pose.t_m2c).norm(), 1e-15);
-    for (size_t d = 0; d < 3; ++d) {
-      ASSERT_EQ(a.distractors[d].object, b.distractors[d].object);
-      ASSERT_LT((a.distractors[d].pose.t_m2c - b.distractors[d].pose.t_m2c).norm(), 1e-15);
-    }
-    ASSERT_EQ(a.augment.noise_seed, b.augment.noise_seed);
+    expectSameSceneUpTo(a, b, 3);
     for (size_t d = 3; d < 6; ++d) {
       const auto& o = b.distractors[d];
-      ASSERT_GE(o.object, 5);  // 2 models + 3 primitives first
+      ASSERT_GE(o.object, 5);  // after 2 models and a pool of 3 primitives
       ASSERT_LT(o.object, 7);
       used.insert(o.object);
       EXPECT_EQ(o.scale, 1.0);

@@ -859,12 +859,15 @@ TEST(Formats, BopBinaryPlyVertexColoursAndTextureFile) {
   EXPECT_FALSE(c->textured);
   EXPECT_EQ(c->mesh.triangleCount(), 2u);
   ASSERT_EQ(c->mesh.colors.size(), 4u);
-  for (int v = 0; v < 4; ++v) {
-    // Match by position (a loader may reorder vertices); positions are in metres about the box centre.
+  // Vertex v of the file in a loaded mesh, by position (a loader may reorder them): metres about the box centre.
+  const auto find = [&](const m::Mesh& mesh, int v) {
     const Eigen::Vector3f want(xy[v][0] / 1000.0f - 0.05f, xy[v][1] / 1000.0f - 0.025f, 0.0f);
-    int hit = -1;
-    for (size_t i = 0; i < 4; ++i)
-      if ((c->mesh.positions[i] - want).norm() < 1e-6f) hit = static_cast<int>(i);
+    for (size_t i = 0; i < mesh.positions.size(); ++i)
+      if ((mesh.positions[i] - want).norm() < 1e-6f) return static_cast<int>(i);
+    return -1;
+  };
+  for (int v = 0; v < 4; ++v) {
+    const int hit = find(c->mesh, v);
     ASSERT_GE(hit, 0) << "vertex " << v;
     for (int k = 0; k < 3; ++k) EXPECT_NEAR(c->mesh.colors[static_cast<size_t>(hit)][k], rgb[v][k] / 255.0f, 1e-6f) << "vertex " << v;
   }
@@ -878,10 +881,7 @@ TEST(Formats, BopBinaryPlyVertexColoursAndTextureFile) {
             (std::vector<std::uint8_t>{0, 0, 255, 255}));
   ASSERT_EQ(t->mesh.uvs.size(), 4u);
   for (int v = 0; v < 4; ++v) {
-    const Eigen::Vector3f want(xy[v][0] / 1000.0f - 0.05f, xy[v][1] / 1000.0f - 0.025f, 0.0f);
-    int hit = -1;
-    for (size_t i = 0; i < 4; ++i)
-      if ((t->mesh.positions[i] - want).norm() < 1e-6f) hit = static_cast<int>(i);
+    const int hit = find(t->mesh, v);
     ASSERT_GE(hit, 0) << "vertex " << v;
     // Files put uv (0, 0) at the image's bottom-left; the mesh keeps the top-left.
     EXPECT_NEAR(t->mesh.uvs[static_cast<size_t>(hit)].x(), uv[v][0], 1e-6f);
