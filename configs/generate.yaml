@@ -37,8 +37,8 @@ distractor_size_min: 0.05      # distractors are scaled to a diameter drawn from
 distractor_size_max: 0.25      # 0 = keep their real size
 distractor_max_triangles: 6000 # larger distractor meshes are simplified to about this many (0 = never)
 distractor_primitives: 0       # procedural distractors per image: boxes, cylinders, cones, ellipsoids in random proportions, textured with background crops or procedural textures, sized and placed as distractors
-primitive_pool: 32             # how many distinct procedural distractors (made once per seed) those are drawn from; also the decoys' pool
-decoys: 0                      # per image: a target's shape re-skinned with a background crop or procedural texture, placed like a target but unlabelled (shape alone is not the object)
+primitive_pool: 32             # how many distinct procedural distractors (made once per seed) those are drawn from
+decoys: 0                      # per image: a target's shape re-skinned with a background crop or procedural texture (8 skins per target, made once per seed), placed like a target but unlabelled (shape alone is not the object)
 distractor_assets: ""          # asset folder (models/models.json, e.g. scripts/fetch-assets' cache) whose every model but the targets joins the distractor pool; training images only (validation and calibration keep `distractors`)
 
 # --- lights and materials

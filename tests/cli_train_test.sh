@@ -111,7 +111,7 @@ paste -d' ' <(best runs/predict/x_best.pt/results.csv) <(best runs/predict/x_bes
 expect_error "static input of 96" predict --weights tiny96.onnx --imgsz 64 --camera data/camera.json --source data/train_synt/000000/rgb
 expect_error "$TMP/none.pt" export --weights "$TMP/none.pt"
 head -c 4000 runs/train/tiny/weights/best.onnx >truncated.onnx
-expect_error "--rect" predict --weights runs/train/tiny/weights/best.onnx --rect --camera data/camera.json --source data/train_synt/000000/rgb
+expect_error "rect letterbox" predict --weights runs/train/tiny/weights/best.onnx --rect --camera data/camera.json --source data/train_synt/000000/rgb
 expect_error "truncated.onnx" predict --weights truncated.onnx --camera data/camera.json --source data/train_synt/000000/rgb
 printf '{"fx": 0, "fy": 500, "cx": 80, "cy": 60, "width": 160, "height": 120}\n' >cam0.json
 expect_error "cam0.json" predict --weights runs/train/tiny/weights/best.onnx --camera cam0.json --source data/train_synt/000000/rgb

@@ -821,7 +821,7 @@ TEST(Generator, DecoysHaveTheTargetsShapeAndNoLabel) {
   const auto a = with.render(indices).take();
   const auto sa = with.generate(indices).take(), sb = without.generate(indices).take();
   const model::Model target = model::loadModelByNameOrPath(cfg.objects[0]).take();
-  int seen = 0, skins_differ = 0;
+  int seen = 0, skins_differ = 0, filled = 0;
   for (size_t i = 0; i < indices.size(); ++i) {
     SCOPED_TRACE("image " + std::to_string(i));
     ASSERT_EQ(a[i].spec.distractors.size(), 2u);
@@ -847,6 +847,18 @@ TEST(Generator, DecoysHaveTheTargetsShapeAndNoLabel) {
       for (const auto& p : nz) outside += cv::pointPolygonTest(hull, cv::Point2f(p), /*measureDist=*/true) < -1.5;
       EXPECT_EQ(outside, 0) << "decoy pixels beyond the target's box at the decoy's pose";
       ++seen;
+      // Whole in the image and in front of the target: it fills a good part of that box, as the target would.
+      cv::Mat hull_mask = cv::Mat::zeros(px.size(), CV_8U);
+      std::vector<cv::Point> hull_i;
+      for (const auto& p : hull) hull_i.emplace_back(cvRound(p.x), cvRound(p.y));
+      cv::fillConvexPoly(hull_mask, hull_i, 255);
+      const bool whole = std::all_of(hull.begin(), hull.end(), [&](const cv::Point2f& p) {
+        return p.x >= 0 && p.y >= 0 && p.x <= px.cols - 1 && p.y <= px.rows - 1;
+      });
+      if (whole && cv::countNonZero(target_px & hull_mask) == 0) {
+        EXPECT_GT(n, 0.25 * cv::contourArea(hull)) << "a decoy much smaller than the target";
+        ++filled;
+      }
       if (cv::countNonZero(target_px) > 300) {
         cv::Scalar mt, st, md, sd;
         cv::meanStdDev(a[i].rgb, mt, st, target_px);
@@ -856,6 +868,7 @@ TEST(Generator, DecoysHaveTheTargetsShapeAndNoLabel) {
     }
   }
   EXPECT_GE(seen, 3) << "too few decoys in sight: the shape check tested little";
+  EXPECT_GE(filled, 1) << "no decoy whole in sight: the size check tested nothing";
   EXPECT_GE(skins_differ, 1) << "every decoy looks like the target";
 }
 

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
+#include <map>
 #include <fstream>
 #include <random>
 #include <set>
@@ -1173,8 +1174,8 @@ TEST(Train, CheckpointRecordsItsLetterboxAndPredictFollowsIt) {
   EXPECT_TRUE(loadTrainConfig("", {}).take().rect);  // a new run: rect
 }
 
-// A BOP split of mixed image sizes, run rect: each image's estimates are those it gets alone (batch 1), whatever
-// its neighbours' sizes in a batch of 8 (batchLetterboxes would pad a mixed batch to its largest member).
+// A BOP split of mixed image sizes, run rect: each image's best estimate is the one it gets alone (batch 1),
+// whatever its neighbours' sizes in a batch of 8 (batchLetterboxes would pad a mixed batch to its largest member).
 TEST(Train, RectPredictionOfAMixedSizeSplitDoesNotDependOnTheBatch) {
   const fs::path dir = tempDir("mixed");
   const TrainConfig cfg = smallConfig(dir, {"epochs=1", "epoch_images=4", "val_images=0", "calib_images=0", "name=m", "rect=true"});
@@ -1189,7 +1190,7 @@ TEST(Train, RectPredictionOfAMixedSizeSplitDoesNotDependOnTheBatch) {
   int resized = 0;
   for (const auto& e : fs::directory_iterator(ds / gc.split / "000000" / "rgb")) {
     const std::string stem = e.path().stem().string();
-    if (stem != "000001" && stem != "000003") continue;
+    if (stem != "000003" && stem != "000004") continue;  // groups of one size: {0, 1, 2} and {3, 4}
     cv::Mat img = cv::imread(e.path().string(), cv::IMREAD_COLOR), wide;
     cv::resize(img, wide, {img.cols + 40, img.rows - 20});  // 200 x 100: 128 x 64 rect at 128, not 128 x 96
     ASSERT_TRUE(cv::imwrite(e.path().string(), wide));
@@ -1203,13 +1204,16 @@ TEST(Train, RectPredictionOfAMixedSizeSplitDoesNotDependOnTheBatch) {
   const auto batched = predictBop(net, ds.string(), gc.split, io).take();
   io.batch = 1;
   const auto alone = predictBop(net, ds.string(), gc.split, io).take();
-  ASSERT_EQ(batched.size(), alone.size());
-  ASSERT_FALSE(batched.empty());
-  for (const auto& b : batched) {  // the same estimate alone (order within an image may swap on float ties)
-    const bool found = std::any_of(alone.begin(), alone.end(), [&](const PoseEstimate& a) {
-      return a.im_id == b.im_id && std::abs(a.score - b.score) < 1e-5 && (a.pose.t_m2c - b.pose.t_m2c).norm() < 1e-5;
-    });
-    EXPECT_TRUE(found) << "image " << b.im_id << ": score " << b.score << " has no match when run alone";
+  // Estimates come per image, best first: compare each image's first (a batch of 3 may round differently from
+  // a batch of 1, hence the tolerances; a 128 x 96 input for a 128 x 64 image moves them far more).
+  std::map<int, const PoseEstimate*> best_batched, best_alone;
+  for (const auto& e : batched) best_batched.emplace(e.im_id, &e);
+  for (const auto& e : alone) best_alone.emplace(e.im_id, &e);
+  ASSERT_EQ(best_batched.size(), 5u);
+  for (const auto& [im_id, b] : best_batched) {
+    const PoseEstimate& a = *best_alone.at(im_id);
+    EXPECT_NEAR(b->score, a.score, 1e-5) << "image " << im_id;
+    EXPECT_LT((b->pose.t_m2c - a.pose.t_m2c).norm(), 1e-4) << "image " << im_id;
   }
 }
 

@@ -116,23 +116,30 @@ Result<std::vector<model::Model>> primitivePool(const GeneratorConfig& cfg, std:
   return pool;
 }
 
-// The decoys of one seed (decoys): the targets in turn, each with its every material white and drawing one
-// clutter skin. A mesh without texture coordinates gets a planar map (x, y over its box).
+// The decoys of one seed (decoys): kDecoySkins per target, each a copy of the target with its every material
+// white and one clutter skin. Vertices of untextured parts (or of an untextured mesh) get a planar map (x, y over
+// the box), so that the skin covers them too.
+constexpr int kDecoySkins = 8;
 Result<std::vector<model::Model>> decoyPool(const GeneratorConfig& cfg, std::uint64_t seed, const std::vector<model::Model>& targets,
                                             BackgroundPhotos& photos) {
   std::vector<model::Model> pool;
   if (cfg.decoys <= 0 || targets.empty()) return pool;
   std::mt19937_64 rng(imageSeed(seed, -2));  // index -2: the decoys' own stream
   try {
-    for (int k = 0; k < cfg.primitive_pool; ++k) {
-      model::Model m = targets[static_cast<size_t>(k) % targets.size()];
+    for (size_t k = 0; k < kDecoySkins * targets.size(); ++k) {
+      model::Model m = targets[k % targets.size()];
       m.name = "decoy of " + m.name;
       model::Mesh& mesh = m.mesh;
-      if (!m.textured) {
-        const Eigen::Vector3f lo = m.box.min.cast<float>(), ext = (m.box.max - m.box.min).cast<float>().cwiseMax(1e-6f);
-        for (size_t i = 0; i < mesh.positions.size(); ++i)
-          mesh.uvs[i] = {(mesh.positions[i].x() - lo.x()) / ext.x(), (mesh.positions[i].y() - lo.y()) / ext.y()};
+      std::vector<bool> planar(mesh.positions.size(), !m.textured);
+      for (const auto& sm : mesh.submeshes) {
+        const bool untextured = sm.material < 0 || sm.material >= static_cast<int>(mesh.materials.size()) ||
+                                mesh.materials[static_cast<size_t>(sm.material)].texture < 0;
+        if (untextured)
+          for (std::uint32_t i = sm.first_index; i < sm.first_index + sm.index_count; ++i) planar[mesh.indices[i]] = true;
       }
+      const Eigen::Vector3f lo = m.box.min.cast<float>(), ext = (m.box.max - m.box.min).cast<float>().cwiseMax(1e-6f);
+      for (size_t i = 0; i < mesh.positions.size(); ++i)
+        if (planar[i]) mesh.uvs[i] = {(mesh.positions[i].x() - lo.x()) / ext.x(), (mesh.positions[i].y() - lo.y()) / ext.y()};
       mesh.textures.assign(1, clutterTexture(rng, photos));
       if (mesh.materials.empty()) mesh.materials.emplace_back();
       for (auto& mat : mesh.materials) {
@@ -252,6 +259,7 @@ Result<Generator> Generator::create(const GeneratorConfig& cfg, std::uint64_t se
   if (!decoys) return Error{decoys.error()};
   const int n_decoys = static_cast<int>(decoys->size());
   for (auto& m : decoys.value()) impl->distractors.push_back(std::move(m));
+  const size_t first_decoy = impl->distractors.size() - static_cast<size_t>(n_decoys);
 
   for (int k = 0; k < cfg.renderers; ++k) {
     // "auto" defers to $YK6D_VK_DEVICE, then the renderer's own preference (GPU, else lavapipe).
@@ -262,10 +270,13 @@ Result<Generator> Generator::create(const GeneratorConfig& cfg, std::uint64_t se
     if (!r) return Error{r.error()};
     auto rend = std::make_unique<renderer::Renderer>(std::move(r).value());
     for (int pass = 0; pass < 2; ++pass) {
-      for (const auto& m : pass == 0 ? impl->targets : impl->distractors) {
+      const auto& models = pass == 0 ? impl->targets : impl->distractors;
+      for (size_t i = 0; i < models.size(); ++i) {
+        const model::Model& m = models[i];
         // Distractors only need a plausible silhouette: simplify big meshes (geometry is serial on lavapipe).
-        auto h = pass == 0 ? rend->addMesh(m.mesh)
-                           : rend->addMesh(model::simplified(m.mesh, static_cast<std::size_t>(cfg.distractor_max_triangles)));
+        // Targets and decoys keep every triangle: a decoy must differ from a target by its skin alone.
+        const bool exact = pass == 0 || i >= first_decoy;
+        auto h = exact ? rend->addMesh(m.mesh) : rend->addMesh(model::simplified(m.mesh, static_cast<std::size_t>(cfg.distractor_max_triangles)));
         if (!h) return makeError(m.path, h.error());
         if (k == 0) (pass == 0 ? impl->target_meshes : impl->distractor_meshes).push_back(h.value());
       }

@@ -202,7 +202,7 @@ Result<int> runInputSize(const LoadedNet& net, int requested, std::optional<bool
     return makeError("--imgsz " + std::to_string(imgsz) + ": this ONNX export has a static input of " + std::to_string(net.meta.imgsz) +
                      " (export again with --imgsz)");
   if (net.onnx && rect.value_or(false))
-    return makeError("--rect: an ONNX export has a static imgsz x imgsz input (run the .pt checkpoint for the rect letterbox)");
+    return makeError("rect letterbox: an ONNX export has a static imgsz x imgsz input (run the .pt checkpoint for rect)");
   return imgsz;
 }
 

@@ -37,7 +37,7 @@ struct GeneratorConfig {
                                   // distractor pool in training images ("" = none)
   int primitive_pool = 32;        // distinct procedural distractors (shape, proportions, texture) drawn from
   int decoys = 0;                 // per image: a target's shape in another skin (photo crop or procedural
-                                  // texture), placed like a target, unlabelled: shape alone is not the object
+                                  // texture; 8 per target), placed like a target, unlabelled: shape alone is not the object
   // lights and materials
   int lights_min = 1, lights_max = 4;
   double light_distance_min = 0.5, light_distance_max = 2.0;
