@@ -66,6 +66,14 @@ void expectCleanError(const yk6d::Result<m::Model>& r, const std::string& path) 
   EXPECT_FALSE(e.empty());
 }
 
+// As expectCleanError, and the error says what is wrong (needle: a phrase or the name of an extension).
+void expectErrorNaming(const yk6d::Result<m::Model>& r, const std::string& path, const std::string& needle) {
+  expectCleanError(r, path);
+  if (!r.ok()) {
+    EXPECT_NE(r.error().find(needle), std::string::npos) << "error does not say '" << needle << "': " << r.error();
+  }
+}
+
 // loadModel that turns an escaping exception into a test failure, so the remaining cases still run.
 yk6d::Result<m::Model> loadNoThrow(const std::string& path, const m::LoadOptions& o = {}) {
   try {
@@ -959,11 +967,7 @@ TEST(BadFiles, ObjTextureMissingOrCorrupt) {
   TempDir dir;
   dir.write("missing.mtl", "newmtl m\nKd 1 1 1\nmap_Kd not_there.png\n");
   const std::string p = dir.write("missing_tex.obj", objCube("missing.mtl", "m"));
-  const auto r = loadNoThrow(p);
-  expectCleanError(r, p);
-  if (!r.ok()) {
-    EXPECT_NE(r.error().find("not_there.png"), std::string::npos) << r.error();
-  }
+  expectErrorNaming(loadNoThrow(p), p, "not_there.png");
   // Without textures the same file loads.
   m::LoadOptions no_tex;
   no_tex.load_textures = false;
@@ -1017,12 +1021,8 @@ TEST(BadFiles, MtlStatementBeforeAnyNewmtl) {
     SCOPED_TRACE(stmt);
     const std::string mtl = dir.write("early.mtl", "# exported\n\n" + stmt + "\nnewmtl m\nKd 1 1 1\n");
     const std::string p = dir.write("early.obj", objCube("early.mtl", "m"));
-    const auto r = loadNoThrow(p);
-    expectCleanError(r, mtl);
-    if (!r.ok()) {
-      const std::string word = stmt.substr(0, stmt.find(' '));
-      EXPECT_NE(r.error().find("line 3: '" + word + "' comes before any 'newmtl'"), std::string::npos) << r.error();
-    }
+    const std::string word = stmt.substr(0, stmt.find(' '));
+    expectErrorNaming(loadNoThrow(p), mtl, "line 3: '" + word + "' comes before any 'newmtl'");
   }
   // Comments, blank lines and a byte-order mark before newmtl are fine; so is an MTL the OBJ does not name.
   dir.write("fine.mtl", "\xEF\xBB\xBF# exported\n  \n\tnewmtl m\nKd 1 1 1\n");
@@ -1042,12 +1042,8 @@ TEST(BadFiles, GltfStructuralErrors) {
     const std::uint16_t bad = 99;
     std::memcpy(&buf[96], &bad, 2);
     const std::string p = dir.write("badindex.gltf", cubeGltf("data:application/octet-stream;base64," + base64(buf), true).dump());
-    const auto r = loadNoThrow(p);
-    expectCleanError(r, p);
     // Refused before anything reads vertex 99 (normals are computed from the indices; ASan saw the overrun).
-    if (!r.ok()) {
-      EXPECT_NE(r.error().find("index 99 beyond its primitive's"), std::string::npos) << r.error();
-    }
+    expectErrorNaming(loadNoThrow(p), p, "index 99 beyond its primitive's");
   }
   {  // accessor reaching past the end of its buffer
     SCOPED_TRACE("accessor reaching past the end of its buffer");
@@ -1076,11 +1072,7 @@ TEST(BadFiles, GltfStructuralErrors) {
     j["extensionsUsed"] = {"KHR_draco_mesh_compression"};
     j["extensionsRequired"] = {"KHR_draco_mesh_compression"};
     const std::string p = dir.write("draco.gltf", j.dump());
-    const auto r = loadNoThrow(p);
-    expectCleanError(r, p);
-    if (!r.ok()) {
-      EXPECT_NE(r.error().find("KHR_draco_mesh_compression"), std::string::npos) << r.error();
-    }
+    expectErrorNaming(loadNoThrow(p), p, "KHR_draco_mesh_compression");
   }
   {  // counts that would overflow or allocate without bound: refused before anything is allocated or read
     SCOPED_TRACE("huge accessor counts");
@@ -1111,19 +1103,11 @@ TEST(BadFiles, GltfStructuralErrors) {
     j["materials"] = json::array({{{"pbrMetallicRoughness", {{"baseColorTexture", {{"index", 0}}}}}}});
     j["meshes"][0]["primitives"][0]["material"] = 0;
     const std::string p = dir.write("badtex.gltf", j.dump());
-    const auto r = loadNoThrow(p);
-    expectCleanError(r, p);
-    if (!r.ok()) {
-      EXPECT_NE(r.error().find("texture image 0 cannot be decoded"), std::string::npos) << r.error();
-    }
+    expectErrorNaming(loadNoThrow(p), p, "texture image 0 cannot be decoded");
     j["extensionsUsed"] = {"EXT_texture_webp"};
     j["extensionsRequired"] = {"EXT_texture_webp"};
     const std::string q = dir.write("webp.gltf", j.dump());
-    const auto w = loadNoThrow(q);
-    expectCleanError(w, q);
-    if (!w.ok()) {
-      EXPECT_NE(w.error().find("EXT_texture_webp"), std::string::npos) << w.error();
-    }
+    expectErrorNaming(loadNoThrow(q), q, "EXT_texture_webp");
   }
   {  // buffer file that is not there
     SCOPED_TRACE("buffer file that is not there");

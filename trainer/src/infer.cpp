@@ -10,6 +10,7 @@
 #include <fstream>
 #include <iomanip>
 #include <numeric>
+#include <optional>
 #include <sstream>
 
 #include <opencv2/calib3d.hpp>
@@ -291,7 +292,8 @@ Result<std::vector<PoseEstimate>> predictBop(LoadedNet& net, const std::string& 
   // Groups of up to opts.batch consecutive images of one size: a rect input then depends on its own image only
   // (batchLetterboxes pads a mixed group to its largest member).
   const size_t batch = static_cast<size_t>(std::max(1, opts.batch));
-  std::vector<Pending> group, next;
+  std::vector<Pending> group;
+  std::optional<Pending> carry;  // the image that did not fit the group before it: it starts the next one
   for (size_t n = 0; n <= all.size(); ++n) {
     if (n < all.size()) {
       Pending p;
@@ -308,7 +310,7 @@ Result<std::vector<PoseEstimate>> predictBop(LoadedNet& net, const std::string& 
         group.push_back(std::move(p));
         continue;
       }
-      next.push_back(std::move(p));
+      carry = std::move(p);
     }
     if (group.empty()) break;
     double secs = 0;
@@ -338,8 +340,11 @@ Result<std::vector<PoseEstimate>> predictBop(LoadedNet& net, const std::string& 
       }
     }
     bar.tick(static_cast<std::int64_t>(group.size()));
-    group = std::move(next);
-    next.clear();
+    group.clear();
+    if (carry) {
+      group.push_back(std::move(*carry));
+      carry.reset();
+    }
   }
   bar.finish();
   return est;
