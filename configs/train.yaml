@@ -65,6 +65,7 @@ sym_targets: canonical         # symmetric objects: canonical (R and keypoint ta
 sym_hints: false               # also treat an asset's near-symmetries (models.json symmetry_hint, e.g. woodToy's half turn) as symmetries in training; scoring stays strict
 kp_mask: inside                # keypoints in the loss: inside (in the image) or visible (not occluded)
 topk: 10                       # task-aligned assignment: positives per object
+cls_loss: bce                  # class loss: bce (Ultralytics) or qfl (GFL's quality focal loss: BCE x |target - score|^2, easy anchors weigh less)
 cls_target: iou                # class target of each object's best anchor: iou (Ultralytics: the score grades the box too) or one (a presence score)
 tal_alpha: 0.5                 # alignment = score^alpha x IoU^beta
 tal_beta: 6.0

@@ -360,6 +360,35 @@ TEST(Loss, NegativesOnlyBatchTrainsOnlyTheClassTerm) {
   EXPECT_GT(both.positives, 0);
 }
 
+// cls_loss: qfl on background only: every target is 0, so the class term is the sum over anchors of
+// softplus(x) sigmoid(x)^2 (BCE against 0 times |0 - score|^2), over the target-score sum's floor of 1; plain BCE
+// is the sum of softplus(x). Both by hand from the logits, in double.
+TEST(Loss, QualityFocalLossOnBackgroundIsTheHandSum) {
+  torch::manual_seed(0);
+  Yk6dNet net(loadModelSpec("yk6d11n", 1).take());
+  net->train();
+  generator::Sample s;
+  s.camera = geometry::PinholeCamera::fromIntrinsics(100, 100, 31.5, 23.5, 64, 48);
+  s.rgb = cv::Mat(48, 64, CV_8UC3, cv::Scalar(30, 90, 160));
+  BatchOptions bo;
+  bo.imgsz = 64;
+  const Batch batch = makeBatch({&s}, oneBoxObject(), bo);
+  const HeadOutput out = net->forward(batch.images);
+  const auto logits = out.cls.to(torch::kDouble).flatten();
+  double bce = 0, qfl = 0;
+  for (std::int64_t k = 0; k < logits.numel(); ++k) {
+    const double x = logits[k].item<double>(), sp = std::log1p(std::exp(x)), p = 1 / (1 + std::exp(-x));
+    bce += sp;
+    qfl += sp * p * p;
+  }
+  const size_t cls = static_cast<size_t>(std::find(kLossNames.begin(), kLossNames.end(), std::string("cls")) - kLossNames.begin());
+  LossOptions plain, focal;
+  focal.qfl_beta = 2.0;
+  EXPECT_NEAR(computeLoss(out, batch.targets, plain).parts[cls], bce, 1e-4 * bce);
+  EXPECT_NEAR(computeLoss(out, batch.targets, focal).parts[cls], qfl, 1e-4 * qfl);
+  EXPECT_LT(qfl, 0.5 * bce);  // the scores of a fresh head are far from 1, so the modulation is not a no-op here
+}
+
 TEST(Batch, HandMadeSamplesGiveTheirTargets) {
   // Two objects: 1 plain, 2 with a 180 degree turn about z (two symmetry rotations).
   ObjectTable objects;
@@ -1398,6 +1427,10 @@ TEST(Network, DepthBranchWidthByKeyAndByHand) {
   EXPECT_FALSE(loadTrainConfig("", {"depth_ch=-2"}).ok());
   EXPECT_TRUE(loadTrainConfig("", {"depth_loss=bce"}).ok());
   EXPECT_TRUE(loadTrainConfig("", {"cls_target=one"}).ok());
+  EXPECT_TRUE(loadTrainConfig("", {"cls_loss=qfl"}).ok());
+  auto bad_loss = loadTrainConfig("", {"cls_loss=focal"});
+  ASSERT_FALSE(bad_loss.ok());
+  EXPECT_NE(bad_loss.error().find("cls_loss must be bce or qfl"), std::string::npos) << bad_loss.error();
   auto bad_target = loadTrainConfig("", {"cls_target=1"});
   ASSERT_FALSE(bad_target.ok());
   EXPECT_NE(bad_target.error().find("cls_target must be iou or one"), std::string::npos) << bad_target.error();

@@ -200,7 +200,7 @@ std::vector<std::pair<std::string, Field>> fields(TrainConfig& c) {
       {"warmup_epochs", f(c.warmup_epochs)}, {"grad_clip", f(c.grad_clip)}, {"ema", f(c.ema)}, {"ema_decay", f(c.ema_decay)},
       {"ema_tau", f(c.ema_tau)}, {"seed", f(c.seed)},
       {"box", f(c.box)}, {"cls", f(c.cls)}, {"dfl", f(c.dfl)}, {"rot", f(c.rot)}, {"depth", f(c.depth)}, {"depth_loss", f(c.depth_loss)}, {"kp", f(c.kp)}, {"kobj", f(c.kobj)},
-      {"sym_min", f(c.sym_min)}, {"sym_targets", f(c.sym_targets)}, {"sym_hints", f(c.sym_hints)}, {"kp_mask", f(c.kp_mask)}, {"topk", f(c.topk)}, {"cls_target", f(c.cls_target)}, {"tal_alpha", f(c.tal_alpha)}, {"tal_beta", f(c.tal_beta)},
+      {"sym_min", f(c.sym_min)}, {"sym_targets", f(c.sym_targets)}, {"sym_hints", f(c.sym_hints)}, {"kp_mask", f(c.kp_mask)}, {"topk", f(c.topk)}, {"cls_target", f(c.cls_target)}, {"cls_loss", f(c.cls_loss)}, {"tal_alpha", f(c.tal_alpha)}, {"tal_beta", f(c.tal_beta)},
       {"conf", f(c.conf)}, {"iou", f(c.iou)}, {"max_det", f(c.max_det)}, {"overlays", f(c.overlays)},
       {"project", f(c.project)}, {"name", f(c.name)}, {"exist_ok", f(c.exist_ok)}, {"device", f(c.device)}, {"memory_format", f(c.memory_format)}, {"threads", f(c.threads)},
       {"workers", f(c.workers)}, {"dist_timeout", f(c.dist_timeout)}, {"dist_bucket_mb", f(c.dist_bucket_mb)}, {"freeze_bn", f(c.freeze_bn)}, {"gen", f(c.gen_overrides)},
@@ -276,6 +276,7 @@ Result<bool> check(const TrainConfig& c) {
   if (c.kp_mask != "inside" && c.kp_mask != "visible") return bad("kp_mask must be inside or visible");
   if (c.depth_loss != "smooth_l1" && c.depth_loss != "bce") return bad("depth_loss must be smooth_l1 or bce");
   if (c.cls_target != "iou" && c.cls_target != "one") return bad("cls_target must be iou or one (got " + c.cls_target + ")");
+  if (c.cls_loss != "bce" && c.cls_loss != "qfl") return bad("cls_loss must be bce or qfl (got " + c.cls_loss + ")");
   if (c.sym_targets != "canonical" && c.sym_targets != "raw") return bad("sym_targets must be canonical or raw");
   if (!parseRotFrame(c.rot_frame).ok()) return bad(parseRotFrame(c.rot_frame).error());
   if (!parseDepthNorm(c.depth_norm).ok()) return bad(parseDepthNorm(c.depth_norm).error());

@@ -231,7 +231,9 @@ LossResult computeLoss(const HeadOutput& out, const Targets& t, const LossOption
   auto meanOverPositives = [&](const torch::Tensor& per_element, double per_positive) {
     return o.reduce ? per_element.sum() / (n_pos * per_positive) : per_element.mean();
   };
-  const auto l_cls = torch::binary_cross_entropy_with_logits(out.cls, as.target_scores, {}, {}, at::Reduction::Sum) / tss;
+  torch::Tensor bce_cls = torch::binary_cross_entropy_with_logits(out.cls, as.target_scores, {}, {}, at::Reduction::None);
+  if (o.qfl_beta > 0) bce_cls = bce_cls * (as.target_scores - out.cls.sigmoid()).abs().pow(o.qfl_beta);
+  const auto l_cls = bce_cls.sum() / tss;
   torch::Tensor l_box = torch::zeros({}, out.box.options()), l_dfl = l_box, l_rot = l_box, l_depth = l_box, l_kp = l_box,
                 l_kobj = l_box;
   if (npos > 0) {

@@ -491,6 +491,7 @@ class Trainer {
     warmup_ = static_cast<std::int64_t>(std::llround(cfg_.warmup_epochs * static_cast<double>(ipe_)));
     lo_.box = cfg_.box;  // lo_.reduce: set by setupDistributed
     lo_.cls = cfg_.cls;
+    lo_.qfl_beta = cfg_.cls_loss == "qfl" ? 2.0 : 0.0;  // GFL's beta
     lo_.dfl = cfg_.dfl;
     lo_.rot = cfg_.rot;
     lo_.depth = cfg_.depth;

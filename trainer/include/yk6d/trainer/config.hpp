@@ -72,6 +72,7 @@ struct TrainConfig {
   std::string kp_mask = "inside";
   int topk = 10;
   bool rect = true;  // letterbox to multiples of 32, not to imgsz x imgsz (BatchOptions::rect)
+  std::string cls_loss = "bce";    // bce (Ultralytics) or qfl: the quality focal loss, |target - score|^2 x BCE (LossOptions::qfl_beta)
   std::string cls_target = "iou";  // iou (Ultralytics) or one: the best anchor's class target (AssignerOptions)
   double tal_alpha = 0.5, tal_beta = 6.0;
   // --- validation and prediction

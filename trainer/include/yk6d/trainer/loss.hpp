@@ -18,6 +18,9 @@ namespace yk6d::trainer {
 struct LossOptions {
   double box = 7.5;     // CIoU weight
   double cls = 0.5;     // class BCE weight
+  // Class loss modulation (GFL's quality focal loss, Li et al. 2020): each anchor's BCE times |target - score|^qfl_beta,
+  // so anchors already near their soft target (easy background, well-scored objects) weigh less. 0: plain BCE.
+  double qfl_beta = 0.0;
   double dfl = 1.5;     // distribution focal loss weight
   double rot = 1.0;     // geodesic rotation weight (radians)
   double depth = 5.0;   // depth (sigma) weight
