@@ -1,12 +1,12 @@
 # Demo training (scripts/demo.sh): yk6d11n on the stream of configs/demo/generate.yaml, sized to finish in about
 # 16 minutes on 2 CPU cores (time: 16 stops it after the epoch that passes 16 minutes on a slower machine).
-# Three changes from the paper's recipe, each measured in docs/experiments.md (issue 10): three target instances
+# Three changes from the paper's recipe, each measured in docs/experiments.md (issue 10): five target instances
 # per image, the rotation head in the ray frame, and a 4x wider rotation branch. Keys as configs/train.yaml.
 model: yk6d11n
 generate: configs/demo/generate.yaml
 imgsz: 256
 batch: 16
-epochs: 25                     # 20, then 22 with channels-last and OpenMP's passive wait, then 25 with the rect letterbox: the same 16 minutes
+epochs: 23                     # 16 minutes: 20, 22 (channels-last, passive OpenMP wait), 25 (rect letterbox), 23 (five targets cost 8% more)
 epoch_images: 960
 val_images: 64
 warmup_epochs: 0.5
@@ -16,5 +16,5 @@ depth: 20.0
 time: 16
 rot_frame: ray                 # rotation relative to the ray through the object (allocentric); camera = the paper's
 rot_ch: 64                     # rotation branch 4x the automatic width: 12.4 deg median against 15.6 (docs/experiments.md)
-gen: [targets_per_image=3]     # three woodToys per stream image: 3x the pose supervision per forward pass
+gen: [targets_per_image=5]     # five woodToys per stream image: 5x the pose supervision per forward pass (3 before 2026-12-21)
 name: demo
