@@ -73,7 +73,7 @@ declare -A overrides=(
   # five targets cost 8% more per image (bench train: 27.3 against 29.7 images/s), so 23 epochs are the 25's time
   [s36_t5_e23]="gen.targets_per_image=5 epochs=23"
   [s36_t5_e23_seed1]="gen.targets_per_image=5 epochs=23 seed=1"
-  [s36_recipe_seed1]="seed=1"  # the recipe on today's code, seed 1: the baseline for s36_t5_seed1
+  [s36_recipe_seed1]="seed=1"  # the recipe on today's code, seed 1: the baseline for s36_t5_e23_seed1
   [s36_t7_e21]="gen.targets_per_image=7 epochs=21"  # seven targets: about 16% more per image than three, so 21 epochs
   [s36_qfl]="cls_loss=qfl"  # GFL's quality focal loss: the class loss weighs the anchors whose score is far from its target
   [s31_pretrained_neg10]="weights=runs/pretrain/yk6d11n-stream.pt weights_classes=false weights_strict=false gen.negatives=0.1"
