@@ -78,7 +78,7 @@ void registerEval(CLI::App& app) {
     if (!o->negatives.empty()) {
       auto photos = generator::listImages(o->negatives);
       if (!photos) throw Failure("--negatives " + photos.error());
-      negatives = trainer::negativeStats(o->negatives, negativeMaxScores(o->weights, photos.value(), o->model, o->imgsz, letterboxChoice(o->square, o->rect)), fp_conf);
+      negatives = trainer::negativeStats(o->negatives, photos.value(), negativeMaxScores(o->weights, photos.value(), o->model, o->imgsz, letterboxChoice(o->square, o->rect)), fp_conf);
     }
     trainer::EvalReport r;
     r.negatives = negatives;

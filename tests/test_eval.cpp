@@ -280,16 +280,32 @@ TEST(FalsePositives, CalibrationKeepsTheAskedShareOfTrueDetections) {
 }
 
 TEST(FalsePositives, NegativeFractionIsTheHandCount) {
-  const auto n = trainer::negativeStats("photos", {0.0, 0.1, 0.24, 0.25, 0.9}, 0.25);
+  const auto n = trainer::negativeStats("photos", {"photos/a.jpg", "photos/b.png", "photos/c.jpg", "photos/d.jpg", "photos/e.jpg"},
+                                        {0.0, 0.1, 0.24, 0.25, 0.9}, 0.25);
   EXPECT_EQ(n.images, 5);
   EXPECT_EQ(n.images_with_detection, 2);
   EXPECT_DOUBLE_EQ(n.fraction(), 0.4);
+  // The two that fire, highest first, by file name.
+  const auto firing = n.firing();
+  ASSERT_EQ(firing.size(), 2u);
+  EXPECT_EQ(firing[0].first, "e.jpg");
+  EXPECT_DOUBLE_EQ(firing[0].second, 0.9);
+  EXPECT_EQ(firing[1].first, "d.jpg");
+  EXPECT_NE(trainer::formatNegatives(n).find("firing: e.jpg 0.900, d.jpg 0.250"), std::string::npos) << trainer::formatNegatives(n);
   trainer::EvalReport r;
   r.negatives = n;
   const json j = json::parse(trainer::reportJson(r));
   EXPECT_FALSE(j.contains("objects"));
   EXPECT_DOUBLE_EQ(j["false_positives"]["negatives"]["fraction"].get<double>(), 0.4);
   EXPECT_EQ(j["false_positives"]["negatives"]["max_score_histogram"][2].get<int>(), 2);  // 0.24 and 0.25 in [0.2, 0.3)
+  ASSERT_EQ(j["false_positives"]["negatives"]["firing"].size(), 2u);
+  EXPECT_EQ(j["false_positives"]["negatives"]["firing"][1]["image"].get<std::string>(), "d.jpg");
+  // Nothing firing: no list in the text, an empty one in the JSON.
+  const auto quiet = trainer::negativeStats("photos", {"a.jpg"}, {0.1}, 0.25);
+  EXPECT_EQ(trainer::formatNegatives(quiet).find("firing"), std::string::npos);
+  r.negatives = quiet;
+  EXPECT_TRUE(json::parse(trainer::reportJson(r))["false_positives"]["negatives"]["firing"].empty());
+  EXPECT_THROW(trainer::negativeStats("photos", {"a.jpg"}, {0.1, 0.2}, 0.25), std::invalid_argument);
 }
 
 TEST(FalsePositives, EvaluateCountsThemOnASplit) {

@@ -12,6 +12,7 @@
 #include <memory>
 #include <set>
 #include <sstream>
+#include <stdexcept>
 
 #include "yk6d/core/csv.hpp"
 #include "yk6d/core/stats.hpp"
@@ -336,7 +337,9 @@ ScoreCalibration calibrateScores(const std::vector<GtPose>& gts, const std::vect
   return c;
 }
 
-NegativeStats negativeStats(std::string folder, std::vector<double> max_scores, double conf) {
+NegativeStats negativeStats(std::string folder, const std::vector<std::string>& names, std::vector<double> max_scores, double conf) {
+  if (names.size() != max_scores.size())
+    throw std::invalid_argument("negativeStats: " + std::to_string(names.size()) + " names for " + std::to_string(max_scores.size()) + " scores");
   NegativeStats n;
   n.folder = std::move(folder);
   n.conf = conf;
@@ -344,7 +347,16 @@ NegativeStats negativeStats(std::string folder, std::vector<double> max_scores, 
   for (double s : max_scores)
     if (s >= conf) ++n.images_with_detection;
   n.max_scores = std::move(max_scores);
+  for (const auto& name : names) n.names.push_back(std::filesystem::path(name).filename().string());
   return n;
+}
+
+std::vector<std::pair<std::string, double>> NegativeStats::firing() const {
+  std::vector<std::pair<std::string, double>> f;
+  for (size_t i = 0; i < max_scores.size(); ++i)
+    if (max_scores[i] >= conf) f.emplace_back(i < names.size() ? names[i] : std::to_string(i), max_scores[i]);
+  std::sort(f.begin(), f.end(), [](const auto& a, const auto& b) { return a.second != b.second ? a.second > b.second : a.first < b.first; });
+  return f;
 }
 
 Result<EvalReport> evaluate(const std::string& dataset_dir, const std::vector<PoseEstimate>& estimates, const EvalOptions& opts) {
@@ -445,7 +457,17 @@ std::string formatNegatives(const NegativeStats& n) {
                 ": %d of %d object-free images (%.1f%%) with a detection at score >= %.3f; highest score per image: median %.3f, "
                 "p90 %.3f, max %.3f\n",
                 n.images_with_detection, n.images, 100.0 * n.fraction(), n.conf, m.median, m.p90, m.max);
-  return "negatives " + n.folder + line;
+  std::string out = "negatives " + n.folder + line;
+  // The ones that fire, highest first: the pictures to look at (`yk6d predict --source` draws them).
+  const auto firing = n.firing();
+  constexpr size_t kShown = 8;
+  for (size_t i = 0; i < firing.size() && i < kShown; ++i) {
+    std::snprintf(line, sizeof line, "%s %s %.3f", i ? "," : "  firing:", firing[i].first.c_str(), firing[i].second);
+    out += line;
+  }
+  if (firing.size() > kShown) out += " and " + std::to_string(firing.size() - kShown) + " more (all in --json)";
+  if (!firing.empty()) out += "\n";
+  return out;
 }
 
 std::string formatReport(const EvalReport& r) {
@@ -536,6 +558,9 @@ std::string reportJson(const EvalReport& r) {
                          {"max_score_median", m.median},
                          {"max_score_max", m.max},
                          {"max_score_histogram", hist}};
+      nlohmann::ordered_json firing = nlohmann::ordered_json::array();
+      for (const auto& [name, score] : n.firing()) firing.push_back({{"image", name}, {"score", score}});
+      fp["negatives"]["firing"] = firing;
     }
     j["false_positives"] = fp;
   }

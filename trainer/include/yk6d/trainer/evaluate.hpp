@@ -114,7 +114,10 @@ struct NegativeStats {
   int images = 0;
   int images_with_detection = 0;          // images with any detection at score >= conf
   std::vector<double> max_scores;         // per image, the highest detection score (0 without any)
+  std::vector<std::string> names;         // per image, its file name (parallel to max_scores)
   double fraction() const { return images ? static_cast<double>(images_with_detection) / images : 0.0; }
+  // The images with a detection at score >= conf, highest score first (ties by name): what to look at.
+  std::vector<std::pair<std::string, double>> firing() const;
 };
 
 struct EvalReport {
@@ -160,8 +163,9 @@ ScoreCalibration calibrateScores(const std::vector<GtPose>& gts, const std::vect
                                  const std::vector<PoseEstimate>& estimates,
                                  const std::vector<std::pair<int, int>>& images,
                                  const std::map<int, const ScoringModel*>& models, double keep = 0.99);
-// The fraction and distribution of NegativeStats from per-image highest scores.
-NegativeStats negativeStats(std::string folder, std::vector<double> max_scores, double conf);
+// The fraction and distribution of NegativeStats from per-image highest scores; `names` are the images' paths
+// or file names, in the same order (only their file names are kept).
+NegativeStats negativeStats(std::string folder, const std::vector<std::string>& names, std::vector<double> max_scores, double conf);
 
 // Scores estimates against the split's ground truth with scorePoses (models from DATASET/models), and, with
 // fp_conf >= 0, counts false positives from that score on every scored image and calibrates the scores
