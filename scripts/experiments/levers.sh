@@ -83,9 +83,12 @@ declare -A overrides=(
   [s37_t6_e22_seed1]="gen.targets_per_image=6 epochs=22 seed=1"
   [s37_b8]="batch=8"  # twice the optimiser steps on the same images (+0.035 ADD(-S) on three targets, 2026-12-18)
   [s37_b8_seed1]="batch=8 seed=1"
+  [s37_b8_e18]="batch=8 epochs=18"  # batch 8 costs 30% more per image on five targets (47 s per epoch against 36): 18 epochs
+  [s37_b8_e18_seed1]="batch=8 epochs=18 seed=1"
+  [s37_recipe_seed2]="seed=2"  # a third seed of the recipe as it ships
   [s31_pretrained_neg10]="weights=runs/pretrain/yk6d11n-stream.pt weights_classes=false weights_strict=false gen.negatives=0.1"
 )
-order=(s22_base s22_lr6 s22_ema300 s22_rotch64 s22_rot4 s22_topk20 s22_img320 s26_warmup2 s26_topk20 s26_rot4 s26_img192 s26_symhints s26_demo_bce64 s27_neg10 s27_proc30 s27_neg10_cls15 s27_neg20 s28_prim3 s28_prim3_neg10 s28_recipe s29_recipe_seed1 s29_neg10_seed1 s29_recipe_seed2 s29_neg10_seed2 s30_recipe s30_neg10 s30_recipe_e40 s30_neg10_e40 s31_pretrained s31_pretrained_neg10 s32_distractor_pack s32_distractor_pack_neg10 s32_distractor_pack_seed1 s33_e26 s33_e22 s34_one s34_one_neg10 s34_rect s34_rect_e26 s34_rect_e25 s34_square s35_decoy1 s35_decoy2 s35_e60 s36_t5 s36_t4 s36_t5_seed1 s36_t5_e23 s36_t5_e23_seed1 s36_recipe_seed1 s36_t7_e21 s36_qfl s37_neg10 s37_neg10_seed1 s37_t6_e22 s37_t6_e22_seed1 s37_b8 s37_b8_seed1)
+order=(s22_base s22_lr6 s22_ema300 s22_rotch64 s22_rot4 s22_topk20 s22_img320 s26_warmup2 s26_topk20 s26_rot4 s26_img192 s26_symhints s26_demo_bce64 s27_neg10 s27_proc30 s27_neg10_cls15 s27_neg20 s28_prim3 s28_prim3_neg10 s28_recipe s29_recipe_seed1 s29_neg10_seed1 s29_recipe_seed2 s29_neg10_seed2 s30_recipe s30_neg10 s30_recipe_e40 s30_neg10_e40 s31_pretrained s31_pretrained_neg10 s32_distractor_pack s32_distractor_pack_neg10 s32_distractor_pack_seed1 s33_e26 s33_e22 s34_one s34_one_neg10 s34_rect s34_rect_e26 s34_rect_e25 s34_square s35_decoy1 s35_decoy2 s35_e60 s36_t5 s36_t4 s36_t5_seed1 s36_t5_e23 s36_t5_e23_seed1 s36_recipe_seed1 s36_t7_e21 s36_qfl s37_neg10 s37_neg10_seed1 s37_t6_e22 s37_t6_e22_seed1 s37_b8 s37_b8_seed1 s37_b8_e18 s37_b8_e18_seed1 s37_recipe_seed2)
 (($#)) && order=("$@")
 for name in "${order[@]}"; do
   [[ -v overrides[$name] ]] || { echo "levers.sh: unknown run '$name' (one of: ${!overrides[*]})" >&2; exit 2; }
