@@ -306,6 +306,10 @@ TEST(FalsePositives, NegativeFractionIsTheHandCount) {
   r.negatives = quiet;
   EXPECT_TRUE(json::parse(trainer::reportJson(r))["false_positives"]["negatives"]["firing"].empty());
   EXPECT_THROW(trainer::negativeStats("photos", {"a.jpg"}, {0.1, 0.2}, 0.25), std::invalid_argument);
+  // A long file name is printed whole.
+  const std::string long_name(300, 'x');
+  const auto wide = trainer::negativeStats("photos", {"photos/" + long_name + ".jpg"}, {0.5}, 0.25);
+  EXPECT_NE(trainer::formatNegatives(wide).find("firing: " + long_name + ".jpg 0.500\n"), std::string::npos) << trainer::formatNegatives(wide);
 }
 
 TEST(FalsePositives, EvaluateCountsThemOnASplit) {

@@ -1165,6 +1165,8 @@ TEST(Train, RecalibratesBestOnHeldOutImagesWithOneTargetEach) {
   // The finished run resumed with another calib_images: only the recalibration runs, on that many images.
   const auto again = resumeTraining((fs::path(r.run_dir) / "weights" / "last.pt").string(), {"calib_images=6"}).take();
   EXPECT_TRUE(again.epoch_losses.empty());
+  EXPECT_EQ(again.epochs_done, r.epochs_done);      // what the CLI reports: the run's, not this call's 0
+  EXPECT_DOUBLE_EQ(again.best_fitness, r.best_fitness);
   EXPECT_EQ(readCheckpointMeta(best_pt).take().score_calibration, "calibration (6 held-out stream images with one target each, seed 8891)");
 }
 

@@ -462,8 +462,8 @@ std::string formatNegatives(const NegativeStats& n) {
   const auto firing = n.firing();
   constexpr size_t kShown = 8;
   for (size_t i = 0; i < firing.size() && i < kShown; ++i) {
-    std::snprintf(line, sizeof line, "%s %s %.3f", i ? "," : "  firing:", firing[i].first.c_str(), firing[i].second);
-    out += line;
+    std::snprintf(line, sizeof line, " %.3f", firing[i].second);
+    out += (i ? ", " : "  firing: ") + firing[i].first + line;  // the name whole, however long
   }
   if (firing.size() > kShown) out += " and " + std::to_string(firing.size() - kShown) + " more (all in --json)";
   if (!firing.empty()) out += "\n";

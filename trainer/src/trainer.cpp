@@ -150,6 +150,8 @@ class Trainer {
     TrainResult result;
     if (lead()) result.run_dir = meta_.run_dir;  // "" on the other ranks: they wrote nothing
     result.memory_format = weightLayout(net_);  // as the weights are, not as configured
+    result.epochs_done = meta_.epoch;            // a resumed run that had finished trains no epoch
+    result.best_fitness = meta_.best_fitness;
     const auto t_start = Clock::now();
     for (int epoch = meta_.epoch; epoch < cfg_.epochs; ++epoch) {
       auto stats = trainEpoch(epoch, result);
@@ -176,6 +178,10 @@ class Trainer {
         break;
       }
     }
+    // The training stream and validation are done: their renderers and prefetched images go before calibration
+    // builds its own, so one renderer runs at a time and the memory is back.
+    mix_.reset();
+    validator_.reset();
     calibrate();
     return result;
   }
