@@ -150,8 +150,6 @@ class Trainer {
     TrainResult result;
     if (lead()) result.run_dir = meta_.run_dir;  // "" on the other ranks: they wrote nothing
     result.memory_format = weightLayout(net_);  // as the weights are, not as configured
-    result.epochs_done = meta_.epoch;            // a resumed run that had finished trains no epoch
-    result.best_fitness = meta_.best_fitness;
     const auto t_start = Clock::now();
     for (int epoch = meta_.epoch; epoch < cfg_.epochs; ++epoch) {
       auto stats = trainEpoch(epoch, result);
@@ -163,11 +161,9 @@ class Trainer {
       const EvalReport val = validate();
       const double elapsed = std::chrono::duration<double>(Clock::now() - t_start).count() + elapsed_before_;
       save(*stats, val, elapsed);
-      result.epochs_done = meta_.epoch;
       result.add_s_01d = val.mean.add_s_01d;
       result.rot_err_med_deg = val.mean.rot_err_med_deg;
       result.trans_err_med_mm = val.mean.trans_err_med_mm;
-      result.best_fitness = meta_.best_fitness;
       result.val = val;
       bool stop = cfg_.time > 0 && elapsed - elapsed_before_ > cfg_.time * 60 && epoch + 1 < cfg_.epochs;
       if (dist_) stop = dist_->allReduceSum(lead() && stop ? 1.0 : 0.0) > 0;  // rank 0's clock decides for all
@@ -178,6 +174,8 @@ class Trainer {
         break;
       }
     }
+    result.epochs_done = meta_.epoch;  // the run's, also when a resumed run had finished and trained no epoch
+    result.best_fitness = meta_.best_fitness;
     // The training stream and validation are done: their renderers and prefetched images go before calibration
     // builds its own, so one renderer runs at a time and the memory is back.
     mix_.reset();
