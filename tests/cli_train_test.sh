@@ -124,6 +124,32 @@ fi
 printf 'not onnx' >junk.onnx
 expect_error "junk.onnx" predict --weights junk.onnx --camera data/camera.json --source data/train_synt/000000/rgb
 
+# ---- the demo's head options (rot_ch 64, ray frame, rect letterbox): export and predict through the ONNX file,
+# then fine-tune from the weights without naming them (the checkpoint's network), and with a key that contradicts
+# them (one line naming the key and both values) --------------------------------------------------------------
+dh=(imgsz=64 batch=2 val_images=1 rot_ch=64 rot_frame=ray rect=true project=runs/train "${gen[@]}")
+"$YK6D" train "${dh[@]}" epochs=2 epoch_images=2 name=demohead >out 2>err || fail "train with the demo's head options: $(tail -3 err)"
+"$YK6D" export --weights runs/train/demohead/weights/best.pt >out 2>err && grep -q "OpenCV DNN matches LibTorch" out && pass ||
+  fail "export with the demo's head options: $(cat out err)"
+for w in best.pt best.onnx; do
+  "$YK6D" predict --weights runs/train/demohead/weights/$w --camera data/camera.json --source data/train_synt/000000/rgb --conf 0 \
+    --save-csv --project runs/predict --name "dh_$w" >/dev/null 2>err || fail "predict --weights demohead $w: $(cat err)"
+done
+paste -d' ' <(best runs/predict/dh_best.pt/results.csv) <(best runs/predict/dh_best.onnx/results.csv) | awk '
+  function d(a, b) { return a > b ? a - b : b - a }
+  NF != 8 { bad++ } NF == 8 && (d($1, $5) > 1e-4 || d($2, $6) > 0.1 || d($3, $7) > 0.1 || d($4, $8) > 0.1) { bad++ }
+  END { exit !(NR > 0 && bad == 0) }' && pass || fail "predict through the demo-head ONNX differs from LibTorch"
+ft=(imgsz=64 batch=2 val_images=0 epochs=1 epoch_images=2 project=runs/train weights=runs/train/demohead/weights/best.pt "${gen[@]}")
+"$YK6D" train "${ft[@]}" name=ft >out 2>err || fail "fine-tuning without architecture keys: $(tail -3 err)"
+grep -q "the checkpoint's network and coding (model yk6d11n (scale n), rot_ch 64, depth_ch 16, kpt true, rot_frame ray, depth_norm none, f_ref 0, rect true)" err &&
+  pass || fail "fine-tuning did not say it took the checkpoint's network: $(head -n3 err)"
+grep -q "^rot_ch: 64$" runs/train/ft/args.yaml && grep -q "^rot_frame: ray$" runs/train/ft/args.yaml && pass ||
+  fail "the fine-tuning run's args.yaml does not record the adopted keys"
+expect_error "rot_ch: 64 in the checkpoint, 16 here (the command line)" train "${ft[@]}" name=ft_bad rot_ch=16
+expect_error "rot_frame: ray in the checkpoint, camera here" train "${ft[@]}" name=ft_bad2 rot_frame=camera
+"$YK6D" train "${ft[@]}" name=ft_loose rot_ch=16 weights_strict=false >out 2>err && grep -q "kept from this run (weights_strict=false): rot_ch 16" err && pass ||
+  fail "weights_strict=false with rot_ch=16: $(tail -3 err)"
+
 # ---- negatives: object-free stream images in training, false positives and object-free photos in eval ---------
 "$YK6D" train imgsz=64 batch=2 epochs=1 epoch_images=4 val_images=2 project=runs/train name=neg gen.negatives=0.5 "${gen[@]}" >out 2>err
 rc=$?

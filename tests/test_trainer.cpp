@@ -11,6 +11,7 @@
 #include <random>
 #include <set>
 #include <sstream>
+#include <tuple>
 
 #include <unistd.h>
 
@@ -872,6 +873,133 @@ TEST(Export, OnnxInOpenCvDnnMatchesLibTorch) {
   EXPECT_FALSE(fs::exists(path));
 }
 
+// ------------------------------------------------------------------------------------------------ export matrix
+//
+// Every head and layout option, alone and together, exported and run in OpenCV DNN: the raw outputs equal
+// LibTorch's (the checkpoint loaded as predict loads it: channels-last, BatchNorm folded, head stems fused) to
+// 1e-4 of each output's largest value, and the best detection decodes to the same pose. The weights look
+// trained: every convolution drawn at a He-like scale and BatchNorm far from (1, 0) and (0, 1), so the heads'
+// outputs are spread, not a fresh init's near-constants (the demo's weights once failed where a fresh
+// network passed).
+namespace {
+
+struct ExportCase {
+  std::string name, model = "yk6d11n";
+  int rot_ch = -1, depth_ch = -1;
+  bool ray = false, focal = false, kpt = true, rect = false;
+  int imgsz = 128;
+};
+
+void makeTrainedLooking(Yk6dNet& net) {
+  torch::NoGradGuard ng;
+  for (auto& p : net->named_parameters()) {
+    torch::Tensor& v = p.value();
+    if (v.dim() == 4) {
+      const double fan_in = static_cast<double>(v.size(1) * v.size(2) * v.size(3));
+      v.copy_(torch::randn_like(v) * std::sqrt(2.0 / fan_in));
+    } else if (p.key().find("bn.weight") != std::string::npos) {
+      v.copy_(torch::rand_like(v) * 0.6 + 0.7);
+    } else {
+      v.copy_(torch::randn_like(v) * 0.5);  // BatchNorm shifts and the last layers' biases
+    }
+  }
+  for (auto& b : net->named_buffers()) {
+    if (b.key().find("running_mean") != std::string::npos) b.value().copy_(torch::randn_like(b.value()) * 0.5);
+    if (b.key().find("running_var") != std::string::npos) b.value().copy_(torch::rand_like(b.value()) + 0.5);
+  }
+}
+
+}  // namespace
+
+class ExportMatrix : public ::testing::TestWithParam<ExportCase> {};
+TEST_P(ExportMatrix, OnnxInOpenCvDnnMatchesLibTorch) {
+  const ExportCase& c = GetParam();
+  torch::manual_seed(11);
+  ModelSpec spec = loadModelSpec(c.model, /*nc=*/2, "", c.kpt ? 1 : 0).take();
+  if (c.rot_ch >= 0) spec = withHeadWidth(spec, "rot_ch", c.rot_ch).take();
+  if (c.depth_ch >= 0) spec = withHeadWidth(spec, "depth_ch", c.depth_ch).take();
+  Yk6dNet net(spec);
+  makeTrainedLooking(net);
+  CheckpointMeta meta;
+  meta.model_name = spec.name;
+  meta.model_yaml = spec.yaml_text;
+  meta.scale = spec.scale;
+  meta.nc = 2;
+  meta.keypoints = c.kpt;
+  meta.imgsz = c.imgsz;
+  meta.rect = c.rect;
+  meta.coding.depth = {0.25, 1.5};
+  meta.coding.rot_frame = c.ray ? RotFrame::Ray : RotFrame::Camera;
+  meta.coding.depth_norm = c.focal ? DepthNorm::Focal : DepthNorm::None;
+  meta.coding.f_ref = c.focal ? 180.0 : 0.0;
+  for (int id : {3, 8}) {
+    ObjectInfo o;
+    o.obj_id = id;
+    o.name = "obj" + std::to_string(id);
+    o.box.min = Eigen::Vector3d(-0.03, -0.02, -0.015) * id;
+    o.box.max = -o.box.min;
+    o.diameter = 2 * o.box.max.norm();
+    expandSymmetries(o);
+    meta.objects.objects.push_back(o);
+  }
+  const fs::path dir = tempDir("export_" + c.name);
+  const std::string pt = (dir / "best.pt").string(), onnx = (dir / "best.onnx").string();
+  ASSERT_TRUE(saveCheckpoint(pt, meta, net, nullptr, nullptr).ok());
+  LoadedNet lt = loadNet(pt).take();  // as export and predict load it
+  EXPECT_EQ(lt.net->headWidth("rot"), spec.rot_ch > 0 ? spec.rot_ch : net->headWidth("rot"));
+  auto exported = exportOnnx(lt, onnx);
+  ASSERT_TRUE(exported.ok()) << exported.error();
+  auto back = loadNet(onnx);
+  ASSERT_TRUE(back.ok()) << back.error();
+  ASSERT_TRUE(back.value().onnx != nullptr);
+  EXPECT_EQ(back.value().meta.imgsz, c.imgsz);
+  EXPECT_EQ(back.value().meta.coding.rot_frame, meta.coding.rot_frame);
+  EXPECT_EQ(back.value().meta.coding.depth_norm, meta.coding.depth_norm);
+  EXPECT_EQ(back.value().meta.coding.f_ref, meta.coding.f_ref);
+  EXPECT_FALSE(back.value().meta.rect) << "the ONNX input is square whatever the training letterbox";
+
+  torch::NoGradGuard ng;
+  const torch::Tensor x = torch::rand({2, 3, c.imgsz, c.imgsz});
+  const HeadOutput a = lt.forward(x), b = back.value().forward(x);
+  const std::vector<std::tuple<const char*, torch::Tensor, torch::Tensor>> outs{
+      {"box", a.box, b.box}, {"cls", a.cls, b.cls}, {"rot", a.rot, b.rot}, {"depth", a.depth, b.depth}, {"kp", a.kp, b.kp}};
+  for (const auto& [name, ta, tb] : outs) {
+    ASSERT_EQ(ta.defined(), tb.defined()) << name;
+    if (!ta.defined()) continue;
+    ASSERT_EQ(ta.sizes(), tb.sizes()) << name;
+    const double largest = ta.abs().max().item<double>();
+    EXPECT_GT(ta.std().item<double>(), 0.05) << name << ": outputs too uniform to test anything";
+    EXPECT_LT((ta - tb).abs().max().item<double>(), 1e-4 * largest) << name << " (largest " << largest << ")";
+  }
+  EXPECT_EQ(a.kp.defined(), c.kpt);
+  const auto cam = geometry::PinholeCamera::fromIntrinsics(170, 171, 0.5 * c.imgsz - 0.5, 0.5 * c.imgsz - 0.5, c.imgsz, c.imgsz);
+  const std::vector<geometry::Letterbox> lbs(2, geometry::Letterbox::compute(c.imgsz, c.imgsz, c.imgsz, c.imgsz));
+  DecodeOptions dopts;
+  dopts.conf = 0;
+  dopts.coding = meta.coding;
+  const auto da = decode(a, lbs, {cam, cam}, meta.objects, dopts), db = decode(b, lbs, {cam, cam}, meta.objects, dopts);
+  for (size_t i = 0; i < 2; ++i) {
+    ASSERT_FALSE(da[i].empty());
+    ASSERT_FALSE(db[i].empty());
+    EXPECT_EQ(da[i][0].obj_id, db[i][0].obj_id);
+    EXPECT_NEAR(da[i][0].score, db[i][0].score, 1e-4);
+    EXPECT_LT((da[i][0].pose.R_m2c - db[i][0].pose.R_m2c).norm(), 1e-3);
+    EXPECT_LT((da[i][0].pose.t_m2c - db[i][0].pose.t_m2c).norm(), 1e-3 * std::max(1.0, da[i][0].pose.t_m2c.norm()));
+  }
+  fs::remove_all(dir);
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Export, ExportMatrix,
+    ::testing::Values(ExportCase{"defaults"}, ExportCase{"rot_ch64", "yk6d11n", 64}, ExportCase{"depth_ch64", "yk6d11n", -1, 64},
+                      ExportCase{"ray", "yk6d11n", -1, -1, /*ray=*/true}, ExportCase{"focal", "yk6d11n", -1, -1, false, /*focal=*/true},
+                      ExportCase{"no_kpt", "yk6d11n", -1, -1, false, false, /*kpt=*/false}, ExportCase{"yk6d11s", "yk6d11s"},
+                      ExportCase{"rect", "yk6d11n", -1, -1, false, false, true, /*rect=*/true},
+                      ExportCase{"demo_at_256", "yk6d11n", 64, -1, true, false, true, true, /*imgsz=*/256},
+                      ExportCase{"all_n", "yk6d11n", 64, 64, true, true, true, true},
+                      ExportCase{"all_s_no_kpt", "yk6d11s", 64, 64, true, true, false, true}),
+    [](const auto& param_info) { return param_info.param.name; });
+
 // fuse() folds every BatchNorm into its convolution and stacks the head branches' first convolutions into one
 // per level: the same outputs as the unfolded network in eval mode, with and without the keypoint branch.
 class FoldedNetwork : public ::testing::TestWithParam<int> {};
@@ -1587,12 +1715,17 @@ TEST(Train, OverfitsAFourImageBopFolder) {
   EXPECT_LT(r.rot_err_med_deg, 10.0);
 }
 
+// Fine-tuning from a checkpoint trained with the demo's head options (rot_ch 64, the ray frame), given no
+// architecture key, builds the checkpoint's network and coding (as Ultralytics' model=best.pt) and starts from
+// its loss; a key that contradicts the checkpoint is an error naming the key and both values.
 TEST(Train, FineTuningStartsFromTheCheckpointsLoss) {
   const fs::path dir = tempDir("finetune");
   const std::string split = writeBopSet(dir / "data", 6, 12);
   const std::vector<std::string> base = {"data=bop:" + split, "val_data=bop:" + split, "epochs=1", "epoch_images=8"};
   auto cfg_a = base;
   cfg_a.push_back("name=a");
+  cfg_a.push_back("rot_ch=64");
+  cfg_a.push_back("rot_frame=ray");
   const auto a = train(smallConfig(dir, cfg_a)).take();
   const std::string last = (fs::path(a.run_dir) / "weights" / "last.pt").string();
   auto cfg_b = base;
@@ -1603,8 +1736,16 @@ TEST(Train, FineTuningStartsFromTheCheckpointsLoss) {
 
   // The checkpoint's loss on the same first batch, computed here.
   const CheckpointMeta meta = readCheckpointMeta(last).take();
+  ASSERT_EQ(meta.coding.rot_frame, RotFrame::Ray);
+  EXPECT_FALSE(tb.isGiven("rot_ch"));
+  EXPECT_FALSE(tb.isGiven("rot_frame"));
+  const CheckpointMeta b_init = readCheckpointMeta((fs::path(b.run_dir) / "weights" / "init.pt").string()).take();
+  EXPECT_EQ(b_init.coding.rot_frame, RotFrame::Ray) << "the fine-tuning run reads the rotation head in the checkpoint's frame";
   Yk6dNet net(specOf(meta));
+  EXPECT_EQ(net->headWidth("rot"), 64);
+  EXPECT_EQ(Yk6dNet(specOf(b_init))->headWidth("rot"), 64);
   ASSERT_TRUE(loadWeights(last, net, "model").ok());
+  net->setMemoryFormat(torch::MemoryFormat::ChannelsLast);  // as the trainer lays it out on the CPU
   net->train();
   auto src = std::make_shared<const generator::BopSource>(generator::BopSource::open(split).take());
   MixPart part;
@@ -1623,32 +1764,53 @@ TEST(Train, FineTuningStartsFromTheCheckpointsLoss) {
   bo.coding = meta.coding;
   const Batch batch = makeBatch(ptrs, meta.objects, bo);
   const double expect = computeLoss(net->forward(batch.images), batch.targets, LossOptions{}).total.item<double>();
-  EXPECT_NEAR(b.first_loss, expect, 1e-4 * std::abs(expect));
+  EXPECT_NEAR(b.first_loss, expect, 1e-5 * std::abs(expect));
   EXPECT_GT(std::abs(a.first_loss - b.first_loss), 1e-3 * std::abs(expect)) << "fine-tuning started from fresh weights";
 
-  // Another network scale is an error naming the file, unless weights_strict=false.
-  auto cfg_s = base;
-  cfg_s.push_back("name=s");
-  cfg_s.push_back("model=yk6d11s");
-  cfg_s.push_back("weights=" + last);
-  auto s = train(smallConfig(dir, cfg_s));
-  ASSERT_FALSE(s.ok());
-  EXPECT_NE(s.error().find(last), std::string::npos) << s.error();
-  EXPECT_NE(s.error().find("weights_strict"), std::string::npos) << s.error();
+  // Keys that contradict the checkpoint are errors naming the file, the key and both values, unless
+  // weights_strict=false.
+  auto refused = [&](const std::string& key_value, const std::string& what) {
+    auto cfg = base;
+    cfg.push_back("name=refused");
+    cfg.push_back("weights=" + last);
+    cfg.push_back(key_value);
+    auto r = train(smallConfig(dir, cfg));
+    ASSERT_FALSE(r.ok()) << key_value;
+    EXPECT_NE(r.error().find(last), std::string::npos) << r.error();
+    EXPECT_NE(r.error().find(what), std::string::npos) << r.error();
+    EXPECT_NE(r.error().find("weights_strict=false"), std::string::npos) << r.error();
+    EXPECT_EQ(r.error().find('\n'), std::string::npos) << "one line: " << r.error();
+  };
+  refused("model=yk6d11s", "model: yk6d11n (scale n) in the checkpoint, yk6d11s (scale s) here (the command line)");
+  refused("rot_ch=16", "rot_ch: 64 in the checkpoint, 16 here");
+  refused("rot_ch=0", "rot_ch: 64 in the checkpoint, 16 here");  // 0: the automatic width, resolved
+  refused("rot_frame=camera", "rot_frame: ray in the checkpoint, camera here");
+  refused("rect=false", "rect: true in the checkpoint, false here");
+  // The same values given explicitly agree with the checkpoint.
+  auto cfg_same = base;
+  for (const char* kv : {"name=same", "rot_ch=64", "rot_frame=ray", "model=yk6d11n", "kpt=true", "rect=true"}) cfg_same.push_back(kv);
+  cfg_same.push_back("weights=" + last);
+  EXPECT_TRUE(train(smallConfig(dir, cfg_same)).ok());
 
-  // A checkpoint without the keypoint head: strict fails; weights_strict=false trains with a fresh keypoint head
-  // and the rest taken over.
+  // A checkpoint without the keypoint head: without the key the run builds it without one; kpt=true is an error;
+  // with weights_strict=false it trains with a fresh keypoint head and the rest taken over.
   auto cfg_c = base;
   cfg_c.push_back("name=c");
   cfg_c.push_back("kpt=false");
   const auto c = train(smallConfig(dir, cfg_c)).take();
   const std::string nokp = (fs::path(c.run_dir) / "weights" / "last.pt").string();
+  auto cfg_n = base;
+  cfg_n.push_back("weights=" + nokp);
+  cfg_n.push_back("name=n");
+  const auto n = train(smallConfig(dir, cfg_n)).take();
+  EXPECT_FALSE(readCheckpointMeta((fs::path(n.run_dir) / "weights" / "init.pt").string()).take().keypoints);
   auto cfg_d = base;
   cfg_d.push_back("weights=" + nokp);
   cfg_d.push_back("name=d");
+  cfg_d.push_back("kpt=true");
   auto d = train(smallConfig(dir, cfg_d));
   ASSERT_FALSE(d.ok());
-  EXPECT_NE(d.error().find("no tensor for"), std::string::npos) << d.error();
+  EXPECT_NE(d.error().find("kpt: false in the checkpoint, true here"), std::string::npos) << d.error();
   cfg_d.push_back("weights_strict=false");
   ASSERT_TRUE(train(smallConfig(dir, cfg_d)).ok());
   Yk6dNet fresh(specOf(readCheckpointMeta(nokp).take()));

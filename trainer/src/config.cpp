@@ -213,7 +213,9 @@ Field* find(std::vector<std::pair<std::string, Field>>& table, const std::string
   return nullptr;
 }
 
-Result<bool> mergeYaml(TrainConfig& cfg, const std::string& text, const std::string& where) {
+// `record`: the keys count as given by the user (TrainConfig::given); the bundled defaults and a resumed run's
+// args.yaml do not.
+Result<bool> mergeYaml(TrainConfig& cfg, const std::string& text, const std::string& where, bool record) {
   auto table = fields(cfg);
   try {
     const YAML::Node root = YAML::Load(text);
@@ -228,6 +230,7 @@ Result<bool> mergeYaml(TrainConfig& cfg, const std::string& text, const std::str
       } catch (const BadValue& e) {
         return makeError(where + ": " + clipped(key) + ": " + e.what());
       }
+      if (record) cfg.given[key] = where;
     }
   } catch (const YAML::Exception& e) {
     return makeError(where + ": " + e.what());
@@ -255,6 +258,7 @@ Result<bool> applyOverride(TrainConfig& cfg, const std::string& o, bool resume) 
   if (!fld) return makeError("override '" + clipped(o) + "': unknown key '" + clipped(key) + "' (see configs/train.yaml)");
   try {
     fld->set(value.empty() ? YAML::Node() : YAML::Node(value));
+    if (!resume) cfg.given[key] = "the command line";
   } catch (const BadValue& e) {
     return makeError("override '" + clipped(o) + "': " + e.what());
   } catch (const YAML::Exception& e) {
@@ -352,13 +356,13 @@ std::string TrainConfig::yaml() const {
 Result<TrainConfig> loadTrainConfig(const std::vector<std::string>& files, const std::vector<std::string>& overrides) {
   TrainConfig cfg;
   cfg.data.clear();
-  if (auto r = mergeYaml(cfg, kTrainYaml, "configs/train.yaml"); !r) return Error{r.error()};
+  if (auto r = mergeYaml(cfg, kTrainYaml, "configs/train.yaml", /*record=*/false); !r) return Error{r.error()};
   for (const auto& file : files) {
     std::ifstream in(file);
     if (!in) return makeError(file, "cannot open train config");
     std::stringstream ss;
     ss << in.rdbuf();
-    if (auto r = mergeYaml(cfg, ss.str(), file); !r) return Error{r.error()};
+    if (auto r = mergeYaml(cfg, ss.str(), file, /*record=*/true); !r) return Error{r.error()};
   }
   for (const auto& o : overrides)
     if (auto r = applyOverride(cfg, o, false); !r) return Error{r.error()};
@@ -369,10 +373,10 @@ Result<TrainConfig> loadTrainConfig(const std::vector<std::string>& files, const
 Result<TrainConfig> trainConfigFromArgs(const std::string& args_yaml, const std::string& where, const std::vector<std::string>& overrides) {
   TrainConfig cfg;
   cfg.data.clear();
-  if (auto r = mergeYaml(cfg, kTrainYaml, "configs/train.yaml"); !r) return Error{r.error()};
+  if (auto r = mergeYaml(cfg, kTrainYaml, "configs/train.yaml", /*record=*/false); !r) return Error{r.error()};
   cfg.gen_overrides.clear();
   cfg.rect = false;  // args from before the rect letterbox have no key: those runs trained square (new args carry it)
-  if (auto r = mergeYaml(cfg, args_yaml, where); !r) return Error{r.error()};
+  if (auto r = mergeYaml(cfg, args_yaml, where, /*record=*/false); !r) return Error{r.error()};
   for (const auto& o : overrides)
     if (auto r = applyOverride(cfg, o, true); !r) return Error{r.error()};
   if (auto r = check(cfg); !r) return Error{r.error()};

@@ -107,7 +107,19 @@ class OnnxEmitter : public GraphEmitter {
   Value matmul(const Value& a, const Value& b) override {
     std::vector<std::int64_t> shape = a.shape;
     shape.back() = b.shape.back();
-    return out(node("MatMul", {a.name, b.name}), shape);
+    if (a.shape.size() != 4) return out(node("MatMul", {a.name, b.name}), shape);
+    // (1, h, n, k) x (1, h, k, m) as one 2D MatMul per head: OpenCV DNN 4.6 multiplies two computed 4D inputs
+    // wrongly (the attention's q^T k and v attn^T), which near-uniform attention (a fresh network's) hides; the
+    // demo's trained weights exported 0.57 off (tests: ExportMatrix).
+    const std::int64_t h = a.shape[1], n = a.shape[2], k = a.shape[3], m = b.shape[3];
+    const std::vector<std::int64_t> ones(static_cast<size_t>(h), 1);
+    const std::vector<Value> as = h > 1 ? split(a, 1, ones) : std::vector<Value>{a}, bs = h > 1 ? split(b, 1, ones) : std::vector<Value>{b};
+    std::vector<Value> ys;
+    for (std::int64_t i = 0; i < h; ++i) {
+      const Value y = out(node("MatMul", {reshape(as[i], {n, k}).name, reshape(bs[i], {k, m}).name}), {n, m});
+      ys.push_back(reshape(y, {1, 1, n, m}));
+    }
+    return h > 1 ? concat(ys, 1) : ys[0];
   }
   Value softmax(const Value& x) override {
     auto* n = node("Softmax", {x.name});

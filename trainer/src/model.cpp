@@ -352,6 +352,13 @@ class Pose6DHead : public LayerImpl {
     }
   }
 
+  // Hidden width of a branch ("box", "rot", "depth", "kp"): its first convolution's outputs; 0 when absent.
+  int width(const std::string& branch) const {
+    const std::vector<torch::nn::Sequential>* seqs = branch == "box" ? &box_ : branch == "rot" ? &rot_ : branch == "depth" ? &depth_ : &kpt_;
+    if (seqs->empty()) return 0;
+    return static_cast<int>(std::dynamic_pointer_cast<ConvImpl>(seqs->front()->ptr(0))->conv->weight.size(0));
+  }
+
   torch::Tensor forward(const std::vector<torch::Tensor>&) override { throw Failure("Pose6DHead: use run()"); }
   Value emit(GraphEmitter&, const std::vector<Value>&) const override { throw Failure("Pose6DHead: use emitHead()"); }
 
@@ -709,6 +716,10 @@ void Yk6dNetImpl::fuse() {
   for (const auto& m : modules(/*include_self=*/false))
     if (auto* c = m->as<ConvImpl>()) c->fuse();
   std::static_pointer_cast<Pose6DHead>(layers_.back())->fuseStems();
+}
+
+int Yk6dNetImpl::headWidth(const std::string& branch) const {
+  return std::static_pointer_cast<Pose6DHead>(layers_.back())->width(branch);
 }
 
 HeadValues Yk6dNetImpl::emit(GraphEmitter& g, const Value& images) const {

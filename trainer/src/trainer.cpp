@@ -195,6 +195,7 @@ class Trainer {
     setTorchThreads(cfg_.threads);
     setupDistributed();
     setupResumedBatch();
+    setupFineTuningArchitecture();
     torch::manual_seed(static_cast<std::uint64_t>(cfg_.seed));
     // lavapipe starts a thread per core by default; the network needs the cores and the renderer keeps ahead on one.
     ::setenv("LP_NUM_THREADS", "1", /*overwrite=*/0);
@@ -247,6 +248,17 @@ class Trainer {
     meta_.global_batch = global;
   }
 
+  // weights=W: the architecture keys the run does not give take W's values (adoptCheckpointArchitecture),
+  // before anything reads them.
+  void setupFineTuningArchitecture() {
+    if (cfg_.weights.empty() || !resume_from_.empty()) return;
+    finetune_from_ = readCheckpointMeta(cfg_.weights).take();
+    CheckpointArchitecture a = adoptCheckpointArchitecture(cfg_, *finetune_from_, cfg_.weights).take();
+    cfg_ = a.cfg;
+    if (!a.model_from_checkpoint) finetune_from_->model_yaml.clear();  // weights_strict=false and another model given
+    if (lead()) std::fprintf(stderr, "%s\n", a.summary().c_str());
+  }
+
   bool lead() const { return rank_ == 0; }  // rank 0 logs, validates and writes; the other ranks write nothing
 
   void setupSources() { parts_ = openSources(cfg_, gen_cfg_); }
@@ -256,10 +268,12 @@ class Trainer {
   void setupCoding() {
     geometry::DepthRange& range = coding_.depth;
     if (coding_from_checkpoint_) {
-      coding_ = meta_.coding;  // the checkpoint's: its heads were trained for that range and frame
-      if (toString(coding_.rot_frame) != cfg_.rot_frame || toString(coding_.depth_norm) != cfg_.depth_norm)
-        std::fprintf(stderr, "train: rot_frame %s, depth_norm %s from the checkpoint (the config's %s, %s do not apply to its heads)\n",
-                     toString(coding_.rot_frame).c_str(), toString(coding_.depth_norm).c_str(), cfg_.rot_frame.c_str(), cfg_.depth_norm.c_str());
+      coding_ = meta_.coding;  // the checkpoint's depth range: its heads were trained for it
+      if (finetune_from_) {  // its frame and normalisation are in cfg_ (adopted, or kept with weights_strict=false)
+        coding_.rot_frame = parseRotFrame(cfg_.rot_frame).take();
+        coding_.depth_norm = parseDepthNorm(cfg_.depth_norm).take();
+        coding_.f_ref = coding_.depth_norm != DepthNorm::Focal ? 0.0 : cfg_.f_ref > 0 ? cfg_.f_ref : referenceFocal();
+      }
     } else {
       coding_.rot_frame = parseRotFrame(cfg_.rot_frame).take();
       coding_.depth_norm = parseDepthNorm(cfg_.depth_norm).take();
@@ -431,9 +445,9 @@ class Trainer {
   }
 
   void setupModel() {
-    ModelSpec spec = loadModelSpec(cfg_.model, static_cast<int>(objects_.objects.size()), "", cfg_.kpt ? 1 : 0).take();
-    if (cfg_.rot_ch >= 0) spec = withRotationWidth(spec, cfg_.rot_ch).take();
-    if (cfg_.depth_ch >= 0) spec = withHeadWidth(spec, "depth_ch", cfg_.depth_ch).take();
+    // The network: a resumed run's or a fine-tuning start's model YAML (which may name no bundled config), else cfg_.model.
+    const CheckpointMeta* from = resumed_ ? &*resumed_ : finetune_from_ && !finetune_from_->model_yaml.empty() ? &*finetune_from_ : nullptr;
+    const ModelSpec spec = runModelSpec(cfg_, static_cast<int>(objects_.objects.size()), from).take();
     device_ = trainingDevice(cfg_.device);
     net_ = Yk6dNet(spec);
     meta_.model_name = spec.name;
@@ -445,8 +459,8 @@ class Trainer {
     meta_.imgsz = cfg_.imgsz;
     meta_.rect = cfg_.rect;
     meta_.train_args = cfg_.yaml();
-    if (!cfg_.weights.empty() && resume_from_.empty()) {
-      const auto src = readCheckpointMeta(cfg_.weights).take();
+    if (finetune_from_) {
+      const CheckpointMeta& src = *finetune_from_;
       const WeightTransfer wt = loadWeightsForFineTuning(cfg_.weights, net_, objects_, cfg_.weights_strict, cfg_.weights_classes).take();
       std::fprintf(stderr, "train: weights from %s (%s, %d object(s)): %d tensors copied, %d class tensors %s, %d re-initialised\n",
                    cfg_.weights.c_str(), src.model_name.c_str(), src.nc, wt.copied, wt.reordered,
@@ -798,6 +812,7 @@ class Trainer {
   TrainConfig cfg_;
   std::string resume_from_;
   std::optional<CheckpointMeta> resumed_;  // resume_from_'s metadata, read once at start
+  std::optional<CheckpointMeta> finetune_from_;  // weights='s metadata (model_yaml cleared: build cfg_.model instead)
   generator::GeneratorConfig gen_cfg_;
   std::vector<MixPart> parts_;
   std::unique_ptr<SampleMix> mix_;

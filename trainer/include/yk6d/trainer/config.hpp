@@ -89,6 +89,11 @@ struct TrainConfig {
   bool freeze_bn = false;      // BatchNorm on running statistics while training
   // generator keys (gen.KEY=value, without "gen.")
   std::vector<std::string> gen_overrides;
+  // Keys the user set (a --config file or key=value), each with where it was set: fine-tuning takes the
+  // checkpoint's architecture for the keys not here (architecture.hpp). Not written to args.yaml.
+  std::map<std::string, std::string> given;
+
+  bool isGiven(const std::string& key) const { return given.count(key) > 0; }
 
   bool usesStream() const;
   std::string yaml() const;  // args.yaml: loadTrainConfig reads it back to the same config

@@ -80,6 +80,8 @@ class Yk6dNetImpl : public torch::nn::Module {
   // (1, 3, S, S): what the ONNX export writes.
   HeadValues emit(GraphEmitter& g, const Value& images) const;
   const ModelSpec& spec() const { return spec_; }
+  // Hidden channels of a head branch ("box", "rot", "depth", "kp") as built (rot_ch / depth_ch resolved); 0 when absent.
+  int headWidth(const std::string& branch) const;
   // One line per layer: index, from, repeats, params, module, args (as Ultralytics prints it).
   std::string describe() const;
 
