@@ -314,15 +314,17 @@ void registerExport(CLI::App& app) {
     const int s = back.meta.imgsz;
     const torch::Tensor x = torch::rand({1, 3, s, s}, torch::TensorOptions().dtype(torch::kFloat));
     const trainer::HeadOutput a = ln.forward(x), b = back.forward(x);
+    // Relative to each output's largest value: trained logits run to tens.
     double max_diff = 0;
     const std::vector<std::pair<torch::Tensor, torch::Tensor>> pairs{{a.box, b.box}, {a.cls, b.cls}, {a.rot, b.rot}, {a.depth, b.depth}, {a.kp, b.kp}};
     for (const auto& [ta, tb] : pairs)
-      if (ta.defined()) max_diff = std::max(max_diff, (ta - tb).abs().max().item<double>());
-    if (!(max_diff < 1e-2)) {
+      if (ta.defined())
+        max_diff = std::max(max_diff, (ta - tb).abs().max().item<double>() / std::max(1.0, ta.abs().max().item<double>()));
+    if (!(max_diff < 1e-3)) {
       fs::remove(out);
-      throw Failure(out + ": OpenCV DNN's outputs differ from LibTorch's by " + std::to_string(max_diff) + " (removed)");
+      throw Failure(out + ": OpenCV DNN's outputs differ from LibTorch's by " + std::to_string(max_diff) + " of the largest (removed)");
     }
-    std::printf("export: %s (imgsz %d, %lld bytes); OpenCV DNN matches LibTorch to %.2g\n", out.c_str(), s,
+    std::printf("export: %s (imgsz %d, %lld bytes); OpenCV DNN matches LibTorch to %.2g of the largest output\n", out.c_str(), s,
                 static_cast<long long>(fs::file_size(out)), max_diff);
   });
 }

@@ -139,6 +139,11 @@ paste -d' ' <(best runs/predict/dh_best.pt/results.csv) <(best runs/predict/dh_b
   function d(a, b) { return a > b ? a - b : b - a }
   NF != 8 { bad++ } NF == 8 && (d($1, $5) > 1e-4 || d($2, $6) > 0.1 || d($3, $7) > 0.1 || d($4, $8) > 0.1) { bad++ }
   END { exit !(NR > 0 && bad == 0) }' && pass || fail "predict through the demo-head ONNX differs from LibTorch"
+# eval through the export (its default threshold read from the ONNX metadata) scores as LibTorch on the square input.
+"$YK6D" eval --weights runs/train/demohead/weights/best.onnx --data data --project runs/eval --name dh_onnx --overlays 0 >out 2>err &&
+  grep -q '^mean' out && pass || fail "eval --weights best.onnx: $(tail -2 err)"
+"$YK6D" eval --weights runs/train/demohead/weights/best.pt --square --data data --project runs/eval --name dh_pt --overlays 0 >out2 2>err &&
+  [[ "$(grep '^mean' out)" == "$(grep '^mean' out2)" ]] && pass || fail "eval through ONNX and LibTorch --square differ: $(grep '^mean' out) / $(grep '^mean' out2)"
 ft=(imgsz=64 batch=2 val_images=0 epochs=1 epoch_images=2 project=runs/train weights=runs/train/demohead/weights/best.pt "${gen[@]}")
 "$YK6D" train "${ft[@]}" name=ft >out 2>err || fail "fine-tuning without architecture keys: $(tail -3 err)"
 grep -q "the checkpoint's network and coding (model yk6d11n (scale n), rot_ch 64, depth_ch 16, kpt true, rot_frame ray, depth_norm none, f_ref 0, rect true)" err &&

@@ -627,6 +627,62 @@ TEST(SceneSampler, ViewSphereKeepsAzimuthAndElevationInRange) {
   EXPECT_FALSE(cfg.validate().ok());
 }
 
+// The `views` presets (configs/generate.yaml documents their ranges): every sampled pose falls inside its
+// preset's elevation, azimuth and roll, and handheld covers the whole roll circle evenly (a histogram).
+TEST(SceneSampler, ViewPresetsStayInTheirDocumentedRanges) {
+  struct View {
+    double az, el, roll;  // degrees; roll about the viewing ray from the level camera (x in the model's x-z plane)
+  };
+  auto viewOf = [](const geometry::Pose& p) {
+    const Eigen::Vector3d x_row = p.R_m2c.row(0).transpose(), z_cam = p.R_m2c.row(2).transpose();
+    const Eigen::Vector3d d = -z_cam;  // object to camera, model frame
+    const Eigen::Vector3d up = std::abs(z_cam.y()) > 0.999 ? Eigen::Vector3d::UnitZ() : Eigen::Vector3d::UnitY();
+    const Eigen::Vector3d level_x = z_cam.cross(up).normalized(), level_y = z_cam.cross(level_x);
+    return View{std::atan2(d.x(), d.z()) * 180 / M_PI, std::asin(std::clamp(d.y(), -1.0, 1.0)) * 180 / M_PI,
+                std::atan2(-x_row.dot(level_y), x_row.dot(level_x)) * 180 / M_PI};
+  };
+  auto sampler = [](const std::string& views) {
+    auto cfg = generator::loadConfig("", {"views=" + views, "distractors_per_image=0"});
+    EXPECT_TRUE(cfg.ok()) << cfg.error();
+    return generator::SceneSampler(cfg.value(), 1, 1, {});
+  };
+  constexpr int kDraws = 2400;
+  const auto upright = sampler("upright");
+  double roll_hi = 0;
+  for (int i = 0; i < kDraws; ++i) {
+    const View v = viewOf(upright.sample(static_cast<std::uint64_t>(i) * 7919 + 3).targets.at(0).pose);
+    EXPECT_GE(v.el, 10 - 1e-6);
+    EXPECT_LE(v.el, 80 + 1e-6);
+    EXPECT_LE(std::abs(v.roll), 30 + 1e-6);
+    roll_hi = std::max(roll_hi, std::abs(v.roll));
+  }
+  EXPECT_GT(roll_hi, 28);
+  const auto handheld = sampler("handheld");
+  std::array<int, 12> roll_bins{};  // 30 degrees each
+  int steep = 0;
+  for (int i = 0; i < kDraws; ++i) {
+    const geometry::Pose p = handheld.sample(static_cast<std::uint64_t>(i) * 7919 + 5).targets.at(0).pose;
+    const View v = viewOf(p);
+    EXPECT_GE(-p.R_m2c(2, 2), -1e-9) << "handheld: the camera in front of the +z face";
+    EXPECT_LE(std::abs(v.az), 90 + 1e-6);
+    steep += std::abs(v.el) > 60;
+    ++roll_bins[static_cast<size_t>(std::clamp(static_cast<int>((v.roll + 180) / 30), 0, 11))];
+  }
+  for (int n : roll_bins) EXPECT_NEAR(n, kDraws / 12.0, 0.3 * kDraws / 12.0) << "handheld rolls unevenly";
+  EXPECT_GT(steep, kDraws / 12);  // area-uniform: sin(60 deg) leaves 13% beyond +-60
+  const auto any = sampler("any");
+  int behind = 0;
+  for (int i = 0; i < kDraws; ++i) behind += any.sample(static_cast<std::uint64_t>(i) * 7919 + 7).targets.at(0).pose.R_m2c(2, 2) > 0;
+  EXPECT_NEAR(behind, kDraws / 2.0, 0.06 * kDraws);
+  // custom keeps the keys as given; an unknown preset is an error naming the key.
+  auto custom = generator::loadConfig("", {"views=custom", "rotation=view_sphere", "elevation_min=20"});
+  ASSERT_TRUE(custom.ok());
+  EXPECT_EQ(custom.value().elevation_min, 20);
+  auto bad = generator::loadConfig("", {"views=sideways"});
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.error().find("views: unknown preset 'sideways'"), std::string::npos) << bad.error();
+}
+
 TEST(SceneSampler, NegativesDropTheTargetsAndKeepTheRestOfTheScene) {
   generator::GeneratorConfig cfg;
   cfg.targets_per_image = 2;

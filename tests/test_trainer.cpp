@@ -2093,6 +2093,71 @@ TEST(Decode, KeypointPnpRecoversThePose) {
   EXPECT_FALSE(parsePoseSource("ransac").ok());
 }
 
+// A 2 mm board (26 x 19 cm) held by hand: the front half-sphere up to 75 degrees off its normal, any roll,
+// 0.22-0.48 m. From its exact keypoints plus 1 px of noise, pnp (and fused from a head-like start) gives the
+// pose within 2 degrees and 1% of the distance: the thin box is solved as a plane, not as 8 near-coplanar corners.
+TEST(Decode, KeypointPnpOfAThinBoardIsPlanar) {
+  std::mt19937 rng(22);
+  std::normal_distribution<double> noise(0.0, 1.0);
+  std::uniform_real_distribution<double> u(-1, 1), d(0.22, 0.48);
+  const auto cam = geometry::PinholeCamera::fromIntrinsics(600.2, 601.0, 319.6, 240.3, 640, 480);
+  geometry::Box3 board;
+  board.min = Eigen::Vector3d(-0.13, -0.095, -0.001);
+  board.max = Eigen::Vector3d(0.13, 0.095, 0.001);
+  EXPECT_EQ(thinBoxAxis(board), 2);
+  geometry::Box3 book;  // 3 cm thick: an ordinary box
+  book.min = Eigen::Vector3d(-0.12, -0.085, -0.015);
+  book.max = -book.min;
+  EXPECT_EQ(thinBoxAxis(book), -1);
+  std::array<bool, 9> all;
+  all.fill(true);
+  int trials = 0;
+  while (trials < 200) {
+    geometry::Pose gt;
+    gt.R_m2c = randomRotation(rng);
+    gt.t_m2c = Eigen::Vector3d(0.05 * u(rng), 0.04 * u(rng), d(rng));
+    const Eigen::Vector3d normal_c = gt.R_m2c.col(2), to_camera = -gt.t_m2c.normalized();
+    if (normal_c.dot(to_camera) < std::cos(75.0 * M_PI / 180)) continue;  // the printed front, seen from its side
+    ++trials;
+    auto uv = geometry::projectKeypoints(geometry::modelKeypoints(board), gt, cam);
+    for (auto& x : uv) x += Eigen::Vector2d(noise(rng), noise(rng));
+    geometry::Pose head = gt;
+    head.R_m2c = gt.R_m2c * geometry::rotationFromAxisAngle<double>(Eigen::Vector3d(u(rng), u(rng), u(rng)).normalized(), 5.0 * M_PI / 180);
+    head.t_m2c *= 1.03;
+    geometry::Pose pnp, fused;
+    ASSERT_TRUE(poseFromKeypoints(uv, all, board, cam, nullptr, pnp));
+    ASSERT_TRUE(poseFromKeypoints(uv, all, board, cam, &head, fused));
+    for (const auto* p : {&pnp, &fused}) {
+      EXPECT_LT(geometry::radToDeg(geometry::geodesicAngle<double>(p->R_m2c, gt.R_m2c)), 2.0) << "trial " << trials << (p == &pnp ? " pnp" : " fused");
+      EXPECT_LT((p->t_m2c - gt.t_m2c).norm(), 0.01 * gt.t_m2c.norm()) << "trial " << trials << (p == &pnp ? " pnp" : " fused");
+    }
+  }
+  // With a network's keypoint errors (4 px, each corner its own), the 8 corners of a 2 mm box carry no depth:
+  // solved as 8 points the pose collapses (tens of degrees, the board far off); as a plane it does not.
+  std::normal_distribution<double> rough(0.0, 4.0);
+  int collapsed = 0, rough_trials = 0;
+  while (rough_trials < 200) {
+    geometry::Pose gt;
+    gt.R_m2c = randomRotation(rng);
+    gt.t_m2c = Eigen::Vector3d(0.05 * u(rng), 0.04 * u(rng), d(rng));
+    if (gt.R_m2c.col(2).dot(-gt.t_m2c.normalized()) < std::cos(60.0 * M_PI / 180)) continue;
+    ++rough_trials;
+    auto uv = geometry::projectKeypoints(geometry::modelKeypoints(board), gt, cam);
+    for (auto& x : uv) x += Eigen::Vector2d(rough(rng), rough(rng));
+    geometry::Pose pnp;
+    const bool ok = poseFromKeypoints(uv, all, board, cam, nullptr, pnp);
+    collapsed += !ok || geometry::radToDeg(geometry::geodesicAngle<double>(pnp.R_m2c, gt.R_m2c)) > 20 ||
+                 (pnp.t_m2c - gt.t_m2c).norm() > 0.1 * gt.t_m2c.norm();
+  }
+  EXPECT_EQ(collapsed, 0) << "of " << rough_trials << " trials at 4 px";
+  // Three corner pairs and no centre: too few points on the plane.
+  std::array<bool, 9> few{};
+  few[0] = few[4] = few[1] = few[5] = few[2] = few[6] = true;
+  geometry::Pose p;
+  std::array<Eigen::Vector2d, 9> uv{};
+  EXPECT_FALSE(poseFromKeypoints(uv, few, board, cam, nullptr, p));
+}
+
 // --resume takes only the keys that do not change what the checkpoint was trained for.
 TEST(Train, ResumeOverridesAreLimitedToTheMachineAndTheLength) {
   const std::string args = "batch: 4\nlr0: 0.003\n";

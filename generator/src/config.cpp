@@ -57,7 +57,7 @@ std::map<std::string, FieldRef> fields(GeneratorConfig& c) {
       {"distractors", field(c.distractors)}, {"targets_per_image", field(c.targets_per_image)}, {"target_size", field(c.target_size)},
       {"distractors_per_image", field(c.distractors_per_image)}, {"negatives", field(c.negatives)}, {"width", field(c.width)}, {"height", field(c.height)},
       {"fx", field(c.fx)}, {"fy", field(c.fy)}, {"cx", field(c.cx)}, {"cy", field(c.cy)}, {"k_jitter", field(c.k_jitter)},
-      {"d_min", field(c.d_min)}, {"d_max", field(c.d_max)}, {"rotation", field(c.rotation)},
+      {"d_min", field(c.d_min)}, {"d_max", field(c.d_max)}, {"views", field(c.views)}, {"rotation", field(c.rotation)},
       {"elevation_min", field(c.elevation_min)}, {"elevation_max", field(c.elevation_max)},
       {"inplane_max", field(c.inplane_max)}, {"azimuth_min", field(c.azimuth_min)}, {"azimuth_max", field(c.azimuth_max)}, {"margin", field(c.margin)}, {"distractor_d_min", field(c.distractor_d_min)},
       {"distractor_d_max", field(c.distractor_d_max)}, {"distractor_margin", field(c.distractor_margin)},
@@ -155,6 +155,32 @@ Result<bool> GeneratorConfig::validate() const {
   return true;
 }
 
+Result<bool> GeneratorConfig::applyViews() {
+  // Each preset as (rotation, elevation_min, elevation_max, azimuth_min, azimuth_max, inplane_max), degrees.
+  struct Preset {
+    const char* name;
+    const char* rotation;
+    double el_min, el_max, az_min, az_max, inplane;
+  };
+  static constexpr Preset kPresets[] = {
+      {"upright", "view_sphere", 10, 80, -180, 180, 30},    // on a table: seen from above its x-z plane, rolled a little
+      {"handheld", "view_sphere", -90, 90, -90, 90, 180},   // the half-sphere in front of its +z face, any roll
+      {"any", "uniform", -90, 90, -180, 180, 180},          // Haar-uniform on SO(3)
+  };
+  if (views == "custom") return true;
+  for (const auto& p : kPresets) {
+    if (views != p.name) continue;
+    rotation = p.rotation;
+    elevation_min = p.el_min;
+    elevation_max = p.el_max;
+    azimuth_min = p.az_min;
+    azimuth_max = p.az_max;
+    inplane_max = p.inplane;
+    return true;
+  }
+  return makeError("config", "views: unknown preset '" + clipped(views) + "' (upright, handheld, any or custom)");
+}
+
 Result<GeneratorConfig> loadConfig(const std::string& file, const std::vector<std::string>& overrides) {
   GeneratorConfig c;
   try {
@@ -185,7 +211,8 @@ Result<GeneratorConfig> loadConfig(const std::string& file, const std::vector<st
     auto r = apply(c, n, "command line");
     if (!r) return Error{r.error()};
   }
-  auto v = c.validate();
+  auto v = c.applyViews();
+  if (v) v = c.validate();
   if (!v) return file.empty() ? Error{v.error()} : makeError(file, v.error());
   return c;
 }

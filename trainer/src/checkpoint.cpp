@@ -186,6 +186,7 @@ Result<torch::serialize::InputArchive> openArchive(const std::string& path) {
 }  // namespace
 
 Result<CheckpointMeta> readCheckpointMeta(const std::string& path) {
+  if (fs::path(path).extension() == ".onnx") return readOnnxMeta(path);  // eval's and predict's default conf
   auto ar = openArchive(path);
   if (!ar) return Error{ar.error()};
   c10::IValue v;

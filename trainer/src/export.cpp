@@ -6,6 +6,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <sstream>
 
 #include <nlohmann/json.hpp>
@@ -273,24 +274,42 @@ OnnxNet::OnnxNet(OnnxNet&&) noexcept = default;
 OnnxNet& OnnxNet::operator=(OnnxNet&&) noexcept = default;
 OnnxNet::~OnnxNet() = default;
 
-Result<OnnxNet> OnnxNet::load(const std::string& path) {
+namespace {
+
+// The file's model and its yk6d meta, checked: an export of this yk6d with a (1, 3, S, S) input.
+Result<CheckpointMeta> parseOnnx(const std::string& path, onnx::ModelProto& model) {
   std::ifstream in(path, std::ios::binary);
   if (!in) return makeError(path, "cannot read");
-  onnx::ModelProto model;
   if (!model.ParseFromIstream(&in)) return makeError(path, "not an ONNX file");
-  auto impl = std::make_unique<Impl>();
-  bool found = false;
+  std::optional<CheckpointMeta> meta;
   for (const auto& p : model.metadata_props())
     if (p.key() == "yk6d_meta") {
       auto m = parseCheckpointMeta(p.value(), path);
       if (!m) return Error{m.error()};
-      impl->meta = std::move(m).take();
-      found = true;
+      meta = std::move(m).take();
     }
-  if (!found) return makeError(path, "no yk6d_meta in the ONNX metadata (not exported by yk6d export)");
+  if (!meta) return makeError(path, "no yk6d_meta in the ONNX metadata (not exported by yk6d export)");
+  if (model.graph().input_size() < 1) return makeError(path, "the graph has no input");
   const auto& dims = model.graph().input(0).type().tensor_type().shape();
   if (dims.dim_size() != 4 || dims.dim(2).dim_value() != dims.dim(3).dim_value()) return makeError(path, "input is not (1, 3, S, S)");
-  impl->imgsz = static_cast<int>(dims.dim(2).dim_value());
+  meta->imgsz = static_cast<int>(dims.dim(2).dim_value());
+  return *meta;
+}
+
+}  // namespace
+
+Result<CheckpointMeta> readOnnxMeta(const std::string& path) {
+  onnx::ModelProto model;
+  return parseOnnx(path, model);
+}
+
+Result<OnnxNet> OnnxNet::load(const std::string& path) {
+  onnx::ModelProto model;
+  auto meta = parseOnnx(path, model);
+  if (!meta) return Error{meta.error()};
+  auto impl = std::make_unique<Impl>();
+  impl->meta = std::move(meta).take();
+  impl->imgsz = impl->meta.imgsz;
   for (const auto& o : model.graph().output()) impl->outputs.push_back(o.name());
   try {
     impl->net = cv::dnn::readNetFromONNX(path);

@@ -52,17 +52,45 @@ Result<PoseSource> parsePoseSource(const std::string& name) {
   return makeError("pose '" + name + "': must be head, pnp or fused");
 }
 
+int thinBoxAxis(const geometry::Box3& box) {
+  const Eigen::Vector3d extent = box.max - box.min;
+  int axis = 0;
+  const double smallest = extent.minCoeff(&axis);
+  return smallest < kThinBoxRatio * extent.maxCoeff() ? axis : -1;
+}
+
 bool poseFromKeypoints(const std::array<Eigen::Vector2d, 9>& uv, const std::array<bool, 9>& use, const geometry::Box3& box,
                        const geometry::PinholeCamera& cam, const geometry::Pose* init, geometry::Pose& out) {
   const auto kps_model = geometry::modelKeypoints(box);
+  auto usable = [&](size_t k) { return use[k] && uv[k].allFinite(); };
   std::vector<cv::Point3d> obj;
   std::vector<cv::Point2d> img;
-  for (size_t k = 0; k < 9; ++k) {
-    if (!use[k] || !uv[k].allFinite()) continue;
-    obj.emplace_back(kps_model[k].x(), kps_model[k].y(), kps_model[k].z());
-    img.emplace_back(uv[k].x(), uv[k].y());
+  const int thin = thinBoxAxis(box);
+  if (thin < 0) {
+    for (size_t k = 0; k < 9; ++k) {
+      if (!usable(k)) continue;
+      obj.emplace_back(kps_model[k].x(), kps_model[k].y(), kps_model[k].z());
+      img.emplace_back(uv[k].x(), uv[k].y());
+    }
+    if (obj.size() < 6) return false;
+  } else {
+    // A plane: each pair of corners across the thin side (corner index bit `thin`, conventions.hpp) is one
+    // point on the mid-plane, seen at the mean of its usable image points; the centre moves onto it too.
+    const double mid = 0.5 * (box.min[thin] + box.max[thin]);
+    auto add = [&](Eigen::Vector3d p, const Eigen::Vector2d& q) {
+      p[thin] = mid;
+      obj.emplace_back(p.x(), p.y(), p.z());
+      img.emplace_back(q.x(), q.y());
+    };
+    for (size_t i = 0; i < 8; ++i) {
+      if ((i >> thin) & 1U) continue;
+      const size_t j = i | (size_t{1} << thin);
+      if (usable(i) && usable(j)) add(kps_model[i], 0.5 * (uv[i] + uv[j]));
+      else if (usable(i) || usable(j)) add(kps_model[i], usable(i) ? uv[i] : uv[j]);
+    }
+    if (usable(8)) add(kps_model[8], uv[8]);
+    if (obj.size() < 4) return false;
   }
-  if (obj.size() < 6) return false;
   cv::Mat K(3, 3, CV_64F);
   for (int r = 0; r < 3; ++r)
     for (int c = 0; c < 3; ++c) K.at<double>(r, c) = cam.K(r, c);
@@ -74,7 +102,7 @@ bool poseFromKeypoints(const std::array<Eigen::Vector2d, 9>& uv, const std::arra
         for (int c = 0; c < 3; ++c) R0.at<double>(r, c) = init->R_m2c(r, c);
       cv::Rodrigues(R0, rvec);
       tvec = (cv::Mat_<double>(3, 1) << init->t_m2c.x(), init->t_m2c.y(), init->t_m2c.z());
-    } else if (!cv::solvePnP(obj, img, K, cv::noArray(), rvec, tvec, false, cv::SOLVEPNP_EPNP)) {
+    } else if (!cv::solvePnP(obj, img, K, cv::noArray(), rvec, tvec, false, thin < 0 ? cv::SOLVEPNP_EPNP : cv::SOLVEPNP_IPPE)) {
       return false;
     }
     if (!cv::solvePnP(obj, img, K, cv::noArray(), rvec, tvec, /*useExtrinsicGuess=*/true, cv::SOLVEPNP_ITERATIVE)) return false;

@@ -25,6 +25,7 @@ struct GeneratorConfig {
   double k_jitter = 0.0;
   // poses
   double d_min = 0.4, d_max = 1.2;
+  std::string views = "custom";  // upright | handheld | any: a preset of the five keys below (applyViews); custom: those keys
   std::string rotation = "uniform";
   double elevation_min = -90, elevation_max = 90, inplane_max = 180;
   double azimuth_min = -180, azimuth_max = 180;  // view_sphere: camera azimuth about the model's y axis (0 = +z side)
@@ -67,6 +68,9 @@ struct GeneratorConfig {
 
   // Range and consistency checks; errors name the key.
   Result<bool> validate() const;
+  // Writes the `views` preset into rotation, elevation_*, azimuth_* and inplane_max (loadConfig calls it; a
+  // preset decides them, custom leaves them). The ranges are in configs/generate.yaml.
+  Result<bool> applyViews();
 };
 
 // The compiled-in configs/generate.yaml.

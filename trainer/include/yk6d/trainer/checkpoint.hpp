@@ -52,6 +52,7 @@ inline double runScoreThreshold(const CheckpointMeta& meta, double conf = -1) {
 Result<bool> saveCheckpoint(const std::string& path, const CheckpointMeta& meta, Yk6dNet& model, Yk6dNet* ema,
                             torch::optim::Optimizer* optimizer);
 
+// A .pt checkpoint's meta, or a yk6d export's (.onnx; imgsz its static input).
 Result<CheckpointMeta> readCheckpointMeta(const std::string& path);
 // The meta as the checkpoint stores it (YAML), and back; `path` names the source in errors. The ONNX export
 // carries the same text in its metadata.

@@ -50,6 +50,13 @@ struct DecodeOptions {
 // Pose from the 9 keypoints (the 3D box's corners and its centre, `box` in the model frame) seen at `uv` (pixels
 // of an image with intrinsics `cam`); only those with use[k] count, at least 6. Pnp: EPnP, then Levenberg-
 // Marquardt; with `init`, Levenberg-Marquardt from it (Fused). Returns false (and leaves `out`) when it cannot.
+// A thin box (thinBoxAxis: boards, phones, plates) has corner pairs that nearly coincide in the image, and PnP
+// on 8 near-coplanar points is degenerate (a 2 mm board came out a metre away): it is solved as the plane
+// through its middle, each corner pair one point (the mean of its usable image points) and the centre moved onto
+// it, by IPPE (OpenCV's planar solver), then Levenberg-Marquardt; at least 4 points.
+// The box's thin axis (0 x, 1 y, 2 z): its side is under kThinBoxRatio of the largest; -1 when none is.
+inline constexpr double kThinBoxRatio = 0.1;
+int thinBoxAxis(const geometry::Box3& box);
 bool poseFromKeypoints(const std::array<Eigen::Vector2d, 9>& uv, const std::array<bool, 9>& use, const geometry::Box3& box,
                        const geometry::PinholeCamera& cam, const geometry::Pose* init, geometry::Pose& out);
 

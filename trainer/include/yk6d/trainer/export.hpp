@@ -20,6 +20,9 @@ inline constexpr const char* kOnnxOutputs[] = {"box", "cls", "rot", "depth", "kp
 // yk6d_meta (the checkpoint's meta YAML, which decoding reads back).
 Result<bool> exportOnnx(LoadedNet& net, const std::string& path, int imgsz = 0);
 
+// An export's checkpoint meta (its yk6d_meta; imgsz the static input side) without loading the network.
+Result<CheckpointMeta> readOnnxMeta(const std::string& path);
+
 // The default path of the export: the weights' path with .onnx for its extension (as Ultralytics).
 std::string defaultOnnxPath(const std::string& weights);
 
