@@ -396,6 +396,48 @@ TEST(Generator, TwoStreamsOnOneGeneratorTakeTurns) {
   }
 }
 
+// d_min / d_max left at 0 (the default): the largest target spans kAutoSpanMax of the shorter image side at d_min
+// and the smallest kAutoSpanMin at d_max, for three cameras and three object sizes; a given bound stays, and
+// the rendered targets' depths fall inside the resolved range.
+TEST(Generator, AutomaticDepthRangeFitsTheObjectToTheImage) {
+  struct Camera {
+    int w, h;
+    double f;
+  };
+  for (const Camera& c : {Camera{640, 480, 572.4}, Camera{320, 240, 286.2}, Camera{1280, 720, 910.0}}) {
+    for (double size : {0.05, 0.2, 0.6}) {
+      std::vector<std::string> o = {"width=" + std::to_string(c.w), "height=" + std::to_string(c.h), "fx=" + std::to_string(c.f),
+                                    "fy=" + std::to_string(c.f), "cx=" + std::to_string(0.5 * c.w - 0.5), "cy=" + std::to_string(0.5 * c.h - 0.5),
+                                    "target_size=" + std::to_string(size), "distractors_per_image=0", "renderers=1"};
+      auto cfg = generator::loadConfig("", o).take();
+      EXPECT_EQ(cfg.d_min, 0);
+      EXPECT_EQ(cfg.d_max, 0);
+      auto g = generator::Generator::create(cfg, 1).take();
+      const double short_side = std::min(c.w, c.h);
+      const double span_near = c.f * size / g.config().d_min / short_side, span_far = c.f * size / g.config().d_max / short_side;
+      EXPECT_NEAR(span_near, generator::kAutoSpanMax, 1e-6) << c.w << "x" << c.h << ", " << size << " m";
+      EXPECT_NEAR(span_far, generator::kAutoSpanMin, 1e-6) << c.w << "x" << c.h << ", " << size << " m";
+      if (c.w == 320 && size == 0.2) {
+        const auto samples = g.generate({0, 1, 2, 3, 4, 5}).take();
+        for (const auto& smp : samples)
+          for (const auto& inst : smp.instances) {
+            EXPECT_GE(inst.pose.t_m2c.z(), g.config().d_min - 1e-9);
+            EXPECT_LE(inst.pose.t_m2c.z(), g.config().d_max + 1e-9);
+          }
+      }
+    }
+  }
+  // A given bound stays; one beyond the automatic other bound is an error naming both.
+  auto cfg = generator::loadConfig("", {"d_min=0.3", "target_size=0.2", "distractors_per_image=0", "renderers=1"}).take();
+  auto g = generator::Generator::create(cfg, 1).take();
+  EXPECT_EQ(g.config().d_min, 0.3);
+  EXPECT_NEAR(572.4114 * 0.2 / g.config().d_max, 0.15 * 480, 0.2);
+  cfg = generator::loadConfig("", {"d_min=9", "target_size=0.2", "distractors_per_image=0", "renderers=1"}).take();
+  auto bad = generator::Generator::create(cfg, 1);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.error().find("d_min 9 m is not below d_max"), std::string::npos) << bad.error();
+}
+
 TEST(Generator, BadConfigIsAClearError) {
   EXPECT_FALSE(generator::loadConfig("", {"d_min=1.0", "d_max=0.5"}).ok());
   EXPECT_FALSE(generator::loadConfig("", {"no_such_key=1"}).ok());
@@ -830,6 +872,8 @@ TEST(Generator, PrimitiveDistractorsAreRenderedTextured) {
 // decoys: numbered after the models and the primitives, drawn last, at the targets' depths, margin and real size.
 TEST(SceneSampler, DecoysArePlacedLikeTargetsAfterEverythingElse) {
   generator::GeneratorConfig cfg;
+  cfg.d_min = 0.4;  // a resolved range, as the generator hands its sampler (0 = automatic is resolved before)
+  cfg.d_max = 1.2;
   cfg.distractors = {"a", "b"};
   cfg.distractor_primitives = 1;
   const std::vector<double> primitive_diameters = {0.1, 0.3, 0.05};

@@ -2,6 +2,7 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <algorithm>
 #include <fstream>
 #include <functional>
 #include <map>
@@ -119,8 +120,9 @@ Result<bool> GeneratorConfig::validate() const {
   if (width <= 0 || height <= 0 || width > 8192 || height > 8192) return bad("width/height", "must be in 1..8192");
   if (!(fx > 0 && fy > 0)) return bad("fx/fy", "must be positive");
   if (!(k_jitter >= 0 && k_jitter < 0.5)) return bad("k_jitter", "must be in [0, 0.5)");
-  if (!(d_min > 0.02)) return bad("d_min", "must be > 0.02 m (the near plane is 0.01 m)");
-  if (!(d_min < d_max)) return bad("d_min", "must be < d_max");
+  if (!(d_min == 0 || d_min > 0.02)) return bad("d_min", "must be > 0.02 m (the near plane is 0.01 m), or 0: automatic");
+  if (!(d_max >= 0)) return bad("d_max", "must be > d_min, or 0: automatic");
+  if (d_min > 0 && d_max > 0 && !(d_min < d_max)) return bad("d_min", "must be < d_max");
   if (!(distractor_d_min > 0.02 && distractor_d_min < distractor_d_max)) return bad("distractor_d_min", "need 0.02 < distractor_d_min < distractor_d_max");
   if (rotation != "uniform" && rotation != "view_sphere") return bad("rotation", "must be uniform or view_sphere");
   if (!(elevation_min >= -90 && elevation_max <= 90 && elevation_min <= elevation_max)) return bad("elevation_min", "need -90 <= elevation_min <= elevation_max <= 90");
@@ -152,6 +154,28 @@ Result<bool> GeneratorConfig::validate() const {
   if (!(depth_scale > 0)) return bad("depth_scale", "must be positive");
   if (renderers < 1 || renderers > 8) return bad("renderers", "must be in 1..8");
   if (split.empty() || split.find('/') != std::string::npos) return bad("split", "must be a plain folder name");
+  return true;
+}
+
+Result<bool> resolveDepthRange(GeneratorConfig& cfg, const std::vector<double>& target_diameters) {
+  if (cfg.d_min > 0 && cfg.d_max > 0) return true;
+  double d_small = 1e30, d_large = 0;
+  for (double d : target_diameters)
+    if (d > 0) {
+      d_small = std::min(d_small, d);
+      d_large = std::max(d_large, d);
+    }
+  if (d_large <= 0) return makeError("config", "d_min/d_max: automatic, but no target has a diameter (set both)");
+  const double f = 0.5 * (cfg.fx + cfg.fy), side = std::min(cfg.width, cfg.height);
+  const double given_min = cfg.d_min, given_max = cfg.d_max;
+  if (cfg.d_min == 0) cfg.d_min = std::max(0.05, f * d_large / (kAutoSpanMax * side));
+  if (cfg.d_max == 0) cfg.d_max = f * d_small / (kAutoSpanMin * side);
+  if (!(cfg.d_min < cfg.d_max)) {
+    std::ostringstream os;
+    os << "d_min " << cfg.d_min << " m is not below d_max " << cfg.d_max << " m (" << (given_min > 0 ? "d_min given" : "d_min automatic") << ", "
+       << (given_max > 0 ? "d_max given" : "d_max automatic") << "): set both";
+    return makeError("config", os.str());
+  }
   return true;
 }
 

@@ -240,6 +240,11 @@ Result<Generator> Generator::create(const GeneratorConfig& cfg, std::uint64_t se
     }
     if (added == 0) return makeError("distractor_assets", cfg.distractor_assets + ": no model besides the targets");
   }
+  {
+    std::vector<double> diameters;
+    for (const auto& t : impl->targets) diameters.push_back(t.diameter);
+    if (auto r = resolveDepthRange(impl->cfg, diameters); !r) return Error{r.error()};
+  }
   impl->obj_ids = cfg.obj_ids;
   if (impl->obj_ids.empty())
     for (size_t i = 0; i < cfg.objects.size(); ++i) impl->obj_ids.push_back(static_cast<int>(i) + 1);
@@ -285,7 +290,7 @@ Result<Generator> Generator::create(const GeneratorConfig& cfg, std::uint64_t se
     impl->render_mu.push_back(std::make_unique<std::mutex>());
   }
   for (const auto& m : impl->targets) impl->target_kps.push_back(geometry::modelKeypoints(m.box));
-  impl->sampler = std::make_unique<SceneSampler>(cfg, static_cast<int>(impl->targets.size()),
+  impl->sampler = std::make_unique<SceneSampler>(impl->cfg, static_cast<int>(impl->targets.size()),
                                                  static_cast<int>(impl->backgrounds->files().size()), distractor_diameters,
                                                  primitive_diameters, n_decoys);
   return Generator(std::move(impl));

@@ -287,8 +287,8 @@ class Trainer {
       double lo = 1e30, hi = -1e30;
       for (const auto& p : parts_) {
         if (p.stream) {
-          lo = std::min(lo, gen_cfg_.d_min);
-          hi = std::max(hi, gen_cfg_.d_max);
+          lo = std::min(lo, p.stream->config().d_min);  // the generator's: automatic ranges resolved
+          hi = std::max(hi, p.stream->config().d_max);
         } else {
           const double pad = 0.05 * std::max(0.1, p.bop->maxDepth() - p.bop->minDepth());  // GT range, widened
           lo = std::min(lo, p.bop->minDepth() - pad);

@@ -24,7 +24,7 @@ struct GeneratorConfig {
   double fx = 572.4114, fy = 573.57043, cx = 325.2611, cy = 242.04899;
   double k_jitter = 0.0;
   // poses
-  double d_min = 0.4, d_max = 1.2;
+  double d_min = 0, d_max = 0;  // target depth t_z (m); 0 = automatic from the targets' size and the camera (resolveDepthRange)
   std::string views = "custom";  // upright | handheld | any: a preset of the five keys below (applyViews); custom: those keys
   std::string rotation = "uniform";
   double elevation_min = -90, elevation_max = 90, inplane_max = 180;
@@ -72,6 +72,13 @@ struct GeneratorConfig {
   // preset decides them, custom leaves them). The ranges are in configs/generate.yaml.
   Result<bool> applyViews();
 };
+
+// The automatic target depth range (d_min or d_max left at 0): the projected diameter f D / t_z spans
+// kAutoSpanMax of the shorter image side at d_min (the largest target) and kAutoSpanMin at d_max (the smallest).
+inline constexpr double kAutoSpanMin = 0.15, kAutoSpanMax = 0.6;
+// Fills the d_min / d_max left at 0 from the targets' diameters (m) and cfg's camera; given values stay. An
+// error when the result is not d_min < d_max (a given d_min beyond the automatic d_max, say).
+Result<bool> resolveDepthRange(GeneratorConfig& cfg, const std::vector<double>& target_diameters);
 
 // The compiled-in configs/generate.yaml.
 const char* defaultConfigYaml();

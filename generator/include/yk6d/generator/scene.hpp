@@ -66,6 +66,7 @@ class SceneSampler {
   // Diameters in metres, used to size distractors (distractor_size_min/max). Procedural distractors
   // (distractor_primitives) have object indices after the distractor models: n_distractors + k for pool entry k.
   // Decoys (cfg.decoys) come after those: n_distractors + n_primitives + k for decoy pool entry k of n_decoys.
+  // cfg's depth range is resolved (resolveDepthRange: the generator's config(), never 0 = automatic).
   SceneSampler(const GeneratorConfig& cfg, int n_targets, int n_backgrounds, std::vector<double> distractor_diameters,
                std::vector<double> primitive_diameters = {}, int n_decoys = 0);
   SceneSpec sample(std::uint64_t image_seed) const;
