@@ -42,7 +42,25 @@ JOB_COMPLETION_INDEX=3 expect_error "Indexed Job without --shards" "JOB_COMPLETI
   generate --out "$TMP/g" "${small[@]}" --shard auto
 expect_error "shard against --shards" "disagree on the shard count" generate --out "$TMP/g" "${small[@]}" --shard 1/2 --shards 3
 # A K with a focal length so short that every object is smaller than a pixel.
-expect_error "no object in view" "no target was visible" generate --out "$TMP/h" --count 4 width=160 height=120 fx=0.05 fy=0.05 cx=80 cy=60 distractors_per_image=0
+expect_error "no object in view" "no target was visible" generate --out "$TMP/h" --count 4 width=160 height=120 fx=0.05 fy=0.05 cx=80 cy=60 \
+  d_min=0.4 d_max=1.2 distractors_per_image=0
+# The same K with the automatic depth range: no range fits a sub-pixel object.
+expect_error "automatic range for a sub-pixel object" "d_min 0.05 m is not below d_max" generate --out "$TMP/h2" --count 4 width=160 height=120 \
+  fx=0.05 fy=0.05 cx=80 cy=60 distractors_per_image=0
+# A suite entry naming a missing asset or an unknown view preset: one line naming the object, exit 2.
+printf 'objects:\n  - name: noSuchThing\n    assets: bundled\n    views: any\n    size: 0\n    split: dev\n    kinds: [small]\n' >"$TMP/suite1.yaml"
+printf 'objects:\n  - name: woodToy\n    assets: bundled\n    views: sideways\n    size: 0\n    split: dev\n    kinds: [small]\n' >"$TMP/suite2.yaml"
+SRC=$(cd "$(dirname "$0")/.." && pwd)
+BUILD=$(cd "$(dirname "$YK6D")/.." && pwd)
+for s in suite1:noSuchThing suite2:sideways; do
+  (cd "$SRC" && SUITE="$TMP/${s%%:*}.yaml" BUILD_DIR="$BUILD" scripts/suite.sh >"$TMP/suite.out" 2>"$TMP/suite.err")
+  rc=$?
+  checks=$((checks + 1))
+  if [[ $rc -ne 2 || $(awk 'END { print NR }' "$TMP/suite.err") -ne 1 ]] || ! grep -q "${s#*:}" "$TMP/suite.err"; then
+    echo "FAIL: suite.sh with ${s%%:*}: exit $rc, $(cat "$TMP/suite.err")" >&2
+    failures=$((failures + 1))
+  fi
+done
 # Output folder that cannot be created (a file is in the way).
 touch "$TMP/file"
 expect_error "unwritable output" "file" generate --out "$TMP/file/sub" "${small[@]}"

@@ -1,0 +1,123 @@
+#!/usr/bin/env bash
+# The object suite (issue 40, docs/suite.md): one model per object of configs/suite/suite.yaml, trained with the
+# recipe and evaluated on a held-out set rendered with another seed. Hours on 2 cores: not for CI.
+#   scripts/suite.sh [--budget demo|2h|smoke] [--split dev|test|all] [--seed N] [--only NAME]
+#     demo: configs/demo/train.yaml (16 minutes an object); 2h: configs/recipes/cpu-2h.yaml; smoke: the demo
+#     recipe for 1 epoch of 32 images and a 20-image test set (checks the script, measures nothing)
+# Per object: runs/suite/<seed>/<name>/test (BOP test set, seed 1000 + N), runs/train/suite_<budget>_<name>_s<N>/,
+# eval.json; object-free photos fire from runs/exp/negative_photos (scripts/experiments/negative_photos.sh)
+# when it exists. Prints one row per object, then the median and the worst, and appends the table to
+# docs/suite.md. Environment: BUILD_DIR (default build), YK6D_ASSETS (the fetched cache; default
+# ~/.cache/yk6d/assets, made by scripts/fetch-assets), SUITE (another suite file, same keys).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+yk6d=${BUILD_DIR:-build}/app/yk6d
+budget=demo split=all seed=0 only=""
+while (($#)); do
+  case "$1" in
+    --budget) budget=${2:?--budget needs demo, 2h or smoke}; shift 2 ;;
+    --split) split=${2:?--split needs dev, test or all}; shift 2 ;;
+    --seed) seed=${2:?--seed needs a number}; shift 2 ;;
+    --only) only=${2:?--only needs an object name}; shift 2 ;;
+    -h|--help) sed -n '2,11p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    *) echo "suite.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
+  esac
+done
+case "$budget" in
+  demo) recipe=configs/demo/train.yaml; budget_keys=() ; count=200 ;;
+  2h) recipe=configs/recipes/cpu-2h.yaml; budget_keys=(); count=200 ;;
+  smoke) recipe=configs/demo/train.yaml; budget_keys=(epochs=1 epoch_images=32 val_images=8 calib_images=16); count=20 ;;
+  *) echo "suite.sh: --budget must be demo, 2h or smoke (got '$budget')" >&2; exit 2 ;;
+esac
+[[ $split == dev || $split == test || $split == all ]] || { echo "suite.sh: --split must be dev, test or all (got '$split')" >&2; exit 2; }
+[[ $seed =~ ^[0-9]+$ ]] || { echo "suite.sh: --seed must be a non-negative integer (got '$seed')" >&2; exit 2; }
+[[ -x $yk6d ]] || { echo "suite.sh: no $yk6d (run scripts/setup.sh)" >&2; exit 2; }
+suite=${SUITE:-configs/suite/suite.yaml}
+fetched=${YK6D_ASSETS:-${XDG_CACHE_HOME:-$HOME/.cache}/yk6d/assets}
+
+# One line per object: name assets views size split kinds (kinds comma-joined), from the block YAML.
+entries=$(awk '
+  function flush() { if (name != "") print name, assets, views, size, half, kinds; name = "" }
+  /^  - name:/ { flush(); name = $3; assets = views = half = kinds = "-"; size = 0; next }
+  /^    assets:/ { assets = $2 } /^    views:/ { views = $2 } /^    size:/ { size = $2 } /^    split:/ { half = $2 }
+  /^    kinds:/ { sub(/^    kinds: *\[/, ""); sub(/\].*/, ""); gsub(/ /, ""); kinds = $0 }
+  END { flush() }' "$suite")
+[[ -n $entries ]] || { echo "suite.sh: $suite: no objects" >&2; exit 2; }
+
+# Every entry checked before anything runs: a bad one is an error naming the object, exit 2.
+defaults=(tetrapak iphone kalender teddyBear kitchenaid mamadeira desklamp)  # configs/generate.yaml's distractors
+while read -r name assets views size sp kinds; do
+  where="$suite: $name"
+  case "$views" in upright|handheld|any|custom) ;; *) echo "suite.sh: $where: unknown view preset '$views' (upright, handheld, any or custom)" >&2; exit 2 ;; esac
+  case "$sp" in dev|test) ;; *) echo "suite.sh: $where: split must be dev or test (got '$sp')" >&2; exit 2 ;; esac
+  case "$assets" in
+    bundled) dir=assets ;;
+    fetched) dir=$fetched ;;
+    *) echo "suite.sh: $where: assets must be bundled or fetched (got '$assets')" >&2; exit 2 ;;
+  esac
+  [[ -f $dir/models/models.json ]] || { echo "suite.sh: $where: no asset folder $dir (run scripts/fetch-assets, or set YK6D_ASSETS)" >&2; exit 2; }
+  grep -q "\"name\": *\"$name\"" "$dir/models/models.json" || { echo "suite.sh: $where: no asset '$name' in $dir/models/models.json" >&2; exit 2; }
+done <<<"$entries"
+
+negatives=runs/exp/negative_photos
+out=runs/suite/s$seed
+mkdir -p "$out"
+table=$out/table_${budget}_${split}.md
+{
+  echo "| object | split | kinds | views | ADD(-S) 0.1d | rot med (deg) | trans med (mm) | AR_MSSD | photos firing |"
+  echo "|---|---|---|---|---|---|---|---|---|"
+} >"$table"
+json_mean() { tr -d ' \n' <"$1" | grep -o "\"mean\":{[^}]*" | grep -o "\"$2\":[^,}]*" | head -n1 | cut -d: -f2; }
+while read -r name assets views size sp kinds; do
+  [[ $split == all || $split == "$sp" ]] || continue
+  [[ -z $only || $only == "$name" ]] || continue
+  dir=$([[ $assets == bundled ]] && echo "" || echo "$fetched")
+  pool=()
+  for d in "${defaults[@]}"; do [[ $d == "$name" ]] || pool+=("$d"); done
+  distractors=$(IFS=,; echo "[${pool[*]}]")
+  # The bundled photos as backgrounds, whatever the asset folder: the fetched ones are the held-out negatives.
+  gen=(assets="$dir" "objects=[$name]" d_min=0 d_max=0 target_size="$size" "distractors=$distractors" backgrounds="$PWD/assets/backgrounds")
+  [[ $views == custom ]] || gen+=(views="$views")
+  work=$out/$name
+  run=suite_${budget}_${name}_s$seed
+  echo "== $name ($sp; $kinds; views $views)"
+  if [[ ! -f $work/test/.done ]]; then
+    rm -rf "$work/test"
+    "$yk6d" generate --config configs/demo/generate.yaml --out "$work/test" --count "$count" --seed $((1000 + seed)) split=test \
+      hsv_h=0 hsv_s=0 hsv_v=0 blur_prob=0 noise_std=0 "${gen[@]}"
+    touch "$work/test/.done"
+  fi
+  train_gen=()
+  for kv in "${gen[@]}"; do train_gen+=("gen.$kv"); done
+  "$yk6d" train --config "$recipe" name="$run" seed="$seed" exist_ok=true "${budget_keys[@]}" "${train_gen[@]}" gen.targets_per_image=3
+  weights=runs/train/$run/weights/best.pt
+  "$yk6d" eval --weights "$weights" --data "$work/test" --name "$run" --overlays 4 --json "$work/eval.json" >"$work/eval.txt"
+  firing="n/a"
+  if [[ -d $negatives ]]; then
+    "$yk6d" eval --weights "$weights" --negatives "$negatives" >"$work/negatives.txt"
+    firing=$(grep -o '([0-9.]*%)' "$work/negatives.txt" | head -n1 | tr -d '()' || true)
+    [[ -n $firing ]] || firing="n/a"
+  fi
+  printf '| %s | %s | %s | %s | %.3f | %.1f | %.1f | %.3f | %s |\n' "$name" "$sp" "$kinds" "$views" "$(json_mean "$work/eval.json" add_s_01d)" \
+    "$(json_mean "$work/eval.json" rot_err_med_deg)" "$(json_mean "$work/eval.json" trans_err_med_mm)" "$(json_mean "$work/eval.json" mssd_recall)" \
+    "$firing" >>"$table"
+done <<<"$entries"
+
+rows=$(tail -n +3 "$table")
+[[ -n $rows ]] || { echo "suite.sh: no object in split '$split'${only:+ named $only}" >&2; exit 2; }
+summary=$(awk -F'|' '{ a[NR] = $6 + 0; r[NR] = $7 + 0; n[NR] = $2 } END {
+  m = NR; for (i = 1; i <= m; i++) for (j = i + 1; j <= m; j++) { if (a[j] < a[i]) { t = a[i]; a[i] = a[j]; a[j] = t } if (r[j] < r[i]) { t = r[i]; r[i] = r[j]; r[j] = t } }
+  medA = (m % 2) ? a[(m + 1) / 2] : (a[m / 2] + a[m / 2 + 1]) / 2; medR = (m % 2) ? r[(m + 1) / 2] : (r[m / 2] + r[m / 2 + 1]) / 2
+  printf "median ADD(-S) 0.1d %.3f, median rotation %.1f deg, worst ADD(-S) %.3f (%d objects)", medA, medR, a[1], m }' <<<"$rows")
+worst=$(awk -F'|' 'NR == 1 || $6 + 0 < w { w = $6 + 0; n = $2 } END { gsub(/ /, "", n); print n }' <<<"$rows")
+cat "$table"
+echo "$summary; worst object: $worst"
+[[ $budget == smoke ]] && exit 0  # measures nothing: not recorded
+{
+  echo
+  echo "### $(date -u +%Y-%m-%d) \`scripts/suite.sh --budget $budget --split $split --seed $seed${only:+ --only $only}\`"
+  echo
+  cat "$table"
+  echo
+  echo "$summary; worst object: $worst."
+} >>docs/suite.md
