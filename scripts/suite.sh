@@ -24,8 +24,8 @@ while (($#)); do
   esac
 done
 case "$budget" in
-  demo) recipe=configs/demo/train.yaml; budget_keys=() ; count=200 ;;
-  2h) recipe=configs/recipes/cpu-2h.yaml; budget_keys=(); count=200 ;;
+  demo) recipe=configs/demo/train.yaml; budget_keys=(time=0); count=200 ;;  # the epochs fixed: figures independent of load
+  2h) recipe=configs/recipes/cpu-2h.yaml; budget_keys=(time=0); count=200 ;;
   smoke) recipe=configs/demo/train.yaml; budget_keys=(epochs=1 epoch_images=32 val_images=8 calib_images=16); count=20 ;;
   *) echo "suite.sh: --budget must be demo, 2h or smoke (got '$budget')" >&2; exit 2 ;;
 esac

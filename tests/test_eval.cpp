@@ -143,6 +143,70 @@ TEST(Eval, SymmetricObjectUsesAddS) {
   }
 }
 
+// A cube declared in models.json with a discrete symmetry (quarter turns about z): the generated dataset's
+// models_info.json lists the three turns, and a pose turned by 90 degrees about z scores perfect, modulo symmetry,
+// while 45 degrees does not. A 4 x 2 x 2 box declared the same is warned about, naming the distance.
+TEST(Eval, DeclaredDiscreteSymmetryForgivesItsTurns) {
+  const fs::path assets = tempDir("cube_assets");
+  fs::create_directories(assets / "models" / "cube");
+  fs::create_directories(assets / "models" / "slab");
+  const std::string cube_obj =
+      "v -1 -1 -1\nv 1 -1 -1\nv 1 1 -1\nv -1 1 -1\nv -1 -1 1\nv 1 -1 1\nv 1 1 1\nv -1 1 1\n"
+      "f 1 3 2\nf 1 4 3\nf 5 6 7\nf 5 7 8\nf 1 2 6\nf 1 6 5\nf 2 3 7\nf 2 7 6\nf 3 4 8\nf 3 8 7\nf 4 1 5\nf 4 5 8\n";
+  std::ofstream(assets / "models" / "cube" / "cube.obj") << cube_obj;
+  std::ofstream(assets / "models" / "slab" / "slab.obj") << "v -2 -1 -1\nv 2 -1 -1\nv 2 1 -1\nv -2 1 -1\nv -2 -1 1\nv 2 -1 1\nv 2 1 1\nv -2 1 1\n"
+                                                          << cube_obj.substr(cube_obj.find("f "));
+  std::ofstream(assets / "models" / "models.json")
+      << R"([{"name": "cube", "path": "models/cube/cube.obj", "native_unit": "cm", "symmetry_type": "discrete", "symmetry_axis": "Z", "symmetry_order": 4},
+             {"name": "slab", "path": "models/slab/slab.obj", "native_unit": "cm", "symmetry_type": "discrete", "symmetry_axis": "Z", "symmetry_order": 4}])";
+  const fs::path dir = tempDir("cube_data");
+  const std::string base = std::string(YK6D_BINARY) + " generate --count 6 width=160 height=120 fx=143 fy=143 cx=80 cy=60 distractors_per_image=0 assets=" +
+                           assets.string() + " backgrounds=" + std::string(YK6D_ASSETS_DIR) + "/backgrounds";
+  const fs::path log = dir.string() + ".log";
+  ASSERT_EQ(std::system((base + " --out " + dir.string() + " objects=[cube] > /dev/null 2> " + log.string()).c_str()), 0) << readFile(log);
+  EXPECT_EQ(readFile(log).find("declared symmetry"), std::string::npos) << "an exact symmetry is not warned about: " << readFile(log);
+  const json info = json::parse(readFile(dir / "models" / "models_info.json"));
+  ASSERT_TRUE(info["1"].contains("symmetries_discrete"));
+  EXPECT_EQ(info["1"]["symmetries_discrete"].size(), 3u);
+  const json gt = json::parse(readFile(dir / "train_synt" / "000000" / "scene_gt.json"));
+  auto results = [&](double turn_deg) {
+    const fs::path p = dir.string() + "_turned.csv";
+    std::ofstream out(p);
+    out << "scene_id,im_id,obj_id,score,R,t,time\n";
+    out.precision(17);
+    for (const auto& [im, list] : gt.items())
+      for (const auto& e : list) {
+        Eigen::Matrix3d R;
+        for (int i = 0; i < 9; ++i) R(i / 3, i % 3) = e["cam_R_m2c"][i];
+        R = R * Eigen::AngleAxisd(turn_deg * M_PI / 180, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+        out << "0," << im << ",1,1.0,";
+        for (int i = 0; i < 9; ++i) out << (i ? " " : "") << R(i / 3, i % 3);
+        out << "," << e["cam_t_m2c"][0].get<double>() << " " << e["cam_t_m2c"][1].get<double>() << " " << e["cam_t_m2c"][2].get<double>() << ",0.01\n";
+      }
+    out.close();
+    return trainer::evaluate(dir.string(), trainer::readBopResultsCsv(p.string()).take()).take();
+  };
+  const auto quarter = results(90), eighth = results(45);
+  ASSERT_EQ(quarter.objects.size(), 1u);
+  EXPECT_DOUBLE_EQ(quarter.objects[0].add_s_01d, 1.0);
+  EXPECT_NEAR(quarter.objects[0].rot_err_med_deg, 0.0, 1e-4) << "modulo the declared quarter turns";
+  EXPECT_GT(quarter.objects[0].mssd_recall, 0.99);
+  EXPECT_NEAR(eighth.objects[0].rot_err_med_deg, 45.0, 1e-4);
+  EXPECT_LT(eighth.objects[0].mssd_recall, 0.9);
+  // The slab is not symmetric under a quarter turn about z: a warning naming the distance, and the data still made.
+  const fs::path slab = tempDir("slab_data");
+  ASSERT_EQ(std::system((base + " --out " + slab.string() + " objects=[slab] > /dev/null 2> " + log.string()).c_str()), 0) << readFile(log);
+  const std::string warned = readFile(log);
+  EXPECT_NE(warned.find("a declared symmetry moves the model by"), std::string::npos) << warned;
+  EXPECT_NE(warned.find("mm on average"), std::string::npos) << warned;
+  // A discrete declaration without its order is an error naming the model.
+  std::ofstream(assets / "models" / "models.json")
+      << R"([{"name": "cube", "path": "models/cube/cube.obj", "native_unit": "cm", "symmetry_type": "discrete", "symmetry_axis": "Z"}])";
+  EXPECT_NE(std::system((base + " --out " + (dir.string() + "_bad") + " objects=[cube] > /dev/null 2> " + log.string()).c_str()), 0);
+  EXPECT_NE(readFile(log).find("model 'cube': discrete symmetry needs symmetry_order"), std::string::npos) << readFile(log);
+  for (const fs::path& p : {assets, dir, slab}) fs::remove_all(p);
+}
+
 TEST(Eval, MissingEstimatesCountAsWrongAndJsonHasTheKeys) {
   const auto r = score(writeResults("partial", [](Eigen::Matrix3d&, Eigen::Vector3d&, int) {}, /*skip_obj2=*/true));
   EXPECT_EQ(r.missing, gtCount(2));

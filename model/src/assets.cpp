@@ -4,6 +4,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdlib>
 #include <cstdio>
 #include <filesystem>
@@ -51,6 +53,16 @@ Result<std::vector<AssetEntry>> parseModelsJson(const fs::path& json_path) {
     }
     if (e.contains("symmetry_type") && e["symmetry_type"].is_string()) a.symmetry_type = e["symmetry_type"];
     if (e.contains("symmetry_axis") && e["symmetry_axis"].is_string()) a.symmetry_axis = e["symmetry_axis"];
+    if (a.symmetry_type == "discrete") {
+      // An exact discrete symmetry: {"symmetry_type": "discrete", "symmetry_axis": "Z" (or "XYZ"), "symmetry_order": N}.
+      const auto bad = [&](const std::string& why) { return makeError(json_path.string(), "model '" + a.name + "': discrete symmetry " + why); };
+      if (a.symmetry_axis.empty() || a.symmetry_axis.find_first_not_of("XYZ") != std::string::npos)
+        return bad("needs symmetry_axis of X, Y and/or Z (\"Z\", \"XYZ\")");
+      if (!e.contains("symmetry_order") || !e["symmetry_order"].is_number_integer() || e["symmetry_order"].get<int>() < 2 ||
+          e["symmetry_order"].get<int>() > 64)
+        return bad("needs symmetry_order, an integer in 2..64 (4: turns of 90 degrees)");
+      a.symmetry_order = e["symmetry_order"].get<int>();
+    }
     if (e.contains("symmetry_hint")) {
       const json& h = e["symmetry_hint"];
       const auto bad = [&](const std::string& why) { return makeError(json_path.string(), "model '" + a.name + "': symmetry_hint " + why); };
@@ -100,6 +112,22 @@ geometry::Symmetries bopSymmetries(const json& info) {
 
 geometry::Symmetries symmetriesOf(const AssetEntry& e) {
   geometry::Symmetries s;
+  if (e.symmetry_type == "discrete" && e.symmetry_order >= 2) {
+    // The group the turns generate (a box's "XYZ" order 2: the three half turns), identity left out.
+    std::vector<Eigen::Matrix3d> group{Eigen::Matrix3d::Identity()}, gens;
+    for (char ax : e.symmetry_axis) {
+      const Eigen::Vector3d axis = ax == 'X' ? Eigen::Vector3d::UnitX() : ax == 'Y' ? Eigen::Vector3d::UnitY() : Eigen::Vector3d::UnitZ();
+      gens.push_back(geometry::rotationFromAxisAngle<double>(axis, 2.0 * M_PI / e.symmetry_order));
+    }
+    auto known = [&](const Eigen::Matrix3d& R) {
+      return std::any_of(group.begin(), group.end(), [&](const Eigen::Matrix3d& G) { return (G - R).norm() < 1e-9; });
+    };
+    for (size_t i = 0; i < group.size() && group.size() < 200; ++i)
+      for (const auto& g : gens)
+        if (const Eigen::Matrix3d R = g * group[i]; !known(R)) group.push_back(R);
+    for (size_t i = 1; i < group.size(); ++i) s.discrete.push_back({group[i], Eigen::Vector3d::Zero()});  // about the box centre
+    return s;
+  }
   if (e.symmetry_type == "continuous" && !e.symmetry_axis.empty()) {
     geometry::ContinuousSymmetry c;
     const char ax = static_cast<char>(std::toupper(e.symmetry_axis[0]));

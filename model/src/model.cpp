@@ -1,11 +1,14 @@
 // Model finalisation shared by every file format: unit scale, checks, re-centring, normals, diameter.
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <numeric>
 #include <unordered_set>
 
 #include "loaders.hpp"
+#include "yk6d/geometry/metrics.hpp"
+#include "yk6d/geometry/so3.hpp"
 #include "yk6d/model/assets.hpp"
 #include "yk6d/model/model.hpp"
 
@@ -90,6 +93,37 @@ double exactDiameter(const std::vector<Eigen::Vector3d>& pts) {
   }
   return best;
 }
+
+namespace {
+
+// A declared symmetry should map the model onto itself: warn when one moves it by more than 2% of the diameter
+// (the mean distance from each turned vertex to the nearest vertex, as ADD-S), naming the distance.
+void warnInexactSymmetries(const Model& m) {
+  if (m.symmetries.empty()) return;
+  std::vector<Eigen::Vector3d> pts = m.points();
+  if (pts.size() > 20000) {  // a spread subset: the check is a warning, not a score
+    std::vector<Eigen::Vector3d> sub;
+    const size_t step = pts.size() / 20000 + 1;
+    for (size_t i = 0; i < pts.size(); i += step) sub.push_back(pts[i]);
+    pts = std::move(sub);
+  }
+  const geometry::AddSScorer self(pts);
+  std::vector<geometry::Pose> turns = m.symmetries.discrete;
+  for (const auto& c : m.symmetries.continuous)
+    for (int k = 1; k < 8; ++k) {  // eighth turns about the axis
+      geometry::Pose p;
+      p.R_m2c = geometry::rotationFromAxisAngle<double>(c.axis, 2.0 * M_PI * k / 8);
+      p.t_m2c = c.offset - p.R_m2c * c.offset;
+      turns.push_back(p);
+    }
+  double worst = 0;
+  for (const auto& t : turns) worst = std::max(worst, self.error(t, geometry::Pose{}));
+  if (worst > 0.02 * m.diameter)
+    std::fprintf(stderr, "warning: %s: a declared symmetry moves the model by %.1f mm on average (%.1f%% of its %.0f mm diameter; over 2%%)\n",
+                 m.path.c_str(), 1000 * worst, 100 * worst / m.diameter, 1000 * m.diameter);
+}
+
+}  // namespace
 
 namespace detail {
 
@@ -189,6 +223,7 @@ Result<Model> finalise(Model m, const LoadOptions& opts, const FileMetadata& met
     }
   }
   if (!meta.name.empty()) m.name = meta.name;
+  warnInexactSymmetries(m);
   return m;
 }
 
