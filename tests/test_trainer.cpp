@@ -796,6 +796,26 @@ TEST(Network, MatchesUltralyticsYolo11Counts) {
 
 // The ONNX export against LibTorch: the graph (BatchNorm folded, attention, upsampling, the head) run by OpenCV
 // DNN gives the same raw outputs and the same decoded poses, and carries the meta decoding needs.
+namespace {
+
+// Objects with boxes of half-extent `half` x obj_id (m), centred, without symmetries: what a checkpoint lists.
+ObjectTable boxObjects(const std::vector<int>& ids, const Eigen::Vector3d& half) {
+  ObjectTable t;
+  for (int id : ids) {
+    ObjectInfo o;
+    o.obj_id = id;
+    o.name = "obj" + std::to_string(id);
+    o.box.max = half * id;
+    o.box.min = -o.box.max;
+    o.diameter = 2 * o.box.max.norm();
+    expandSymmetries(o);
+    t.objects.push_back(o);
+  }
+  return t;
+}
+
+}  // namespace
+
 TEST(Export, OnnxInOpenCvDnnMatchesLibTorch) {
   torch::manual_seed(3);
   LoadedNet ln;
@@ -818,16 +838,7 @@ TEST(Export, OnnxInOpenCvDnnMatchesLibTorch) {
   ln.meta.imgsz = 128;
   ln.meta.coding.depth = {0.3, 1.2};
   ln.meta.coding.rot_frame = RotFrame::Ray;
-  for (int id : {4, 9}) {
-    ObjectInfo o;
-    o.obj_id = id;
-    o.name = "obj" + std::to_string(id);
-    o.box.min = Eigen::Vector3d(-0.04, -0.03, -0.02) * id;
-    o.box.max = -o.box.min;
-    o.diameter = 2 * o.box.max.norm();
-    expandSymmetries(o);
-    ln.meta.objects.objects.push_back(o);
-  }
+  ln.meta.objects = boxObjects({4, 9}, Eigen::Vector3d(0.04, 0.03, 0.02));
   const fs::path path = fs::temp_directory_path() / ("yk6d_test_export_" + std::to_string(::getpid()) + ".onnx");
   ASSERT_TRUE(exportOnnx(ln, path.string()).ok());
   auto back = loadNet(path.string());
@@ -932,16 +943,7 @@ TEST_P(ExportMatrix, OnnxInOpenCvDnnMatchesLibTorch) {
   meta.coding.rot_frame = c.ray ? RotFrame::Ray : RotFrame::Camera;
   meta.coding.depth_norm = c.focal ? DepthNorm::Focal : DepthNorm::None;
   meta.coding.f_ref = c.focal ? 180.0 : 0.0;
-  for (int id : {3, 8}) {
-    ObjectInfo o;
-    o.obj_id = id;
-    o.name = "obj" + std::to_string(id);
-    o.box.min = Eigen::Vector3d(-0.03, -0.02, -0.015) * id;
-    o.box.max = -o.box.min;
-    o.diameter = 2 * o.box.max.norm();
-    expandSymmetries(o);
-    meta.objects.objects.push_back(o);
-  }
+  meta.objects = boxObjects({3, 8}, Eigen::Vector3d(0.03, 0.02, 0.015));
   const fs::path dir = tempDir("export_" + c.name);
   const std::string pt = (dir / "best.pt").string(), onnx = (dir / "best.onnx").string();
   ASSERT_TRUE(saveCheckpoint(pt, meta, net, nullptr, nullptr).ok());
