@@ -4,8 +4,8 @@
 #   scripts/suite.sh [--budget demo|2h|smoke] [--split dev|test|all] [--seed N] [--only NAME]
 #     demo: configs/demo/train.yaml (16 minutes an object); 2h: configs/recipes/cpu-2h.yaml; smoke: the demo
 #     recipe for 1 epoch of 32 images and a 20-image test set (checks the script, measures nothing)
-# Per object: runs/suite/<seed>/<name>/test (BOP test set, seed 1000 + N), runs/train/suite_<budget>_<name>_s<N>/,
-# eval.json; object-free photos fire from runs/exp/negative_photos (scripts/experiments/negative_photos.sh)
+# Per object: runs/suite/s<N>/<name>/test_<count> (BOP test set, seed 1000 + N), runs/train/suite_<budget>_<name>_s<N>/,
+# eval_<budget>.json, roll_<budget>.txt (rotation error by roll); object-free photos fire from runs/exp/negative_photos (scripts/experiments/negative_photos.sh)
 # when it exists. Prints one row per object, then the median and the worst, and appends the table to
 # docs/suite.md. Environment: BUILD_DIR (default build), YK6D_ASSETS (the fetched cache; default
 # ~/.cache/yk6d/assets, made by scripts/fetch-assets), SUITE (another suite file, same keys).
@@ -81,25 +81,28 @@ while read -r name assets views size sp kinds; do
   work=$out/$name
   run=suite_${budget}_${name}_s$seed
   echo "== $name ($sp; $kinds; views $views)"
-  if [[ ! -f $work/test/.done ]]; then
-    rm -rf "$work/test"
-    "$yk6d" generate --config configs/demo/generate.yaml --out "$work/test" --count "$count" --seed $((1000 + seed)) split=test \
+  test=$work/test_$count  # one per size: a smoke run's 20 images never stand in for the 200
+  if [[ ! -f $test/.done ]]; then
+    rm -rf "$test"
+    "$yk6d" generate --config configs/demo/generate.yaml --out "$test" --count "$count" --seed $((1000 + seed)) split=test \
       hsv_h=0 hsv_s=0 hsv_v=0 blur_prob=0 noise_std=0 "${gen[@]}"
-    touch "$work/test/.done"
+    touch "$test/.done"
   fi
   train_gen=()
   for kv in "${gen[@]}"; do train_gen+=("gen.$kv"); done
   "$yk6d" train --config "$recipe" name="$run" seed="$seed" exist_ok=true "${budget_keys[@]}" "${train_gen[@]}" gen.targets_per_image=3
   weights=runs/train/$run/weights/best.pt
-  "$yk6d" eval --weights "$weights" --data "$work/test" --name "$run" --overlays 4 --json "$work/eval.json" >"$work/eval.txt"
+  "$yk6d" eval --weights "$weights" --data "$test" --name "$run" --overlays 4 --json "$work/eval_$budget.json" >"$work/eval_$budget.txt"
+  # Roll bins (issue 40: the error must not grow with roll): from the estimates eval wrote.
+  python3 scripts/experiments/rot_by_roll.py "runs/eval/$run/results.csv" "$test/test" >"$work/roll_$budget.txt" || true
   firing="n/a"
   if [[ -d $negatives ]]; then
-    "$yk6d" eval --weights "$weights" --negatives "$negatives" >"$work/negatives.txt"
-    firing=$(grep -o '([0-9.]*%)' "$work/negatives.txt" | head -n1 | tr -d '()' || true)
+    "$yk6d" eval --weights "$weights" --negatives "$negatives" >"$work/negatives_$budget.txt"
+    firing=$(grep -o '([0-9.]*%)' "$work/negatives_$budget.txt" | head -n1 | tr -d '()' || true)
     [[ -n $firing ]] || firing="n/a"
   fi
-  printf '| %s | %s | %s | %s | %.3f | %.1f | %.1f | %.3f | %s |\n' "$name" "$sp" "$kinds" "$views" "$(json_mean "$work/eval.json" add_s_01d)" \
-    "$(json_mean "$work/eval.json" rot_err_med_deg)" "$(json_mean "$work/eval.json" trans_err_med_mm)" "$(json_mean "$work/eval.json" mssd_recall)" \
+  printf '| %s | %s | %s | %s | %.3f | %.1f | %.1f | %.3f | %s |\n' "$name" "$sp" "$kinds" "$views" "$(json_mean "$work/eval_$budget.json" add_s_01d)" \
+    "$(json_mean "$work/eval_$budget.json" rot_err_med_deg)" "$(json_mean "$work/eval_$budget.json" trans_err_med_mm)" "$(json_mean "$work/eval_$budget.json" mssd_recall)" \
     "$firing" >>"$table"
 done <<<"$entries"
 

@@ -1,0 +1,68 @@
+#!/usr/bin/env python3
+"""Rotation error of the best estimate per image, binned by the object's roll about the viewing ray (issue 40).
+   scripts/experiments/rot_by_roll.py RESULTS_CSV BOP_SPLIT_DIR
+Roll as the generator's view_sphere draws it (generator/src/scene.cpp): the angle between the camera's x axis
+and the level one (the camera's x in the model's x-z plane; the x-y plane when the camera looks along y), about
+the ray. Prints the median per |roll| bin and the ratio issue 40 bounds: median(|roll| > 60) / median(|roll| < 30)
+<= 1.5. Standard library only."""
+import csv, json, math, os, sys
+
+def matmul(a, b):
+    return [[sum(a[i][k] * b[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
+
+def transpose(a):
+    return [[a[j][i] for j in range(3)] for i in range(3)]
+
+def rot_err_deg(Ra, Rb):
+    Rr = matmul(transpose(Ra), Rb)
+    c = max(-1.0, min(1.0, (Rr[0][0] + Rr[1][1] + Rr[2][2] - 1) / 2))
+    return math.degrees(math.acos(c))
+
+def cross(a, b):
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+def dot(a, b):
+    return sum(x * y for x, y in zip(a, b))
+
+def unit(a):
+    n = math.sqrt(dot(a, a))
+    return [x / n for x in a]
+
+def roll_deg(R):
+    x_row, z_cam = R[0], R[2]  # the camera's axes in the model frame (rows of R_m2c)
+    up = [0.0, 0.0, 1.0] if abs(z_cam[1]) > 0.999 else [0.0, 1.0, 0.0]
+    level_x = unit(cross(z_cam, up))
+    level_y = cross(z_cam, level_x)
+    return math.degrees(math.atan2(-dot(x_row, level_y), dot(x_row, level_x)))
+
+def median(v):
+    s = sorted(v)
+    n = len(s)
+    return float("nan") if n == 0 else (s[n // 2] if n % 2 else 0.5 * (s[n // 2 - 1] + s[n // 2]))
+
+if len(sys.argv) != 3:
+    sys.exit(__doc__)
+res_csv, split = sys.argv[1], sys.argv[2]
+best = {}
+for row in csv.DictReader(open(res_csv)):
+    key = (int(row["scene_id"]), int(row["im_id"]), int(row["obj_id"]))
+    if key not in best or float(row["score"]) > best[key][0]:
+        v = [float(x) for x in row["R"].split()]
+        best[key] = (float(row["score"]), [v[0:3], v[3:6], v[6:9]])
+bins = {"|roll| < 30": [], "30 <= |roll| <= 60": [], "|roll| > 60": []}
+for scene in sorted(os.listdir(split)):
+    gt_path = os.path.join(split, scene, "scene_gt.json")
+    if not os.path.isfile(gt_path):
+        continue
+    for im, insts in json.load(open(gt_path)).items():
+        for g in insts[:1]:
+            key = (int(scene), int(im), g["obj_id"])
+            v = g["cam_R_m2c"]
+            R = [v[0:3], v[3:6], v[6:9]]
+            err = rot_err_deg(best[key][1], R) if key in best else 180.0
+            r = abs(roll_deg(R))
+            bins["|roll| < 30" if r < 30 else "|roll| > 60" if r > 60 else "30 <= |roll| <= 60"].append(err)
+for name, errs in bins.items():
+    print(f"{name:20s} {len(errs):4d} images, rotation median {median(errs):6.1f} deg")
+low, high = median(bins["|roll| < 30"]), median(bins["|roll| > 60"])
+print(f"ratio median(|roll| > 60) / median(|roll| < 30): {high / low:.2f} (issue 40: <= 1.5)" if low > 0 else "ratio: n/a")
