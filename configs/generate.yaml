@@ -22,7 +22,7 @@ k_jitter: 0.0                  # per image: fx, fy scaled by 1 +- k_jitter; cx, 
 
 # --- poses
 d_min: 0                       # nearest target depth t_z (also sigma = 0); 0 = automatic: the largest target spans 60% of the shorter image side
-d_max: 0                       # farthest target depth t_z (sigma = 1); 0 = automatic: the smallest target spans 15% of it
+d_max: 0                       # farthest target depth t_z (sigma = 1); 0 = automatic: the smallest target spans 15% of it (targets of very different sizes: both bounds from their geometric mean)
 views: custom                  # how the object is seen, a preset of the five keys below: upright (on a table: view_sphere, elevation 10..80, azimuth -180..180, inplane 30), handheld (the half-sphere in front of the model's +z face: view_sphere, elevation -90..90, azimuth -90..90, inplane 180), any (uniform); custom: the keys as set
 rotation: uniform              # uniform: Haar-uniform on SO(3); view_sphere: camera on a sphere + in-plane angle
 elevation_min: -90             # view_sphere: lowest camera elevation above the model's x-z plane

@@ -155,6 +155,19 @@ expect_error "rot_frame: ray in the checkpoint, camera here" train "${ft[@]}" na
 "$YK6D" train "${ft[@]}" name=ft_loose rot_ch=16 weights_strict=false >out 2>err && grep -q "kept from this run (weights_strict=false): rot_ch 16" err && pass ||
   fail "weights_strict=false with rot_ch=16: $(tail -3 err)"
 
+# ---- bench train --batches: one run per batch, the fixed cost per step, training GFLOP/s against a GEMM probe; the
+# training FLOPs per image are 3 x info --model's forward GFLOPs at the rect input (160 x 120 -> 128 x 96 at 128) ----
+printf 'model: yk6d11n\nimgsz: 128\nbatch: 2\n' >bt.yaml
+"$YK6D" bench train --config bt.yaml --batches 2,4 --images 4 --json "${gen[@]}" >bt.json 2>err || fail "bench train --batches: $(tail -3 err)"
+"$YK6D" info --model yk6d11n --imgsz 128 --json >info128.json 2>err || fail "info --model --imgsz 128: $(cat err)"
+expect_flops=$(awk -v g="$(scalar gflops info128.json)" 'BEGIN { printf "%.6f", 3 * g * 96 / 128 }')
+in_range "$(scalar train_gflops_per_image bt.json)" "$(awk -v e="$expect_flops" 'BEGIN { print 0.99 * e }')" \
+  "$(awk -v e="$expect_flops" 'BEGIN { print 1.01 * e }')" && pass || fail "train_gflops_per_image $(scalar train_gflops_per_image bt.json), expected $expect_flops"
+[[ "$(scalar input bt.json)" == '"128x96"' ]] && pass || fail "bench train input $(scalar input bt.json)"
+in_range "$(scalar gemm_peak_gflops_per_s bt.json)" 0.1 1000000 && pass || fail "no GEMM probe: $(tr -d ' \n' <bt.json | head -c 300)"
+[[ $(grep -c '"s_per_step"' bt.json) -eq 3 ]] && grep -q '"fixed_s_per_step"' bt.json && pass || fail "bench train --batches 2,4: no sweep of two"
+in_range "$(scalar fixed_s_per_step bt.json)" -1000 1000 && pass || fail "fixed_s_per_step is not a number: $(scalar fixed_s_per_step bt.json)"
+
 # ---- negatives: object-free stream images in training, false positives and object-free photos in eval ---------
 "$YK6D" train imgsz=64 batch=2 epochs=1 epoch_images=4 val_images=2 project=runs/train name=neg gen.negatives=0.5 "${gen[@]}" >out 2>err
 rc=$?

@@ -427,6 +427,18 @@ TEST(Generator, AutomaticDepthRangeFitsTheObjectToTheImage) {
       }
     }
   }
+  // Two targets 4x apart in size: the bounds follow their geometric mean (a 4x range), not a crossed pair.
+  {
+    generator::GeneratorConfig two;
+    ASSERT_TRUE(generator::resolveDepthRange(two, {0.05, 0.2}).ok());
+    const double mean = std::sqrt(0.05 * 0.2), f = 0.5 * (two.fx + two.fy);
+    EXPECT_NEAR(two.d_min, f * mean / (generator::kAutoSpanMax * 480), 1e-9);
+    EXPECT_NEAR(two.d_max / two.d_min, generator::kAutoSpanMax / generator::kAutoSpanMin, 1e-9);
+    generator::GeneratorConfig near_sizes;  // 1.5x apart: the extremes still leave a 2.7x range
+    ASSERT_TRUE(generator::resolveDepthRange(near_sizes, {0.1, 0.15}).ok());
+    EXPECT_NEAR(f * 0.15 / near_sizes.d_min / 480, generator::kAutoSpanMax, 1e-9);
+    EXPECT_NEAR(f * 0.1 / near_sizes.d_max / 480, generator::kAutoSpanMin, 1e-9);
+  }
   // A given bound stays; one beyond the automatic other bound is an error naming both.
   auto cfg = generator::loadConfig("", {"d_min=0.3", "target_size=0.2", "distractors_per_image=0", "renderers=1"}).take();
   auto g = generator::Generator::create(cfg, 1).take();

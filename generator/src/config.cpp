@@ -3,6 +3,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
+#include <cmath>
 #include <fstream>
 #include <functional>
 #include <map>
@@ -167,6 +168,10 @@ Result<bool> resolveDepthRange(GeneratorConfig& cfg, const std::vector<double>& 
     }
   if (d_large <= 0) return makeError("config", "d_min/d_max: automatic, but no target has a diameter (set both)");
   const double f = 0.5 * (cfg.fx + cfg.fy), side = std::min(cfg.width, cfg.height);
+  // Targets of very different sizes leave little room between the largest's near bound and the smallest's far
+  // one: below a 2x range, both bounds follow the geometric mean of the extremes (a 4x range, the ends spanning
+  // somewhat more or less).
+  if (d_large * kAutoSpanMin / (d_small * kAutoSpanMax) > 0.5) d_small = d_large = std::sqrt(d_small * d_large);
   const double given_min = cfg.d_min, given_max = cfg.d_max;
   if (cfg.d_min == 0) cfg.d_min = std::max(0.05, f * d_large / (kAutoSpanMax * side));
   if (cfg.d_max == 0) cfg.d_max = f * d_small / (kAutoSpanMin * side);

@@ -74,7 +74,8 @@ struct GeneratorConfig {
 };
 
 // The automatic target depth range (d_min or d_max left at 0): the projected diameter f D / t_z spans
-// kAutoSpanMax of the shorter image side at d_min (the largest target) and kAutoSpanMin at d_max (the smallest).
+// kAutoSpanMax of the shorter image side at d_min (the largest target) and kAutoSpanMin at d_max (the smallest);
+// when that leaves under a 2x range (targets of very different sizes), both follow the diameters' geometric mean.
 inline constexpr double kAutoSpanMin = 0.15, kAutoSpanMax = 0.6;
 // Fills the d_min / d_max left at 0 from the targets' diameters (m) and cfg's camera; given values stay. An
 // error when the result is not d_min < d_max (a given d_min beyond the automatic d_max, say).
