@@ -831,10 +831,7 @@ TEST(Export, OnnxInOpenCvDnnMatchesLibTorch) {
       if (p.key().find("bn.") != std::string::npos) p.value().add_(torch::randn_like(p.value()) * 0.1);
   }
   ln.net->eval();
-  ln.meta.model_name = spec.name;
-  ln.meta.model_yaml = spec.yaml_text;
-  ln.meta.scale = spec.scale;
-  ln.meta.nc = 2;
+  describeNetwork(ln.meta, spec);
   ln.meta.imgsz = 128;
   ln.meta.coding.depth = {0.3, 1.2};
   ln.meta.coding.rot_frame = RotFrame::Ray;
@@ -932,11 +929,7 @@ TEST_P(ExportMatrix, OnnxInOpenCvDnnMatchesLibTorch) {
   Yk6dNet net(spec);
   makeTrainedLooking(net);
   CheckpointMeta meta;
-  meta.model_name = spec.name;
-  meta.model_yaml = spec.yaml_text;
-  meta.scale = spec.scale;
-  meta.nc = 2;
-  meta.keypoints = c.kpt;
+  describeNetwork(meta, spec);
   meta.imgsz = c.imgsz;
   meta.rect = c.rect;
   meta.coding.depth = {0.25, 1.5};
@@ -1850,11 +1843,7 @@ TEST(Checkpoint, ClassRowsMatchByObjIdOrStartAfresh) {
   const ModelSpec spec2 = loadModelSpec("yk6d11n", 2).take();
   Yk6dNet src(spec2);
   CheckpointMeta meta;
-  meta.model_name = spec2.name;
-  meta.model_yaml = spec2.yaml_text;
-  meta.scale = spec2.scale;
-  meta.nc = 2;
-  meta.keypoints = spec2.keypoints;
+  describeNetwork(meta, spec2);
   meta.objects = table({1, 2});
   const std::string pt = (dir / "src.pt").string();
   ASSERT_TRUE(saveCheckpoint(pt, meta, src, nullptr, nullptr).ok());

@@ -5,18 +5,9 @@ Roll as the generator's view_sphere draws it (generator/src/scene.cpp): the angl
 and the level one (the camera's x in the model's x-z plane; the x-y plane when the camera looks along y), about
 the ray. Prints the median per |roll| bin and the ratio issue 40 bounds: median(|roll| > 60) / median(|roll| < 30)
 <= 1.5. Standard library only."""
-import csv, json, math, os, sys
+import json, math, os, sys
 
-def matmul(a, b):
-    return [[sum(a[i][k] * b[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
-
-def transpose(a):
-    return [[a[j][i] for j in range(3)] for i in range(3)]
-
-def rot_err_deg(Ra, Rb):
-    Rr = matmul(transpose(Ra), Rb)
-    c = max(-1.0, min(1.0, (Rr[0][0] + Rr[1][1] + Rr[2][2] - 1) / 2))
-    return math.degrees(math.acos(c))
+from bop_poses import best_estimates, rot_err_deg  # this folder
 
 def cross(a, b):
     return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
@@ -43,12 +34,7 @@ def median(v):
 if len(sys.argv) != 3:
     sys.exit(__doc__)
 res_csv, split = sys.argv[1], sys.argv[2]
-best = {}
-for row in csv.DictReader(open(res_csv)):
-    key = (int(row["scene_id"]), int(row["im_id"]), int(row["obj_id"]))
-    if key not in best or float(row["score"]) > best[key][0]:
-        v = [float(x) for x in row["R"].split()]
-        best[key] = (float(row["score"]), [v[0:3], v[3:6], v[6:9]])
+best = best_estimates(res_csv)
 bins = {"|roll| < 30": [], "30 <= |roll| <= 60": [], "|roll| > 60": []}
 for scene in sorted(os.listdir(split)):
     gt_path = os.path.join(split, scene, "scene_gt.json")

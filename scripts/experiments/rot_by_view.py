@@ -3,26 +3,12 @@
    scripts/experiments/rot_by_view.py RESULTS_CSV BOP_SPLIT_DIR
 Elevation: angle of the camera above the model's x-z plane (model +y up as the generator's view_sphere);
 azimuth: about the model's y axis, 0 on its +z side. Standard library only."""
-import csv, json, math, os, sys
+import json, math, os, sys
 
-def matmul(a, b):
-    return [[sum(a[i][k] * b[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
-
-def transpose(a):
-    return [[a[j][i] for j in range(3)] for i in range(3)]
-
-def rot_err_deg(Ra, Rb):
-    Rr = matmul(transpose(Ra), Rb)
-    c = max(-1.0, min(1.0, (Rr[0][0] + Rr[1][1] + Rr[2][2] - 1) / 2))
-    return math.degrees(math.acos(c))
+from bop_poses import best_estimates, rot_err_deg  # this folder
 
 res_csv, split = sys.argv[1], sys.argv[2]
-best = {}
-for row in csv.DictReader(open(res_csv)):
-    key = (int(row["scene_id"]), int(row["im_id"]), int(row["obj_id"]))
-    if key not in best or float(row["score"]) > best[key][0]:
-        v = [float(x) for x in row["R"].split()]
-        best[key] = (float(row["score"]), [v[0:3], v[3:6], v[6:9]])
+best = best_estimates(res_csv)
 bins = {}
 for scene in sorted(os.listdir(split)):
     gt = json.load(open(os.path.join(split, scene, "scene_gt.json")))

@@ -20,6 +20,14 @@ namespace yk6d::trainer {
 
 // ------------------------------------------------------------------------------------------------ checkpoints
 
+void describeNetwork(CheckpointMeta& m, const ModelSpec& spec) {
+  m.model_name = spec.name;
+  m.model_yaml = spec.yaml_text;
+  m.scale = spec.scale;
+  m.nc = spec.nc;
+  m.keypoints = spec.keypoints;
+}
+
 ModelSpec specOf(const CheckpointMeta& m) {
   auto spec = parseModelSpec(m.model_yaml, m.model_name, m.scale, m.nc, m.keypoints ? 1 : 0);
   if (!spec) throw Failure(spec.error());
@@ -402,12 +410,17 @@ Result<ModelSpec> runModelSpec(const TrainConfig& cfg, int nc, const CheckpointM
 
 namespace {
 
-// Every parameter's name and shape: two specs that agree here build the same network.
-std::vector<std::pair<std::string, std::vector<std::int64_t>>> parameterShapes(const ModelSpec& spec) {
+// Every parameter's name and shape: two networks that agree here are the same network.
+std::vector<std::pair<std::string, std::vector<std::int64_t>>> parameterShapes(const Yk6dNet& net) {
   std::vector<std::pair<std::string, std::vector<std::int64_t>>> out;
-  Yk6dNet net(spec);
   for (const auto& p : net->named_parameters()) out.emplace_back(p.key(), p.value().sizes().vec());
   return out;
+}
+
+std::string joined(const std::vector<std::string>& v, const std::string& sep) {
+  std::string s;
+  for (const auto& x : v) s += (s.empty() ? "" : sep) + x;
+  return s;
 }
 
 std::string yesNo(bool b) { return b ? "true" : "false"; }
@@ -420,13 +433,8 @@ std::string number(double v) {
 }  // namespace
 
 std::string CheckpointArchitecture::summary() const {
-  auto join = [](const std::vector<std::string>& v) {
-    std::string s;
-    for (const auto& x : v) s += (s.empty() ? "" : ", ") + x;
-    return s;
-  };
-  std::string line = "train: weights=" + cfg.weights + ": the checkpoint's network and coding (" + join(adopted) + ")";
-  if (!kept.empty()) line += "; kept from this run (weights_strict=false): " + join(kept);
+  std::string line = "train: weights=" + cfg.weights + ": the checkpoint's network and coding (" + joined(adopted, ", ") + ")";
+  if (!kept.empty()) line += "; kept from this run (weights_strict=false): " + joined(kept, ", ");
   return line;
 }
 
@@ -440,14 +448,13 @@ Result<CheckpointArchitecture> adoptCheckpointArchitecture(const TrainConfig& cf
   } catch (const Failure& f) {
     return makeError(path, f.what());
   }
-  int ck_rot = 0, ck_depth = 0;
+  Yk6dNet ck_net{nullptr};
   try {
-    const Yk6dNet ck_net(ck);
-    ck_rot = ck_net->headWidth("rot");
-    ck_depth = ck_net->headWidth("depth");
+    ck_net = Yk6dNet(ck);
   } catch (const std::exception& e) {
     return makeError(path, e.what());
   }
+  const int ck_rot = ck_net->headWidth("rot"), ck_depth = ck_net->headWidth("depth");
   std::vector<std::string> contradictions;
   // One key: `same` says whether the given value is W's; `take` writes W's value into the config.
   auto key = [&](const std::string& k, bool same, const std::string& ck_value, const std::string& here_value, const std::function<void()>& take) {
@@ -470,7 +477,7 @@ Result<CheckpointArchitecture> adoptCheckpointArchitecture(const TrainConfig& cf
     probe.depth_ch = ck_depth;
     auto here = runModelSpec(probe, ckpt.nc);
     if (!here) return Error{here.error()};
-    same_model = parameterShapes(here.value()) == parameterShapes(ck);
+    same_model = parameterShapes(Yk6dNet(here.value())) == parameterShapes(ck_net);
     here_model = here.value().name + " (scale " + here.value().scale + ")";
   }
   const std::string ck_model = ck.name + " (scale " + ck.scale + ")";
@@ -506,11 +513,8 @@ Result<CheckpointArchitecture> adoptCheckpointArchitecture(const TrainConfig& cf
   key("f_ref", same_f, number(ckpt.coding.f_ref), number(cfg.f_ref), [&] { c.f_ref = ckpt.coding.f_ref; });
   key("rect", cfg.rect == ckpt.rect, yesNo(ckpt.rect), yesNo(cfg.rect), [&] { c.rect = ckpt.rect; });
 
-  if (!contradictions.empty() && cfg.weights_strict) {
-    std::string what;
-    for (const auto& x : contradictions) what += (what.empty() ? "" : "; ") + x;
-    return makeError(path, what + " (drop the key to take the checkpoint's, or weights_strict=false to keep it and re-initialise what no longer fits)");
-  }
+  if (!contradictions.empty() && cfg.weights_strict)
+    return makeError(path, joined(contradictions, "; ") + " (drop the key to take the checkpoint's, or weights_strict=false to keep it and re-initialise what no longer fits)");
   return out;
 }
 

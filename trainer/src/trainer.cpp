@@ -450,11 +450,7 @@ class Trainer {
     const ModelSpec spec = runModelSpec(cfg_, static_cast<int>(objects_.objects.size()), from).take();
     device_ = trainingDevice(cfg_.device);
     net_ = Yk6dNet(spec);
-    meta_.model_name = spec.name;
-    meta_.model_yaml = spec.yaml_text;
-    meta_.scale = spec.scale;
-    meta_.nc = spec.nc;
-    meta_.keypoints = spec.keypoints;
+    describeNetwork(meta_, spec);
     meta_.objects = objects_;
     meta_.imgsz = cfg_.imgsz;
     meta_.rect = cfg_.rect;

@@ -40,6 +40,8 @@ struct CheckpointMeta {
 };
 
 ModelSpec specOf(const CheckpointMeta& meta);
+// Writes the network half of `meta` (model_name, model_yaml, scale, nc, keypoints): specOf then rebuilds spec's network.
+void describeNetwork(CheckpointMeta& meta, const ModelSpec& spec);
 
 // The detection threshold a run uses: `conf` when one is given (>= 0), else the checkpoint's calibrated
 // score_threshold, else 0.25 (Ultralytics' predict default). predict, eval and the C++ API share it.
