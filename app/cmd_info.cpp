@@ -6,6 +6,7 @@
 
 #include "commands.hpp"
 #include "yk6d/model/assets.hpp"
+#include "yk6d/model/symmetry_finder.hpp"
 
 namespace yk6d::app {
 
@@ -40,6 +41,55 @@ nlohmann::json symmetryJson(const geometry::Symmetries& s) {
   return j;
 }
 
+std::string axisText(const model::AxisSymmetry& s) {
+  if (s.continuous) return std::string("continuous about ") + s.axis;
+  if (s.order == 2) return std::string("half turn about ") + s.axis;
+  return std::to_string(s.order) + "-fold about " + s.axis + " (turns of " + std::to_string(360 / s.order) + " deg)";
+}
+
+std::string axesText(const std::vector<model::AxisSymmetry>& v) {
+  std::string out;
+  for (const auto& s : v) out += (out.empty() ? "" : "; ") + axisText(s);
+  return out.empty() ? "none" : out;
+}
+
+void printSymmetryReport(const model::Model& m, bool json) {
+  const model::SymmetryFinderOptions o;
+  const model::SymmetryReport r = model::findSymmetries(m, o);
+  if (json) {
+    nlohmann::json j;
+    j["name"] = m.name;
+    j["path"] = m.path;
+    j["baseline"] = {{"mismatch", r.baseline_mismatch}, {"geometry", r.baseline_geometry}};
+    j["turns"] = nlohmann::json::array();
+    for (const auto& t : r.turns)
+      j["turns"].push_back({{"axis", std::string(1, t.axis)}, {"angle_deg", t.angle_deg}, {"mismatch", t.mismatch}, {"geometry", t.geometry},
+                            {"verdict", model::symmetryVerdictName(t.verdict)}});
+    const auto axes = [](const std::vector<model::AxisSymmetry>& v) {
+      nlohmann::json a = nlohmann::json::array();
+      for (const auto& s : v) a.push_back({{"axis", std::string(1, s.axis)}, {"continuous", s.continuous}, {"order", s.order}});
+      return a;
+    };
+    j["exact"] = axes(r.exact);
+    j["near"] = axes(r.near);
+    j["models_json"] = nlohmann::json::parse("{" + r.models_json + "}");
+    std::cout << j.dump(2) << "\n";
+    return;
+  }
+  std::printf("model      %s (%s)\n", m.name.c_str(), m.path.c_str());
+  std::printf("measured   turns about the box axes through the box centre, on 2 x %d surface samples with their colour\n", o.samples);
+  std::printf("baseline   %.2f%% of the surface without a match (no turn; match: within %.0f%% of the diameter and %.2f in colour)\n",
+              100 * r.baseline_mismatch, 100 * o.match_distance, o.match_colour);
+  std::printf("turn        no match (%%)   shape only (%% diam.)   verdict (exact: <= %.0f%% above the baseline, near: <= %.0f%%)\n",
+              100 * o.exact_mismatch, 100 * o.near_mismatch);
+  for (const auto& t : r.turns)
+    std::printf("%c %5.0f deg  %8.2f      %8.2f              %s\n", t.axis, t.angle_deg, 100 * t.mismatch, 100 * t.geometry,
+                model::symmetryVerdictName(t.verdict));
+  std::printf("exact      %s\n", axesText(r.exact).c_str());
+  std::printf("near       %s\n", axesText(r.near).c_str());
+  std::printf("models.json  \"name\": \"%s\", %s\n", m.name.c_str(), r.models_json.c_str());
+}
+
 }  // namespace
 
 void registerInfo(CLI::App& app) {
@@ -48,6 +98,7 @@ void registerInfo(CLI::App& app) {
     std::string model;
     std::string unit;
     bool json = false;
+    bool symmetry = false;  // --symmetry: measure the symmetries instead of describing the model
     std::string network;   // --model: a network config instead of a mesh
     int imgsz = 640;
     int nc = 1;
@@ -60,6 +111,8 @@ void registerInfo(CLI::App& app) {
   cmd->add_option("--unit", opts->unit, "Unit of the file's coordinates (default: asset metadata, else guessed)")
       ->check(CLI::IsMember({"mm", "cm", "m"}));
   cmd->add_flag("--json", opts->json, "Print JSON (lengths in metres)");
+  cmd->add_flag("--symmetry", opts->symmetry,
+                "Measure MODEL's exact and near symmetries (turns about its box axes, geometry and colour) and print the models.json entry");
   cmd->callback([opts]() {
     if (!opts->network.empty()) {
       if (!opts->model.empty()) throw Failure("info: give a mesh (MODEL) or a network config (--model), not both");
@@ -70,6 +123,10 @@ void registerInfo(CLI::App& app) {
     model::LoadOptions lo;
     if (!opts->unit.empty()) lo.unit = model::parseUnit(opts->unit);
     const model::Model m = model::loadModelByNameOrPath(opts->model, lo).take();
+    if (opts->symmetry) {
+      printSymmetryReport(m, opts->json);
+      return;
+    }
     const Eigen::Vector3d size = m.box.size();
     if (opts->json) {
       nlohmann::json j;

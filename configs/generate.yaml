@@ -22,9 +22,10 @@ k_jitter: 0.0                  # per image: fx, fy scaled by 1 +- k_jitter; cx, 
 
 # --- poses
 d_min: 0                       # nearest target depth t_z (also sigma = 0); 0 = automatic: the largest target spans 60% of the shorter image side
-d_max: 0                       # farthest target depth t_z (sigma = 1); 0 = automatic: the smallest target spans 15% of it (targets of very different sizes: both bounds from their geometric mean)
-views: custom                  # how the object is seen, a preset of the five keys below: upright (on a table: view_sphere, elevation 10..80, azimuth -180..180, inplane 30), handheld (the half-sphere in front of the model's +z face: view_sphere, elevation -90..90, azimuth -90..90, inplane 180), any (uniform); custom: the keys as set
+d_max: 0                       # farthest target depth t_z (sigma = 1); 0 = automatic: the smallest target spans 25% of it (targets of very different sizes: both bounds from their geometric mean)
+views: custom                  # how the object is seen, a preset of the five keys below: upright (on a table: view_sphere, elevation 10..80, azimuth -180..180, inplane 30), handheld (the half-sphere in front of the model's largest face, see view_axis: view_sphere, elevation -90..90, azimuth -90..90, inplane 180), any (uniform); custom: the keys as set
 rotation: uniform              # uniform: Haar-uniform on SO(3); view_sphere: camera on a sphere + in-plane angle
+view_axis: auto                # view_sphere: the model axis at the sphere's front (azimuth 0, elevation 0): auto (handheld: the 3D box's thinnest axis, a board's face; else +z), +x, -x, +y, -y, +z, -z
 elevation_min: -90             # view_sphere: lowest camera elevation above the model's x-z plane
 elevation_max: 90              # view_sphere: highest camera elevation
 inplane_max: 180               # view_sphere: in-plane angle drawn from +- this

@@ -82,7 +82,8 @@ while read -r name assets views size sp kinds; do
   run=suite_${budget}_${name}_s$seed
   echo "== $name ($sp; $kinds; views $views)"
   test=$work/test_$count  # one per size: a smoke run's 20 images never stand in for the 200
-  if [[ ! -f $test/.done ]]; then
+  # Rendered again when the binary is newer: the automatic depth range and the presets live in the code.
+  if [[ ! $test/.done -nt $yk6d ]]; then
     rm -rf "$test"
     "$yk6d" generate --config configs/demo/generate.yaml --out "$test" --count "$count" --seed $((1000 + seed)) split=test \
       hsv_h=0 hsv_s=0 hsv_v=0 blur_prob=0 noise_std=0 "${gen[@]}"

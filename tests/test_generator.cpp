@@ -427,14 +427,14 @@ TEST(Generator, AutomaticDepthRangeFitsTheObjectToTheImage) {
       }
     }
   }
-  // Two targets 4x apart in size: the bounds follow their geometric mean (a 4x range), not a crossed pair.
+  // Two targets 4x apart in size: the bounds follow their geometric mean (the full 2.4x range), not a crossed pair.
   {
     generator::GeneratorConfig two;
     ASSERT_TRUE(generator::resolveDepthRange(two, {0.05, 0.2}).ok());
     const double mean = std::sqrt(0.05 * 0.2), f = 0.5 * (two.fx + two.fy);
     EXPECT_NEAR(two.d_min, f * mean / (generator::kAutoSpanMax * 480), 1e-9);
     EXPECT_NEAR(two.d_max / two.d_min, generator::kAutoSpanMax / generator::kAutoSpanMin, 1e-9);
-    generator::GeneratorConfig near_sizes;  // 1.5x apart: the extremes still leave a 2.7x range
+    generator::GeneratorConfig near_sizes;  // 1.5x apart: the extremes still leave a 1.6x range
     ASSERT_TRUE(generator::resolveDepthRange(near_sizes, {0.1, 0.15}).ok());
     EXPECT_NEAR(f * 0.15 / near_sizes.d_min / 480, generator::kAutoSpanMax, 1e-9);
     EXPECT_NEAR(f * 0.1 / near_sizes.d_max / 480, generator::kAutoSpanMin, 1e-9);
@@ -443,7 +443,7 @@ TEST(Generator, AutomaticDepthRangeFitsTheObjectToTheImage) {
   auto cfg = generator::loadConfig("", {"d_min=0.3", "target_size=0.2", "distractors_per_image=0", "renderers=1"}).take();
   auto g = generator::Generator::create(cfg, 1).take();
   EXPECT_EQ(g.config().d_min, 0.3);
-  EXPECT_NEAR(572.4114 * 0.2 / g.config().d_max, 0.15 * 480, 0.2);
+  EXPECT_NEAR(572.4114 * 0.2 / g.config().d_max, generator::kAutoSpanMin * 480, 0.2);
   cfg = generator::loadConfig("", {"d_min=9", "target_size=0.2", "distractors_per_image=0", "renderers=1"}).take();
   auto bad = generator::Generator::create(cfg, 1);
   ASSERT_FALSE(bad.ok());
@@ -735,6 +735,36 @@ TEST(SceneSampler, ViewPresetsStayInTheirDocumentedRanges) {
   auto bad = generator::loadConfig("", {"views=sideways"});
   ASSERT_FALSE(bad.ok());
   EXPECT_NE(bad.error().find("views: unknown preset 'sideways'"), std::string::npos) << bad.error();
+}
+
+// handheld faces a board's largest face: view_axis auto turns the 3D box's thinnest axis to the sphere's front,
+// so a card lying in the x-z plane (thin along y, as fetched catalogue models are) is seen face on, never edge
+// on only; an explicit view_axis names the face, and a bad one is an error naming the key.
+TEST(SceneSampler, HandheldFacesTheThinnestAxis) {
+  auto cfg = generator::loadConfig("", {"views=handheld", "distractors_per_image=0"}).take();
+  const Eigen::Vector3d card(0.21, 0.004, 0.11);  // metres: thin along y
+  const Eigen::Matrix3d front = generator::viewFront(cfg, card);
+  EXPECT_LT((front * Eigen::Vector3d::UnitY() - Eigen::Vector3d::UnitZ()).norm(), 1e-12);
+  const generator::SceneSampler sampler(cfg, 1, 1, {}, {}, 0, {front});  // rotations only: the depth range stays unused
+  int face_on = 0;
+  constexpr int kDraws = 1200;
+  for (int i = 0; i < kDraws; ++i) {
+    const geometry::Pose p = sampler.sample(static_cast<std::uint64_t>(i) * 104729 + 11).targets.at(0).pose;
+    const Eigen::Vector3d to_cam = -p.R_m2c.row(2).transpose();  // -z_cam in the model frame: towards the camera
+    EXPECT_GE(to_cam.y(), -1e-9) << "the camera in front of the card's +y face";
+    face_on += to_cam.y() > 0.5;  // within 60 degrees of the face's normal
+  }
+  EXPECT_GT(face_on, kDraws / 3);  // area-uniform on the half-sphere: half the draws within 60 degrees of the pole
+  // Other presets keep +z; an explicit axis wins; -z is a half turn.
+  auto upright = generator::loadConfig("", {"views=upright"}).take();
+  EXPECT_LT((generator::viewFront(upright, card) - Eigen::Matrix3d::Identity()).norm(), 1e-12);
+  auto named = generator::loadConfig("", {"views=handheld", "view_axis=-x"}).take();
+  EXPECT_LT((generator::viewFront(named, card) * -Eigen::Vector3d::UnitX() - Eigen::Vector3d::UnitZ()).norm(), 1e-12);
+  auto back = generator::loadConfig("", {"views=handheld", "view_axis=-z"}).take();
+  EXPECT_LT((generator::viewFront(back, card) * -Eigen::Vector3d::UnitZ() - Eigen::Vector3d::UnitZ()).norm(), 1e-12);
+  auto bad = generator::loadConfig("", {"view_axis=up"});
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.error().find("view_axis"), std::string::npos) << bad.error();
 }
 
 TEST(SceneSampler, NegativesDropTheTargetsAndKeepTheRestOfTheScene) {

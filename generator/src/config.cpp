@@ -2,6 +2,8 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <Eigen/Geometry>
+
 #include <algorithm>
 #include <cmath>
 #include <fstream>
@@ -59,7 +61,7 @@ std::map<std::string, FieldRef> fields(GeneratorConfig& c) {
       {"distractors", field(c.distractors)}, {"targets_per_image", field(c.targets_per_image)}, {"target_size", field(c.target_size)},
       {"distractors_per_image", field(c.distractors_per_image)}, {"negatives", field(c.negatives)}, {"width", field(c.width)}, {"height", field(c.height)},
       {"fx", field(c.fx)}, {"fy", field(c.fy)}, {"cx", field(c.cx)}, {"cy", field(c.cy)}, {"k_jitter", field(c.k_jitter)},
-      {"d_min", field(c.d_min)}, {"d_max", field(c.d_max)}, {"views", field(c.views)}, {"rotation", field(c.rotation)},
+      {"d_min", field(c.d_min)}, {"d_max", field(c.d_max)}, {"views", field(c.views)}, {"rotation", field(c.rotation)}, {"view_axis", field(c.view_axis)},
       {"elevation_min", field(c.elevation_min)}, {"elevation_max", field(c.elevation_max)},
       {"inplane_max", field(c.inplane_max)}, {"azimuth_min", field(c.azimuth_min)}, {"azimuth_max", field(c.azimuth_max)}, {"margin", field(c.margin)}, {"distractor_d_min", field(c.distractor_d_min)},
       {"distractor_d_max", field(c.distractor_d_max)}, {"distractor_margin", field(c.distractor_margin)},
@@ -126,6 +128,8 @@ Result<bool> GeneratorConfig::validate() const {
   if (d_min > 0 && d_max > 0 && !(d_min < d_max)) return bad("d_min", "must be < d_max");
   if (!(distractor_d_min > 0.02 && distractor_d_min < distractor_d_max)) return bad("distractor_d_min", "need 0.02 < distractor_d_min < distractor_d_max");
   if (rotation != "uniform" && rotation != "view_sphere") return bad("rotation", "must be uniform or view_sphere");
+  if (view_axis != "auto" && !(view_axis.size() == 2 && (view_axis[0] == '+' || view_axis[0] == '-') && std::string("xyz").find(view_axis[1]) != std::string::npos))
+    return bad("view_axis", "must be auto, +x, -x, +y, -y, +z or -z");
   if (!(elevation_min >= -90 && elevation_max <= 90 && elevation_min <= elevation_max)) return bad("elevation_min", "need -90 <= elevation_min <= elevation_max <= 90");
   if (!(azimuth_min >= -180 && azimuth_max <= 180 && azimuth_min <= azimuth_max)) return bad("azimuth_min", "need -180 <= azimuth_min <= azimuth_max <= 180");
   if (!(margin >= 0 && margin < 0.5)) return bad("margin", "must be in [0, 0.5)");
@@ -158,6 +162,20 @@ Result<bool> GeneratorConfig::validate() const {
   return true;
 }
 
+Eigen::Matrix3d viewFront(const GeneratorConfig& cfg, const Eigen::Vector3d& box_size) {
+  Eigen::Vector3d front = Eigen::Vector3d::UnitZ();
+  if (cfg.view_axis == "auto") {
+    if (cfg.views == "handheld") {  // a board is held face on: its face's normal is the box's thinnest axis
+      int thin = 0;
+      box_size.minCoeff(&thin);
+      front = Eigen::Vector3d::Unit(thin);
+    }
+  } else if (cfg.view_axis.size() == 2) {
+    front = Eigen::Vector3d::Unit(cfg.view_axis[1] - 'x') * (cfg.view_axis[0] == '-' ? -1.0 : 1.0);
+  }
+  return Eigen::Quaterniond::FromTwoVectors(front, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+}
+
 Result<bool> resolveDepthRange(GeneratorConfig& cfg, const std::vector<double>& target_diameters) {
   if (cfg.d_min > 0 && cfg.d_max > 0) return true;
   double d_small = 1e30, d_large = 0;
@@ -169,9 +187,9 @@ Result<bool> resolveDepthRange(GeneratorConfig& cfg, const std::vector<double>& 
   if (d_large <= 0) return makeError("config", "d_min/d_max: automatic, but no target has a diameter (set both)");
   const double f = 0.5 * (cfg.fx + cfg.fy), side = std::min(cfg.width, cfg.height);
   // Targets of very different sizes leave little room between the largest's near bound and the smallest's far
-  // one: below a 2x range, both bounds follow the geometric mean of the extremes (a 4x range, the ends spanning
-  // somewhat more or less).
-  if (d_large * kAutoSpanMin / (d_small * kAutoSpanMax) > 0.5) d_small = d_large = std::sqrt(d_small * d_large);
+  // one: below kAutoRangeMin, both bounds follow the geometric mean of the extremes (the full kAutoSpanMax /
+  // kAutoSpanMin range, the ends spanning somewhat more or less).
+  if (d_small * kAutoSpanMax / (d_large * kAutoSpanMin) < kAutoRangeMin) d_small = d_large = std::sqrt(d_small * d_large);
   const double given_min = cfg.d_min, given_max = cfg.d_max;
   if (cfg.d_min == 0) cfg.d_min = std::max(0.05, f * d_large / (kAutoSpanMax * side));
   if (cfg.d_max == 0) cfg.d_max = f * d_small / (kAutoSpanMin * side);
@@ -193,7 +211,7 @@ Result<bool> GeneratorConfig::applyViews() {
   };
   static constexpr Preset kPresets[] = {
       {"upright", "view_sphere", 10, 80, -180, 180, 30},    // on a table: seen from above its x-z plane, rolled a little
-      {"handheld", "view_sphere", -90, 90, -90, 90, 180},   // the half-sphere in front of its +z face, any roll
+      {"handheld", "view_sphere", -90, 90, -90, 90, 180},   // the half-sphere in front of its view_axis (auto: its largest face), any roll
       {"any", "uniform", -90, 90, -180, 180, 180},          // Haar-uniform on SO(3)
   };
   if (views == "custom") return true;

@@ -290,9 +290,11 @@ Result<Generator> Generator::create(const GeneratorConfig& cfg, std::uint64_t se
     impl->render_mu.push_back(std::make_unique<std::mutex>());
   }
   for (const auto& m : impl->targets) impl->target_kps.push_back(geometry::modelKeypoints(m.box));
+  std::vector<Eigen::Matrix3d> target_front;
+  for (const auto& m : impl->targets) target_front.push_back(viewFront(impl->cfg, m.box.size()));
   impl->sampler = std::make_unique<SceneSampler>(impl->cfg, static_cast<int>(impl->targets.size()),
                                                  static_cast<int>(impl->backgrounds->files().size()), distractor_diameters,
-                                                 primitive_diameters, n_decoys);
+                                                 primitive_diameters, n_decoys, std::move(target_front));
   return Generator(std::move(impl));
 }
 

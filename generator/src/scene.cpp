@@ -17,10 +17,10 @@ std::uint64_t imageSeed(std::uint64_t seed, std::int64_t index) {
 }
 
 SceneSampler::SceneSampler(const GeneratorConfig& cfg, int n_targets, int n_backgrounds, std::vector<double> distractor_diameters,
-                           std::vector<double> primitive_diameters, int n_decoys)
+                           std::vector<double> primitive_diameters, int n_decoys, std::vector<Eigen::Matrix3d> target_front)
     : cfg_(cfg), n_targets_(n_targets), n_distractors_(static_cast<int>(distractor_diameters.size())),
       n_backgrounds_(n_backgrounds), n_decoys_(n_decoys), distractor_diameters_(std::move(distractor_diameters)),
-      primitive_diameters_(std::move(primitive_diameters)) {}
+      primitive_diameters_(std::move(primitive_diameters)), target_front_(std::move(target_front)) {}
 
 namespace {
 // Draws from [a, b); a == b gives a (still consuming one draw, so later draws do not shift).
@@ -77,8 +77,11 @@ SceneSpec SceneSampler::sample(std::uint64_t image_seed) const {
     o.material.specular_gain = static_cast<float>(uniform(rng, cfg_.specular_min, cfg_.specular_max));
     return o;
   };
-  for (int i = 0; i < cfg_.targets_per_image; ++i)
+  for (int i = 0; i < cfg_.targets_per_image; ++i) {
     s.targets.push_back(place(uniformInt(rng, 0, n_targets_ - 1), cfg_.d_min, cfg_.d_max, cfg_.margin));
+    if (const int t = s.targets.back().object; t < static_cast<int>(target_front_.size()))
+      s.targets.back().pose.R_m2c = s.targets.back().pose.R_m2c * target_front_[static_cast<size_t>(t)];
+  }
   // A distractor resized to a random diameter: a 40 cm teddy bear 30 cm from the lens would hide everything.
   auto placeDistractor = [&](int object, double diameter) {
     PlacedObject o = place(object, cfg_.distractor_d_min, cfg_.distractor_d_max, cfg_.distractor_margin);

@@ -54,14 +54,20 @@ Result<std::vector<AssetEntry>> parseModelsJson(const fs::path& json_path) {
     if (e.contains("symmetry_type") && e["symmetry_type"].is_string()) a.symmetry_type = e["symmetry_type"];
     if (e.contains("symmetry_axis") && e["symmetry_axis"].is_string()) a.symmetry_axis = e["symmetry_axis"];
     if (a.symmetry_type == "discrete") {
-      // An exact discrete symmetry: {"symmetry_type": "discrete", "symmetry_axis": "Z" (or "XYZ"), "symmetry_order": N}.
+      // An exact discrete symmetry: {"symmetry_type": "discrete", "symmetry_axis": "Z" (or "XYZ"), "symmetry_order": N},
+      // or one order per axis: "symmetry_axis": "XZ", "symmetry_order": [2, 4] (a square prism about z).
       const auto bad = [&](const std::string& why) { return makeError(json_path.string(), "model '" + a.name + "': discrete symmetry " + why); };
       if (a.symmetry_axis.empty() || a.symmetry_axis.find_first_not_of("XYZ") != std::string::npos)
         return bad("needs symmetry_axis of X, Y and/or Z (\"Z\", \"XYZ\")");
-      if (!e.contains("symmetry_order") || !e["symmetry_order"].is_number_integer() || e["symmetry_order"].get<int>() < 2 ||
-          e["symmetry_order"].get<int>() > 64)
-        return bad("needs symmetry_order, an integer in 2..64 (4: turns of 90 degrees)");
-      a.symmetry_order = e["symmetry_order"].get<int>();
+      const auto order_ok = [](const json& o) { return o.is_number_integer() && o.get<int>() >= 2 && o.get<int>() <= 64; };
+      const json* order = e.contains("symmetry_order") ? &e["symmetry_order"] : nullptr;
+      if (order && order_ok(*order)) {
+        a.symmetry_orders.assign(a.symmetry_axis.size(), order->get<int>());
+      } else if (order && order->is_array() && order->size() == a.symmetry_axis.size() && std::all_of(order->begin(), order->end(), order_ok)) {
+        for (const auto& o : *order) a.symmetry_orders.push_back(o.get<int>());
+      } else {
+        return bad("needs symmetry_order, an integer in 2..64 (4: turns of 90 degrees) or a list of them, one per axis of symmetry_axis");
+      }
     }
     if (e.contains("symmetry_hint")) {
       const json& h = e["symmetry_hint"];
@@ -112,12 +118,13 @@ geometry::Symmetries bopSymmetries(const json& info) {
 
 geometry::Symmetries symmetriesOf(const AssetEntry& e) {
   geometry::Symmetries s;
-  if (e.symmetry_type == "discrete" && e.symmetry_order >= 2) {
+  if (e.symmetry_type == "discrete" && e.symmetry_orders.size() == e.symmetry_axis.size() && !e.symmetry_orders.empty()) {
     // The group the turns generate (a box's "XYZ" order 2: the three half turns), identity left out.
     std::vector<Eigen::Matrix3d> group{Eigen::Matrix3d::Identity()}, gens;
-    for (char ax : e.symmetry_axis) {
+    for (size_t k = 0; k < e.symmetry_axis.size(); ++k) {
+      const char ax = e.symmetry_axis[k];
       const Eigen::Vector3d axis = ax == 'X' ? Eigen::Vector3d::UnitX() : ax == 'Y' ? Eigen::Vector3d::UnitY() : Eigen::Vector3d::UnitZ();
-      gens.push_back(geometry::rotationFromAxisAngle<double>(axis, 2.0 * M_PI / e.symmetry_order));
+      gens.push_back(geometry::rotationFromAxisAngle<double>(axis, 2.0 * M_PI / e.symmetry_orders[k]));
     }
     auto known = [&](const Eigen::Matrix3d& R) {
       return std::any_of(group.begin(), group.end(), [&](const Eigen::Matrix3d& G) { return (G - R).norm() < 1e-9; });

@@ -2,6 +2,7 @@
 // YAML file overrides some, and key=value arguments override those.
 #pragma once
 
+#include <Eigen/Core>
 #include <string>
 #include <vector>
 
@@ -27,6 +28,9 @@ struct GeneratorConfig {
   double d_min = 0, d_max = 0;  // target depth t_z (m); 0 = automatic from the targets' size and the camera (resolveDepthRange)
   std::string views = "custom";  // upright | handheld | any: a preset of the five keys below (applyViews); custom: those keys
   std::string rotation = "uniform";
+  // view_sphere: the model axis that faces the sphere's front (its +z, azimuth 0): auto (handheld: the 3D box's
+  // thinnest axis, a board's face; otherwise +z), or +x, -x, +y, -y, +z, -z
+  std::string view_axis = "auto";
   double elevation_min = -90, elevation_max = 90, inplane_max = 180;
   double azimuth_min = -180, azimuth_max = 180;  // view_sphere: camera azimuth about the model's y axis (0 = +z side)
   double margin = 0.05;
@@ -73,10 +77,16 @@ struct GeneratorConfig {
   Result<bool> applyViews();
 };
 
+// The rotation that turns the model so that its front axis (cfg.view_axis, resolved for this box) lies on +z:
+// the view sphere is sampled about +z, and R_m2c = R_sphere * front. The identity for +z.
+Eigen::Matrix3d viewFront(const GeneratorConfig& cfg, const Eigen::Vector3d& box_size);
+
 // The automatic target depth range (d_min or d_max left at 0): the projected diameter f D / t_z spans
 // kAutoSpanMax of the shorter image side at d_min (the largest target) and kAutoSpanMin at d_max (the smallest);
-// when that leaves under a 2x range (targets of very different sizes), both follow the diameters' geometric mean.
-inline constexpr double kAutoSpanMin = 0.15, kAutoSpanMax = 0.6;
+// when that leaves under a kAutoRangeMin range (targets of very different sizes), both follow the diameters'
+// geometric mean. 25-60% is the demo's hand-tuned woodToy range (27-59%, a dev object): at 15% a 21 cm board was
+// 29 px wide at the network's input and too small to read its roll (docs/experiments.md).
+inline constexpr double kAutoSpanMin = 0.25, kAutoSpanMax = 0.6, kAutoRangeMin = 1.5;
 // Fills the d_min / d_max left at 0 from the targets' diameters (m) and cfg's camera; given values stay. An
 // error when the result is not d_min < d_max (a given d_min beyond the automatic d_max, say).
 Result<bool> resolveDepthRange(GeneratorConfig& cfg, const std::vector<double>& target_diameters);

@@ -67,8 +67,9 @@ class SceneSampler {
   // (distractor_primitives) have object indices after the distractor models: n_distractors + k for pool entry k.
   // Decoys (cfg.decoys) come after those: n_distractors + n_primitives + k for decoy pool entry k of n_decoys.
   // cfg's depth range is resolved (resolveDepthRange: the generator's config(), never 0 = automatic).
+  // target_front: per target, the turn applied before its sampled rotation (viewFront); empty = none.
   SceneSampler(const GeneratorConfig& cfg, int n_targets, int n_backgrounds, std::vector<double> distractor_diameters,
-               std::vector<double> primitive_diameters = {}, int n_decoys = 0);
+               std::vector<double> primitive_diameters = {}, int n_decoys = 0, std::vector<Eigen::Matrix3d> target_front = {});
   SceneSpec sample(std::uint64_t image_seed) const;
 
  private:
@@ -76,6 +77,7 @@ class SceneSampler {
   GeneratorConfig cfg_;
   int n_targets_, n_distractors_, n_backgrounds_, n_decoys_;
   std::vector<double> distractor_diameters_, primitive_diameters_;
+  std::vector<Eigen::Matrix3d> target_front_;
 };
 
 }  // namespace yk6d::generator

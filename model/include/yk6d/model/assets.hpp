@@ -18,7 +18,8 @@ struct AssetEntry {
   std::optional<Unit> unit;
   std::string symmetry_type;  // "none" | "continuous" | "discrete"
   std::string symmetry_axis;  // "X" | "Y" | "Z" (model frame) when continuous; discrete: one or more of them ("Z", "XYZ")
-  int symmetry_order = 0;     // discrete: turns of 360 / order degrees about each axis of symmetry_axis, and their products
+  std::vector<int> symmetry_orders;  // discrete, one per letter of symmetry_axis: turns of 360 / order degrees about
+                                     // it; the group they generate (models.json: one integer for all, or a list)
   // Near-symmetry (models.json "symmetry_hint": {"type": "continuous"|"discrete", "axis": "X|Y|Z", "order": N}):
   // the object almost looks the same under these turns. Training may use it (sym_hints); scoring never does.
   std::string hint_type, hint_axis;
