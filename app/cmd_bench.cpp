@@ -179,7 +179,7 @@ nlohmann::json benchGenerate(const BenchGenerateOpts& o) {
   j["cores"] = cores;
   j["width"] = cfg.width;
   j["height"] = cfg.height;
-  j["targets_per_image"] = cfg.targets_per_image;
+  j["targets_per_image"] = gen->config().targets_per_image;  // resolved (0 = automatic)
   j["distractors_per_image"] = cfg.distractors_per_image;
   j["objects"] = cfg.objects;
   j["images"] = o.count;

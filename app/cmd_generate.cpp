@@ -123,7 +123,7 @@ void registerGenerate(CLI::App& app) {
                 pending.size(), static_cast<long long>(skipped), o->out.c_str(), cfg.split.c_str(), gen->deviceName().c_str(),
                 pending.size() / std::max(1e-9, bar.elapsed()), static_cast<long long>(st.amodal_renders.load()),
                 static_cast<long long>(st.invisible_targets.load()), static_cast<long long>(st.unreadable_backgrounds.load()));
-    if (!pending.empty() && st.invisible_targets.load() == st.images.load() * cfg.targets_per_image)
+    if (!pending.empty() && st.invisible_targets.load() == st.images.load() * gen->config().targets_per_image)
       throw Failure(o->out + ": no target was visible in any image; check the camera K, size and the depth range");
   });
 }

@@ -122,7 +122,9 @@ void registerInfo(CLI::App& app) {
     if (opts->model.empty()) throw Failure("info: MODEL (a mesh or bundled object name) or --model CFG is required");
     model::LoadOptions lo;
     if (!opts->unit.empty()) lo.unit = model::parseUnit(opts->unit);
+    lo.missing_textures_ok = opts->symmetry;  // as the generator loads it: a missing texture file leaves its diffuse colour
     const model::Model m = model::loadModelByNameOrPath(opts->model, lo).take();
+    for (const auto& w : m.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
     if (opts->symmetry) {
       printSymmetryReport(m, opts->json);
       return;

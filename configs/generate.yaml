@@ -6,7 +6,7 @@ assets: ""                     # asset folder with models/models.json ("" = the 
 objects: [woodToy]             # target objects: asset names or mesh paths (a path may end in :mm, :cm or :m)
 obj_ids: []                    # BOP obj_id of each target object (default 1, 2, ... in the order above)
 distractors: [tetrapak, iphone, kalender, teddyBear, kitchenaid, mamadeira, desklamp]  # pool drawn from; [] for none
-targets_per_image: 1           # target instances per image (drawn from objects, uniformly)
+targets_per_image: 1           # target instances per image (drawn from objects, uniformly); 0 = automatic: as many as fit 35% of the image (1..5), one covering its 3D box's largest face at the mean depth
 target_size: 0.0               # > 0: every target model scaled to this diameter (m), as for a start trained on many objects; 0 = real size
 distractors_per_image: 2       # distractor instances per image
 negatives: 0.0                 # fraction of images without any target (distractors and background only): the network learns absence

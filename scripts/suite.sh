@@ -32,6 +32,7 @@ esac
 [[ $split == dev || $split == test || $split == all ]] || { echo "suite.sh: --split must be dev, test or all (got '$split')" >&2; exit 2; }
 [[ $seed =~ ^[0-9]+$ ]] || { echo "suite.sh: --seed must be a non-negative integer (got '$seed')" >&2; exit 2; }
 [[ -x $yk6d ]] || { echo "suite.sh: no $yk6d (run scripts/setup.sh)" >&2; exit 2; }
+command -v jq >/dev/null || { echo "suite.sh: needs jq (apt-get install jq), to declare the fetched objects' measured symmetries" >&2; exit 2; }
 suite=${SUITE:-configs/suite/suite.yaml}
 fetched=${YK6D_ASSETS:-${XDG_CACHE_HOME:-$HOME/.cache}/yk6d/assets}
 
@@ -76,9 +77,21 @@ while read -r name assets views size sp kinds; do
   for d in "${defaults[@]}"; do [[ $d == "$name" ]] || pool+=("$d"); done
   distractors=$(IFS=,; echo "[${pool[*]}]")
   # The bundled photos as backgrounds, whatever the asset folder: the fetched ones are the held-out negatives.
+  work=$out/$name
+  mkdir -p "$work"
+  if [[ -n $dir ]] && jq -e --arg n "$name" '.[] | select(.name == $n) | .symmetry == "not analysed"' "$dir/models/models.json" >/dev/null; then
+    # Its symmetries, as a user declares them: measured by `yk6d info --symmetry` and written into a copy of
+    # the folder's models.json (every path made absolute, so the meshes stay where they are).
+    YK6D_ASSETS=$dir "$yk6d" info --symmetry --json "$name" >"$work/symmetry.json"
+    mkdir -p "$work/assets/models"
+    jq --arg n "$name" --arg root "$dir" --slurpfile m "$work/symmetry.json" \
+      'map(.path = ($root + "/" + .path) | if .name == $n then . + $m[0].models_json + {symmetry: "measured by yk6d info --symmetry"} else . end)' \
+      "$dir/models/models.json" >"$work/assets/models/models.json"
+    echo "   symmetry: $(jq -c .models_json "$work/symmetry.json")"
+    dir=$PWD/$work/assets
+  fi
   gen=(assets="$dir" "objects=[$name]" d_min=0 d_max=0 target_size="$size" "distractors=$distractors" backgrounds="$PWD/assets/backgrounds")
   [[ $views == custom ]] || gen+=(views="$views")
-  work=$out/$name
   run=suite_${budget}_${name}_s$seed
   echo "== $name ($sp; $kinds; views $views)"
   test=$work/test_$count  # one per size: a smoke run's 20 images never stand in for the 200
@@ -91,7 +104,7 @@ while read -r name assets views size sp kinds; do
   fi
   train_gen=()
   for kv in "${gen[@]}"; do train_gen+=("gen.$kv"); done
-  "$yk6d" train --config "$recipe" name="$run" seed="$seed" exist_ok=true "${budget_keys[@]}" "${train_gen[@]}" gen.targets_per_image=3
+  "$yk6d" train --config "$recipe" name="$run" seed="$seed" exist_ok=true "${budget_keys[@]}" "${train_gen[@]}" gen.targets_per_image=0
   weights=runs/train/$run/weights/best.pt
   "$yk6d" eval --weights "$weights" --data "$test" --name "$run" --overlays 4 --json "$work/eval_$budget.json" >"$work/eval_$budget.txt"
   # Roll bins (issue 40: the error must not grow with roll): from the estimates eval wrote.

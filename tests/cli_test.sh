@@ -76,6 +76,15 @@ sym=$("$YK6D" info desklamp --json 2>/dev/null | tr -d ' \n\t')
 grep -q '"continuous":\[{"axis":\[0\(\.0\)\?,1\(\.0\)\?,0\(\.0\)\?\]' <<<"$sym" && pass ||
   fail "desklamp should be continuous about Y: $(grep -o '"symmetries":.*' <<<"$sym")"
 
+# ---- info --symmetry: measured, and printed as the models.json entry to declare ---------------------------
+msym=$("$YK6D" info --symmetry mamadeira 2>"$TMP/err")
+rc=$?
+[[ $rc -eq 0 ]] && pass || fail "info --symmetry mamadeira exited with $rc: $(cat "$TMP/err")"
+grep -q '^models.json  "name": "mamadeira", "symmetry_type": "continuous", "symmetry_axis": "Y"$' <<<"$msym" && pass ||
+  fail "info --symmetry mamadeira should print its continuous Y entry: $(grep models.json <<<"$msym")"
+mjson=$("$YK6D" info --symmetry --json mamadeira 2>/dev/null | tr -d ' \n\t')
+grep -q '"models_json":{"symmetry_axis":"Y","symmetry_type":"continuous"}' <<<"$mjson" && pass ||
+  fail "info --symmetry --json: models_json should be the continuous Y entry: $(grep -o '"models_json":{[^}]*}' <<<"$mjson")"
 # ---- a glTF file (catches tinygltf being shadowed by libdraco's copy at link time) ------------------------
 # Box (0,0,0)-(0.1,0.2,0.3) m, 8 float positions + 36 uint16 indices, under a node scaled by (2, 1, 1):
 # 0.2 x 0.2 x 0.3 m, diameter sqrt(0.17) = 0.412311 m.
@@ -88,6 +97,10 @@ cat >"$TMP/box.gltf" <<'GLTF'
  "accessors": [{"bufferView": 0, "componentType": 5126, "count": 8, "type": "VEC3", "min": [0, 0, 0], "max": [0.1, 0.2, 0.3]},
                {"bufferView": 1, "componentType": 5123, "count": 36, "type": "SCALAR"}]}
 GLTF
+# Its measured symmetries: 0.2 x 0.2 x 0.3 m, so quarter turns about z and half turns about x and y.
+bsym=$("$YK6D" info --symmetry "$TMP/box.gltf" 2>&1 | grep '^models.json')
+[[ $bsym == *'"symmetry_type": "discrete", "symmetry_axis": "XYZ", "symmetry_order": [2, 2, 4]' ]] && pass ||
+  fail "info --symmetry box.gltf should find [2, 2, 4] about XYZ: $bsym"
 gjson=$("$YK6D" info "$TMP/box.gltf" --json 2>"$TMP/err")
 rc=$?
 [[ $rc -eq 0 ]] && pass || fail "info box.gltf exited with $rc: $(cat "$TMP/err")"

@@ -737,6 +737,32 @@ TEST(SceneSampler, ViewPresetsStayInTheirDocumentedRanges) {
   EXPECT_NE(bad.error().find("views: unknown preset 'sideways'"), std::string::npos) << bad.error();
 }
 
+// targets_per_image 0: as many instances as fit kAutoCover of the image, one covering its box's largest face
+// at the geometric-mean depth. Hand-computed: the demo's woodToy covers 6.9% (5 fit), a 26 x 19 cm board held
+// at 0.22-0.48 m covers 50% (1), a 10 cm cube at 0.5-1 m in 640 x 480 f 572 covers 2.1% (capped at 5); a given
+// count stays.
+TEST(Generator, AutomaticTargetCountFollowsTheCoveredShare) {
+  generator::GeneratorConfig demo;
+  demo.width = 320, demo.height = 240, demo.fx = 286.2, demo.fy = 286.8, demo.d_min = 0.25, demo.d_max = 0.55, demo.targets_per_image = 0;
+  const double woodtoy = generator::resolveTargetsPerImage(demo, {Eigen::Vector3d(0.0765, 0.1165, 0.0596)});
+  EXPECT_NEAR(woodtoy, 0.1165 * 0.0765 * std::pow(286.5 / std::sqrt(0.25 * 0.55), 2) / (320 * 240), 1e-9);
+  EXPECT_EQ(demo.targets_per_image, 5);
+  generator::GeneratorConfig board = demo;
+  board.d_min = 0.22, board.d_max = 0.48, board.targets_per_image = 0;
+  EXPECT_GT(generator::resolveTargetsPerImage(board, {Eigen::Vector3d(0.26, 0.002, 0.19)}), 0.35);
+  EXPECT_EQ(board.targets_per_image, 1);
+  generator::GeneratorConfig mid = demo;  // two targets: the larger decides (12.2% -> 2)
+  mid.targets_per_image = 0;
+  const double cover = generator::resolveTargetsPerImage(mid, {Eigen::Vector3d(0.05, 0.05, 0.05), Eigen::Vector3d(0.1, 0.14, 0.12)});
+  EXPECT_NEAR(cover, 0.14 * 0.12 * std::pow(286.5 / std::sqrt(0.25 * 0.55), 2) / (320 * 240), 1e-9);
+  EXPECT_EQ(mid.targets_per_image, static_cast<int>(generator::kAutoCover / cover));
+  generator::GeneratorConfig given = demo;
+  given.targets_per_image = 3;
+  generator::resolveTargetsPerImage(given, {Eigen::Vector3d(0.26, 0.002, 0.19)});
+  EXPECT_EQ(given.targets_per_image, 3);
+  EXPECT_FALSE(generator::loadConfig("", {"targets_per_image=-1"}).ok());
+}
+
 // handheld faces a board's largest face: view_axis auto turns the 3D box's thinnest axis to the sphere's front,
 // so a card lying in the x-z plane (thin along y, as fetched catalogue models are) is seen face on, never edge
 // on only; an explicit view_axis names the face, and a bad one is an error naming the key.

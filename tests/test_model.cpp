@@ -26,6 +26,7 @@
 #include "yk6d/model/assets.hpp"
 #include "yk6d/model/model.hpp"
 #include "yk6d/model/primitives.hpp"
+#include "yk6d/model/symmetry_finder.hpp"
 
 namespace fs = std::filesystem;
 namespace m = yk6d::model;
@@ -1177,4 +1178,133 @@ TEST(Primitives, ClosedOutwardAndTheAnalyticVolumeBoxAndDiameter) {
   EXPECT_TRUE(textured.textured);
   ASSERT_EQ(textured.mesh.textures.size(), 1u);
   EXPECT_EQ(textured.mesh.materials.at(0).texture, 0);
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// `info --symmetry`'s measurement (model::findSymmetries), against shapes whose symmetries are known by
+// construction and the bundled models' catalogue.
+
+namespace {
+
+// A box whose +z face carries a texture with no symmetry (a dark corner square and a gradient) and whose other
+// faces are plain: the geometry is 2-fold about each axis, the texture breaks every turn.
+m::Model boxWithOneTexturedFace(const Eigen::Vector3d& size) {
+  m::Model box = m::makePrimitive(m::Primitive::Box, size);
+  m::Texture tex;
+  tex.width = tex.height = 64;
+  tex.rgba.resize(64 * 64 * 4);
+  for (int y = 0; y < 64; ++y)
+    for (int x = 0; x < 64; ++x) {
+      const bool corner = x < 24 && y < 24;
+      std::uint8_t* p = &tex.rgba[4 * (y * 64 + x)];
+      p[0] = corner ? 10 : static_cast<std::uint8_t>(60 + 3 * x);
+      p[1] = corner ? 10 : static_cast<std::uint8_t>(240 - 3 * y);
+      p[2] = corner ? 10 : 120;
+      p[3] = 255;
+    }
+  box.mesh.textures.push_back(tex);
+  m::Material printed = box.mesh.materials.at(0);
+  printed.texture = static_cast<int>(box.mesh.textures.size()) - 1;
+  box.mesh.materials.push_back(printed);
+  // Triangles of the +z face move to their own run with the printed material.
+  std::vector<std::uint32_t> plain, face;
+  for (size_t t = 0; t + 2 < box.mesh.indices.size(); t += 3) {
+    const auto& P = box.mesh.positions;
+    const std::uint32_t* i = &box.mesh.indices[t];
+    const Eigen::Vector3f n = (P[i[1]] - P[i[0]]).cross(P[i[2]] - P[i[0]]);
+    (n.normalized().z() > 0.99f ? face : plain).insert((n.normalized().z() > 0.99f ? face : plain).end(), i, i + 3);
+  }
+  EXPECT_FALSE(face.empty());
+  box.mesh.indices = plain;
+  box.mesh.indices.insert(box.mesh.indices.end(), face.begin(), face.end());
+  box.mesh.submeshes = {{0, static_cast<std::uint32_t>(plain.size()), 0},
+                        {static_cast<std::uint32_t>(plain.size()), static_cast<std::uint32_t>(face.size()), 1}};
+  box.textured = true;
+  return box;
+}
+
+bool hasAxis(const std::vector<m::AxisSymmetry>& v, char axis, bool continuous, int order) {
+  for (const auto& s : v)
+    if (s.axis == axis && s.continuous == continuous && (continuous || s.order == order)) return true;
+  return false;
+}
+
+}  // namespace
+
+TEST(SymmetryFinder, MamadeiraIsContinuousAboutY) {
+  const auto r = m::loadModel(kAssets + "/models/mamadeira/mamadeira.obj");
+  ASSERT_TRUE(r.ok()) << r.error();
+  const m::SymmetryReport rep = m::findSymmetries(r.value());
+  ASSERT_EQ(rep.exact.size(), 1u) << rep.models_json;
+  EXPECT_TRUE(hasAxis(rep.exact, 'Y', true, 0)) << rep.models_json;
+  EXPECT_EQ(rep.models_json, "\"symmetry_type\": \"continuous\", \"symmetry_axis\": \"Y\"");
+  // What the catalogue declares is what was measured.
+  EXPECT_TRUE(hasAxis(rep.exact, 'Y', true, 0) && r->symmetries.continuous.size() == 1);
+}
+
+TEST(SymmetryFinder, PlainBoxHasItsThreeHalfTurnsAndACubeItsQuarterTurns) {
+  const m::Model box = m::makePrimitive(m::Primitive::Box, Eigen::Vector3d(0.10, 0.06, 0.03));
+  const m::SymmetryReport rep = m::findSymmetries(box);
+  EXPECT_EQ(rep.exact.size(), 3u) << rep.models_json;
+  for (char a : {'X', 'Y', 'Z'}) EXPECT_TRUE(hasAxis(rep.exact, a, false, 2)) << a << ": " << rep.models_json;
+  EXPECT_EQ(rep.models_json, "\"symmetry_type\": \"discrete\", \"symmetry_axis\": \"XYZ\", \"symmetry_order\": 2");
+  // A quarter turn of a 10 x 6 cm face is no symmetry at all: far from both thresholds.
+  for (const auto& t : rep.turns)
+    if (std::abs(t.angle_deg - 90) < 1e-9) EXPECT_EQ(t.verdict, m::SymmetryVerdict::None) << t.axis;
+  const m::SymmetryReport cube = m::findSymmetries(m::makePrimitive(m::Primitive::Box, Eigen::Vector3d(0.05, 0.05, 0.05)));
+  for (char a : {'X', 'Y', 'Z'}) EXPECT_TRUE(hasAxis(cube.exact, a, false, 4)) << a << ": " << cube.models_json;
+  // A square prism: 4-fold about its long axis, half turns about the others, one order per axis.
+  const m::SymmetryReport prism = m::findSymmetries(m::makePrimitive(m::Primitive::Box, Eigen::Vector3d(0.04, 0.04, 0.12)));
+  EXPECT_EQ(prism.models_json, "\"symmetry_type\": \"discrete\", \"symmetry_axis\": \"XYZ\", \"symmetry_order\": [2, 2, 4]");
+}
+
+TEST(SymmetryFinder, ATextureOnOneFaceBreaksEveryTurn) {
+  const m::Model box = boxWithOneTexturedFace(Eigen::Vector3d(0.10, 0.06, 0.03));
+  const m::SymmetryReport rep = m::findSymmetries(box);
+  EXPECT_TRUE(rep.exact.empty()) << rep.models_json;
+  EXPECT_EQ(rep.models_json.rfind("\"symmetry_type\": \"none\"", 0), 0u) << rep.models_json;
+  // The geometry alone would say otherwise: the same box, untextured, keeps its half turns (above).
+  double half_turn_shape = 1;
+  for (const auto& t : rep.turns)
+    if (t.axis == 'Z' && std::abs(t.angle_deg - 180) < 1e-9) half_turn_shape = t.geometry;
+  EXPECT_LT(half_turn_shape, 0.002);
+}
+
+TEST(SymmetryFinder, WoodToyHasNoExactSymmetryAndTetrapaksLabelKeepsOnlyAHint) {
+  const auto wood = m::loadModel(kAssets + "/models/woodToy/woodToy.obj");
+  ASSERT_TRUE(wood.ok()) << wood.error();
+  const m::SymmetryReport w = m::findSymmetries(wood.value());
+  EXPECT_TRUE(w.exact.empty()) << w.models_json;
+  EXPECT_FALSE(hasAxis(w.near, 'X', false, 2) || hasAxis(w.near, 'Z', false, 2)) << w.models_json;
+  // The carton's shape is 2-fold about Y (0.07% of the diameter) but its printed label is not quite: a hint.
+  const auto pak = m::loadModel(kAssets + "/models/tetrapak/tetrapak.obj");
+  ASSERT_TRUE(pak.ok()) << pak.error();
+  const m::SymmetryReport t = m::findSymmetries(pak.value());
+  EXPECT_TRUE(t.exact.empty()) << t.models_json;
+  EXPECT_TRUE(hasAxis(t.near, 'Y', false, 2)) << t.models_json;
+}
+
+// models.json may give one order per axis (a square prism: half turns about x and y, quarter turns about z):
+// the group they generate has 8 members (7 besides the identity); a list of the wrong length is an error
+// naming the model.
+TEST(BundledAssets, DiscreteSymmetryTakesOneOrderPerAxis) {
+  TempDir dir;
+  const fs::path root = dir.path();
+  fs::create_directories(root / "models");
+  std::ofstream(root / "models" / "prism.obj") << "v -1 -1 -3\nv 1 -1 -3\nv 1 1 -3\nv -1 1 -3\nv -1 -1 3\nv 1 -1 3\nv 1 1 3\nv -1 1 3\n"
+                                                  "f 1 3 2\nf 1 4 3\nf 5 6 7\nf 5 7 8\nf 1 2 6\nf 1 6 5\nf 2 3 7\nf 2 7 6\nf 3 4 8\nf 3 8 7\nf 4 1 5\nf 4 5 8\n";
+  std::ofstream(root / "models" / "models.json")
+      << R"([{"name": "prism", "path": "models/prism.obj", "native_unit": "cm", "symmetry_type": "discrete", "symmetry_axis": "XYZ", "symmetry_order": [2, 2, 4]}])";
+  auto reg = m::AssetRegistry::open(root.string());
+  ASSERT_TRUE(reg.ok()) << reg.error();
+  const g::Symmetries s = m::symmetriesOf(*reg->find("prism"));
+  EXPECT_EQ(s.discrete.size(), 7u);
+  int quarter_turns = 0;
+  for (const auto& d : s.discrete) quarter_turns += std::abs(d.R_m2c.trace() - 1.0) < 1e-9;  // trace 1 + 2 cos 90
+  EXPECT_EQ(quarter_turns, 2);  // +-90 about z
+  std::ofstream(root / "models" / "models.json")
+      << R"([{"name": "prism", "path": "models/prism.obj", "native_unit": "cm", "symmetry_type": "discrete", "symmetry_axis": "XYZ", "symmetry_order": [2, 4]}])";
+  auto bad = m::AssetRegistry::open(root.string());
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.error().find("model 'prism': discrete symmetry needs symmetry_order"), std::string::npos) << bad.error();
 }

@@ -16,5 +16,5 @@ depth: 20.0
 time: 16
 rot_frame: ray                 # rotation relative to the ray through the object (allocentric); camera = the paper's
 rot_ch: 64                     # rotation branch 4x the automatic width: 12.4 deg median against 15.6 (docs/experiments.md)
-gen: [targets_per_image=5]     # five woodToys per stream image: 5x the pose supervision per forward pass (3 before 2026-12-21)
+gen: [targets_per_image=0]     # automatic (configs/generate.yaml): five woodToys per stream image, 5x the pose supervision per forward pass
 name: demo

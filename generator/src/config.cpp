@@ -114,7 +114,7 @@ Result<bool> GeneratorConfig::validate() const {
   if (!obj_ids.empty() && obj_ids.size() != objects.size()) return bad("obj_ids", "needs one id per object");
   for (int id : obj_ids)
     if (id <= 0) return bad("obj_ids", "BOP object ids are positive");
-  if (targets_per_image < 1) return bad("targets_per_image", "must be >= 1");
+  if (targets_per_image < 0) return bad("targets_per_image", "must be >= 1, or 0: automatic");
   if (!(target_size >= 0 && target_size <= 100)) return bad("target_size", "must be in [0, 100] metres (0 keeps the models' real sizes)");
   if (distractors_per_image < 0) return bad("distractors_per_image", "must be >= 0");
   if (!(negatives >= 0 && negatives <= 1)) return bad("negatives", "must be in [0, 1] (a fraction of the images)");
@@ -174,6 +174,19 @@ Eigen::Matrix3d viewFront(const GeneratorConfig& cfg, const Eigen::Vector3d& box
     front = Eigen::Vector3d::Unit(cfg.view_axis[1] - 'x') * (cfg.view_axis[0] == '-' ? -1.0 : 1.0);
   }
   return Eigen::Quaterniond::FromTwoVectors(front, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+}
+
+double resolveTargetsPerImage(GeneratorConfig& cfg, const std::vector<Eigen::Vector3d>& target_box_sizes) {
+  const double f = 0.5 * (cfg.fx + cfg.fy), z = std::sqrt(cfg.d_min * cfg.d_max);
+  double cover = 0;
+  for (const Eigen::Vector3d& size : target_box_sizes) {
+    Eigen::Vector3d s = size;
+    std::sort(s.data(), s.data() + 3);
+    cover = std::max(cover, s[1] * s[2] * (f / z) * (f / z) / (static_cast<double>(cfg.width) * cfg.height));
+  }
+  if (cfg.targets_per_image == 0)
+    cfg.targets_per_image = cover > 0 ? std::clamp(static_cast<int>(kAutoCover / cover), 1, kAutoTargetsMax) : 1;
+  return cover;
 }
 
 Result<bool> resolveDepthRange(GeneratorConfig& cfg, const std::vector<double>& target_diameters) {

@@ -244,6 +244,9 @@ Result<Generator> Generator::create(const GeneratorConfig& cfg, std::uint64_t se
     std::vector<double> diameters;
     for (const auto& t : impl->targets) diameters.push_back(t.diameter);
     if (auto r = resolveDepthRange(impl->cfg, diameters); !r) return Error{r.error()};
+    std::vector<Eigen::Vector3d> sizes;
+    for (const auto& t : impl->targets) sizes.push_back(t.box.size());
+    resolveTargetsPerImage(impl->cfg, sizes);
   }
   impl->obj_ids = cfg.obj_ids;
   if (impl->obj_ids.empty())

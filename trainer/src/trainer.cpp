@@ -612,9 +612,12 @@ class Trainer {
       data += (k ? ", " : "") + parts_[k].name + share;
       if (parts_[k].bop) data += " (" + std::to_string(parts_[k].bop->size()) + " images)";
     }
+    std::string per_image;  // the stream's instances per image (automatic counts resolved)
+    for (const auto& p : parts_)
+      if (p.stream) per_image = "; " + std::to_string(p.stream->config().targets_per_image) + " targets per stream image";
     std::fprintf(stderr,
                  "train: %s (%lld parameters), %zu object(s), imgsz %d, batch %s, %d epochs x %lld iterations, on %s (%d LibTorch threads, %s, OpenMP wait %s) -> %s\n"
-                 "       data: %s; depth %.3f..%.3f m; validation: %s\n",
+                 "       data: %s; depth %.3f..%.3f m%s; validation: %s\n",
                  meta_.model_name.c_str(), static_cast<long long>(n_params), objects_.objects.size(), cfg_.imgsz,
                  (std::to_string(cfg_.batch) + (world_ > 1 ? " per rank x " + std::to_string(world_) + " ranks = " + std::to_string(cfg_.batch * world_) +
                                                                  " (data-parallel, " + dist_env_source_ + ")"
@@ -623,7 +626,7 @@ class Trainer {
                  static_cast<long long>(ipe_), device_.str().c_str(), at::get_num_threads(),
                  weightLayout(net_).c_str(),
                  std::getenv("OMP_WAIT_POLICY") ? std::getenv("OMP_WAIT_POLICY") : "default", meta_.run_dir.c_str(), data.c_str(), coding_.depth.d_min,
-                 coding_.depth.d_max, validator_->empty() ? "none" : validator_->data().name.c_str());
+                 coding_.depth.d_max, per_image.c_str(), validator_->empty() ? "none" : validator_->data().name.c_str());
   }
 
   // ------------------------------------------------------------------------------------------ epoch

@@ -16,7 +16,7 @@ struct GeneratorConfig {
   std::vector<std::string> objects{"woodToy"};
   std::vector<int> obj_ids;
   std::vector<std::string> distractors;
-  int targets_per_image = 1;
+  int targets_per_image = 1;  // 0 = automatic from the image share one instance covers (resolveTargetsPerImage)
   double target_size = 0.0;  // > 0: every target model scaled to this diameter (metres); 0 keeps real sizes
   int distractors_per_image = 2;
   double negatives = 0.0;  // fraction of images drawn without targets (distractors and background only)
@@ -90,6 +90,16 @@ inline constexpr double kAutoSpanMin = 0.25, kAutoSpanMax = 0.6, kAutoRangeMin =
 // Fills the d_min / d_max left at 0 from the targets' diameters (m) and cfg's camera; given values stay. An
 // error when the result is not d_min < d_max (a given d_min beyond the automatic d_max, say).
 Result<bool> resolveDepthRange(GeneratorConfig& cfg, const std::vector<double>& target_diameters);
+
+// The automatic target count (targets_per_image 0): as many instances as fit kAutoCover of the image, 1 to
+// kAutoTargetsMax, where one instance covers its 3D box's largest face seen face on at the geometric mean of
+// d_min and d_max (the largest target's). 0.35 gives the demo's hand-tuned 5 woodToys; a 26 cm board held at
+// 0.22-0.48 m gets 1.
+inline constexpr double kAutoCover = 0.35;
+inline constexpr int kAutoTargetsMax = 5;
+// Fills targets_per_image when it is 0, from the targets' 3D box sizes (m) and cfg's camera and (resolved) depth
+// range; a given count stays. Returns the covered share one instance takes (for the log).
+double resolveTargetsPerImage(GeneratorConfig& cfg, const std::vector<Eigen::Vector3d>& target_box_sizes);
 
 // The compiled-in configs/generate.yaml.
 const char* defaultConfigYaml();
