@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The object suite (issue 40, docs/suite.md): one model per object of configs/suite/suite.yaml, trained with the
 # recipe and evaluated on a held-out set rendered with another seed. Hours on 2 cores: not for CI.
-#   scripts/suite.sh [--budget demo|2h|smoke] [--split dev|test|all] [--seed N] [--only NAME]
+#   scripts/suite.sh [--budget demo|2h|smoke] [--split dev|test|all] [--seed N] [--only NAME[,NAME...]]
 #     demo: configs/demo/train.yaml (16 minutes an object); 2h: configs/recipes/cpu-2h.yaml; smoke: the demo
 #     recipe for 1 epoch of 32 images and a 20-image test set (checks the script, measures nothing)
 # Per object: runs/suite/s<N>/<name>/test_<count> (BOP test set, seed 1000 + N), runs/train/suite_<budget>_<name>_s<N>/,
@@ -18,7 +18,7 @@ while (($#)); do
     --budget) budget=${2:?--budget needs demo, 2h or smoke}; shift 2 ;;
     --split) split=${2:?--split needs dev, test or all}; shift 2 ;;
     --seed) seed=${2:?--seed needs a number}; shift 2 ;;
-    --only) only=${2:?--only needs an object name}; shift 2 ;;
+    --only) only=${2:?--only needs object names, comma-separated}; shift 2 ;;  # run in this order
     -h|--help) sed -n '2,11p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "suite.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
   esac
@@ -60,6 +60,16 @@ while read -r name assets views size sp kinds; do
   grep -q "\"name\": *\"$name\"" "$dir/models/models.json" || { echo "suite.sh: $where: no asset '$name' in $dir/models/models.json" >&2; exit 2; }
 done <<<"$entries"
 
+if [[ -n $only ]]; then  # the named objects, in the order named; an unknown name is an error
+  picked=""
+  for n in ${only//,/ }; do
+    line=$(awk -v n="$n" '$1 == n' <<<"$entries")
+    [[ -n $line ]] || { echo "suite.sh: $suite: no object '$n' (--only)" >&2; exit 2; }
+    picked+="$line"$'\n'
+  done
+  entries=${picked%$'\n'}
+fi
+
 negatives=runs/exp/negative_photos
 out=runs/suite/s$seed
 mkdir -p "$out"
@@ -71,7 +81,6 @@ table=$out/table_${budget}_${split}.md
 json_mean() { tr -d ' \n' <"$1" | grep -o "\"mean\":{[^}]*" | grep -o "\"$2\":[^,}]*" | head -n1 | cut -d: -f2; }
 while read -r name assets views size sp kinds; do
   [[ $split == all || $split == "$sp" ]] || continue
-  [[ -z $only || $only == "$name" ]] || continue
   dir=$([[ $assets == bundled ]] && echo "" || echo "$fetched")
   pool=()
   for d in "${defaults[@]}"; do [[ $d == "$name" ]] || pool+=("$d"); done
