@@ -467,14 +467,15 @@ void registerBenchTrain(CLI::App& bench) {
     nlohmann::json sweep = nlohmann::json::array();
     for (const auto& run : runs) {
       const auto& t = run.r.times;
-      const double total = t.total(), outside = total - t.forward - t.backward;
+      const double total = t.total(), outside = total - t.forward - t.backward - t.optimizer;
       const double ips = t.images / total;
       sweep.push_back({{"batch", run.cfg.batch}, {"steps", t.steps}, {"images", t.images}, {"seconds", total}, {"images_per_s", ips},
                        {"s_per_step", total / static_cast<double>(std::max<std::int64_t>(1, t.steps))},
                        {"gflops_per_s", ips * train_gflops_per_image}, {"gemm_peak_share", ips * train_gflops_per_image / peak},
                        {"share", {{"data", t.data / total}, {"targets", t.targets / total}, {"forward", t.forward / total},
-                                  {"assignment", t.assignment / total}, {"loss", (t.loss - t.assignment) / total}, {"backward", t.backward / total}}},
-                       {"outside_forward_backward", outside / total}});
+                                  {"assignment", t.assignment / total}, {"loss", (t.loss - t.assignment) / total}, {"backward", t.backward / total},
+                                  {"optimizer", t.optimizer / total}}},
+                       {"outside_forward_backward", outside / total}, {"optimizer_s_per_step", t.optimizer / static_cast<double>(std::max<std::int64_t>(1, t.steps))}});
     }
     // Time per step = fixed + per_image x batch, least squares over the sweep (two or more batch sizes).
     double fixed = std::nan(""), per_image = std::nan("");
@@ -511,11 +512,12 @@ void registerBenchTrain(CLI::App& bench) {
     for (const auto& e : sweep) {
       const auto& sh = e["share"];
       std::printf("train %s at %d (input %s), batch %d: %.1f images/s, %.3f s per step, %.1f GFLOP/s (%.0f%% of the %.0f GFLOP/s GEMM probe); "
-                  "step: data %.1f%%, targets %.1f%%, forward %.1f%%, assignment %.1f%%, loss %.1f%%, backward %.1f%% (outside forward + backward: %.1f%%)\n",
+                  "step: data %.1f%%, targets %.1f%%, forward %.1f%%, assignment %.1f%%, loss %.1f%%, backward %.1f%%, optimiser %.1f%% (outside forward, backward and optimiser: %.1f%%)\n",
                   c0.model.c_str(), c0.imgsz, j["input"].get<std::string>().c_str(), e["batch"].get<int>(), e["images_per_s"].get<double>(),
                   e["s_per_step"].get<double>(), e["gflops_per_s"].get<double>(), 100 * e["gemm_peak_share"].get<double>(), peak,
                   100 * sh["data"].get<double>(), 100 * sh["targets"].get<double>(), 100 * sh["forward"].get<double>(), 100 * sh["assignment"].get<double>(),
-                  100 * sh["loss"].get<double>(), 100 * sh["backward"].get<double>(), 100 * e["outside_forward_backward"].get<double>());
+                  100 * sh["loss"].get<double>(), 100 * sh["backward"].get<double>(), 100 * sh["optimizer"].get<double>(),
+                  100 * e["outside_forward_backward"].get<double>());
     }
     if (sweep.size() >= 2) std::printf("fixed cost per step %.3f s, then %.4f s per image (least squares over %zu batch sizes)\n", fixed, per_image, sweep.size());
     if (mem.rss_at_mark > 0)

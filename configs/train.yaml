@@ -47,6 +47,7 @@ weight_decay: 0.0005           # on convolution weights (not on biases and norms
 warmup_epochs: 1.0             # linear learning-rate warm-up (epochs, may be fractional)
 grad_clip: 10.0                # max gradient norm
 ema: true                      # exponential moving average of the weights (validated and saved as best)
+flat_params: true              # parameters, gradients, optimiser moments and the EMA as views into flat buffers: a few vectorised operations per step, not one per tensor; false = torch::optim per tensor (same arithmetic)
 ema_decay: 0.9999              # EMA decay, ramped as decay (1 - exp(-updates / ema_tau))
 ema_tau: 2000
 seed: 0                        # seeds torch and the generator

@@ -115,6 +115,7 @@ while read -r name assets views size sp kinds; do
   for kv in "${gen[@]}"; do train_gen+=("gen.$kv"); done
   "$yk6d" train --config "$recipe" name="$run" seed="$seed" exist_ok=true "${budget_keys[@]}" "${train_gen[@]}" gen.targets_per_image=0
   weights=runs/train/$run/weights/best.pt
+  rm -rf "runs/eval/$run"  # the name free again: eval would write runs/eval/${run}2, and the roll bins read an old run
   "$yk6d" eval --weights "$weights" --data "$test" --name "$run" --overlays 4 --json "$work/eval_$budget.json" >"$work/eval_$budget.txt"
   # Roll bins (issue 40: the error must not grow with roll): from the estimates eval wrote.
   python3 scripts/experiments/rot_by_roll.py "runs/eval/$run/results.csv" "$test/test" >"$work/roll_$budget.txt" || true

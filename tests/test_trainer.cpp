@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <deque>
 #include <cstdlib>
 #include <filesystem>
 #include <map>
@@ -28,6 +29,7 @@
 #include "yk6d/trainer/decode.hpp"
 #include "yk6d/trainer/evaluate.hpp"
 #include "yk6d/trainer/export.hpp"
+#include "yk6d/trainer/flat.hpp"
 #include "yk6d/trainer/infer.hpp"
 #include "yk6d/trainer/loss.hpp"
 #include "yk6d/trainer/model.hpp"
@@ -2160,4 +2162,95 @@ TEST(Train, ResumeOverridesAreLimitedToTheMachineAndTheLength) {
     EXPECT_NE(r.error().find("--resume: only epochs=, time=, threads="), std::string::npos) << r.error();
   }
   EXPECT_EQ(trainConfigFromArgs(args, "last.pt", {"threads=1"}).take().batch, 4);
+}
+
+// flat_params: FlatOptimizer over flat groups does torch::optim's arithmetic. The same parameters (a
+// channels-last 4-D weight among them), the same gradients for six steps, with and without weight decay: AdamW
+// and Nesterov SGD match torch::optim to float rounding, the clip matches clip_grad_norm_, and the optimiser's
+// state is views into the flat moments (what a checkpoint saves), which a second FlatOptimizer adopts.
+TEST(FlatParams, OptimiserStepsMatchTorchOptim) {
+  torch::manual_seed(7);
+  auto make = [] {
+    std::vector<torch::Tensor> ps = {torch::randn({8, 4, 3, 3}).contiguous(torch::MemoryFormat::ChannelsLast), torch::randn({16, 5}),
+                                     torch::randn({8}), torch::randn({5})};
+    for (auto& p : ps) p.set_requires_grad(true);
+    return ps;
+  };
+  std::vector<std::vector<torch::Tensor>> grads;
+  for (int s = 0; s < 6; ++s) grads.push_back({torch::randn({8, 4, 3, 3}) * 3, torch::randn({16, 5}), torch::randn({8}), torch::randn({5}) * 0.1});
+  for (const bool sgd : {false, true}) {
+    std::vector<torch::Tensor> ref = make(), flat = make();
+    {
+      torch::NoGradGuard ng;
+      for (size_t i = 0; i < ref.size(); ++i) flat[i].copy_(ref[i]);
+    }
+    auto build = [&](std::vector<torch::Tensor>& ps) -> std::unique_ptr<torch::optim::Optimizer> {
+      std::vector<torch::optim::OptimizerParamGroup> groups;
+      if (sgd) {
+        groups.emplace_back(std::vector<torch::Tensor>{ps[0], ps[1]}, std::make_unique<torch::optim::SGDOptions>(torch::optim::SGDOptions(0.01).momentum(0.9).nesterov(true).weight_decay(5e-4)));
+        groups.emplace_back(std::vector<torch::Tensor>{ps[2], ps[3]}, std::make_unique<torch::optim::SGDOptions>(torch::optim::SGDOptions(0.01).momentum(0.9).nesterov(true).weight_decay(0)));
+        return std::make_unique<torch::optim::SGD>(std::move(groups), torch::optim::SGDOptions(0.01));
+      }
+      groups.emplace_back(std::vector<torch::Tensor>{ps[0], ps[1]}, std::make_unique<torch::optim::AdamWOptions>(torch::optim::AdamWOptions(0.003).betas({0.9, 0.999}).weight_decay(0.05)));
+      groups.emplace_back(std::vector<torch::Tensor>{ps[2], ps[3]}, std::make_unique<torch::optim::AdamWOptions>(torch::optim::AdamWOptions(0.003).betas({0.9, 0.999}).weight_decay(0)));
+      return std::make_unique<torch::optim::AdamW>(std::move(groups), torch::optim::AdamWOptions(0.003));
+    };
+    auto ref_opt = build(ref), flat_opt = build(flat);
+    std::deque<FlatGroup> groups;
+    groups.emplace_back(std::vector<torch::Tensor>{flat[0], flat[1]}, true);
+    groups.emplace_back(std::vector<torch::Tensor>{flat[2], flat[3]}, true);
+    EXPECT_TRUE(flat[0].is_contiguous(torch::MemoryFormat::ChannelsLast)) << "the view keeps the layout";
+    FlatOptimizer fo(*flat_opt, {&groups[0], &groups[1]}, sgd);
+    for (int s = 0; s < 6; ++s) {
+      ref_opt->zero_grad();
+      fo.zeroGrad();
+      for (size_t i = 0; i < ref.size(); ++i) {
+        ref[i].mutable_grad() = grads[s][i].clone();
+        torch::NoGradGuard ng;
+        flat[i].mutable_grad().add_(grads[s][i]);  // as autograd accumulates into the view
+      }
+      const double max_norm = 4.0;
+      const double ref_norm = torch::nn::utils::clip_grad_norm_(ref, max_norm);
+      EXPECT_NEAR(fo.clipGradNorm(max_norm), ref_norm, 1e-4 * ref_norm) << "step " << s;
+      ref_opt->step();
+      fo.step();
+      for (size_t i = 0; i < ref.size(); ++i)
+        EXPECT_LT((ref[i] - flat[i]).abs().max().item<double>(), 1e-6) << (sgd ? "SGD" : "AdamW") << " step " << s << " tensor " << i;
+    }
+    // The states a checkpoint saves are the flat moments: equal to torch::optim's own.
+    for (size_t i = 0; i < ref.size(); ++i) {
+      const auto key_ref = c10::guts::to_string(ref[i].unsafeGetTensorImpl()), key_flat = c10::guts::to_string(flat[i].unsafeGetTensorImpl());
+      if (sgd) {
+        const auto& a = static_cast<torch::optim::SGDParamState&>(*ref_opt->state().at(key_ref));
+        const auto& b = static_cast<torch::optim::SGDParamState&>(*flat_opt->state().at(key_flat));
+        EXPECT_LT((a.momentum_buffer() - b.momentum_buffer()).abs().max().item<double>(), 1e-6);
+      } else {
+        const auto& a = static_cast<torch::optim::AdamWParamState&>(*ref_opt->state().at(key_ref));
+        const auto& b = static_cast<torch::optim::AdamWParamState&>(*flat_opt->state().at(key_flat));
+        EXPECT_EQ(a.step(), b.step());
+        EXPECT_LT((a.exp_avg() - b.exp_avg()).abs().max().item<double>(), 1e-6);
+        EXPECT_LT((a.exp_avg_sq() - b.exp_avg_sq()).abs().max().item<double>(), 1e-6);
+      }
+    }
+  }
+}
+
+// The training loop on flat buffers against torch::optim per tensor: the same first loss, epochs close (the
+// gradient norm is summed in another order, which the assigner's near-ties can amplify), and a per-tensor
+// run's last.pt (today's checkpoints) resumes on flat buffers, ending near the per-tensor run it continues.
+TEST(FlatParams, TrainingMatchesPerTensorAndResumesItsCheckpoints) {
+  const fs::path dir = tempDir("flat");
+  const auto per = train(smallConfig(dir, {"epochs=3", "epoch_images=8", "name=per", "flat_params=false", "calib_images=0"})).take();
+  const auto flat = train(smallConfig(dir, {"epochs=3", "epoch_images=8", "name=flat", "flat_params=true", "calib_images=0"})).take();
+  ASSERT_EQ(per.epoch_losses.size(), 3u);
+  ASSERT_EQ(flat.epoch_losses.size(), 3u);
+  EXPECT_EQ(flat.first_loss, per.first_loss);
+  for (size_t e = 0; e < 3; ++e) EXPECT_NEAR(flat.epoch_losses[e], per.epoch_losses[e], 0.02 * std::abs(per.epoch_losses[e])) << "epoch " << e + 1;
+  const auto part = train(smallConfig(dir, {"epochs=3", "epoch_images=8", "name=part", "flat_params=false", "calib_images=0", "time=0.0001"})).take();
+  ASSERT_EQ(part.epoch_losses.size(), 1u);
+  const TrainResult resumed =
+      resumeTraining((fs::path(part.run_dir) / "weights" / "last.pt").string(), {"flat_params=true", "time=0"}).take();
+  ASSERT_EQ(resumed.epoch_losses.size(), 2u);
+  for (size_t e = 0; e < 2; ++e)
+    EXPECT_NEAR(resumed.epoch_losses[e], per.epoch_losses[e + 1], 0.02 * std::abs(per.epoch_losses[e + 1])) << "epoch " << e + 2;
 }

@@ -197,7 +197,7 @@ std::vector<std::pair<std::string, Field>> fields(TrainConfig& c) {
       {"weights_strict", f(c.weights_strict)}, {"weights_classes", f(c.weights_classes)},
       {"epochs", f(c.epochs)}, {"epoch_images", f(c.epoch_images)}, {"batch", f(c.batch)}, {"time", f(c.time)}, {"optimizer", f(c.optimizer)},
       {"lr0", f(c.lr0)}, {"lrf", f(c.lrf)}, {"cos_lr", f(c.cos_lr)}, {"momentum", f(c.momentum)}, {"weight_decay", f(c.weight_decay)},
-      {"warmup_epochs", f(c.warmup_epochs)}, {"grad_clip", f(c.grad_clip)}, {"ema", f(c.ema)}, {"ema_decay", f(c.ema_decay)},
+      {"warmup_epochs", f(c.warmup_epochs)}, {"grad_clip", f(c.grad_clip)}, {"ema", f(c.ema)}, {"flat_params", f(c.flat_params)}, {"ema_decay", f(c.ema_decay)},
       {"ema_tau", f(c.ema_tau)}, {"seed", f(c.seed)},
       {"box", f(c.box)}, {"cls", f(c.cls)}, {"dfl", f(c.dfl)}, {"rot", f(c.rot)}, {"depth", f(c.depth)}, {"depth_loss", f(c.depth_loss)}, {"kp", f(c.kp)}, {"kobj", f(c.kobj)},
       {"sym_min", f(c.sym_min)}, {"sym_targets", f(c.sym_targets)}, {"sym_hints", f(c.sym_hints)}, {"kp_mask", f(c.kp_mask)}, {"topk", f(c.topk)}, {"cls_target", f(c.cls_target)}, {"cls_loss", f(c.cls_loss)}, {"tal_alpha", f(c.tal_alpha)}, {"tal_beta", f(c.tal_beta)},
@@ -245,9 +245,9 @@ Result<bool> applyOverride(TrainConfig& cfg, const std::string& o, bool resume) 
   // A resumed run may run longer and on another machine (threads, workers, device, dist_timeout), and a finished
   // one may be recalibrated on more images (calib_images); anything else would change what the checkpoint was
   // trained for.
-  static const std::set<std::string> kResumeKeys = {"epochs", "time", "threads", "workers", "device", "memory_format", "dist_timeout", "dist_bucket_mb", "calib_images"};
+  static const std::set<std::string> kResumeKeys = {"epochs", "time", "threads", "workers", "device", "memory_format", "flat_params", "dist_timeout", "dist_bucket_mb", "calib_images"};
   if (resume && !kResumeKeys.count(key))
-    return makeError("--resume: only epochs=, time=, threads=, workers=, device=, memory_format=, dist_timeout=, dist_bucket_mb= and calib_images= may change (got '" +
+    return makeError("--resume: only epochs=, time=, threads=, workers=, device=, memory_format=, flat_params=, dist_timeout=, dist_bucket_mb= and calib_images= may change (got '" +
                      o + "')");
   if (key.rfind("gen.", 0) == 0) {
     cfg.gen_overrides.push_back(key.substr(4) + "=" + value);

@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <deque>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -27,6 +28,7 @@
 #include "yk6d/model/assets.hpp"
 #include "yk6d/trainer/checkpoint.hpp"
 #include "yk6d/trainer/distributed.hpp"
+#include "yk6d/trainer/flat.hpp"
 #include "yk6d/trainer/loss.hpp"
 #include "yk6d/trainer/sources.hpp"
 #include "yk6d/trainer/train.hpp"
@@ -77,11 +79,25 @@ struct Ema {
   Yk6dNet net{nullptr};
   std::int64_t updates = 0;
   double decay = 0.9999, tau = 2000;
+  // flat_params: the EMA's and the model's tensors in matching flat groups (parameters by weight decay as the
+  // optimiser groups them, floating buffers, other buffers); update() is then a few operations.
+  std::vector<std::pair<FlatGroup, FlatGroup*>> flat;  // (EMA's group, the model's)
+  std::vector<std::pair<FlatGroup, FlatGroup>> flat_buffers;  // (EMA's, the model's): floating, then others
 
   void update(Yk6dNet& model) {
     torch::NoGradGuard ng;
     ++updates;
     const double d = decay * (1.0 - std::exp(-static_cast<double>(updates) / tau));
+    if (!flat.empty()) {
+      for (auto& [e, m] : flat)
+        if (!e.empty()) e.data().mul_(d).add_(m->data(), 1.0 - d);
+      for (auto& [e, m] : flat_buffers) {
+        if (e.empty()) continue;
+        if (e.data().is_floating_point()) e.data().mul_(d).add_(m.data(), 1.0 - d);
+        else e.data().copy_(m.data());
+      }
+      return;
+    }
     auto ep = net->parameters();
     auto mp = model->parameters();
     for (size_t i = 0; i < ep.size(); ++i) ep[i].mul_(d).add_(mp[i].detach(), 1.0 - d);
@@ -481,12 +497,14 @@ class Trainer {
     for (auto& p : ema_.net->parameters()) p.set_requires_grad(false);
   }
 
+  // Weights of convolutions and linear layers take weight decay; biases and BatchNorm's scales do not.
+  static bool decays(const std::string& name, const torch::Tensor& p) {
+    return name.size() > 6 && name.substr(name.size() - 6) == "weight" && p.dim() > 1;
+  }
+
   void setupOptimiser() {
     std::vector<torch::Tensor> decay_params, no_decay_params;
-    for (const auto& p : net_->named_parameters()) {
-      const bool is_weight = p.key().size() > 6 && p.key().substr(p.key().size() - 6) == "weight" && p.value().dim() > 1;
-      (is_weight ? decay_params : no_decay_params).push_back(p.value());
-    }
+    for (const auto& p : net_->named_parameters()) (decays(p.key(), p.value()) ? decay_params : no_decay_params).push_back(p.value());
     const double lr0 = cfg_.lr0, wd = cfg_.weight_decay, m = cfg_.momentum;
     sgd_ = cfg_.optimizer == "SGD";
     std::vector<torch::optim::OptimizerParamGroup> groups;
@@ -499,6 +517,7 @@ class Trainer {
       groups.emplace_back(no_decay_params, std::make_unique<torch::optim::AdamWOptions>(torch::optim::AdamWOptions(lr0).betas({m, 0.999}).weight_decay(0)));
       opt_ = std::make_unique<torch::optim::AdamW>(std::move(groups), torch::optim::AdamWOptions(lr0));
     }
+    if (cfg_.flat_params) setupFlat(decay_params, no_decay_params);
     const int global_batch = cfg_.batch * world_;
     ipe_ = (cfg_.epoch_images + global_batch - 1) / global_batch;
     total_iters_ = ipe_ * cfg_.epochs;
@@ -524,6 +543,29 @@ class Trainer {
     bo_.coding = coding_;
     bo_.sym_canonical = cfg_.sym_targets == "canonical";
     bo_.visib_tolerance = gen_cfg_.visib_tolerance;
+  }
+
+  // The model's parameters (as the optimiser groups them) and buffers, and the EMA's in the same order, move into
+  // flat buffers: after the memory format is set and before any weights are loaded (loads copy into the views).
+  void setupFlat(const std::vector<torch::Tensor>& decay_params, const std::vector<torch::Tensor>& no_decay_params) {
+    flat_groups_.emplace_back(decay_params, /*with_grad=*/true);
+    flat_groups_.emplace_back(no_decay_params, /*with_grad=*/true);
+    std::vector<torch::Tensor> ema_decay, ema_no_decay;
+    for (const auto& p : ema_.net->named_parameters()) (decays(p.key(), p.value()) ? ema_decay : ema_no_decay).push_back(p.value());
+    ema_.flat.emplace_back(FlatGroup(ema_decay, false), &flat_groups_[0]);
+    ema_.flat.emplace_back(FlatGroup(ema_no_decay, false), &flat_groups_[1]);
+    for (const bool floating : {true, false}) {
+      std::vector<torch::Tensor> mine, theirs;
+      const auto mb = net_->buffers(), eb = ema_.net->buffers();
+      for (size_t i = 0; i < mb.size(); ++i)
+        if (mb[i].is_floating_point() == floating) {
+          mine.push_back(mb[i]);
+          theirs.push_back(eb[i]);
+        }
+      // One dtype per group: BatchNorm's float statistics, then its int64 batch counters.
+      if (!mine.empty() && std::all_of(mine.begin(), mine.end(), [&](const torch::Tensor& t) { return t.dtype() == mine[0].dtype(); }))
+        ema_.flat_buffers.emplace_back(FlatGroup(theirs, false), FlatGroup(mine, false));
+    }
   }
 
   // AdamW's moments (SGD's momentum) come back from last.pt in the layout they were saved in; a resume with
@@ -567,6 +609,8 @@ class Trainer {
       if (lead()) meta_.run_dir = newRunDir(cfg_.project, cfg_.name, cfg_.exist_ok);
       meta_.results_csv = kResultsHeader;
     }
+    // After a resume's load: the flat moments adopt the loaded state, and back it from here on.
+    if (cfg_.flat_params) flat_opt_.emplace(*opt_, std::vector<FlatGroup*>{&flat_groups_[0], &flat_groups_[1]}, sgd_);
     if (dist_) {
       // Every rank starts from rank 0's weights and EMA (the same seed gives the same, but a different device
       // need not): one broadcast, whether they came from the seed or from the resumed checkpoint.
@@ -702,7 +746,8 @@ class Trainer {
         return makeError("training stopped: non-finite loss at iteration " + std::to_string(ni) + " (" + parts + "); the weights before this step are in " + path);
       }
       if (call_first) result.first_loss = lt;
-      opt_->zero_grad();
+      if (flat_opt_) flat_opt_->zeroGrad();
+      else opt_->zero_grad();
       // The ranks' shares add up to the global loss, so the sum of their gradients is its gradient: summed in
       // buckets while backward runs (dist_bucket_mb > 0), or in one bucket once backward has made them all.
       std::optional<Distributed::GradientSum> grad_sum;
@@ -715,10 +760,16 @@ class Trainer {
         grad_sum->finish();
         tm.allreduce += ar.lap();
       }
-      torch::nn::utils::clip_grad_norm_(net_->parameters(), cfg_.grad_clip);
-      opt_->step();
-      if (cfg_.ema) ema_.update(net_);
       tm.backward += sw.lap();
+      if (flat_opt_) {
+        flat_opt_->clipGradNorm(cfg_.grad_clip);
+        flat_opt_->step();
+      } else {
+        torch::nn::utils::clip_grad_norm_(net_->parameters(), cfg_.grad_clip);
+        opt_->step();
+      }
+      if (cfg_.ema) ema_.update(net_);
+      tm.optimizer += sw.lap();
       ++tm.steps;
       tm.images += cfg_.batch;  // this rank's
       if (step_log) *step_log << std::setprecision(10) << lt << "\n" << std::flush;
@@ -824,6 +875,8 @@ class Trainer {
   std::int64_t untimed_images_ = 0;  // images of this call's first step, which result.times leaves out
   Ema ema_;
   std::unique_ptr<torch::optim::Optimizer> opt_;
+  std::deque<FlatGroup> flat_groups_;  // flat_params: the model's parameters with and without weight decay (stable addresses)
+  std::optional<FlatOptimizer> flat_opt_;
   bool sgd_ = false, coding_from_checkpoint_ = false;
   std::int64_t ipe_ = 1, total_iters_ = 1, warmup_ = 0;
   LossOptions lo_;

@@ -61,6 +61,7 @@ struct TrainConfig {
   bool cos_lr = true;
   double momentum = 0.937, weight_decay = 0.0005, warmup_epochs = 1.0, grad_clip = 10.0;
   bool ema = true;
+  bool flat_params = true;  // parameters, gradients, moments and the EMA in flat buffers (flat.hpp); false: torch::optim per tensor
   double ema_decay = 0.9999, ema_tau = 2000;
   int seed = 0;
   // --- loss

@@ -27,10 +27,11 @@ struct TrainResult {
   // Where this call's training steps spent their time (seconds; bench train). data: waiting for samples
   // (prefetched on loader threads); targets: letterbox + labels (makeBatch); loss includes assignment.
   struct StepTimes {
-    double data = 0, targets = 0, forward = 0, assignment = 0, loss = 0, backward = 0;  // backward: + clip, step, EMA
+    double data = 0, targets = 0, forward = 0, assignment = 0, loss = 0, backward = 0;
+    double optimizer = 0;  // the gradient clip, the optimiser step and the EMA update
     double allreduce = 0;  // data-parallel: the collectives (normalisers, loss, gradients), inside loss and backward
     std::int64_t steps = 0, images = 0;
-    double total() const { return data + targets + forward + loss + backward; }
+    double total() const { return data + targets + forward + loss + backward + optimizer; }
   } times;
   MemoryTrace memory;  // resident memory after 1000 training images and at the end (soak: bench train)
 };
