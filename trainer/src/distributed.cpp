@@ -169,6 +169,13 @@ void Distributed::wait(Pending& pending) {
   }
 }
 
+void Distributed::sumInPlace(const std::vector<torch::Tensor>& flats) {
+  std::vector<std::shared_ptr<Pending>> pending;
+  for (const auto& f : flats)
+    if (f.defined() && f.numel() > 0) pending.push_back(startSum(f));
+  for (auto& p : pending) wait(*p);
+}
+
 std::vector<double> Distributed::allReduceSum(std::vector<double> values) {
   std::vector<at::Tensor> t{torch::tensor(values, torch::kFloat64)};
   ++impl_->calls;
@@ -208,6 +215,7 @@ void Distributed::barrier() {
 
 struct Distributed::Pending {};
 std::shared_ptr<Distributed::Pending> Distributed::startSum(torch::Tensor) { lost("gradient all-reduce", "not built"); }
+void Distributed::sumInPlace(const std::vector<torch::Tensor>&) { lost("gradient all-reduce", "not built"); }
 void Distributed::wait(Pending&) { lost("gradient all-reduce", "not built"); }
 
 bool distributedAvailable() { return false; }

@@ -750,14 +750,21 @@ class Trainer {
       else opt_->zero_grad();
       // The ranks' shares add up to the global loss, so the sum of their gradients is its gradient: summed in
       // buckets while backward runs (dist_bucket_mb > 0), or in one bucket once backward has made them all.
+      // flat_params with one bucket: backward accumulates into the flat gradient buffers, which are summed in
+      // place afterwards, without hooks or copies.
+      const bool flat_sum = dist_ && flat_opt_ && cfg_.dist_bucket_mb <= 0;
       std::optional<Distributed::GradientSum> grad_sum;
-      if (dist_)
+      if (dist_ && !flat_sum)
         grad_sum.emplace(*dist_, trained_params_,
                          cfg_.dist_bucket_mb > 0 ? static_cast<std::int64_t>(cfg_.dist_bucket_mb * (1 << 20)) : Distributed::GradientSum::kOneBucket);
       loss.total.backward();
       if (grad_sum) {
         Stopwatch ar;  // the all-reduce time backward did not hide
         grad_sum->finish();
+        tm.allreduce += ar.lap();
+      } else if (flat_sum) {
+        Stopwatch ar;
+        dist_->sumInPlace({flat_groups_[0].grad(), flat_groups_[1].grad()});
         tm.allreduce += ar.lap();
       }
       tm.backward += sw.lap();

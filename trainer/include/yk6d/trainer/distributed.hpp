@@ -51,6 +51,9 @@ class Distributed {
   // the timeout (so do GradientSum and broadcast).
   std::vector<double> allReduceSum(std::vector<double> values);
   double allReduceSum(double value) { return allReduceSum(std::vector<double>{value}).front(); }
+  // Sums each 1-D buffer over the ranks, in place (flat_params: the flat gradient buffers, no copies): all
+  // started at once, then waited for.
+  void sumInPlace(const std::vector<torch::Tensor>& flats);
   // Sums `params`' gradients over the ranks while backward runs (PyTorch DDP's scheme): the parameters go in
   // buckets of at most bucket_bytes, last parameter first (backward produces the head's gradients first), and a
   // hook on each parameter copies its gradient into its bucket; a full bucket's all-reduce starts at once, in
