@@ -211,6 +211,7 @@ void registerBench(CLI::App& app) {
   registerBenchNetwork(*bench);
   registerBenchData(*bench);
   registerBenchTrain(*bench);
+  registerBenchPredict(*bench);
   auto* gen = bench->add_subcommand("generate", "Generator images/s: in-memory stream and BOP writing (temporary folder)");
   auto og = std::make_shared<BenchGenerateOpts>();
   gen->add_option("--count", og->count, "Images per measurement")->capture_default_str()->check(CLI::PositiveNumber);

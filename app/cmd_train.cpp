@@ -106,6 +106,26 @@ std::vector<double> negativeMaxScores(const std::string& weights, const std::vec
   return max_scores;
 }
 
+trainer::LoadedNet freshBenchNet(const std::string& model_cfg) {
+  trainer::LoadedNet ln;
+  const trainer::ModelSpec spec = trainer::loadModelSpec(model_cfg, 1).take();
+  ln.net = trainer::Yk6dNet(spec);
+  ln.meta.model_name = spec.name;
+  ln.meta.model_yaml = spec.yaml_text;
+  ln.meta.scale = spec.scale;
+  ln.meta.keypoints = spec.keypoints;
+  trainer::ObjectInfo obj;  // a 10 cm cube
+  obj.obj_id = 1;
+  obj.name = "cube";
+  obj.box.min = Eigen::Vector3d::Constant(-0.05);
+  obj.box.max = Eigen::Vector3d::Constant(0.05);
+  obj.diameter = 0.1 * std::sqrt(3.0);
+  trainer::expandSymmetries(obj);
+  ln.meta.objects.objects = {obj};
+  ln.meta.coding.depth = {0.3, 1.5};
+  return ln;
+}
+
 // yk6d bench infer: per input size, preprocess (letterbox + tensor), network and postprocess (DFL, SVD, sigma -> t,
 // NMS) ms on a 640 x 480 image, and the same network exported to ONNX in OpenCV DNN.
 void registerBenchNetwork(CLI::App& bench) {
@@ -140,21 +160,7 @@ void registerBenchNetwork(CLI::App& bench) {
       if (!o->fuse) throw Failure("--no-fuse: only with --model (a checkpoint loads with BatchNorm folded, as predict runs it)");
       ln = trainer::loadNet(o->weights).take();
     } else {
-      const trainer::ModelSpec spec = trainer::loadModelSpec(o->model, 1).take();
-      ln.net = trainer::Yk6dNet(spec);
-      ln.meta.model_name = spec.name;
-      ln.meta.model_yaml = spec.yaml_text;
-      ln.meta.scale = spec.scale;
-      ln.meta.keypoints = spec.keypoints;
-      trainer::ObjectInfo obj;  // a 10 cm cube
-      obj.obj_id = 1;
-      obj.name = "cube";
-      obj.box.min = Eigen::Vector3d::Constant(-0.05);
-      obj.box.max = Eigen::Vector3d::Constant(0.05);
-      obj.diameter = 0.1 * std::sqrt(3.0);
-      trainer::expandSymmetries(obj);
-      ln.meta.objects.objects = {obj};
-      ln.meta.coding.depth = {0.3, 1.5};
+      ln = freshBenchNet(o->model);
     }
     const bool cuda = o->device == "cuda" || (o->device == "auto" && torch::cuda::is_available());
     if (cuda && !torch::cuda::is_available()) throw Failure("--device cuda: this LibTorch has no CUDA or no GPU is visible");

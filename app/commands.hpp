@@ -22,6 +22,16 @@ void registerLaunch(CLI::App& app);  // local data-parallel ranks
 void registerBenchNetwork(CLI::App& bench);
 void registerBenchData(CLI::App& bench);
 void registerBenchTrain(CLI::App& bench);
+void registerBenchPredict(CLI::App& bench);  // cmd_bench_predict.cpp
+}  // namespace yk6d::app
+
+namespace yk6d::trainer {
+struct LoadedNet;
+}
+
+namespace yk6d::app {
+// An untrained network of `model_cfg` with one 10 cm cube as its object: what the benches time without --weights.
+trainer::LoadedNet freshBenchNet(const std::string& model_cfg);
 // `yk6d info --model CFG`: the network's layers, parameters and GFLOPs (cmd_train.cpp, which owns LibTorch).
 void printNetworkInfo(const std::string& cfg, int imgsz, int nc, bool json);
 // `yk6d eval --weights`: runs the network on the split and returns the BOP results CSV it wrote.

@@ -17,11 +17,13 @@ namespace {
 // Training renders its stream on threads beside LibTorch's OpenMP threads, on the same cores. libgomp's default
 // wait policy spins at every barrier and so takes cores from the renderer; PASSIVE gave 11-25% more images/s
 // on 2 cores (docs/experiments.md, "Training step cost"). libgomp reads the variable when it is loaded, before
-// main(), so a training command runs itself again once with it set. A value the user set is kept.
+// main(), so a training command runs itself again once with it set. A value the user set is kept. predict too:
+// there the video decoder's threads share the cores, and with spinning barriers one frame in ten took 150-210 ms
+// instead of 13 (bench predict: 15-22 frames/s against 56-61 with PASSIVE; docs/experiments.md).
 void passiveOpenMpForTraining(char** argv) {
   if (std::getenv("OMP_WAIT_POLICY")) return;
   const std::string a1 = argv[1] ? argv[1] : "", a2 = argv[1] && argv[2] ? argv[2] : "";
-  if (a1 != "train" && a1 != "launch" && !(a1 == "bench" && a2 == "train")) return;
+  if (a1 != "train" && a1 != "launch" && a1 != "predict" && !(a1 == "bench" && (a2 == "train" || a2 == "predict"))) return;
   ::setenv("OMP_WAIT_POLICY", "PASSIVE", /*overwrite=*/1);
   ::execv("/proc/self/exe", argv);  // returns only on failure: go on with the default policy
   ::unsetenv("OMP_WAIT_POLICY");

@@ -168,6 +168,19 @@ in_range "$(scalar gemm_peak_gflops_per_s bt.json)" 0.1 1000000 && pass || fail 
 [[ $(grep -c '"s_per_step"' bt.json) -eq 3 ]] && grep -q '"fixed_s_per_step"' bt.json && pass || fail "bench train --batches 2,4: no sweep of two"
 in_range "$(scalar fixed_s_per_step bt.json)" -1000 1000 && pass || fail "fixed_s_per_step is not a number: $(scalar fixed_s_per_step bt.json)"
 
+# ---- bench predict: the predict path's stages on a rendered clip, against the network alone; the mean stages add
+# up to the wall time per frame within 10% ----
+"$YK6D" bench predict --frames 8 --iters 2 --imgsz 128 --json >bp.json 2>err || fail "bench predict: $(tail -3 err)"
+for key in read_ms letterbox_ms network_ms heads_ms draw_ms encode_ms json_ms stages_sum_ms frame_ms fps latency_ms \
+  poses_only annotated poses_only_fps_over_network_rate annotated_fps_over_poses_only omp_wait_policy; do
+  grep -q "\"$key\":" bp.json && pass || fail "bench predict --json has no '$key'"
+done
+sums=$(grep -o '"stages_sum_ms": [0-9.e+-]*' bp.json | awk '{ print $2 }')
+frames=$(grep -o '"frame_ms": [0-9.e+-]*' bp.json | awk '{ print $2 }')
+paste <(echo "$sums") <(echo "$frames") | awk '{ if ($1 < 0.9 * $2 || $1 > 1.1 * $2) bad = 1; n++ } END { exit (n == 2 && !bad) ? 0 : 1 }' && pass ||
+  fail "bench predict: the stages ($sums ms) do not add up to the frame times ($frames ms) within 10%"
+[[ -z "${OMP_WAIT_POLICY:-}" ]] && { grep -q '"omp_wait_policy": "PASSIVE"' bp.json && pass || fail "bench predict without OMP_WAIT_POLICY should run PASSIVE"; }
+
 # ---- negatives: object-free stream images in training, false positives and object-free photos in eval ---------
 "$YK6D" train imgsz=64 batch=2 epochs=1 epoch_images=4 val_images=2 project=runs/train name=neg gen.negatives=0.5 "${gen[@]}" >out 2>err
 rc=$?

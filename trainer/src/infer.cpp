@@ -272,10 +272,11 @@ struct Pending {
   std::vector<generator::bop::GtInstance> gt;
 };
 
-// Forward + decode for a group of images.
+// Forward + decode for a group of images; `stages` (may be null) gets the letterbox, network and heads' decode.
 std::vector<std::vector<Detection>> runGroup(LoadedNet& net, const std::vector<Pending>& group, int imgsz, bool rect,
-                                             const DecodeOptions& dopts, double& seconds) {
-  const auto t0 = std::chrono::steady_clock::now();
+                                             const DecodeOptions& dopts, double& seconds, StageSeconds* stages = nullptr) {
+  using Clock = std::chrono::steady_clock;
+  const auto t0 = Clock::now();
   std::vector<torch::Tensor> images;
   std::vector<cv::Size> sizes;
   for (const auto& p : group) sizes.push_back(p.bgr.size());
@@ -288,8 +289,18 @@ std::vector<std::vector<Detection>> runGroup(LoadedNet& net, const std::vector<P
     images.push_back(imageTensor(p.bgr, lb));
   }
   torch::NoGradGuard ng;
-  auto dets = decode(net.forward(torch::stack(images)), lbs, cams, net.meta.objects, dopts);
-  seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const torch::Tensor x = torch::stack(images);
+  const auto t1 = Clock::now();
+  const HeadOutput out = net.forward(x);
+  const auto t2 = Clock::now();
+  auto dets = decode(out, lbs, cams, net.meta.objects, dopts);
+  const auto t3 = Clock::now();
+  seconds = std::chrono::duration<double>(t3 - t0).count();
+  if (stages) {
+    stages->letterbox = std::chrono::duration<double>(t1 - t0).count();
+    stages->network = std::chrono::duration<double>(t2 - t1).count();
+    stages->heads = std::chrono::duration<double>(t3 - t2).count();
+  }
   return dets;
 }
 
@@ -383,13 +394,13 @@ namespace {
 // One image with a run's settings already checked (prepareRun): what predictImage, predictImages and
 // predictStream share, so a video does not re-check its options on every frame.
 Result<std::vector<Detection>> predictPrepared(LoadedNet& net, const cv::Mat& bgr, const geometry::PinholeCamera& camera, int imgsz, bool rect,
-                                               const DecodeOptions& dopts, double* seconds) {
+                                               const DecodeOptions& dopts, double* seconds, StageSeconds* stages = nullptr) {
   if (bgr.empty() || bgr.depth() != CV_8U || bgr.channels() != 3) return makeError("predict: need an 8-bit, 3-channel BGR image");
   Pending p;
   p.bgr = bgr;
   p.cam = (bgr.cols == camera.width && bgr.rows == camera.height) ? camera : camera.resized(bgr.cols, bgr.rows);
   double secs = 0;
-  auto dets = runGroup(net, {p}, imgsz, rect, dopts, secs);
+  auto dets = runGroup(net, {p}, imgsz, rect, dopts, secs, stages);
   if (seconds) *seconds = secs;
   return std::move(dets[0]);
 }
@@ -494,12 +505,17 @@ Result<std::int64_t> predictStream(LoadedNet& net, const std::string& source, co
   if (!(fps > 0 && fps < 1000)) fps = 30;  // cameras often report 0
   std::int64_t n = 0;
   cv::Mat frame;
+  using Clock = std::chrono::steady_clock;
+  const auto since = [](Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); };
   while ((stream.max_frames <= 0 || n < stream.max_frames) && !(stream.stop && stream.stop())) {
+    const auto t_in = Clock::now();
     if (!cap.read(frame) || frame.empty()) break;
     if (frame.channels() != 3) cv::cvtColor(frame, frame, frame.channels() == 4 ? cv::COLOR_BGRA2BGR : cv::COLOR_GRAY2BGR);
     StreamFrame f;
     f.index = n;
-    auto dets = predictPrepared(net, frame, camera, run->first, opts.rect.value_or(net.meta.rect), run->second, &f.seconds);
+    f.stages.read = since(t_in);
+    auto dets = predictPrepared(net, frame, camera, run->first, opts.rect.value_or(net.meta.rect), run->second, &f.seconds, &f.stages);
+    f.latency = since(t_in);  // frame in -> pose out
     if (!dets) return makeError(source, "frame " + std::to_string(n) + ": " + dets.error());
     f.dets = std::move(dets.value());
     if (!stream.video_out.empty()) {
@@ -509,10 +525,18 @@ Result<std::int64_t> predictStream(LoadedNet& net, const std::string& source, co
         if (!writer.open(video_tmp, fourcc, fps, frame.size()))
           return makeError(stream.video_out, mp4 ? "cannot write an mp4v video (try a .avi name: MJPG)" : "cannot write an MJPG video here");
       }
-      cv::Mat img = frame.clone();
-      drawPredictions(img, camera, detectionsToDraw(f.dets, opts.decode.conf), net.meta.objects);
+      auto t = Clock::now();
+      cv::Mat img = frame;
+      if (stream.draw) {
+        img = frame.clone();
+        drawPredictions(img, camera, detectionsToDraw(f.dets, opts.decode.conf), net.meta.objects);
+      }
+      f.stages.draw = since(t);
+      t = Clock::now();
       writer.write(img);
+      f.stages.encode = since(t);
     }
+    const auto t_json = Clock::now();
     if (jsonl.is_open()) {
       nlohmann::ordered_json j;
       j["frame"] = n;
@@ -523,6 +547,7 @@ Result<std::int64_t> predictStream(LoadedNet& net, const std::string& source, co
       jsonl.flush();
       if (!jsonl) return makeError(jsonl_tmp, "write failed");
     }
+    f.stages.json = since(t_json);
     if (on_frame) on_frame(f);
     ++n;
   }

@@ -58,14 +58,29 @@ bool isCameraIndex(const std::string& source);
 
 struct StreamOptions {
   std::string video_out;         // annotated video ("" = none): .mp4 is written as mp4v, anything else as MJPG
+  bool draw = true;              // false: the video gets the frames as read, without 3D boxes
   std::string jsonl_out;         // one JSON line per frame: frame, time_s, poses ("" = none)
   std::int64_t max_frames = 0;   // 0 = until the source ends
   std::function<bool()> stop;    // polled before each frame (Ctrl-C); may be empty
 };
 
+// One frame's time in each stage of the predict path (seconds; 0 where a stage did not run).
+struct StageSeconds {
+  double read = 0;       // video decode (VideoCapture::read)
+  double letterbox = 0;  // letterbox and the input tensor
+  double network = 0;    // the forward pass
+  double heads = 0;      // decoding the heads into poses (NMS, PnP where asked)
+  double draw = 0;       // 3D-box overlay
+  double encode = 0;     // video encode
+  double json = 0;       // the JSON line
+  double total() const { return read + letterbox + network + heads + draw + encode + json; }
+};
+
 struct StreamFrame {
   std::int64_t index = 0;        // 0-based frame number
   double seconds = 0;            // forward + decode
+  double latency = 0;            // frame in (read starts) -> pose out (decode ends)
+  StageSeconds stages;
   std::vector<Detection> dets;
 };
 

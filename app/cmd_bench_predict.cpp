@@ -1,0 +1,228 @@
+// yk6d bench predict: the predict path on a clip, stage by stage (issue 44), against the network alone.
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
+#include <torch/torch.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <numeric>
+#include <unistd.h>
+
+#include "commands.hpp"
+#include "yk6d/core/result.hpp"
+#include "yk6d/generator/generator.hpp"
+#include "yk6d/trainer/checkpoint.hpp"
+#include "yk6d/trainer/data.hpp"
+#include "yk6d/trainer/infer.hpp"
+#include "yk6d/trainer/model.hpp"
+#include "yk6d/trainer/strides.hpp"
+#include "yk6d/trainer/train.hpp"
+
+namespace yk6d::app {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+double quantile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size())))];
+}
+double mean(const std::vector<double>& v) { return v.empty() ? 0 : std::accumulate(v.begin(), v.end(), 0.0) / static_cast<double>(v.size()); }
+
+// The default clip: `frames` images of woodToy over the bundled photos (320 x 240, the demo's camera), as MJPG.
+geometry::PinholeCamera renderClip(const fs::path& path, int frames) {
+  auto cfg = generator::loadConfig("", {"width=320", "height=240", "fx=286.2", "fy=286.8", "cx=159.5", "cy=119.5", "objects=[woodToy]",
+                                        "views=upright", "distractors_per_image=2", "renderers=1"})
+                 .take();
+  auto gen = generator::Generator::create(cfg, /*seed=*/44).take();
+  std::vector<std::int64_t> idx(static_cast<size_t>(frames));
+  std::iota(idx.begin(), idx.end(), 0);
+  const auto samples = gen.generate(idx).take();
+  cv::VideoWriter w(path.string(), cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 30, cv::Size(cfg.width, cfg.height));
+  if (!w.isOpened()) throw Failure(path.string() + ": cannot write an MJPG video");
+  for (const auto& s : samples) w.write(s.rgb);
+  return geometry::PinholeCamera::fromIntrinsics(cfg.fx, cfg.fy, cfg.cx, cfg.cy, cfg.width, cfg.height);
+}
+
+struct ModeResult {
+  std::vector<trainer::StageSeconds> stages;
+  std::vector<double> latency;
+  double wall = 0;
+  std::int64_t frames = 0;
+};
+
+nlohmann::ordered_json modeJson(const ModeResult& r) {
+  nlohmann::ordered_json j;
+  using S = trainer::StageSeconds;
+  const std::vector<std::pair<const char*, double S::*>> keys = {{"read", &S::read},     {"letterbox", &S::letterbox}, {"network", &S::network},
+                                                                 {"heads", &S::heads},   {"draw", &S::draw},           {"encode", &S::encode},
+                                                                 {"json", &S::json}};
+  nlohmann::ordered_json med, avg, p90, worst;
+  double sum_mean = 0;
+  for (const auto& [name, field] : keys) {
+    std::vector<double> v;
+    for (const auto& s : r.stages) v.push_back(1000 * (s.*field));
+    med[std::string(name) + "_ms"] = median(v);
+    avg[std::string(name) + "_ms"] = mean(v);
+    p90[std::string(name) + "_ms"] = quantile(v, 0.9);
+    worst[std::string(name) + "_ms"] = quantile(v, 1.0);
+    sum_mean += mean(v);
+  }
+  j["median"] = med;
+  j["mean"] = avg;
+  j["p90"] = p90;  // the spread: a median hides the slow frames that a camera loop feels
+  j["max"] = worst;
+  j["stages_sum_ms"] = sum_mean;                                    // the mean stages, added up
+  j["frame_ms"] = 1000 * r.wall / std::max<std::int64_t>(1, r.frames);  // wall time per frame, the video opened and closed
+  j["fps"] = static_cast<double>(r.frames) / std::max(1e-9, r.wall);
+  std::vector<double> lat;
+  for (double l : r.latency) lat.push_back(1000 * l);
+  j["latency_ms"] = median(lat);  // frame in (read starts) -> pose out
+  j["frames"] = r.frames;
+  return j;
+}
+
+}  // namespace
+
+void registerBenchPredict(CLI::App& bench) {
+  auto* cmd = bench.add_subcommand("predict", "The predict path on a clip: each stage's median ms per frame, frames/s and latency, against the network alone");
+  struct Opts {
+    std::string source, weights, model = "yk6d11n", camera_json;
+    int imgsz = 256, frames = 60, threads = 0, iters = 30, cv_threads = -1;
+    bool json = false;
+  };
+  auto o = std::make_shared<Opts>();
+  cmd->add_option("--source", o->source, "Video file (default: a clip rendered from the bundled assets, 320 x 240)");
+  cmd->add_option("--weights", o->weights, "Checkpoint (default: an untrained --model with one 10 cm cube)");
+  cmd->add_option("--model", o->model, "Network config when no --weights")->capture_default_str();
+  cmd->add_option("--imgsz", o->imgsz, "Input side")->capture_default_str();
+  cmd->add_option("--frames", o->frames, "Frames of the rendered clip, or the most read from --source")->capture_default_str()->check(CLI::Range(2, 100000));
+  cmd->add_option("--threads", o->threads, "LibTorch threads (0 = cores)")->capture_default_str();
+  cmd->add_option("--cv-threads", o->cv_threads, "OpenCV's threads (decode, resize, encode): -1 = OpenCV's default, 0 or 1 = none beside the caller")
+      ->capture_default_str();
+  cmd->add_option("--iters", o->iters, "Timed passes of the network alone (after 3 warm-up passes)")->capture_default_str()->check(CLI::Range(1, 100000));
+  cmd->add_flag("--json", o->json, "Print JSON only");
+  cmd->callback([o]() {
+    if (o->imgsz < 64 || o->imgsz % trainer::kMaxStride) throw Failure("--imgsz " + std::to_string(o->imgsz) + ": must be a multiple of 32, at least 64");
+    if (!o->source.empty() && !fs::exists(o->source)) throw Failure(o->source + ": no such video file");
+    trainer::setTorchThreads(o->threads);
+    if (o->cv_threads >= 0) cv::setNumThreads(o->cv_threads);
+    const fs::path tmp = fs::temp_directory_path() / ("yk6d_bench_predict_" + std::to_string(::getpid()));
+    fs::create_directories(tmp);
+    struct Cleanup {
+      fs::path p;
+      ~Cleanup() {
+        std::error_code ec;
+        fs::remove_all(p, ec);
+      }
+    } cleanup{tmp};
+    std::string source = o->source;
+    geometry::PinholeCamera cam;
+    if (source.empty()) {
+      source = (tmp / "clip.avi").string();
+      cam = renderClip(source, o->frames);
+    } else {
+      cv::VideoCapture cap(source, cv::CAP_FFMPEG);
+      if (!cap.isOpened()) throw Failure(source + ": cannot open as a video (OpenCV VideoCapture)");
+      const int w = static_cast<int>(cap.get(cv::CAP_PROP_FRAME_WIDTH)), h = static_cast<int>(cap.get(cv::CAP_PROP_FRAME_HEIGHT));
+      cam = geometry::PinholeCamera::fromIntrinsics(0.9 * w, 0.9 * w, 0.5 * w - 0.5, 0.5 * h - 0.5, w, h);  // poses need not be right to be timed
+    }
+    trainer::LoadedNet ln = o->weights.empty() ? freshBenchNet(o->model) : trainer::loadNet(o->weights).take();
+    if (o->weights.empty()) {
+      ln.net->eval();
+      ln.setMemoryFormat(trainer::memoryFormatFor("auto", torch::kCPU), /*fold=*/true);  // as a loaded checkpoint runs
+    }
+    trainer::InferOptions io;
+    io.imgsz = o->imgsz;
+    io.decode.conf = 0.25;
+
+    // The network alone on one letterboxed frame of the clip: bench infer's network_ms, in this run.
+    cv::Mat first;
+    {
+      cv::VideoCapture cap(source, cv::CAP_FFMPEG);
+      if (!cap.read(first) || first.empty()) throw Failure(source + ": no frame could be read");
+    }
+    double network_ms = 0;
+    std::string input;
+    {
+      torch::InferenceMode im;
+      const auto lbs = trainer::batchLetterboxes({first.size()}, o->imgsz, ln.meta.rect);
+      const torch::Tensor x = torch::stack({trainer::imageTensor(first, lbs[0])});
+      input = std::to_string(x.size(3)) + "x" + std::to_string(x.size(2));
+      std::vector<double> t;
+      for (int i = 0; i < 3 + o->iters; ++i) {
+        const auto t0 = std::chrono::steady_clock::now();
+        const trainer::HeadOutput out = ln.forward(x);
+        (void)out.box.sum().item<float>();
+        if (i >= 3) t.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+      }
+      network_ms = median(t);
+    }
+
+    auto runMode = [&](bool annotated) {
+      trainer::StreamOptions so;
+      so.jsonl_out = (tmp / (annotated ? "annotated.jsonl" : "poses.jsonl")).string();
+      if (annotated) so.video_out = (tmp / "annotated.avi").string();
+      so.max_frames = o->frames;
+      ModeResult r;
+      const auto t0 = std::chrono::steady_clock::now();
+      r.frames = trainer::predictStream(ln, source, cam, io, so, [&](const trainer::StreamFrame& f) {
+                   r.stages.push_back(f.stages);
+                   r.latency.push_back(f.latency);
+                 }).take();
+      r.wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      return r;
+    };
+    runMode(false);  // warm-up: the first frames pay for allocations and the decoder's start
+    const ModeResult poses = runMode(false), annotated = runMode(true);
+
+    nlohmann::ordered_json j;
+    j["bench"] = "predict";
+    j["source"] = o->source.empty() ? "rendered woodToy clip" : o->source;
+    j["size"] = std::to_string(cam.width) + "x" + std::to_string(cam.height);
+    j["imgsz"] = o->imgsz;
+    j["input"] = input;
+    j["threads"] = at::get_num_threads();
+    j["cv_threads"] = cv::getNumThreads();
+    const char* wait = std::getenv("OMP_WAIT_POLICY");
+    j["omp_wait_policy"] = wait ? wait : "default";
+    j["network_ms"] = network_ms;  // the network alone (bench infer's figure)
+    j["poses_only"] = modeJson(poses);
+    j["annotated"] = modeJson(annotated);
+    const double rate = 1000.0 / network_ms;
+    j["poses_only_fps_over_network_rate"] = j["poses_only"]["fps"].get<double>() / rate;  // issue 44's target: >= 0.9
+    j["annotated_fps_over_poses_only"] = j["annotated"]["fps"].get<double>() / j["poses_only"]["fps"].get<double>();  // >= 0.7
+    if (o->json) {
+      std::cout << j.dump(2) << "\n";
+      return;
+    }
+    std::printf("predict on %s (%s, input %s, %d threads): network alone %.1f ms (%.0f frames/s)\n", j["source"].get<std::string>().c_str(),
+                j["size"].get<std::string>().c_str(), input.c_str(), at::get_num_threads(), network_ms, rate);
+    for (const char* mode : {"poses_only", "annotated"}) {
+      const auto& m = j[mode];
+      const auto& md = m["median"];
+      std::printf("%-10s %.1f frames/s, latency %.1f ms; median ms: read %.2f, letterbox %.2f, network %.2f, heads %.2f, draw %.2f, encode %.2f, json %.2f "
+                  "(stages %.1f of %.1f ms per frame)\n",
+                  mode, m["fps"].get<double>(), m["latency_ms"].get<double>(), md["read_ms"].get<double>(), md["letterbox_ms"].get<double>(),
+                  md["network_ms"].get<double>(), md["heads_ms"].get<double>(), md["draw_ms"].get<double>(), md["encode_ms"].get<double>(),
+                  md["json_ms"].get<double>(), m["stages_sum_ms"].get<double>(), m["frame_ms"].get<double>());
+    }
+    std::printf("poses only at %.2f x the network's rate; annotated at %.2f x poses only\n", j["poses_only_fps_over_network_rate"].get<double>(),
+                j["annotated_fps_over_poses_only"].get<double>());
+  });
+}
+
+}  // namespace yk6d::app
