@@ -570,7 +570,7 @@ void registerPredict(CLI::App& app) {
     double conf = -1;  // the checkpoint's calibrated threshold, else 0.25
     int imgsz = 0;
     std::int64_t max_frames = 0;
-    bool save_csv = false, square = false, rect = false;
+    bool save_csv = false, square = false, rect = false, no_save = false, no_draw = false;
   };
   auto o = std::make_shared<Opts>();
   cmd->add_option("--weights", o->weights, "Checkpoint (weights/best.pt)")->required();
@@ -587,6 +587,8 @@ void registerPredict(CLI::App& app) {
   cmd->add_option("--max-frames", o->max_frames, "Videos and cameras: stop after this many frames (0 = the whole video; a camera until Ctrl-C)")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
+  cmd->add_flag("--no-save", o->no_save, "Videos and cameras: no annotated video, only the poses (the .jsonl lines)");
+  cmd->add_flag("--no-draw", o->no_draw, "Videos and cameras: the video without 3D boxes");
   cmd->add_flag("--save-csv", o->save_csv, "Also write results.csv (BOP results: images are scene 0 with im_id their index, the k-th video scene k, im_id its frame)");
   cmd->add_option("--project", o->project, "Output project folder")->capture_default_str();
   cmd->add_option("--name", o->name, "Run name")->capture_default_str();
@@ -658,19 +660,23 @@ void registerPredict(CLI::App& app) {
       const std::string& s = streams[k];
       const std::string stem = trainer::isCameraIndex(s) ? "camera" + s : fs::path(s).stem().string();
       trainer::StreamOptions so;
-      so.video_out = (fs::path(io.overlay_dir) / (stem + ".mp4")).string();
+      if (!o->no_save) so.video_out = (fs::path(io.overlay_dir) / (stem + ".mp4")).string();
+      so.draw = !o->no_draw;
       so.jsonl_out = (fs::path(io.overlay_dir) / (stem + ".jsonl")).string();
       so.max_frames = o->max_frames;
       so.stop = [] { return g_interrupted != 0; };
       double secs = 0;
+      std::int64_t dropped = 0;
       const std::int64_t n = trainer::predictStream(ln, s, cam, io, so, [&](const trainer::StreamFrame& f) {
                                addRows(static_cast<int>(k + 1), f.index, f.dets, f.seconds);
                                secs += f.seconds;
+                               dropped += f.dropped;
                                if (f.index % 30 == 29) std::fprintf(stderr, "predict: %s frame %lld, %.1f ms per frame\n", s.c_str(),
                                                                     static_cast<long long>(f.index + 1), 1000 * secs / static_cast<double>(f.index + 1));
                              }).take();
-      std::printf("%s: %lld frame(s), %.1f ms per frame -> %s, %s\n", s.c_str(), static_cast<long long>(n), 1000 * secs / static_cast<double>(n),
-                  so.video_out.c_str(), so.jsonl_out.c_str());
+      std::printf("%s: %lld frame(s), %.1f ms per frame%s -> %s%s\n", s.c_str(), static_cast<long long>(n), 1000 * secs / static_cast<double>(n),
+                  trainer::isCameraIndex(s) ? (", " + std::to_string(dropped) + " dropped while the network was busy").c_str() : "",
+                  so.video_out.empty() ? "" : (so.video_out + ", ").c_str(), so.jsonl_out.c_str());
     }
     std::signal(SIGINT, SIG_DFL);
     if (o->save_csv) {

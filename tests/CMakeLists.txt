@@ -58,7 +58,7 @@ target_link_libraries(test_viz_plot PRIVATE yk6d_viz opencv_core)
 
 # trainer: SVD head, geodesic loss, assignment, decoding, network counts, resume, overfit, bad input (LibTorch).
 yk6d_add_test(test_trainer test_trainer.cpp)
-target_link_libraries(test_trainer PRIVATE yk6d_trainer yk6d_geometry)
+target_link_libraries(test_trainer PRIVATE yk6d_trainer yk6d_geometry nlohmann_json::nlohmann_json)
 # Data-parallel training: scheduler variables, ranks' shares of the draws, and 2 Gloo ranks (yk6d launch) against
 # one rank with the whole batch.
 yk6d_add_test(test_distributed test_distributed.cpp)

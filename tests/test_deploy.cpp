@@ -235,6 +235,19 @@ TEST_F(Deploy, VideoGivesOneJsonLinePerFrameAndAnAnnotatedVideo) {
   int n = 0;
   while (std::getline(two, line)) ++n;
   EXPECT_EQ(n, 2);
+
+  // --no-save: the poses only (the JSON lines, the same as above), no video.
+  ASSERT_EQ(run("predict --weights " + weights() + " --source " + video.string() + " --camera " + kCamera + " --conf 0 --no-save --project " +
+                    (dir_ / "pred").string() + " --name poses",
+                &err),
+            0)
+      << err;
+  EXPECT_FALSE(fs::exists(dir_ / "pred" / "poses" / "clip.mp4"));
+  std::ifstream poses_only(dir_ / "pred" / "poses" / "clip.jsonl");
+  std::vector<nlohmann::json> plain;
+  while (std::getline(poses_only, line)) plain.push_back(nlohmann::json::parse(line));
+  ASSERT_EQ(plain.size(), lines.size());
+  for (size_t i = 0; i < plain.size(); ++i) EXPECT_EQ(plain[i]["poses"], lines[i]["poses"]) << "frame " << i;
 }
 
 }  // namespace

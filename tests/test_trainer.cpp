@@ -3,19 +3,23 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
-#include <deque>
 #include <cstdlib>
+#include <deque>
 #include <filesystem>
 #include <map>
+#include <numeric>
 #include <fstream>
 #include <random>
 #include <set>
 #include <sstream>
+#include <thread>
 #include <tuple>
 
 #include <unistd.h>
 
+#include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -2253,4 +2257,89 @@ TEST(FlatParams, TrainingMatchesPerTensorAndResumesItsCheckpoints) {
   ASSERT_EQ(resumed.epoch_losses.size(), 2u);
   for (size_t e = 0; e < 2; ++e)
     EXPECT_NEAR(resumed.epoch_losses[e], per.epoch_losses[e + 1], 0.02 * std::abs(per.epoch_losses[e + 1])) << "epoch " << e + 2;
+}
+
+// The pipelined stream (reader, network, writer on three threads) gives the same JSON lines, in frame order, as
+// one thread frame by frame; a live source faster than the network drops frames (each counted once, the rest
+// processed) and keeps every pose within about two network passes of its frame.
+TEST(Stream, PipelinedEqualsSequentialAndALiveSourceDropsFrames) {
+  const fs::path dir = tempDir("stream");
+  const auto r = train(smallConfig(dir, {"epochs=1", "epoch_images=4", "val_images=0", "calib_images=0", "name=stream"})).take();
+  LoadedNet net = loadNet((fs::path(r.run_dir) / "weights" / "last.pt").string()).take();
+  const auto cam = geometry::PinholeCamera::fromIntrinsics(143.1, 143.4, 80.1, 60.0, 160, 120);
+  std::vector<cv::Mat> frames;
+  for (int i = 0; i < 12; ++i) {
+    cv::Mat bgr(120, 160, CV_8UC3);
+    cv::theRNG().state = 100 + i;
+    cv::randu(bgr, cv::Scalar::all(0), cv::Scalar::all(256));
+    frames.push_back(bgr);
+  }
+  InferOptions io;
+  io.decode.conf = 0;  // every candidate up to max_det: many poses to compare
+  auto fileSource = [&] {
+    auto k = std::make_shared<size_t>(0);
+    FrameSource src;
+    src.read = [&frames, k](cv::Mat& f) {
+      if (*k >= frames.size()) return false;
+      f = frames[(*k)++].clone();
+      return true;
+    };
+    return src;
+  };
+  auto lines = [&](bool pipeline) {
+    StreamOptions so;
+    so.pipeline = pipeline;
+    so.jsonl_out = (dir / (pipeline ? "piped.jsonl" : "sequential.jsonl")).string();
+    so.video_out = (dir / (pipeline ? "piped.avi" : "sequential.avi")).string();
+    std::vector<std::int64_t> order;
+    const auto n = predictFrames(net, fileSource(), "frames", cam, io, so, [&](const StreamFrame& f) { order.push_back(f.index); }).take();
+    EXPECT_EQ(n, 12);
+    std::vector<std::int64_t> expected(12);
+    std::iota(expected.begin(), expected.end(), 0);
+    EXPECT_EQ(order, expected) << "callbacks in frame order";
+    EXPECT_TRUE(fs::exists(so.video_out));
+    std::ifstream in(so.jsonl_out);
+    std::vector<std::string> out;
+    for (std::string line; std::getline(in, line);) out.push_back(line);
+    return out;
+  };
+  const auto seq = lines(false), piped = lines(true);
+  ASSERT_EQ(seq.size(), 12u);
+  ASSERT_EQ(piped.size(), 12u);
+  for (size_t i = 0; i < seq.size(); ++i) {
+    // time_s differs from run to run; the poses may not.
+    const auto a = nlohmann::json::parse(seq[i]), b = nlohmann::json::parse(piped[i]);
+    EXPECT_EQ(a["frame"], b["frame"]);
+    ASSERT_EQ(a["poses"].size(), b["poses"].size()) << "frame " << i;
+    ASSERT_FALSE(a["poses"].empty());
+    for (size_t k = 0; k < a["poses"].size(); ++k) {
+      EXPECT_NEAR(a["poses"][k]["score"].get<double>(), b["poses"][k]["score"].get<double>(), 1e-6);
+      for (int e = 0; e < 3; ++e) EXPECT_NEAR(a["poses"][k]["t_m2c"][e].get<double>(), b["poses"][k]["t_m2c"][e].get<double>(), 1e-6);
+      for (int e = 0; e < 9; ++e) EXPECT_NEAR(a["poses"][k]["R_m2c"][e].get<double>(), b["poses"][k]["R_m2c"][e].get<double>(), 1e-6);
+    }
+  }
+  // A fake camera: a new frame every millisecond, far faster than the network.
+  auto produced = std::make_shared<std::int64_t>(0);
+  FrameSource cam_src;
+  cam_src.live = true;
+  cam_src.read = [&frames, produced](cv::Mat& f) {
+    if (*produced >= 300) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    f = frames[static_cast<size_t>((*produced)++) % frames.size()].clone();
+    return true;
+  };
+  StreamOptions live;
+  std::int64_t dropped = 0;
+  std::vector<double> latency, network;
+  const auto n = predictFrames(net, cam_src, "camera", cam, io, live, [&](const StreamFrame& f) {
+                   dropped += f.dropped;
+                   latency.push_back(f.latency);
+                   network.push_back(f.seconds);
+                 }).take();
+  EXPECT_GT(dropped, 0);
+  EXPECT_EQ(n + dropped, *produced) << "every frame processed or counted as dropped";
+  std::sort(latency.begin(), latency.end());
+  std::sort(network.begin(), network.end());
+  const double net_med = network[network.size() / 2];
+  EXPECT_LT(latency[latency.size() * 9 / 10], 3.0 * net_med + 0.005) << "latency stays about one frame: no queue builds up";
 }

@@ -5,13 +5,17 @@
 #include <cctype>
 #include <chrono>
 #include <cmath>
+#include <condition_variable>
 #include <cstdio>
+#include <deque>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
+#include <mutex>
 #include <numeric>
 #include <optional>
 #include <sstream>
+#include <thread>
 
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -472,99 +476,295 @@ nlohmann::ordered_json detectionJson(const Detection& d, const ObjectTable& obje
 
 }  // namespace
 
-Result<std::int64_t> predictStream(LoadedNet& net, const std::string& source, const geometry::PinholeCamera& camera,
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double secondsSince(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+// The reader: frames from the source on their own thread (pipelined) or on the caller's. A file fills a bounded
+// queue (nothing dropped; decoding overlaps the network). A live source keeps only its newest frame: one that
+// the network has not taken by the time the next arrives is dropped, so a pose is never more than a frame old.
+class FrameReader {
+ public:
+  FrameReader(FrameSource src, bool threaded) : src_(std::move(src)), threaded_(threaded) {
+    if (threaded_) thread_ = std::thread([this] { run(); });
+  }
+  ~FrameReader() {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      stop_ = true;
+    }
+    cv_.notify_all();
+    if (thread_.joinable()) thread_.join();
+  }
+  // The next frame, when it was read, and how many frames were dropped before it; false at the end.
+  bool next(cv::Mat& frame, Clock::time_point& read_at, double& read_s, std::int64_t& dropped) {
+    if (!threaded_) {  // sequential: read now
+      const auto t = Clock::now();
+      if (!src_.read(frame) || frame.empty()) return false;
+      read_at = t;
+      read_s = secondsSince(t);
+      dropped = 0;
+      return true;
+    }
+    std::unique_lock<std::mutex> lock(mu_);
+    cv_.wait(lock, [&] { return !queue_.empty() || ended_; });
+    if (queue_.empty()) return false;
+    Item it = std::move(queue_.front());
+    queue_.pop_front();
+    frame = std::move(it.frame);
+    read_at = it.read_at;
+    read_s = it.read_s;
+    dropped = dropped_ - reported_;
+    reported_ = dropped_;
+    lock.unlock();
+    cv_.notify_all();
+    return true;
+  }
+  std::int64_t dropped() {
+    std::lock_guard<std::mutex> lock(mu_);
+    return dropped_;
+  }
+
+ private:
+  struct Item {
+    cv::Mat frame;
+    Clock::time_point read_at;
+    double read_s = 0;
+  };
+  void run() {
+    for (;;) {
+      Item it;
+      const auto t = Clock::now();
+      const bool ok = src_.read(it.frame) && !it.frame.empty();
+      it.read_at = t;
+      it.read_s = secondsSince(t);
+      std::unique_lock<std::mutex> lock(mu_);
+      if (stop_) return;
+      if (!ok) {
+        ended_ = true;
+        lock.unlock();
+        cv_.notify_all();
+        return;
+      }
+      if (src_.live) {
+        dropped_ += static_cast<std::int64_t>(queue_.size());  // not taken in time: only the newest counts
+        queue_.clear();
+      } else {
+        cv_.wait(lock, [&] { return queue_.size() < kDepth || stop_; });
+        if (stop_) return;
+      }
+      queue_.push_back(std::move(it));
+      lock.unlock();
+      cv_.notify_all();
+    }
+  }
+  static constexpr size_t kDepth = 4;  // frames decoded ahead of the network
+  FrameSource src_;
+  bool threaded_;
+  std::mutex mu_;
+  std::condition_variable cv_;
+  std::deque<Item> queue_;
+  bool ended_ = false, stop_ = false;
+  std::int64_t dropped_ = 0, reported_ = 0;
+  std::thread thread_;
+};
+
+// The outputs of a stream, written under ".partial" names and renamed by finish(): the annotated video and
+// the JSON lines, frame by frame in order.
+class StreamOutputs {
+ public:
+  StreamOutputs(const StreamOptions& so, const geometry::PinholeCamera& camera, const ObjectTable& objects, double conf, double fps)
+      : so_(so), camera_(camera), objects_(objects), conf_(conf), fps_(fps) {
+    // The temporary video keeps its extension: OpenCV picks the container from it.
+    const fs::path vpath(so.video_out);
+    video_tmp_ = (vpath.parent_path() / (vpath.stem().string() + ".partial" + vpath.extension().string())).string();
+    jsonl_tmp_ = so.jsonl_out + ".partial";
+  }
+  Result<bool> open() {
+    if (!so_.jsonl_out.empty()) {
+      jsonl_.open(jsonl_tmp_);
+      if (!jsonl_) return makeError(jsonl_tmp_, "cannot write");
+    }
+    return true;
+  }
+  Result<bool> write(const cv::Mat& frame, StreamFrame& f) {
+    if (!so_.video_out.empty()) {
+      auto t = Clock::now();
+      if (!writer_.isOpened()) {
+        const bool mp4 = fs::path(so_.video_out).extension() == ".mp4";
+        const int fourcc = mp4 ? cv::VideoWriter::fourcc('m', 'p', '4', 'v') : cv::VideoWriter::fourcc('M', 'J', 'P', 'G');
+        if (!writer_.open(video_tmp_, fourcc, fps_, frame.size()))
+          return makeError(so_.video_out, mp4 ? "cannot write an mp4v video (try a .avi name: MJPG)" : "cannot write an MJPG video here");
+      }
+      cv::Mat img = frame;
+      if (so_.draw) {
+        img = frame.clone();
+        drawPredictions(img, camera_, detectionsToDraw(f.dets, conf_), objects_);
+      }
+      f.stages.draw = secondsSince(t);
+      t = Clock::now();
+      writer_.write(img);
+      f.stages.encode = secondsSince(t);
+    }
+    const auto t_json = Clock::now();
+    if (jsonl_.is_open()) {
+      nlohmann::ordered_json j;
+      j["frame"] = f.index;
+      j["time_s"] = f.seconds;
+      j["poses"] = nlohmann::ordered_json::array();
+      for (const auto& d : f.dets) j["poses"].push_back(detectionJson(d, objects_));
+      jsonl_ << j.dump() << "\n";
+      jsonl_.flush();
+      if (!jsonl_) return makeError(jsonl_tmp_, "write failed");
+    }
+    f.stages.json = secondsSince(t_json);
+    return true;
+  }
+  Result<bool> finish() {
+    writer_.release();
+    if (jsonl_.is_open()) {
+      jsonl_.close();
+      std::error_code ec;
+      fs::rename(jsonl_tmp_, so_.jsonl_out, ec);
+      if (ec) return makeError(so_.jsonl_out, "cannot rename from .partial: " + ec.message());
+    }
+    if (!so_.video_out.empty() && fs::exists(video_tmp_)) {
+      std::error_code ec;
+      fs::rename(video_tmp_, so_.video_out, ec);
+      if (ec) return makeError(so_.video_out, "cannot rename from .partial: " + ec.message());
+    }
+    return true;
+  }
+
+ private:
+  const StreamOptions& so_;
+  geometry::PinholeCamera camera_;
+  const ObjectTable& objects_;
+  double conf_, fps_;
+  std::string video_tmp_, jsonl_tmp_;
+  std::ofstream jsonl_;
+  cv::VideoWriter writer_;
+};
+
+}  // namespace
+
+Result<std::int64_t> predictFrames(LoadedNet& net, const FrameSource& source, const std::string& name, const geometry::PinholeCamera& camera,
                                    const InferOptions& opts, const StreamOptions& stream,
                                    const std::function<void(const StreamFrame&)>& on_frame) {
   auto run = prepareRun(net, opts);
   if (!run) return Error{run.error()};
+  StreamOutputs out(stream, camera, net.meta.objects, opts.decode.conf, source.fps > 0 && source.fps < 1000 ? source.fps : 30);
+  if (auto r = out.open(); !r) return Error{r.error()};
+  // The writer: drawing, encoding and the JSON line on their own thread, in frame order, beside the network.
+  struct Done {
+    cv::Mat frame;
+    StreamFrame f;
+  };
+  std::mutex mu;
+  std::condition_variable cv;
+  std::deque<Done> done;
+  bool closing = false;
+  std::optional<Error> write_error;
+  auto writeOne = [&](Done& d) -> bool {
+    if (auto r = out.write(d.frame, d.f); !r) {
+      write_error = Error{r.error()};
+      return false;
+    }
+    if (on_frame) on_frame(d.f);
+    return true;
+  };
+  std::thread writer;
+  if (stream.pipeline)
+    writer = std::thread([&] {
+      for (;;) {
+        std::unique_lock<std::mutex> lock(mu);
+        cv.wait(lock, [&] { return !done.empty() || closing; });
+        if (done.empty()) return;
+        Done d = std::move(done.front());
+        done.pop_front();
+        lock.unlock();
+        cv.notify_all();
+        const bool ok = writeOne(d);
+        if (!ok) {
+          std::lock_guard<std::mutex> g(mu);
+          closing = true;
+          done.clear();
+          cv.notify_all();
+          return;
+        }
+      }
+    });
+  auto stopWriter = [&] {
+    if (!writer.joinable()) return;
+    {
+      std::lock_guard<std::mutex> lock(mu);
+      closing = true;
+    }
+    cv.notify_all();
+    writer.join();
+  };
+  std::int64_t n = 0;
+  std::optional<Error> error;
+  {
+    FrameReader reader(source, stream.pipeline);
+    cv::Mat frame;
+    while ((stream.max_frames <= 0 || n < stream.max_frames) && !(stream.stop && stream.stop())) {
+      Clock::time_point read_at;
+      StreamFrame f;
+      if (!reader.next(frame, read_at, f.stages.read, f.dropped)) break;
+      if (frame.channels() != 3) cv::cvtColor(frame, frame, frame.channels() == 4 ? cv::COLOR_BGRA2BGR : cv::COLOR_GRAY2BGR);
+      f.index = n;
+      auto dets = predictPrepared(net, frame, camera, run->first, opts.rect.value_or(net.meta.rect), run->second, &f.seconds, &f.stages);
+      if (!dets) {
+        error = makeError(name, "frame " + std::to_string(n) + ": " + dets.error());
+        break;
+      }
+      f.dets = std::move(dets.value());
+      f.latency = secondsSince(read_at);  // frame in -> pose out
+      ++n;
+      Done d{stream.video_out.empty() ? cv::Mat() : frame.clone(), std::move(f)};
+      if (!stream.pipeline) {
+        if (!writeOne(d)) break;
+        continue;
+      }
+      std::unique_lock<std::mutex> lock(mu);
+      cv.wait(lock, [&] { return done.size() < 4 || closing; });  // the writer at most 4 frames behind
+      if (closing) break;                                           // it failed
+      done.push_back(std::move(d));
+      lock.unlock();
+      cv.notify_all();
+    }
+  }
+  stopWriter();
+  if (write_error) return *write_error;
+  if (error) return *error;
+  if (n == 0) return makeError(name, "no frame could be read");
+  if (auto r = out.finish(); !r) return Error{r.error()};
+  return n;
+}
+
+Result<std::int64_t> predictStream(LoadedNet& net, const std::string& source, const geometry::PinholeCamera& camera,
+                                   const InferOptions& opts, const StreamOptions& stream,
+                                   const std::function<void(const StreamFrame&)>& on_frame) {
   const bool is_camera = isCameraIndex(source);
   if (!is_camera && !fs::exists(source)) return makeError(source, "no such video file");
-  cv::VideoCapture cap;
+  auto cap = std::make_shared<cv::VideoCapture>();
   {
     // OpenCV logs every backend it tries on a bad file; the one-line error below says it.
     const auto level = cv::utils::logging::setLogLevel(cv::utils::logging::LOG_LEVEL_SILENT);
     // A camera index is /dev/videoN through V4L2, as Linux cameras are: CAP_ANY would also probe gphoto2 and
     // FireWire over libusb, slowly, and those backends leak what they allocate when no camera is there.
-    if (is_camera) cap.open(std::stoi(source), cv::CAP_V4L2);
-    else cap.open(source, cv::CAP_FFMPEG);
+    if (is_camera) cap->open(std::stoi(source), cv::CAP_V4L2);
+    else cap->open(source, cv::CAP_FFMPEG);
     cv::utils::logging::setLogLevel(level);
   }
-  if (!cap.isOpened()) return makeError(source, is_camera ? "cannot open this camera" : "cannot open as a video (OpenCV VideoCapture)");
-
-  // The temporary video keeps its extension: OpenCV picks the container from it.
-  const fs::path vpath(stream.video_out);
-  const std::string video_tmp = (vpath.parent_path() / (vpath.stem().string() + ".partial" + vpath.extension().string())).string();
-  const std::string jsonl_tmp = stream.jsonl_out + ".partial";
-  std::ofstream jsonl;
-  if (!stream.jsonl_out.empty()) {
-    jsonl.open(jsonl_tmp);
-    if (!jsonl) return makeError(jsonl_tmp, "cannot write");
-  }
-  cv::VideoWriter writer;
-  double fps = cap.get(cv::CAP_PROP_FPS);
-  if (!(fps > 0 && fps < 1000)) fps = 30;  // cameras often report 0
-  std::int64_t n = 0;
-  cv::Mat frame;
-  using Clock = std::chrono::steady_clock;
-  const auto since = [](Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); };
-  while ((stream.max_frames <= 0 || n < stream.max_frames) && !(stream.stop && stream.stop())) {
-    const auto t_in = Clock::now();
-    if (!cap.read(frame) || frame.empty()) break;
-    if (frame.channels() != 3) cv::cvtColor(frame, frame, frame.channels() == 4 ? cv::COLOR_BGRA2BGR : cv::COLOR_GRAY2BGR);
-    StreamFrame f;
-    f.index = n;
-    f.stages.read = since(t_in);
-    auto dets = predictPrepared(net, frame, camera, run->first, opts.rect.value_or(net.meta.rect), run->second, &f.seconds, &f.stages);
-    f.latency = since(t_in);  // frame in -> pose out
-    if (!dets) return makeError(source, "frame " + std::to_string(n) + ": " + dets.error());
-    f.dets = std::move(dets.value());
-    if (!stream.video_out.empty()) {
-      if (!writer.isOpened()) {
-        const bool mp4 = fs::path(stream.video_out).extension() == ".mp4";
-        const int fourcc = mp4 ? cv::VideoWriter::fourcc('m', 'p', '4', 'v') : cv::VideoWriter::fourcc('M', 'J', 'P', 'G');
-        if (!writer.open(video_tmp, fourcc, fps, frame.size()))
-          return makeError(stream.video_out, mp4 ? "cannot write an mp4v video (try a .avi name: MJPG)" : "cannot write an MJPG video here");
-      }
-      auto t = Clock::now();
-      cv::Mat img = frame;
-      if (stream.draw) {
-        img = frame.clone();
-        drawPredictions(img, camera, detectionsToDraw(f.dets, opts.decode.conf), net.meta.objects);
-      }
-      f.stages.draw = since(t);
-      t = Clock::now();
-      writer.write(img);
-      f.stages.encode = since(t);
-    }
-    const auto t_json = Clock::now();
-    if (jsonl.is_open()) {
-      nlohmann::ordered_json j;
-      j["frame"] = n;
-      j["time_s"] = f.seconds;
-      j["poses"] = nlohmann::ordered_json::array();
-      for (const auto& d : f.dets) j["poses"].push_back(detectionJson(d, net.meta.objects));
-      jsonl << j.dump() << "\n";
-      jsonl.flush();
-      if (!jsonl) return makeError(jsonl_tmp, "write failed");
-    }
-    f.stages.json = since(t_json);
-    if (on_frame) on_frame(f);
-    ++n;
-  }
-  if (n == 0) return makeError(source, "no frame could be read");
-  writer.release();
-  if (jsonl.is_open()) {
-    jsonl.close();
-    std::error_code ec;
-    fs::rename(jsonl_tmp, stream.jsonl_out, ec);
-    if (ec) return makeError(stream.jsonl_out, "cannot rename from .partial: " + ec.message());
-  }
-  if (!stream.video_out.empty()) {
-    std::error_code ec;
-    fs::rename(video_tmp, stream.video_out, ec);
-    if (ec) return makeError(stream.video_out, "cannot rename from .partial: " + ec.message());
-  }
-  return n;
+  if (!cap->isOpened()) return makeError(source, is_camera ? "cannot open this camera" : "cannot open as a video (OpenCV VideoCapture)");
+  FrameSource src;
+  src.read = [cap](cv::Mat& frame) { return cap->read(frame); };
+  src.live = is_camera;
+  src.fps = cap->get(cv::CAP_PROP_FPS);  // cameras often report 0: predictFrames takes 30
+  return predictFrames(net, src, source, camera, opts, stream, on_frame);
 }
 
 Result<bool> writeBopResultsCsv(const std::string& path, const std::vector<PoseEstimate>& estimates) {

@@ -59,6 +59,7 @@ bool isCameraIndex(const std::string& source);
 struct StreamOptions {
   std::string video_out;         // annotated video ("" = none): .mp4 is written as mp4v, anything else as MJPG
   bool draw = true;              // false: the video gets the frames as read, without 3D boxes
+  bool pipeline = true;          // reading and writing on their own threads beside the network (false: one thread)
   std::string jsonl_out;         // one JSON line per frame: frame, time_s, poses ("" = none)
   std::int64_t max_frames = 0;   // 0 = until the source ends
   std::function<bool()> stop;    // polled before each frame (Ctrl-C); may be empty
@@ -80,9 +81,26 @@ struct StreamFrame {
   std::int64_t index = 0;        // 0-based frame number
   double seconds = 0;            // forward + decode
   double latency = 0;            // frame in (read starts) -> pose out (decode ends)
+  std::int64_t dropped = 0;      // a live source: frames dropped since the previous one (the network was busy)
   StageSeconds stages;
   std::vector<Detection> dets;
 };
+
+// Frames for predictFrames. live: a camera, which delivers at its own pace; only its newest frame is taken and
+// the ones the network had no time for are dropped (StreamFrame::dropped), so latency stays one frame.
+struct FrameSource {
+  std::function<bool(cv::Mat&)> read;  // the next BGR frame; false (or an empty frame) at the end
+  bool live = false;
+  double fps = 30;                     // the annotated video's frame rate (<= 0: 30)
+};
+
+// Runs the network on every frame `source` gives (predictStream's work; a test or an app passes its own source).
+// `name` is for messages. Pipelined (StreamOptions::pipeline): reading on one thread, the network on the
+// caller's, drawing and writing on a third; `on_frame` is called on that third thread, in frame order, after
+// the frame's outputs are written. The same poses as one thread, frame for frame.
+Result<std::int64_t> predictFrames(LoadedNet& net, const FrameSource& source, const std::string& name, const geometry::PinholeCamera& camera,
+                                   const InferOptions& opts, const StreamOptions& stream,
+                                   const std::function<void(const StreamFrame&)>& on_frame);
 
 // Runs the network on every frame of `source` with intrinsics `camera` (scaled to the frames' size). The outputs
 // are written under a ".partial" name and renamed when the stream ends, so a killed run leaves no complete-looking file.
