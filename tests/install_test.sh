@@ -24,6 +24,11 @@ grep -qi "torch" "$libdir"/cmake/yk6d/*.cmake && fail "the CMake package mention
 cmake -S "$SRC/examples/estimate_pose" -B "$TMP/example" -DCMAKE_BUILD_TYPE=Release -DCMAKE_PREFIX_PATH="$TMP/prefix" >"$TMP/cfg.log" 2>&1 ||
   { cat "$TMP/cfg.log" >&2; fail "the example does not configure against the installed package"; }
 cmake --build "$TMP/example" >"$TMP/build.log" 2>&1 || { tail -20 "$TMP/build.log" >&2; fail "the example does not build"; }
+# The camera loop example: configures and builds against the package alone; a source it cannot open is a
+# one-line error and exit 2.
+cmake -S "$SRC/examples/camera_loop" -B "$TMP/camera" -DCMAKE_BUILD_TYPE=Release -DCMAKE_PREFIX_PATH="$TMP/prefix" >"$TMP/cfg2.log" 2>&1 ||
+  { cat "$TMP/cfg2.log" >&2; fail "examples/camera_loop does not configure against the installed package"; }
+cmake --build "$TMP/camera" >"$TMP/build2.log" 2>&1 || { tail -20 "$TMP/build2.log" >&2; fail "examples/camera_loop does not build"; }
 [[ $failures -eq 0 ]] || { echo "install_test: $failures failure(s)" >&2; exit 1; }
 
 cd "$TMP"
@@ -35,6 +40,9 @@ img=$(find data -path '*/rgb/*' -type f | head -n1)
 "$YK6D" predict --weights runs/tiny/weights/best.pt --source "$img" --camera 143.1,143.4,80,60,160,120 --conf 0 --save-csv \
   --project pred --name p >/dev/null 2>err || { cat err >&2; fail "predict"; }
 "$TMP/example/estimate_pose" runs/tiny/weights/best.pt "$img" 143.1,143.4,80,60 0 >example.jsonl 2>err || { cat err >&2; fail "estimate_pose"; }
+"$TMP/camera/camera_loop" runs/tiny/weights/best.pt "$TMP/no_such_clip.avi" 143.1,143.4,80,60 >/dev/null 2>err
+rc=$?
+[[ $rc -eq 2 && $(wc -l <err) -eq 1 ]] && grep -q "no_such_clip.avi: cannot open as a video" err || fail "camera_loop on a missing clip: exit $rc, $(cat err)"
 
 # score and t (mm) of each pose: the CSV's columns 4 and 6, the example's "score" and "t_m2c" (m).
 awk -F, 'NR > 1 { print $4, $6 }' pred/p/results.csv >cli.txt
