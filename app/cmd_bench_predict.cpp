@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <iostream>
 #include <numeric>
+#include <thread>
 #include <unistd.h>
 
 #include "commands.hpp"
@@ -61,7 +62,7 @@ struct ModeResult {
   std::vector<trainer::StageSeconds> stages;
   std::vector<double> latency;
   double wall = 0;
-  std::int64_t frames = 0;
+  std::int64_t frames = 0, dropped = 0;
 };
 
 nlohmann::ordered_json modeJson(const ModeResult& r) {
@@ -90,8 +91,10 @@ nlohmann::ordered_json modeJson(const ModeResult& r) {
   j["fps"] = static_cast<double>(r.frames) / std::max(1e-9, r.wall);
   std::vector<double> lat;
   for (double l : r.latency) lat.push_back(1000 * l);
-  j["latency_ms"] = median(lat);  // frame in (read starts) -> pose out
+  j["latency_ms"] = median(lat);  // frame in (read returned) -> pose out; a file's includes its wait in the read-ahead queue
+  j["latency_p90_ms"] = quantile(lat, 0.9);
   j["frames"] = r.frames;
+  j["dropped"] = r.dropped;
   return j;
 }
 
@@ -102,6 +105,7 @@ void registerBenchPredict(CLI::App& bench) {
   struct Opts {
     std::string source, weights, model = "yk6d11n", camera_json;
     int imgsz = 256, frames = 60, threads = 0, iters = 30, cv_threads = -1;
+    double live_fps = 30;
     bool json = false;
   };
   auto o = std::make_shared<Opts>();
@@ -111,6 +115,9 @@ void registerBenchPredict(CLI::App& bench) {
   cmd->add_option("--imgsz", o->imgsz, "Input side")->capture_default_str();
   cmd->add_option("--frames", o->frames, "Frames of the rendered clip, or the most read from --source")->capture_default_str()->check(CLI::Range(2, 100000));
   cmd->add_option("--threads", o->threads, "LibTorch threads (0 = cores)")->capture_default_str();
+  cmd->add_option("--live-fps", o->live_fps, "The clip replayed as a camera at this rate (the live mode's latency and drops)")
+      ->capture_default_str()
+      ->check(CLI::Range(1.0, 1000.0));
   cmd->add_option("--cv-threads", o->cv_threads, "OpenCV's threads (decode, resize, encode): -1 = OpenCV's default, 0 or 1 = none beside the caller")
       ->capture_default_str();
   cmd->add_option("--iters", o->iters, "Timed passes of the network alone (after 3 warm-up passes)")->capture_default_str()->check(CLI::Range(1, 100000));
@@ -172,22 +179,42 @@ void registerBenchPredict(CLI::App& bench) {
       network_ms = median(t);
     }
 
-    auto runMode = [&](bool annotated) {
+    enum class Mode { Sequential, PosesOnly, Annotated, Live };
+    auto runMode = [&](Mode mode) {
       trainer::StreamOptions so;
-      so.jsonl_out = (tmp / (annotated ? "annotated.jsonl" : "poses.jsonl")).string();
-      if (annotated) so.video_out = (tmp / "annotated.avi").string();
+      so.jsonl_out = (tmp / (mode == Mode::Annotated ? "annotated.jsonl" : "poses.jsonl")).string();
+      if (mode == Mode::Annotated || mode == Mode::Sequential) so.video_out = (tmp / "annotated.avi").string();
+      so.pipeline = mode != Mode::Sequential;  // one thread: every stage on it, so they add up to the frame time
       so.max_frames = o->frames;
       ModeResult r;
+      const auto onFrame = [&](const trainer::StreamFrame& f) {
+        r.stages.push_back(f.stages);
+        r.latency.push_back(f.latency);
+        r.dropped += f.dropped;
+      };
       const auto t0 = std::chrono::steady_clock::now();
-      r.frames = trainer::predictStream(ln, source, cam, io, so, [&](const trainer::StreamFrame& f) {
-                   r.stages.push_back(f.stages);
-                   r.latency.push_back(f.latency);
-                 }).take();
+      if (mode == Mode::Live) {  // the clip as a camera: a frame every 1 / live_fps s, only the newest taken
+        auto cap = std::make_shared<cv::VideoCapture>(source, cv::CAP_FFMPEG);
+        trainer::FrameSource src;
+        src.live = true;
+        const auto period = std::chrono::duration<double>(1.0 / o->live_fps);
+        auto next = std::make_shared<std::chrono::steady_clock::time_point>(std::chrono::steady_clock::now());
+        src.read = [cap, period, next](cv::Mat& f) {
+          std::this_thread::sleep_until(*next);  // a camera's read blocks until its next frame
+          *next += std::chrono::duration_cast<std::chrono::steady_clock::duration>(period);
+          return cap->read(f);
+        };
+        so.max_frames = 0;
+        r.frames = trainer::predictFrames(ln, src, source, cam, io, so, onFrame).take();
+      } else {
+        r.frames = trainer::predictStream(ln, source, cam, io, so, onFrame).take();
+      }
       r.wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       return r;
     };
-    runMode(false);  // warm-up: the first frames pay for allocations and the decoder's start
-    const ModeResult poses = runMode(false), annotated = runMode(true);
+    runMode(Mode::PosesOnly);  // warm-up: the first frames pay for allocations and the decoder's start
+    const ModeResult sequential = runMode(Mode::Sequential), poses = runMode(Mode::PosesOnly), annotated = runMode(Mode::Annotated),
+                     live = runMode(Mode::Live);
 
     nlohmann::ordered_json j;
     j["bench"] = "predict";
@@ -200,8 +227,11 @@ void registerBenchPredict(CLI::App& bench) {
     const char* wait = std::getenv("OMP_WAIT_POLICY");
     j["omp_wait_policy"] = wait ? wait : "default";
     j["network_ms"] = network_ms;  // the network alone (bench infer's figure)
-    j["poses_only"] = modeJson(poses);
+    j["sequential"] = modeJson(sequential);  // annotated, on one thread: the stage split adds up
+    j["poses_only"] = modeJson(poses);        // pipelined from here on
     j["annotated"] = modeJson(annotated);
+    j["live"] = modeJson(live);  // the clip read as a camera: latency is the camera's
+    j["live_latency_over_network"] = j["live"]["latency_ms"].get<double>() / network_ms;  // issue 44: <= 1.5 (+ decode)
     const double rate = 1000.0 / network_ms;
     j["poses_only_fps_over_network_rate"] = j["poses_only"]["fps"].get<double>() / rate;  // issue 44's target: >= 0.9
     j["annotated_fps_over_poses_only"] = j["annotated"]["fps"].get<double>() / j["poses_only"]["fps"].get<double>();  // >= 0.7
@@ -211,7 +241,7 @@ void registerBenchPredict(CLI::App& bench) {
     }
     std::printf("predict on %s (%s, input %s, %d threads): network alone %.1f ms (%.0f frames/s)\n", j["source"].get<std::string>().c_str(),
                 j["size"].get<std::string>().c_str(), input.c_str(), at::get_num_threads(), network_ms, rate);
-    for (const char* mode : {"poses_only", "annotated"}) {
+    for (const char* mode : {"sequential", "poses_only", "annotated", "live"}) {
       const auto& m = j[mode];
       const auto& md = m["median"];
       std::printf("%-10s %.1f frames/s, latency %.1f ms; median ms: read %.2f, letterbox %.2f, network %.2f, heads %.2f, draw %.2f, encode %.2f, json %.2f "
@@ -220,8 +250,9 @@ void registerBenchPredict(CLI::App& bench) {
                   md["network_ms"].get<double>(), md["heads_ms"].get<double>(), md["draw_ms"].get<double>(), md["encode_ms"].get<double>(),
                   md["json_ms"].get<double>(), m["stages_sum_ms"].get<double>(), m["frame_ms"].get<double>());
     }
-    std::printf("poses only at %.2f x the network's rate; annotated at %.2f x poses only\n", j["poses_only_fps_over_network_rate"].get<double>(),
-                j["annotated_fps_over_poses_only"].get<double>());
+    std::printf("poses only at %.2f x the network's rate; annotated at %.2f x poses only; as a camera: latency %.2f x the network, %lld of %lld frames dropped\n",
+                j["poses_only_fps_over_network_rate"].get<double>(), j["annotated_fps_over_poses_only"].get<double>(),
+                j["live_latency_over_network"].get<double>(), static_cast<long long>(live.dropped), static_cast<long long>(live.dropped + live.frames));
   });
 }
 

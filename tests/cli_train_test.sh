@@ -172,12 +172,13 @@ in_range "$(scalar fixed_s_per_step bt.json)" -1000 1000 && pass || fail "fixed_
 # up to the wall time per frame within 10% ----
 "$YK6D" bench predict --frames 8 --iters 2 --imgsz 128 --json >bp.json 2>err || fail "bench predict: $(tail -3 err)"
 for key in read_ms letterbox_ms network_ms heads_ms draw_ms encode_ms json_ms stages_sum_ms frame_ms fps latency_ms \
-  poses_only annotated poses_only_fps_over_network_rate annotated_fps_over_poses_only omp_wait_policy; do
+  sequential poses_only annotated live dropped latency_p90_ms poses_only_fps_over_network_rate annotated_fps_over_poses_only live_latency_over_network omp_wait_policy; do
   grep -q "\"$key\":" bp.json && pass || fail "bench predict --json has no '$key'"
 done
-sums=$(grep -o '"stages_sum_ms": [0-9.e+-]*' bp.json | awk '{ print $2 }')
-frames=$(grep -o '"frame_ms": [0-9.e+-]*' bp.json | awk '{ print $2 }')
-paste <(echo "$sums") <(echo "$frames") | awk '{ if ($1 < 0.9 * $2 || $1 > 1.1 * $2) bad = 1; n++ } END { exit (n == 2 && !bad) ? 0 : 1 }' && pass ||
+# The sequential mode (the first): every stage on one thread, so they add up; the pipelined modes overlap them.
+sums=$(grep -o '"stages_sum_ms": [0-9.e+-]*' bp.json | awk '{ print $2 }' | head -n1)
+frames=$(grep -o '"frame_ms": [0-9.e+-]*' bp.json | awk '{ print $2 }' | head -n1)
+paste <(echo "$sums") <(echo "$frames") | awk '{ if ($1 < 0.9 * $2 || $1 > 1.1 * $2) bad = 1; n++ } END { exit (n == 1 && !bad) ? 0 : 1 }' && pass ||
   fail "bench predict: the stages ($sums ms) do not add up to the frame times ($frames ms) within 10%"
 [[ -z "${OMP_WAIT_POLICY:-}" ]] && { grep -q '"omp_wait_policy": "PASSIVE"' bp.json && pass || fail "bench predict without OMP_WAIT_POLICY should run PASSIVE"; }
 

@@ -502,8 +502,8 @@ class FrameReader {
     if (!threaded_) {  // sequential: read now
       const auto t = Clock::now();
       if (!src_.read(frame) || frame.empty()) return false;
-      read_at = t;
-      read_s = secondsSince(t);
+      read_at = Clock::now();  // the frame is in
+      read_s = std::chrono::duration<double>(read_at - t).count();
       dropped = 0;
       return true;
     }
@@ -537,8 +537,8 @@ class FrameReader {
       Item it;
       const auto t = Clock::now();
       const bool ok = src_.read(it.frame) && !it.frame.empty();
-      it.read_at = t;
-      it.read_s = secondsSince(t);
+      it.read_at = Clock::now();  // the frame is in (a camera's read waits for it)
+      it.read_s = std::chrono::duration<double>(it.read_at - t).count();
       std::unique_lock<std::mutex> lock(mu_);
       if (stop_) return;
       if (!ok) {
@@ -721,7 +721,7 @@ Result<std::int64_t> predictFrames(LoadedNet& net, const FrameSource& source, co
         break;
       }
       f.dets = std::move(dets.value());
-      f.latency = secondsSince(read_at);  // frame in -> pose out
+      f.latency = secondsSince(read_at);  // frame in (read returned) -> pose out
       ++n;
       Done d{stream.video_out.empty() ? cv::Mat() : frame.clone(), std::move(f)};
       if (!stream.pipeline) {

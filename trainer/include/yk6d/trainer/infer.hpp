@@ -80,7 +80,7 @@ struct StageSeconds {
 struct StreamFrame {
   std::int64_t index = 0;        // 0-based frame number
   double seconds = 0;            // forward + decode
-  double latency = 0;            // frame in (read starts) -> pose out (decode ends)
+  double latency = 0;            // frame in (its read returned) -> pose out (decode ends); a file's includes the read-ahead queue
   std::int64_t dropped = 0;      // a live source: frames dropped since the previous one (the network was busy)
   StageSeconds stages;
   std::vector<Detection> dets;
