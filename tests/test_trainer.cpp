@@ -2250,6 +2250,9 @@ TEST(FlatParams, TrainingMatchesPerTensorAndResumesItsCheckpoints) {
   ASSERT_EQ(flat.epoch_losses.size(), 3u);
   EXPECT_EQ(flat.first_loss, per.first_loss);
   for (size_t e = 0; e < 3; ++e) EXPECT_NEAR(flat.epoch_losses[e], per.epoch_losses[e], 0.02 * std::abs(per.epoch_losses[e])) << "epoch " << e + 1;
+  // The files do not grow: each tensor is written with a storage of its own, not its whole flat buffer.
+  for (const char* f : {"weights/init.pt", "weights/last.pt", "weights/best.pt"})
+    EXPECT_LT(fs::file_size(fs::path(flat.run_dir) / f), 1.02 * fs::file_size(fs::path(per.run_dir) / f)) << f;
   const auto part = train(smallConfig(dir, {"epochs=3", "epoch_images=8", "name=part", "flat_params=false", "calib_images=0", "time=0.0001"})).take();
   ASSERT_EQ(part.epoch_losses.size(), 1u);
   const TrainResult resumed =

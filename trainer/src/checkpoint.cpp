@@ -147,11 +147,17 @@ Result<CheckpointMeta> parseCheckpointMeta(const std::string& text, const std::s
 
 namespace {
 
+// A tensor with a storage of its own: flat_params' views would otherwise write their whole flat buffer.
+torch::Tensor owned(torch::Tensor t) {
+  if (t.storage_offset() != 0 || t.storage().nbytes() != static_cast<size_t>(t.numel()) * t.element_size()) t = t.clone();
+  return t;
+}
+
 void writeState(torch::serialize::OutputArchive& ar, const std::string& prefix, Yk6dNet& net) {
   // CPU copies: a checkpoint written on a GPU loads anywhere.
   // Contiguous whatever the training layout: the same weights make the same file.
-  for (const auto& p : net->named_parameters()) ar.write(prefix + p.key(), p.value().detach().cpu().contiguous());
-  for (const auto& b : net->named_buffers()) ar.write(prefix + b.key(), b.value().cpu(), /*is_buffer=*/true);
+  for (const auto& p : net->named_parameters()) ar.write(prefix + p.key(), owned(p.value().detach().cpu().contiguous()));
+  for (const auto& b : net->named_buffers()) ar.write(prefix + b.key(), owned(b.value().cpu()), /*is_buffer=*/true);
 }
 
 }  // namespace
