@@ -33,12 +33,6 @@ torch::Tensor FlatGroup::viewOf(const torch::Tensor& flat, size_t i) const {
   return flat.as_strided(tensors_[i].sizes(), tensors_[i].strides(), flat.storage_offset() + offsets_[i]);
 }
 
-void FlatGroup::gather(torch::Tensor& flat, const std::vector<torch::Tensor>& parts) const {
-  torch::NoGradGuard ng;
-  for (size_t i = 0; i < tensors_.size() && i < parts.size(); ++i)
-    if (parts[i].defined()) viewOf(flat, i).copy_(parts[i]);
-}
-
 namespace {
 std::string stateKey(const torch::Tensor& p) { return c10::guts::to_string(p.unsafeGetTensorImpl()); }
 }  // namespace

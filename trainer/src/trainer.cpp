@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <map>
 #include <optional>
 #include <iomanip>
 #include <set>
@@ -82,7 +83,7 @@ struct Ema {
   // flat_params: the EMA's and the model's tensors in matching flat groups (parameters by weight decay as the
   // optimiser groups them, floating buffers, other buffers); update() is then a few operations.
   std::vector<std::pair<FlatGroup, FlatGroup*>> flat;  // (EMA's group, the model's)
-  std::vector<std::pair<FlatGroup, FlatGroup>> flat_buffers;  // (EMA's, the model's): floating, then others
+  std::vector<std::pair<FlatGroup, FlatGroup>> flat_buffers;  // (EMA's, the model's), one pair per dtype
 
   void update(Yk6dNet& model) {
     torch::NoGradGuard ng;
@@ -554,18 +555,15 @@ class Trainer {
     for (const auto& p : ema_.net->named_parameters()) (decays(p.key(), p.value()) ? ema_decay : ema_no_decay).push_back(p.value());
     ema_.flat.emplace_back(FlatGroup(ema_decay, false), &flat_groups_[0]);
     ema_.flat.emplace_back(FlatGroup(ema_no_decay, false), &flat_groups_[1]);
-    for (const bool floating : {true, false}) {
-      std::vector<torch::Tensor> mine, theirs;
-      const auto mb = net_->buffers(), eb = ema_.net->buffers();
-      for (size_t i = 0; i < mb.size(); ++i)
-        if (mb[i].is_floating_point() == floating) {
-          mine.push_back(mb[i]);
-          theirs.push_back(eb[i]);
-        }
-      // One dtype per group: BatchNorm's float statistics, then its int64 batch counters.
-      if (!mine.empty() && std::all_of(mine.begin(), mine.end(), [&](const torch::Tensor& t) { return t.dtype() == mine[0].dtype(); }))
-        ema_.flat_buffers.emplace_back(FlatGroup(theirs, false), FlatGroup(mine, false));
+    // One group per dtype (BatchNorm's float statistics, its int64 batch counters), so that every buffer is in one.
+    std::map<int, std::pair<std::vector<torch::Tensor>, std::vector<torch::Tensor>>> by_dtype;  // (EMA's, the model's)
+    const auto mb = net_->buffers(), eb = ema_.net->buffers();
+    for (size_t i = 0; i < mb.size(); ++i) {
+      auto& [theirs, mine] = by_dtype[static_cast<int>(mb[i].scalar_type())];
+      theirs.push_back(eb[i]);
+      mine.push_back(mb[i]);
     }
+    for (auto& [dtype, pair] : by_dtype) ema_.flat_buffers.emplace_back(FlatGroup(pair.first, false), FlatGroup(pair.second, false));
   }
 
   // AdamW's moments (SGD's momentum) come back from last.pt in the layout they were saved in; a resume with

@@ -23,10 +23,8 @@ class FlatGroup {
   const torch::Tensor& grad() const { return grad_; }  // 1-D, undefined without gradients
   const std::vector<torch::Tensor>& tensors() const { return tensors_; }
   bool empty() const { return tensors_.empty(); }
-  // A buffer shaped like data(), each tensor's part laid out as the tensor (for the optimiser's moments).
+  // Tensor i's part of `flat` (a buffer shaped like data(), the optimiser's moments), laid out as the tensor.
   torch::Tensor viewOf(const torch::Tensor& flat, size_t i) const;
-  // Copies `parts` (one per tensor, any layout) into `flat` (viewOf's layout).
-  void gather(torch::Tensor& flat, const std::vector<torch::Tensor>& parts) const;
 
  private:
   std::vector<torch::Tensor> tensors_;
