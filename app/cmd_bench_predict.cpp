@@ -226,6 +226,8 @@ void registerBenchPredict(CLI::App& bench) {
     j["cv_threads"] = cv::getNumThreads();
     const char* wait = std::getenv("OMP_WAIT_POLICY");
     j["omp_wait_policy"] = wait ? wait : "default";
+    const char* spin = std::getenv("GOMP_SPINCOUNT");
+    j["gomp_spincount"] = spin ? spin : "default";
     j["network_ms"] = network_ms;  // the network alone (bench infer's figure)
     j["sequential"] = modeJson(sequential);  // annotated, on one thread: the stage split adds up
     j["poses_only"] = modeJson(poses);        // pipelined from here on

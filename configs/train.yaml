@@ -57,6 +57,7 @@ box: 7.5                       # CIoU
 cls: 0.5                       # class BCE
 dfl: 1.5                       # distribution focal loss
 rot: 1.0                       # geodesic rotation loss (radians)
+rot_raw: 0.0                   # squared distance of the rotation head's raw 3x3 to the target rotation (holds its scale, so the SVD's gradient does not fade); 0 = off, the paper's
 depth: 5.0                     # depth (sigma) loss
 depth_loss: smooth_l1          # smooth_l1 (the paper's: SmoothL1, beta 1, on sigma) or bce (BCE on sigma's logit: no sigmoid damping near d_min and d_max)
 kp: 1.0                        # visibility-weighted keypoint loss

@@ -181,6 +181,7 @@ frames=$(grep -o '"frame_ms": [0-9.e+-]*' bp.json | awk '{ print $2 }' | head -n
 paste <(echo "$sums") <(echo "$frames") | awk '{ if ($1 < 0.9 * $2 || $1 > 1.1 * $2) bad = 1; n++ } END { exit (n == 1 && !bad) ? 0 : 1 }' && pass ||
   fail "bench predict: the stages ($sums ms) do not add up to the frame times ($frames ms) within 10%"
 [[ -z "${OMP_WAIT_POLICY:-}" ]] && { grep -q '"omp_wait_policy": "PASSIVE"' bp.json && pass || fail "bench predict without OMP_WAIT_POLICY should run PASSIVE"; }
+[[ -z "${OMP_WAIT_POLICY:-}" && -z "${GOMP_SPINCOUNT:-}" ]] && { grep -q '"gomp_spincount": "3000"' bp.json && pass || fail "bench predict without GOMP_SPINCOUNT should spin 3000 before sleeping"; }
 
 # ---- negatives: object-free stream images in training, false positives and object-free photos in eval ---------
 "$YK6D" train imgsz=64 batch=2 epochs=1 epoch_images=4 val_images=2 project=runs/train name=neg gen.negatives=0.5 "${gen[@]}" >out 2>err

@@ -175,6 +175,28 @@ TEST(Geodesic, SymmetricMinimumPicksTheNearestSymmetry) {
   EXPECT_GT(without, 2.5);
 }
 
+
+TEST(Geodesic, RawLossTargetsTheNearestSymmetryAndHoldsTheScale) {
+  // rot_raw's target is the symmetric pose the geodesic minimum picked, and its value is the hand-computed
+  // || m - R ||_F^2: a raw matrix 2 R_target is 3 off (|| R ||_F^2 = 3), whatever R_target is.
+  std::mt19937 rng(10);
+  const Eigen::Matrix3d Rgt = randomRotation(rng);
+  const Eigen::Matrix3d Rz = geometry::rotationFromAxisAngle(Eigen::Vector3d(Eigen::Vector3d::UnitZ()), M_PI);
+  const Eigen::Matrix3d Rpred = Rgt * Rz * geometry::rotationFromAxisAngle(Eigen::Vector3d(Eigen::Vector3d::UnitX()), 0.1);
+  auto sym = torch::stack({toTensor(Eigen::Matrix3d::Identity()), toTensor(Rz)}).unsqueeze(0);
+  torch::Tensor R_near;
+  rotationLoss(toTensor(Rpred).unsqueeze(0), toTensor(Rgt).unsqueeze(0), sym, &R_near);
+  ASSERT_EQ(R_near.sizes(), (std::vector<std::int64_t>{1, 3, 3}));
+  const Eigen::Matrix3d want = Rgt * Rz;
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(R_near[0][r][c].item<double>(), want(r, c), 1e-6);
+  const auto m = (2.0 * toTensor(want)).reshape({1, 9});
+  EXPECT_NEAR(rawRotationLoss(m, R_near).item<double>(), 3.0, 1e-6);
+  // Its gradient pulls the raw matrix back towards the rotation: d/dm = 2 (m - R) = 2 R.
+  auto m_var = m.clone().requires_grad_(true);
+  rawRotationLoss(m_var, R_near).sum().backward();
+  EXPECT_NEAR((m_var.grad().reshape({3, 3}) - 2.0 * toTensor(want)).abs().max().item<double>(), 0.0, 1e-6);
+}
 // ------------------------------------------------------------------------------------------------ assigner
 
 namespace {

@@ -3,8 +3,9 @@
 //   camera_loop CHECKPOINT SOURCE FX,FY,CX,CY [MAX_FRAMES]
 // SOURCE: a camera index (0 = /dev/video0) or a video file. A camera delivers at its own pace: frames the
 // network had no time for are dropped (and counted), so a pose is never more than a frame old. A file is read
-// frame by frame, nothing dropped. Start it with OMP_WAIT_POLICY=PASSIVE (docs/deploy.md: LibTorch's spinning
-// threads otherwise fight the decoder's for the cores, and one frame in ten takes 10-15 times as long).
+// frame by frame, nothing dropped. Start it with OMP_WAIT_POLICY=PASSIVE GOMP_SPINCOUNT=3000 (docs/deploy.md:
+// LibTorch's spinning threads otherwise fight the decoder's for the cores, and one frame in ten takes 10-15
+// times as long).
 #include <atomic>
 #include <chrono>
 #include <condition_variable>

@@ -199,7 +199,7 @@ std::vector<std::pair<std::string, Field>> fields(TrainConfig& c) {
       {"lr0", f(c.lr0)}, {"lrf", f(c.lrf)}, {"cos_lr", f(c.cos_lr)}, {"momentum", f(c.momentum)}, {"weight_decay", f(c.weight_decay)},
       {"warmup_epochs", f(c.warmup_epochs)}, {"grad_clip", f(c.grad_clip)}, {"ema", f(c.ema)}, {"flat_params", f(c.flat_params)}, {"ema_decay", f(c.ema_decay)},
       {"ema_tau", f(c.ema_tau)}, {"seed", f(c.seed)},
-      {"box", f(c.box)}, {"cls", f(c.cls)}, {"dfl", f(c.dfl)}, {"rot", f(c.rot)}, {"depth", f(c.depth)}, {"depth_loss", f(c.depth_loss)}, {"kp", f(c.kp)}, {"kobj", f(c.kobj)},
+      {"box", f(c.box)}, {"cls", f(c.cls)}, {"dfl", f(c.dfl)}, {"rot", f(c.rot)}, {"rot_raw", f(c.rot_raw)}, {"depth", f(c.depth)}, {"depth_loss", f(c.depth_loss)}, {"kp", f(c.kp)}, {"kobj", f(c.kobj)},
       {"sym_min", f(c.sym_min)}, {"sym_targets", f(c.sym_targets)}, {"sym_hints", f(c.sym_hints)}, {"kp_mask", f(c.kp_mask)}, {"topk", f(c.topk)}, {"cls_target", f(c.cls_target)}, {"cls_loss", f(c.cls_loss)}, {"tal_alpha", f(c.tal_alpha)}, {"tal_beta", f(c.tal_beta)},
       {"conf", f(c.conf)}, {"iou", f(c.iou)}, {"max_det", f(c.max_det)}, {"overlays", f(c.overlays)},
       {"project", f(c.project)}, {"name", f(c.name)}, {"exist_ok", f(c.exist_ok)}, {"device", f(c.device)}, {"memory_format", f(c.memory_format)}, {"threads", f(c.threads)},
@@ -299,7 +299,7 @@ Result<bool> check(const TrainConfig& c) {
   if (streams > 1) return bad("data lists the stream more than once");
   if (c.train_images > 0 && streams == 0) return bad("train_images applies to the stream, which data does not list");
   if (!(c.lr0 > 0)) return bad("lr0 must be > 0");
-  for (const auto& [k, v] : std::vector<std::pair<const char*, double>>{{"box", c.box}, {"cls", c.cls}, {"dfl", c.dfl}, {"rot", c.rot}, {"depth", c.depth},
+  for (const auto& [k, v] : std::vector<std::pair<const char*, double>>{{"box", c.box}, {"cls", c.cls}, {"dfl", c.dfl}, {"rot", c.rot}, {"rot_raw", c.rot_raw}, {"depth", c.depth},
                                                                        {"kp", c.kp}, {"kobj", c.kobj}, {"lrf", c.lrf}, {"momentum", c.momentum},
                                                                        {"weight_decay", c.weight_decay}, {"warmup_epochs", c.warmup_epochs},
                                                                        {"grad_clip", c.grad_clip}, {"time", c.time}, {"conf", c.conf}})

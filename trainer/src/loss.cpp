@@ -182,11 +182,21 @@ torch::Tensor decodeKeypoints(const torch::Tensor& kp_raw, const torch::Tensor& 
   return torch::cat({xy, kp.index({"...", Slice(2, 3)})}, -1);
 }
 
-torch::Tensor rotationLoss(const torch::Tensor& R_pred, const torch::Tensor& R_gt, const torch::Tensor& sym) {
+torch::Tensor rotationLoss(const torch::Tensor& R_pred, const torch::Tensor& R_gt, const torch::Tensor& sym,
+                           torch::Tensor* R_nearest) {
   // Symmetric poses R_gt S_k (S_k in the model frame) are all correct: take the nearest.
   const auto R_sym = torch::matmul(R_gt.unsqueeze(1), sym);                       // (N, S, 3, 3)
   const auto d = geodesicDistance(R_pred.unsqueeze(1).expand_as(R_sym), R_sym);   // (N, S)
-  return std::get<0>(d.min(1));
+  auto [d_min, k_min] = d.min(1);
+  if (R_nearest) {
+    const auto idx = k_min.view({-1, 1, 1, 1}).expand({-1, 1, 3, 3});
+    *R_nearest = R_sym.gather(1, idx).squeeze(1).detach();                        // (N, 3, 3)
+  }
+  return d_min;
+}
+
+torch::Tensor rawRotationLoss(const torch::Tensor& m, const torch::Tensor& R_target) {
+  return (m.reshape({-1, 3, 3}) - R_target).pow(2).sum({-2, -1});
 }
 
 torch::Tensor keypointLoss(const torch::Tensor& pred_xy, const torch::Tensor& gt_xy, const torch::Tensor& v,
@@ -235,7 +245,7 @@ LossResult computeLoss(const HeadOutput& out, const Targets& t, const LossOption
   if (o.qfl_beta > 0) bce_cls = bce_cls * (as.target_scores - out.cls.sigmoid()).abs().pow(o.qfl_beta);
   const auto l_cls = bce_cls.sum() / tss;
   torch::Tensor l_box = torch::zeros({}, out.box.options()), l_dfl = l_box, l_rot = l_box, l_depth = l_box, l_kp = l_box,
-                l_kobj = l_box;
+                l_kobj = l_box, l_rot_raw = l_box;
   if (npos > 0) {
     // Box: CIoU and DFL, weighted by the soft class targets.
     const auto weight = as.target_scores.sum(-1).index({fg}).unsqueeze(-1);          // (N, 1)
@@ -259,12 +269,15 @@ LossResult computeLoss(const HeadOutput& out, const Targets& t, const LossOption
     const auto batch_idx = torch::arange(B, out.box.options().dtype(torch::kLong)).unsqueeze(1).expand({B, A}).index({fg});
     const auto gt_idx = as.target_gt_idx.index({fg});
     const auto R_gt = t.R.index({batch_idx, gt_idx});                     // (N, 3, 3)
-    const auto R_pred = svdToRotation(out.rot.index({fg}));
+    const auto m_rot = out.rot.index({fg});                                // (N, 9) the head's raw matrix
+    const auto R_pred = svdToRotation(m_rot);
+    torch::Tensor R_target = R_gt;                                         // the nearest correct rotation
     if (o.sym_min) {
-      l_rot = meanOverPositives(rotationLoss(R_pred, R_gt, t.sym.index({batch_idx, gt_idx})), 1);
+      l_rot = meanOverPositives(rotationLoss(R_pred, R_gt, t.sym.index({batch_idx, gt_idx}), &R_target), 1);
     } else {
       l_rot = meanOverPositives(geodesicDistance(R_pred, R_gt), 1);
     }
+    if (o.rot_raw > 0) l_rot_raw = meanOverPositives(rawRotationLoss(m_rot, R_target.to(m_rot.scalar_type())), 1);
     const auto sigma_gt = t.sigma.index({batch_idx, gt_idx});
     if (o.depth_bce) {
       // BCE on the logit against the soft target, less the target's own entropy (0 at a perfect fit). Its
@@ -301,6 +314,8 @@ LossResult computeLoss(const HeadOutput& out, const Targets& t, const LossOption
     total = total + w[i] * parts[i];
     res.parts[i] = parts[i].item<double>();
   }
+  // Not a logged part: train/rot stays the geodesic error, comparable across runs with and without it.
+  if (o.rot_raw > 0) total = total + o.rot_raw * l_rot_raw;
   res.total = total * n_images;
   return res;
 }

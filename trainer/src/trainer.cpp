@@ -528,6 +528,7 @@ class Trainer {
     lo_.qfl_beta = cfg_.cls_loss == "qfl" ? 2.0 : 0.0;  // GFL's beta
     lo_.dfl = cfg_.dfl;
     lo_.rot = cfg_.rot;
+    lo_.rot_raw = cfg_.rot_raw;
     lo_.depth = cfg_.depth;
     lo_.depth_bce = cfg_.depth_loss == "bce";
     lo_.kp = cfg_.kp;

@@ -65,7 +65,7 @@ struct TrainConfig {
   double ema_decay = 0.9999, ema_tau = 2000;
   int seed = 0;
   // --- loss
-  double box = 7.5, cls = 0.5, dfl = 1.5, rot = 1.0, depth = 5.0, kp = 1.0, kobj = 1.0;
+  double box = 7.5, cls = 0.5, dfl = 1.5, rot = 1.0, rot_raw = 0.0, depth = 5.0, kp = 1.0, kobj = 1.0;
   std::string depth_loss = "smooth_l1";  // smooth_l1 (the paper's, on sigma) or bce (on sigma's logit)
   bool sym_min = true;
   std::string sym_targets = "canonical";

@@ -23,6 +23,10 @@ struct LossOptions {
   double qfl_beta = 0.0;
   double dfl = 1.5;     // distribution focal loss weight
   double rot = 1.0;     // geodesic rotation weight (radians)
+  // Squared Frobenius distance of the head's raw 3x3 (before the SVD) to the nearest correct rotation. The
+  // geodesic loss ignores the raw matrix's scale, and its gradient through the SVD shrinks as 1 / (s_i + s_j)
+  // when the scale grows; this term holds the scale near a rotation's (Levinson et al. 2020's direct loss). 0: off.
+  double rot_raw = 0.0;
   double depth = 5.0;   // depth (sigma) weight
   bool depth_bce = false;  // depth loss: BCE on the sigma logit (true) or the paper's SmoothL1 on sigma (false)
   double kp = 1.0;      // keypoint weight
@@ -70,7 +74,11 @@ torch::Tensor distToBox(const torch::Tensor& ltrb, const torch::Tensor& anchors)
 // Keypoints (B, A, 27) raw -> (B, A, 9, 3): x, y in grid units, visibility logit.
 torch::Tensor decodeKeypoints(const torch::Tensor& kp_raw, const torch::Tensor& anchors);
 // Geodesic rotation loss per anchor, minimised over symmetry rotations: R_pred (N,3,3), R_gt (N,3,3), sym (N,S,3,3).
-torch::Tensor rotationLoss(const torch::Tensor& R_pred, const torch::Tensor& R_gt, const torch::Tensor& sym);
+// R_nearest, when given, receives the minimising R_gt S_k (N,3,3), detached.
+torch::Tensor rotationLoss(const torch::Tensor& R_pred, const torch::Tensor& R_gt, const torch::Tensor& sym,
+                           torch::Tensor* R_nearest = nullptr);
+// Per anchor: || m - R_target ||_F^2 with m the head's raw output (N,9) or (N,3,3).
+torch::Tensor rawRotationLoss(const torch::Tensor& m, const torch::Tensor& R_target);
 // The paper's keypoint loss per anchor: (N_kp / sum v) sum_i v_i |d_i| / s, with s = sqrt(box area) (grid units).
 torch::Tensor keypointLoss(const torch::Tensor& pred_xy, const torch::Tensor& gt_xy, const torch::Tensor& v,
                            const torch::Tensor& area);
