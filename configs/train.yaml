@@ -16,6 +16,7 @@ d_max: 0
 rot_frame: camera              # rotation head's frame: camera (the paper's R_m2c) or ray (relative to the ray through the object's centre, allocentric)
 depth_norm: none               # sigma encodes t_z (none, the paper's) or t_z x f_ref / f_eff (focal: independent of focal length and imgsz)
 f_ref: 0                       # depth_norm focal: reference focal length in input pixels (0 = the first source's at imgsz)
+planar_twin: false             # flat objects (box's thin side < 0.1 x its longest): the rotation loss takes the nearer of the pose's two planar twins, decoding picks one by the keypoints (docs/suite.md)
 train_images: 0                # stream: 0 = endless fresh images; N > 0 = cycle over the first N (a fixed set)
 val_images: 64                 # held-out stream images generated once at start (no augmentation, no procedural backgrounds or distractors), scored each epoch (when data has the stream and val_data is "")
 val_set: heldout               # heldout (fresh images, another seed) or train (the fixed set: does the run fit it?)

@@ -2177,6 +2177,98 @@ TEST(Decode, KeypointPnpOfAThinBoardIsPlanar) {
   EXPECT_FALSE(poseFromKeypoints(uv, few, board, cam, nullptr, p));
 }
 
+// The planar twin of a board: a proper rotation, the same picture under an orthographic camera (hand-computed:
+// x, y of every corner equal), the tilt the same size on the other side of the ray, and its own twin back. Under
+// a real camera at 0.22-0.48 m the corners move by a few pixels, and nearerPlanarTwin, given the true pose's
+// exact keypoints, returns the true pose from either start.
+TEST(Decode, PlanarTwinLooksTheSameAndTheKeypointsPickTheTrueOne) {
+  std::mt19937 rng(23);
+  std::uniform_real_distribution<double> u(-1, 1), d(0.22, 0.48);
+  const auto cam = geometry::PinholeCamera::fromIntrinsics(600.2, 601.0, 319.6, 240.3, 640, 480);
+  geometry::Box3 board;
+  board.min = Eigen::Vector3d(-0.13, -0.095, -0.001);
+  board.max = Eigen::Vector3d(0.13, 0.095, 0.001);
+  const auto kps = geometry::modelKeypoints(board);
+  int picked = 0, trials = 0;
+  double moved_px = 0;
+  while (trials < 100) {
+    geometry::Pose gt;
+    gt.R_m2c = randomRotation(rng);
+    gt.t_m2c = Eigen::Vector3d(0.05 * u(rng), 0.04 * u(rng), d(rng));
+    const Eigen::Vector3d ray = gt.t_m2c.normalized();
+    const double cos_tilt = -gt.R_m2c.col(2).dot(ray);
+    if (cos_tilt < std::cos(70.0 * M_PI / 180) || cos_tilt > std::cos(20.0 * M_PI / 180)) continue;
+    ++trials;
+    const geometry::Pose twin{geometry::planarTwin(gt.R_m2c, gt.t_m2c, 2), gt.t_m2c};
+    EXPECT_NEAR(twin.R_m2c.determinant(), 1.0, 1e-12);
+    EXPECT_LT((twin.R_m2c.transpose() * twin.R_m2c - Eigen::Matrix3d::Identity()).norm(), 1e-12);
+    EXPECT_NEAR(-twin.R_m2c.col(2).dot(ray), cos_tilt, 1e-12);  // the same tilt...
+    EXPECT_GT(geometry::geodesicAngle<double>(twin.R_m2c, gt.R_m2c), 2 * std::acos(cos_tilt) - 1e-6);  // ...the other way
+    EXPECT_LT((geometry::planarTwin(twin.R_m2c, twin.t_m2c, 2) - gt.R_m2c).norm(), 1e-12);
+    // Orthographic along the ray (the ray's frame): each corner reflected in depth only. F swaps a corner with its
+    // partner across the 2 mm (corner k ^ 4 for a box thin along z), so corner k's twin is the partner's image.
+    const Eigen::Matrix3d R_ray = geometry::rayRotation(gt.t_m2c);
+    for (int k = 0; k < geometry::kNumCorners; ++k) {
+      const Eigen::Vector3d a = R_ray.transpose() * gt.R_m2c * kps[k], b = R_ray.transpose() * twin.R_m2c * kps[k ^ 4];
+      EXPECT_NEAR(a.x(), b.x(), 1e-12);
+      EXPECT_NEAR(a.y(), b.y(), 1e-12);
+      EXPECT_NEAR(a.z(), -b.z(), 1e-12);
+    }
+    const auto uv_gt = geometry::projectKeypoints(kps, gt, cam), uv_twin = geometry::projectKeypoints(kps, twin, cam);
+    for (int k = 0; k < geometry::kNumCorners; ++k) moved_px = std::max(moved_px, (uv_gt[k] - uv_twin[k]).norm());
+    Detection det;
+    for (int k = 0; k < 9; ++k) det.keypoints[static_cast<size_t>(k)] = {uv_gt[k].x(), uv_gt[k].y(), 1.0};
+    det.pose = gt;
+    picked += (nearerPlanarTwin(det, board, 2, cam).R_m2c - gt.R_m2c).norm() < 1e-9;
+    det.pose = twin;
+    picked += (nearerPlanarTwin(det, board, 2, cam).R_m2c - gt.R_m2c).norm() < 1e-9;
+  }
+  EXPECT_EQ(picked, 2 * trials);
+  EXPECT_GT(moved_px, 5.0);  // perspective separates them: at least somewhere by pixels
+}
+
+// With planar_twin a flat object's batch targets carry each symmetric pose's twin as an extra right factor: R
+// times it is the twin's head target, in the ray frame as in the camera frame. Without it, or for a box that is
+// not flat, the symmetry slots are the object's own.
+TEST(Data, PlanarTwinTargetsAreTheTwinsHeadRotation) {
+  for (const RotFrame frame : {RotFrame::Camera, RotFrame::Ray}) {
+    generator::Sample s;
+    s.camera = geometry::PinholeCamera::fromIntrinsics(300, 300, 159.5, 119.5, 320, 240);
+    s.rgb = cv::Mat(240, 320, CV_8UC3, cv::Scalar(90, 90, 90));
+    generator::InstanceLabel inst;
+    inst.obj_id = 1;
+    inst.pose.R_m2c = geometry::rotationFromAxisAngle<double>(Eigen::Vector3d(1, 0.3, 0).normalized(), 0.7);
+    inst.pose.t_m2c = Eigen::Vector3d(0.04, -0.02, 0.5);
+    inst.visib_fract = 1.0;
+    inst.bbox_visib = {100, 80, 120, 80};
+    for (auto& k : inst.keypoints) k.uv = Eigen::Vector2d(160, 120), k.z = 0.5, k.visibility = generator::KeypointVisibility::Visible;
+    ObjectTable table;
+    ObjectInfo board;
+    board.obj_id = 1;
+    board.box.min = Eigen::Vector3d(-0.1, -0.07, -0.001);
+    board.box.max = -board.box.min;
+    expandSymmetries(board);
+    table.objects.push_back(board);
+    BatchOptions bo;
+    bo.imgsz = 320;
+    bo.coding.rot_frame = frame;
+    bo.coding.depth = {0.3, 1.0};
+    s.instances.push_back(inst);
+    const Batch plain = makeBatch({&s}, table, bo);
+    EXPECT_EQ(plain.targets.sym.size(2), 1);
+    bo.coding.planar_twin = true;
+    const Batch b = makeBatch({&s}, table, bo);
+    ASSERT_EQ(b.targets.sym.size(2), 2);
+    const Eigen::Matrix3d R_head = toEigen(b.targets.R[0][0].to(torch::kDouble));
+    const Eigen::Matrix3d X = toEigen(b.targets.sym[0][0][1].to(torch::kDouble));
+    const Eigen::Matrix3d want = bo.coding.rotationTarget(geometry::planarTwin(inst.pose.R_m2c, inst.pose.t_m2c, 2), inst.pose.t_m2c);
+    EXPECT_LT((R_head * X - want).norm(), 1e-5) << (frame == RotFrame::Ray ? "ray" : "camera");
+    table.objects[0].box.min.z() = -0.03;  // 6 cm thick: not flat, no twin
+    table.objects[0].box.max.z() = 0.03;
+    EXPECT_EQ(makeBatch({&s}, table, bo).targets.sym.size(2), 1);
+  }
+}
+
 // --resume takes only the keys that do not change what the checkpoint was trained for.
 TEST(Train, ResumeOverridesAreLimitedToTheMachineAndTheLength) {
   const std::string args = "batch: 4\nlr0: 0.003\n";

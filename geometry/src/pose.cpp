@@ -152,6 +152,14 @@ Eigen::Matrix3d rayRotation(const Eigen::Vector3d& t_cam) {
   return Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d::UnitZ(), t_cam.normalized()).toRotationMatrix();
 }
 
+Eigen::Matrix3d planarTwin(const Eigen::Matrix3d& R_m2c, const Eigen::Vector3d& t_m2c, int normal_axis) {
+  if (!(t_m2c.norm() > 0) || normal_axis < 0 || normal_axis > 2) return R_m2c;
+  const Eigen::Vector3d r = t_m2c.normalized();
+  Eigen::Matrix3d F = Eigen::Matrix3d::Identity();
+  F(normal_axis, normal_axis) = -1.0;
+  return (Eigen::Matrix3d::Identity() - 2.0 * r * r.transpose()) * R_m2c * F;
+}
+
 Pose canonicalPose(const Pose& pose, const Symmetries& sym) {
   if (sym.empty()) return pose;
   return closestEquivalent(pose, sym, rayRotation(pose.t_m2c));

@@ -4,7 +4,9 @@
 Roll as the generator's view_sphere draws it (generator/src/scene.cpp): the angle between the camera's x axis
 and the level one (the camera's x in the model's x-z plane; the x-y plane when the camera looks along y), about
 the ray. Prints the median per |roll| bin and the ratio issue 40 bounds: median(|roll| > 60) / median(|roll| < 30)
-<= 1.5. Standard library only."""
+<= 1.5. For a flat object (its box's thinnest side under half the middle one) it also bins the error by tilt: the
+angle between the ray through the object and its face's normal (0 face on, 90 edge on), from the split's
+models/models_info.json. Standard library only."""
 import json, math, os, sys
 
 from bop_poses import best_estimates, rot_err_deg  # this folder
@@ -36,6 +38,18 @@ if len(sys.argv) != 3:
 res_csv, split = sys.argv[1], sys.argv[2]
 best = best_estimates(res_csv)
 bins = {"|roll| < 30": [], "30 <= |roll| <= 60": [], "|roll| > 60": []}
+tilt_bins = {}  # 15-degree bins of tilt, flat objects only
+info_path = os.path.join(os.path.dirname(os.path.normpath(split)), "models", "models_info.json")
+info = json.load(open(info_path)) if os.path.isfile(info_path) else {}
+
+def normal_axis(obj_id):
+    """The thinnest axis of a flat object's box (0, 1, 2), or None."""
+    m = info.get(str(obj_id))
+    if not m:
+        return None
+    size = [m["size_x"], m["size_y"], m["size_z"]]
+    order = sorted(range(3), key=lambda i: size[i])
+    return order[0] if size[order[0]] < 0.5 * size[order[1]] else None
 for scene in sorted(os.listdir(split)):
     gt_path = os.path.join(split, scene, "scene_gt.json")
     if not os.path.isfile(gt_path):
@@ -48,7 +62,18 @@ for scene in sorted(os.listdir(split)):
             err = rot_err_deg(best[key][1], R) if key in best else 180.0
             r = abs(roll_deg(R))
             bins["|roll| < 30" if r < 30 else "|roll| > 60" if r > 60 else "30 <= |roll| <= 60"].append(err)
+            axis = normal_axis(g["obj_id"])
+            if axis is not None:
+                n = [R[0][axis], R[1][axis], R[2][axis]]  # the face's normal in the camera frame
+                ray = unit(g["cam_t_m2c"])
+                tilt = math.degrees(math.acos(min(1.0, abs(dot(n, ray)))))
+                tilt_bins.setdefault(min(5, int(tilt // 15)), []).append(err)
 for name, errs in bins.items():
     print(f"{name:20s} {len(errs):4d} images, rotation median {median(errs):6.1f} deg")
 low, high = median(bins["|roll| < 30"]), median(bins["|roll| > 60"])
 print(f"ratio median(|roll| > 60) / median(|roll| < 30): {high / low:.2f} (issue 40: <= 1.5)" if low > 0 else "ratio: n/a")
+if tilt_bins:
+    print("flat object, by tilt (0 = face on, 90 = edge on):")
+    for b in sorted(tilt_bins):
+        errs = tilt_bins[b]
+        print(f"  tilt {15 * b:2d}-{15 * b + 15:2d} deg {len(errs):4d} images, rotation median {median(errs):6.1f} deg")

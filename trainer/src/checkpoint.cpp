@@ -49,6 +49,7 @@ std::string checkpointMetaYaml(const CheckpointMeta& m) {
   e << YAML::Key << "rot_frame" << YAML::Value << toString(m.coding.rot_frame);
   e << YAML::Key << "depth_norm" << YAML::Value << toString(m.coding.depth_norm);
   e << YAML::Key << "f_ref" << YAML::Value << m.coding.f_ref;
+  e << YAML::Key << "planar_twin" << YAML::Value << m.coding.planar_twin;
   e << YAML::Key << "imgsz" << YAML::Value << m.imgsz;
   e << YAML::Key << "rect" << YAML::Value << m.rect;
   e << YAML::Key << "epoch" << YAML::Value << m.epoch;
@@ -107,6 +108,7 @@ Result<CheckpointMeta> parseCheckpointMeta(const std::string& text, const std::s
     m.coding.rot_frame = frame.value();
     m.coding.depth_norm = norm.value();
     m.coding.f_ref = n["f_ref"] ? n["f_ref"].as<double>() : 0.0;
+    m.coding.planar_twin = n["planar_twin"] ? n["planar_twin"].as<bool>() : false;  // older checkpoints: one rotation
     if (m.coding.depth_norm == DepthNorm::Focal && !(m.coding.f_ref > 0)) return makeError(path, "depth_norm focal needs f_ref > 0");
     m.imgsz = n["imgsz"].as<int>();
     m.rect = n["rect"] ? n["rect"].as<bool>() : false;  // checkpoints before the rect letterbox trained square

@@ -191,7 +191,7 @@ std::vector<std::pair<std::string, Field>> fields(TrainConfig& c) {
   return {
       {"model", f(c.model)}, {"data", f(c.data)}, {"generate", f(c.generate)}, {"objects", f(c.objects)}, {"names", f(c.names)},
       {"symmetric", f(c.symmetric)}, {"images", f(c.images)}, {"bg_replace", f(c.bg_replace)}, {"bop_negatives", f(c.bop_negatives)}, {"d_min", f(c.d_min)}, {"d_max", f(c.d_max)},
-      {"rot_frame", f(c.rot_frame)}, {"depth_norm", f(c.depth_norm)}, {"f_ref", f(c.f_ref)},
+      {"rot_frame", f(c.rot_frame)}, {"depth_norm", f(c.depth_norm)}, {"f_ref", f(c.f_ref)}, {"planar_twin", f(c.planar_twin)},
       {"train_images", f(c.train_images)}, {"val_images", f(c.val_images)}, {"val_set", f(c.val_set)}, {"val_data", f(c.val_data)},
       {"val_list", f(c.val_list)}, {"imgsz", f(c.imgsz)}, {"rect", f(c.rect)}, {"visib_min", f(c.visib_min)}, {"calib_visib", f(c.calib_visib)}, {"calib_images", f(c.calib_images)}, {"kpt", f(c.kpt)}, {"rot_ch", f(c.rot_ch)}, {"depth_ch", f(c.depth_ch)}, {"weights", f(c.weights)},
       {"weights_strict", f(c.weights_strict)}, {"weights_classes", f(c.weights_classes)},

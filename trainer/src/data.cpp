@@ -6,6 +6,8 @@
 #include <opencv2/imgproc.hpp>
 
 #include "yk6d/geometry/keypoints.hpp"
+#include "yk6d/geometry/pose.hpp"
+#include "yk6d/trainer/decode.hpp"
 #include "yk6d/trainer/strides.hpp"
 
 namespace yk6d::trainer {
@@ -70,6 +72,7 @@ InstanceTarget instanceTarget(const generator::Sample& s, const generator::Insta
 }
 
 Batch makeBatch(const std::vector<const generator::Sample*>& samples, const ObjectTable& objects, const BatchOptions& opts) {
+  auto twins = [&](const ObjectInfo& o) { return opts.coding.planar_twin && thinBoxAxis(o.box) >= 0; };
   Batch b;
   const auto B = static_cast<std::int64_t>(samples.size());
   std::vector<torch::Tensor> images;
@@ -82,7 +85,8 @@ Batch makeBatch(const std::vector<const generator::Sample*>& samples, const Obje
       const int c = objects.classOf(inst.obj_id);
       if (c < 0 || inst.bbox_visib.empty() || inst.visib_fract < opts.visib_min) continue;
       kept[i].push_back(&inst);
-      S = std::max(S, objects.objects[static_cast<size_t>(c)].sym_rotations.size());
+      const auto& o = objects.objects[static_cast<size_t>(c)];
+      S = std::max(S, o.sym_rotations.size() * (twins(o) ? 2 : 1));
     }
     M = std::max<std::int64_t>(M, static_cast<std::int64_t>(kept[i].size()));
   }
@@ -134,11 +138,23 @@ Batch makeBatch(const std::vector<const generator::Sample*>& samples, const Obje
         kp[static_cast<long>(i)][static_cast<long>(m)][k][1] = static_cast<float>(uv.y());
         kp[static_cast<long>(i)][static_cast<long>(m)][k][2] = static_cast<float>(static_cast<int>(kpt.visibility));
       }
-      const auto& rots = objects.objects[static_cast<size_t>(c)].sym_rotations;
-      for (size_t k = 0; k < rots.size(); ++k)
+      const ObjectInfo& obj = objects.objects[static_cast<size_t>(c)];
+      const auto& rots = obj.sym_rotations;
+      auto putSym = [&](size_t k, const Eigen::Matrix3d& X) {
         for (int r = 0; r < 3; ++r)
-          for (int q = 0; q < 3; ++q)
-            sym[static_cast<long>(i)][static_cast<long>(m)][static_cast<long>(k)][r][q] = static_cast<float>(rots[k](r, q));
+          for (int q = 0; q < 3; ++q) sym[static_cast<long>(i)][static_cast<long>(m)][static_cast<long>(k)][r][q] = static_cast<float>(X(r, q));
+      };
+      for (size_t k = 0; k < rots.size(); ++k) putSym(k, rots[k]);
+      if (twins(obj)) {
+        // Each symmetric pose's planar twin, as the right factor X with R_head X = the twin's head target (it
+        // depends on the pose, so it is made here, per instance).
+        const int axis = thinBoxAxis(obj.box);
+        const Eigen::Vector3d& t_m2c = target.pose.t_m2c;
+        for (size_t k = 0; k < rots.size(); ++k) {
+          const Eigen::Matrix3d twin_m2c = geometry::planarTwin(target.pose.R_m2c * rots[k], t_m2c, axis);
+          putSym(rots.size() + k, R_head.transpose() * opts.coding.rotationTarget(twin_m2c, t_m2c));
+        }
+      }
     }
   }
   b.images = torch::stack(images);

@@ -63,6 +63,19 @@ int thinBoxAxis(const geometry::Box3& box) {
   return smallest < kThinBoxRatio * extent.maxCoeff() ? axis : -1;
 }
 
+geometry::Pose nearerPlanarTwin(const Detection& d, const geometry::Box3& box, int normal_axis, const geometry::PinholeCamera& cam) {
+  const geometry::Pose twin{geometry::planarTwin(d.pose.R_m2c, d.pose.t_m2c, normal_axis), d.pose.t_m2c};
+  const geometry::Keypoints3 kps_model = geometry::modelKeypoints(box);
+  const geometry::Keypoints2 a = geometry::projectKeypoints(kps_model, d.pose, cam), b = geometry::projectKeypoints(kps_model, twin, cam);
+  double err_a = 0, err_b = 0;
+  for (int k = 0; k < geometry::kNumCorners; ++k) {  // the centre projects to the same pixel for both
+    const Eigen::Vector2d uv = d.keypoints[static_cast<size_t>(k)].head<2>();
+    err_a += (a[k] - uv).squaredNorm();
+    err_b += (b[k] - uv).squaredNorm();
+  }
+  return err_b < err_a ? twin : d.pose;
+}
+
 bool poseFromKeypoints(const std::array<Eigen::Vector2d, 9>& uv, const std::array<bool, 9>& use, const geometry::Box3& box,
                        const geometry::PinholeCamera& cam, const geometry::Pose* init, geometry::Pose& out) {
   const auto kps_model = geometry::modelKeypoints(box);
@@ -193,6 +206,8 @@ std::vector<std::vector<Detection>> decode(const HeadOutput& out, const std::vec
       d.sigma = sg[a];
       // Letterbox folded into K: t = t_z K_lb^-1 [o_lb, 1].
       d.pose = decodePose(M, d.sigma, centre_lb, cam_lb, opts.coding);
+      if (const int axis = opts.coding.planar_twin && kpp ? thinBoxAxis(objects.objects[static_cast<size_t>(c)].box) : -1; axis >= 0)
+        d.pose = nearerPlanarTwin(d, objects.objects[static_cast<size_t>(c)].box, axis, cameras[static_cast<size_t>(b)]);
       if (opts.pose != PoseSource::Head && kpp) {
         // PnP on the keypoints that fall in the original image (the head predicts all of them, hidden or not).
         const geometry::PinholeCamera& cam = cameras[static_cast<size_t>(b)];

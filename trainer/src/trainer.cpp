@@ -290,11 +290,13 @@ class Trainer {
         coding_.rot_frame = parseRotFrame(cfg_.rot_frame).take();
         coding_.depth_norm = parseDepthNorm(cfg_.depth_norm).take();
         coding_.f_ref = coding_.depth_norm != DepthNorm::Focal ? 0.0 : cfg_.f_ref > 0 ? cfg_.f_ref : referenceFocal();
+        coding_.planar_twin = cfg_.planar_twin;
       }
     } else {
       coding_.rot_frame = parseRotFrame(cfg_.rot_frame).take();
       coding_.depth_norm = parseDepthNorm(cfg_.depth_norm).take();
       coding_.f_ref = coding_.depth_norm == DepthNorm::Focal ? (cfg_.f_ref > 0 ? cfg_.f_ref : referenceFocal()) : 0.0;
+      coding_.planar_twin = cfg_.planar_twin;
     }
     if (cfg_.d_min != 0 || cfg_.d_max != 0) {
       range = {cfg_.d_min, cfg_.d_max};

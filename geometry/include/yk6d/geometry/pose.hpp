@@ -19,4 +19,11 @@ struct Pose {
   bool finite() const { return R_m2c.allFinite() && t_m2c.allFinite(); }
 };
 
+// A flat object's two-fold pose ambiguity. Seen at a distance (weak perspective) a plane tilted by +theta and by
+// -theta about the same image line gives the same picture: its points reflected in depth through the object's
+// centre. The twin is that reflection, (I - 2 r r^T) R_m2c, composed with the mirror through the object's own
+// plane (F: -1 on its normal axis, 0 x, 1 y, 2 z), which leaves the flat object's points where they are, so the
+// twin is a proper rotation. r is the unit ray through t_m2c. Only perspective tells the two apart.
+Eigen::Matrix3d planarTwin(const Eigen::Matrix3d& R_m2c, const Eigen::Vector3d& t_m2c, int normal_axis);
+
 }  // namespace yk6d::geometry

@@ -38,6 +38,7 @@ struct TrainConfig {
   std::string rot_frame = "camera";     // camera | ray (PoseCoding)
   std::string depth_norm = "none";      // none | focal
   double f_ref = 0;                     // pixels; 0 = the first source's focal at imgsz
+  bool planar_twin = false;             // flat objects: the rotation loss takes the nearer planar twin (PoseCoding)
   int train_images = 0;
   int val_images = 64;
   std::string val_set = "heldout";

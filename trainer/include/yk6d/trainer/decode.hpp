@@ -60,6 +60,10 @@ int thinBoxAxis(const geometry::Box3& box);
 bool poseFromKeypoints(const std::array<Eigen::Vector2d, 9>& uv, const std::array<bool, 9>& use, const geometry::Box3& box,
                        const geometry::PinholeCamera& cam, const geometry::Pose* init, geometry::Pose& out);
 
+// A flat object's head pose or its planar twin (geometry::planarTwin), whichever puts the box's 8 corners nearer
+// the detection's keypoints (pixels of `cam`): perspective, which only the keypoints see, tells them apart.
+geometry::Pose nearerPlanarTwin(const Detection& d, const geometry::Box3& box, int normal_axis, const geometry::PinholeCamera& cam);
+
 // Pose from the raw rotation (row-major 3x3), sigma, and the centre pixel in the network input, whose
 // intrinsics are `cam_lb` (the letterboxed K).
 geometry::Pose decodePose(const Eigen::Matrix3d& rot9, double sigma, const Eigen::Vector2d& centre_px,

@@ -33,6 +33,10 @@ struct PoseCoding {
   RotFrame rot_frame = RotFrame::Camera;
   DepthNorm depth_norm = DepthNorm::None;
   double f_ref = 0;                      // pixels (network input), focal only: where normalised depth = t_z
+  // Flat objects (thinBoxAxis) only: the rotation head was trained on either of the pose's two planar twins
+  // (geometry::planarTwin; the loss takes the nearer), so decoding picks the twin whose box corners lie nearer the
+  // predicted keypoints. Without it the head learns their mean, the object face on, whatever its tilt.
+  bool planar_twin = false;
 
   // f_eff of a camera whose K is already letterboxed: sqrt(fx fy).
   static double focalOf(const geometry::PinholeCamera& cam_lb);
