@@ -67,7 +67,9 @@ for scene in sorted(os.listdir(split)):
                 n = [R[0][axis], R[1][axis], R[2][axis]]  # the face's normal in the camera frame
                 ray = unit(g["cam_t_m2c"])
                 tilt = math.degrees(math.acos(min(1.0, abs(dot(n, ray)))))
-                tilt_bins.setdefault(min(5, int(tilt // 15)), []).append(err)
+                E = best[key][1] if key in best else None  # the estimate's tilt: does it see the tilt at all?
+                est_tilt = math.degrees(math.acos(min(1.0, abs(sum(E[i][axis] * ray[i] for i in range(3)))))) if E else float("nan")
+                tilt_bins.setdefault(min(5, int(tilt // 15)), []).append((err, est_tilt))
 for name, errs in bins.items():
     print(f"{name:20s} {len(errs):4d} images, rotation median {median(errs):6.1f} deg")
 low, high = median(bins["|roll| < 30"]), median(bins["|roll| > 60"])
@@ -75,5 +77,7 @@ print(f"ratio median(|roll| > 60) / median(|roll| < 30): {high / low:.2f} (issue
 if tilt_bins:
     print("flat object, by tilt (0 = face on, 90 = edge on):")
     for b in sorted(tilt_bins):
-        errs = tilt_bins[b]
-        print(f"  tilt {15 * b:2d}-{15 * b + 15:2d} deg {len(errs):4d} images, rotation median {median(errs):6.1f} deg")
+        errs = [e for e, _ in tilt_bins[b]]
+        est = [t for _, t in tilt_bins[b] if t == t]
+        print(f"  tilt {15 * b:2d}-{15 * b + 15:2d} deg {len(errs):4d} images, rotation median {median(errs):6.1f} deg,"
+              f" estimated tilt median {median(est):5.1f} deg")
