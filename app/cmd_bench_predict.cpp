@@ -18,6 +18,7 @@
 #include "yk6d/core/result.hpp"
 #include "yk6d/generator/generator.hpp"
 #include "yk6d/trainer/checkpoint.hpp"
+#include "yk6d/trainer/load_net.hpp"
 #include "yk6d/trainer/data.hpp"
 #include "yk6d/trainer/infer.hpp"
 #include "yk6d/trainer/model.hpp"

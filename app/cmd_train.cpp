@@ -17,9 +17,11 @@
 
 #include "commands.hpp"
 #include "yk6d/core/atomic_file.hpp"
+#include "yk6d/core/stats.hpp"
 #include "yk6d/generator/bop.hpp"
 #include "yk6d/generator/generator.hpp"
 #include "yk6d/trainer/checkpoint.hpp"
+#include "yk6d/trainer/load_net.hpp"
 #include "yk6d/trainer/export.hpp"
 #include "yk6d/trainer/infer.hpp"
 #include "yk6d/trainer/model.hpp"
@@ -83,7 +85,7 @@ std::string predictToCsv(const std::string& weights, const std::string& data, co
 
 double checkpointConf(const std::string& weights, double conf) {
   if (conf >= 0) return conf;
-  return trainer::runScoreThreshold(trainer::readCheckpointMeta(weights).take());
+  return trainer::runScoreThreshold(trainer::readNetMeta(weights).take());
 }
 
 std::vector<double> negativeMaxScores(const std::string& weights, const std::vector<std::string>& images, const std::string& model_cfg, int imgsz,
@@ -177,10 +179,7 @@ void registerBenchNetwork(CLI::App& bench) {
     const auto cam = geometry::PinholeCamera::fromIntrinsics(572.4, 573.6, 325.3, 242.0, 640, 480);
     trainer::DecodeOptions dopts;
     dopts.coding = ln.meta.coding;
-    auto median = [](std::vector<double> v) {
-      std::sort(v.begin(), v.end());
-      return v[v.size() / 2];
-    };
+    using yk6d::median;  // core/stats.hpp: numpy's, the mean of the two middles
     using Clock = std::chrono::steady_clock;
     auto ms_since = [](Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); };
 
@@ -547,11 +546,11 @@ void registerTrain(CLI::App& app) {
     trainer::TrainResult r;
     if (!o->resume.empty()) {
       if (!o->configs.empty()) throw Failure("train: --resume takes the run's own config; drop --config");
-      r = trainer::resumeTraining(o->resume, o->overrides).take();
+      r = trainer::resumeTraining(o->resume, o->overrides, trainer::trainHooksFromEnvironment()).take();
     } else {
       const trainer::TrainConfig cfg = trainer::loadTrainConfig(o->configs, o->overrides).take();
       trainer::setTorchThreads(cfg.threads);
-      r = trainer::train(cfg).take();
+      r = trainer::train(cfg, trainer::trainHooksFromEnvironment()).take();
     }
     if (!r.run_dir.empty())  // data-parallel: rank 0's
       std::printf("train: %d epochs done, best fitness %.4f, results in %s (weights/best.pt, weights/last.pt, results.csv, results.png)\n",

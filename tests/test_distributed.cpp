@@ -16,6 +16,7 @@
 
 #include "yk6d/generator/generator.hpp"
 #include "yk6d/trainer/checkpoint.hpp"
+#include "yk6d/trainer/load_net.hpp"
 #include "yk6d/trainer/distributed.hpp"
 #include "yk6d/trainer/sources.hpp"
 

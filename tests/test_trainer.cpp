@@ -30,6 +30,7 @@
 #include "yk6d/core/file_lock.hpp"
 #include "yk6d/trainer/assigner.hpp"
 #include "yk6d/trainer/checkpoint.hpp"
+#include "yk6d/trainer/load_net.hpp"
 #include "yk6d/trainer/decode.hpp"
 #include "yk6d/trainer/evaluate.hpp"
 #include "yk6d/trainer/export.hpp"
@@ -1401,9 +1402,9 @@ TEST(Train, RectPredictionOfAMixedSizeSplitDoesNotDependOnTheBatch) {
 
 TEST(Train, NonFiniteLossStopsWithACheckpoint) {
   const fs::path dir = tempDir("nan");
-  ::setenv("YK6D_FAULT_NAN_LOSS_AT", "3", 1);
-  auto r = train(smallConfig(dir, {"epochs=2", "epoch_images=8", "name=nan"}));
-  ::unsetenv("YK6D_FAULT_NAN_LOSS_AT");
+  TrainHooks hooks;
+  hooks.nan_loss_at = 3;
+  auto r = train(smallConfig(dir, {"epochs=2", "epoch_images=8", "name=nan"}), hooks);
   ASSERT_FALSE(r.ok());
   EXPECT_NE(r.error().find("non-finite loss at iteration 3"), std::string::npos) << r.error();
   const fs::path last = dir / "nan" / "weights" / "last.pt";

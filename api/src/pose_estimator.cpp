@@ -8,6 +8,7 @@
 #include "yk6d/core/result.hpp"
 #include "yk6d/geometry/camera.hpp"
 #include "yk6d/trainer/checkpoint.hpp"
+#include "yk6d/trainer/load_net.hpp"
 #include "yk6d/trainer/infer.hpp"
 #include "yk6d/trainer/train.hpp"
 #include "yk6d_version.hpp"

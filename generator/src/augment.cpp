@@ -104,28 +104,9 @@ void rotateInPlane(Sample& s, double theta_rad, double visib_tolerance_m) {
   }
 }
 
-namespace {
-
-Eigen::Vector2d centrePixel(const Eigen::Vector2d& fraction, int width, int height) {
-  return {fraction.x() * width - 0.5, fraction.y() * height - 0.5};  // pixel centres at integers
-}
-
-Eigen::Matrix3d zoomAbout(double z, const Eigen::Vector2d& centre_px) {
-  Eigen::Matrix3d A = Eigen::Matrix3d::Identity();
-  A(0, 0) = A(1, 1) = z;
-  A.block<2, 1>(0, 2) = (1 - z) * centre_px;
-  return A;
-}
-
-}  // namespace
-
-Eigen::Matrix3d zoomMatrix(double z, const Eigen::Vector2d& centre_fraction, int width, int height) {
-  return zoomAbout(z, centrePixel(centre_fraction, width, height));
-}
-
 void zoomImage(Sample& s, double z, const Eigen::Vector2d& centre, double visib_tolerance_m) {
   if (z == 1) return;
-  const Eigen::Matrix3d A = zoomAbout(z, centre);
+  const Eigen::Matrix3d A = geometry::zoomAbout(z, centre);
   cv::Mat A3;
   cv::eigen2cv(A, A3);
   const cv::Mat Acv = A3.rowRange(0, 2);  // the affine rows
@@ -145,7 +126,7 @@ void zoomImage(Sample& s, double z, const Eigen::Vector2d& centre, double visib_
 }
 
 void applyAugment(Sample& s, const AugmentDraw& a, const GeneratorConfig& cfg) {
-  zoomImage(s, a.zoom, centrePixel(a.zoom_centre, s.rgb.cols, s.rgb.rows), cfg.visib_tolerance);
+  zoomImage(s, a.zoom, geometry::pixelAtFraction(a.zoom_centre, s.rgb.cols, s.rgb.rows), cfg.visib_tolerance);
   rotateInPlane(s, a.inplane_theta, cfg.visib_tolerance);
   applyHsv(s.rgb, a.hsv_gain[0], a.hsv_gain[1], a.hsv_gain[2]);
   applyBlur(s.rgb, a.blur_sigma);

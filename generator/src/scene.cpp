@@ -2,7 +2,6 @@
 
 #include <Eigen/Geometry>
 
-#include "yk6d/generator/augment.hpp"
 #include "yk6d/geometry/inplane.hpp"
 #include "yk6d/geometry/so3.hpp"
 
@@ -113,7 +112,7 @@ SceneSpec SceneSampler::sample(std::uint64_t image_seed) const {
   s.augment = drawAugment(cfg_, rng);
   if (s.augment.zoom != 1) {
     // A rendered scene zooms exactly: render through K' = A K (zoomImage's A) instead of resampling the image.
-    s.camera.K = zoomMatrix(s.augment.zoom, s.augment.zoom_centre, cfg_.width, cfg_.height) * s.camera.K;
+    s.camera.K = geometry::zoomAbout(s.augment.zoom, geometry::pixelAtFraction(s.augment.zoom_centre, cfg_.width, cfg_.height)) * s.camera.K;
     s.augment.zoom = 1;
   }
   // Last and only when asked, so that configs without negatives draw every image as before. The targets were

@@ -76,6 +76,17 @@ Pose rotatePoseInPlane(const Pose& pose, double theta_rad) {
   return {Rz * pose.R_m2c, Rz * pose.t_m2c};
 }
 
+Eigen::Matrix3d zoomAbout(double z, const Eigen::Vector2d& centre_px) {
+  Eigen::Matrix3d A = Eigen::Matrix3d::Identity();
+  A(0, 0) = A(1, 1) = z;
+  A.block<2, 1>(0, 2) = (1 - z) * centre_px;
+  return A;
+}
+
+Eigen::Vector2d pixelAtFraction(const Eigen::Vector2d& fraction, int width, int height) {
+  return {fraction.x() * width - 0.5, fraction.y() * height - 0.5};
+}
+
 Eigen::Vector2d applyHomography(const Eigen::Matrix3d& H, const Eigen::Vector2d& uv) {
   const Eigen::Vector3d h = H * Eigen::Vector3d(uv.x(), uv.y(), 1.0);
   return {h.x() / h.z(), h.y() / h.z()};

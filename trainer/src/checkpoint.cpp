@@ -1,6 +1,5 @@
 // Checkpoints: metadata (YAML) + model / EMA / optimiser tensors in one LibTorch archive, written atomically.
 #include "yk6d/trainer/checkpoint.hpp"
-#include "yk6d/trainer/export.hpp"
 #include "yk6d/core/atomic_file.hpp"
 #include "yk6d_version.hpp"
 
@@ -202,7 +201,6 @@ Result<torch::serialize::InputArchive> openArchive(const std::string& path) {
 }  // namespace
 
 Result<CheckpointMeta> readCheckpointMeta(const std::string& path) {
-  if (fs::path(path).extension() == ".onnx") return readOnnxMeta(path);  // eval's and predict's default conf
   auto ar = openArchive(path);
   if (!ar) return Error{ar.error()};
   c10::IValue v;
@@ -244,56 +242,6 @@ Result<bool> loadOptimizer(const std::string& path, torch::optim::Optimizer& opt
     return makeError(path, std::string("optimiser state does not match: ") + e.what_without_backtrace());
   }
   return true;
-}
-
-HeadOutput LoadedNet::forward(const torch::Tensor& images) {
-  if (onnx) return onnx->forward(images);
-  const auto device = net->parameters().front().device();
-  HeadOutput out = net->forward(images.to(device));  // forward() lays the input out as the weights
-  if (device.is_cuda()) {  // decoding runs on the CPU
-    for (torch::Tensor* t : {&out.box, &out.cls, &out.rot, &out.depth, &out.kp, &out.anchors, &out.strides})
-      if (t->defined()) *t = t->cpu();
-  }
-  return out;
-}
-
-Result<LoadedNet> loadNet(const std::string& path, const std::string& model_cfg) {
-  if (fs::path(path).extension() == ".onnx") {
-    if (!model_cfg.empty()) return makeError(path, "--model cannot rebuild an ONNX export");
-    auto o = OnnxNet::load(path);
-    if (!o) return Error{o.error()};
-    LoadedNet ln;
-    ln.onnx = std::make_shared<OnnxNet>(std::move(o).take());
-    ln.meta = ln.onnx->meta();
-    ln.meta.imgsz = ln.onnx->imgsz();
-    return ln;
-  }
-  auto meta = readCheckpointMeta(path);
-  if (!meta) return Error{meta.error()};
-  LoadedNet ln;
-  ln.meta = std::move(meta).take();
-  ModelSpec spec;
-  if (!model_cfg.empty()) {
-    auto s = loadModelSpec(model_cfg, ln.meta.nc, "", ln.meta.keypoints ? 1 : 0);
-    if (!s) return Error{s.error()};
-    spec = std::move(s).take();
-  } else {
-    try {
-      spec = specOf(ln.meta);
-    } catch (const Failure& f) {
-      return makeError(path, f.what());
-    }
-  }
-  try {
-    ln.net = Yk6dNet(spec);
-  } catch (const std::exception& e) {
-    return makeError(path, e.what());
-  }
-  if (auto r = loadWeights(path, ln.net, "model"); !r) return Error{r.error()};
-  const bool cuda = torch::cuda::is_available();
-  if (cuda) ln.net->to(torch::kCUDA);  // inference on the GPU when this LibTorch has one
-  ln.setMemoryFormat(cuda ? torch::MemoryFormat::Contiguous : torch::MemoryFormat::ChannelsLast);
-  return ln;
 }
 
 void LoadedNet::setMemoryFormat(torch::MemoryFormat format, bool fold) {

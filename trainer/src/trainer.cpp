@@ -28,6 +28,7 @@
 #include "yk6d/generator/generator.hpp"
 #include "yk6d/model/assets.hpp"
 #include "yk6d/trainer/checkpoint.hpp"
+#include "yk6d/trainer/load_net.hpp"
 #include "yk6d/trainer/distributed.hpp"
 #include "yk6d/trainer/flat.hpp"
 #include "yk6d/trainer/loss.hpp"
@@ -160,7 +161,8 @@ std::string migrateResultsCsv(const std::string& text) {
 
 class Trainer {
  public:
-  Trainer(TrainConfig cfg, std::string resume_from) : cfg_(std::move(cfg)), resume_from_(std::move(resume_from)) {}
+  Trainer(TrainConfig cfg, std::string resume_from, TrainHooks hooks)
+      : cfg_(std::move(cfg)), resume_from_(std::move(resume_from)), hooks_(std::move(hooks)) {}
 
   Result<TrainResult> run() {
     setup();
@@ -691,18 +693,15 @@ class Trainer {
   }
 
   Result<EpochStats> trainEpoch(int epoch, TrainResult& result) {
-    // YK6D_FAULT_NAN_LOSS_AT=N makes iteration N's loss NaN: how the tests check that such a run stops cleanly.
-    const char* fault_env = std::getenv("YK6D_FAULT_NAN_LOSS_AT");
-    const std::int64_t fault_nan_at = fault_env ? std::atoll(fault_env) : -1;
+    const std::int64_t fault_nan_at = hooks_.nan_loss_at;
     net_->train();
     if (cfg_.freeze_bn)  // BatchNorm on its running statistics (fine-tuning on small batches; exact data-parallel tests)
       for (const auto& m : net_->modules(/*include_self=*/false))
         if (m->as<torch::nn::BatchNorm2dImpl>()) m->eval();
     std::optional<ProgressBar> bar;
     if (lead()) bar.emplace("epoch " + std::to_string(epoch + 1) + "/" + std::to_string(cfg_.epochs), ipe_);
-    // YK6D_STEP_LOSSES=FILE: rank 0 appends each step's total loss (the data-parallel equivalence test reads it).
-    std::optional<std::ofstream> step_log;
-    if (const char* f = std::getenv("YK6D_STEP_LOSSES"); f && lead()) step_log.emplace(f, std::ios::app);
+    std::optional<std::ofstream> step_log;  // the data-parallel equivalence test reads it
+    if (!hooks_.step_losses.empty() && lead()) step_log.emplace(hooks_.step_losses, std::ios::app);
     EpochStats st;
     std::array<double, 7> sums{};
     double total_sum = 0;
@@ -869,6 +868,7 @@ class Trainer {
 
   TrainConfig cfg_;
   std::string resume_from_;
+  TrainHooks hooks_;
   std::optional<CheckpointMeta> resumed_;  // resume_from_'s metadata, read once at start
   std::optional<CheckpointMeta> finetune_from_;  // weights='s metadata (model_yaml cleared: build cfg_.model instead)
   generator::GeneratorConfig gen_cfg_;
@@ -899,9 +899,9 @@ class Trainer {
   std::string dist_env_source_;
 };
 
-Result<TrainResult> guarded(const TrainConfig& cfg, const std::string& resume_from) {
+Result<TrainResult> guarded(const TrainConfig& cfg, const std::string& resume_from, const TrainHooks& hooks) {
   try {
-    Trainer t(cfg, resume_from);
+    Trainer t(cfg, resume_from, hooks);
     return t.run();
   } catch (const Failure& f) {
     return makeError(f.what());
@@ -914,16 +914,23 @@ Result<TrainResult> guarded(const TrainConfig& cfg, const std::string& resume_fr
 
 }  // namespace
 
-Result<TrainResult> train(const TrainConfig& cfg) { return guarded(cfg, ""); }
+TrainHooks trainHooksFromEnvironment() {
+  TrainHooks h;
+  if (const char* n = std::getenv("YK6D_FAULT_NAN_LOSS_AT")) h.nan_loss_at = std::atoll(n);
+  if (const char* f = std::getenv("YK6D_STEP_LOSSES")) h.step_losses = f;
+  return h;
+}
 
-Result<TrainResult> resumeTraining(const std::string& last_pt, const std::vector<std::string>& overrides) {
+Result<TrainResult> train(const TrainConfig& cfg, const TrainHooks& hooks) { return guarded(cfg, "", hooks); }
+
+Result<TrainResult> resumeTraining(const std::string& last_pt, const std::vector<std::string>& overrides, const TrainHooks& hooks) {
   auto meta = readCheckpointMeta(last_pt);
   if (!meta) return Error{meta.error()};
   if (!hasOptimizerState(last_pt))
     return makeError(last_pt, "has no optimiser state (best.pt and init.pt keep only weights): resume from weights/last.pt");
   auto cfg = trainConfigFromArgs(meta.value().train_args, last_pt, overrides);
   if (!cfg) return Error{cfg.error()};
-  return guarded(cfg.value(), last_pt);
+  return guarded(cfg.value(), last_pt, hooks);
 }
 
 }  // namespace yk6d::trainer

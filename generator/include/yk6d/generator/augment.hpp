@@ -28,8 +28,6 @@ void rotateInPlane(Sample& s, double theta_rad, double visib_tolerance_m);
 // statistics are recomputed. Uncovered borders are grey (114), depth 0. For BOP images; the generator renders
 // through A K instead (SceneSampler), which is exact.
 void zoomImage(Sample& s, double z, const Eigen::Vector2d& centre, double visib_tolerance_m);
-// zoomImage's A for a draw's zoom and centre (fractions) in a width x height image.
-Eigen::Matrix3d zoomMatrix(double z, const Eigen::Vector2d& centre_fraction, int width, int height);
 
 // All of the above in the paper's order: geometry first (labels follow), then photometric (labels unaffected).
 // Noise strength and the visibility tolerance come from cfg.

@@ -15,4 +15,10 @@ Pose rotatePoseInPlane(const Pose& pose, double theta_rad);
 // Applies a homography to a pixel (continuous OpenCV coordinates).
 Eigen::Vector2d applyHomography(const Eigen::Matrix3d& H, const Eigen::Vector2d& uv);
 
+// Zoom about a pixel (the generator's zoom augmentation): uv' = z (uv - centre) + centre, so K becomes A K with
+// A = [z 0 (1-z)c_x; 0 z (1-z)c_y; 0 0 1]. The pose is unchanged: the same scene through another camera.
+Eigen::Matrix3d zoomAbout(double z, const Eigen::Vector2d& centre_px);
+// The pixel at a fraction of a width x height image (0.5, 0.5: its middle), pixel centres at integers.
+Eigen::Vector2d pixelAtFraction(const Eigen::Vector2d& fraction, int width, int height);
+
 }  // namespace yk6d::geometry

@@ -54,7 +54,7 @@ inline double runScoreThreshold(const CheckpointMeta& meta, double conf = -1) {
 Result<bool> saveCheckpoint(const std::string& path, const CheckpointMeta& meta, Yk6dNet& model, Yk6dNet* ema,
                             torch::optim::Optimizer* optimizer);
 
-// A .pt checkpoint's meta, or a yk6d export's (.onnx; imgsz its static input).
+// A .pt checkpoint's meta (readNetMeta, load_net.hpp, also reads a yk6d export's .onnx).
 Result<CheckpointMeta> readCheckpointMeta(const std::string& path);
 // The meta as the checkpoint stores it (YAML), and back; `path` names the source in errors. The ONNX export
 // carries the same text in its metadata.
@@ -112,6 +112,6 @@ struct LoadedNet {
   // contiguous on a GPU) and, with `fold`, folds BatchNorm again (LibTorch networks; a no-op for ONNX). fold = false keeps BatchNorm separate, as in training (bench infer --no-fuse).
   void setMemoryFormat(torch::MemoryFormat format, bool fold = true);
 };
-Result<LoadedNet> loadNet(const std::string& path, const std::string& model_cfg = "");
+// loadNet (a .pt or an .onnx file): load_net.hpp.
 
 }  // namespace yk6d::trainer

@@ -36,9 +36,18 @@ struct TrainResult {
   MemoryTrace memory;  // resident memory after 1000 training images and at the end (soak: bench train)
 };
 
-Result<TrainResult> train(const TrainConfig& cfg);
+// Test hooks: faults and traces a test asks for. The CLI fills them from YK6D_FAULT_NAN_LOSS_AT and
+// YK6D_STEP_LOSSES (trainHooksFromEnvironment), so that shell tests and data-parallel ranks can set them too.
+struct TrainHooks {
+  std::int64_t nan_loss_at = -1;  // this iteration's loss is made NaN: how a run's clean stop is tested (-1: never)
+  std::string step_losses;        // rank 0 appends each step's total loss to this file ("": none)
+};
+TrainHooks trainHooksFromEnvironment();
+
+Result<TrainResult> train(const TrainConfig& cfg, const TrainHooks& hooks = {});
 // Continues a run from its weights/last.pt; `overrides` may change keys that do not alter the run (epochs, time).
-Result<TrainResult> resumeTraining(const std::string& last_pt, const std::vector<std::string>& overrides = {});
+Result<TrainResult> resumeTraining(const std::string& last_pt, const std::vector<std::string>& overrides = {},
+                                   const TrainHooks& hooks = {});
 
 // PROJECT/NAME, or (unless exist_ok) PROJECT/NAME2, NAME3, ... when taken: Ultralytics' run folders.
 std::string newRunDir(const std::string& project, const std::string& name, bool exist_ok = false);
