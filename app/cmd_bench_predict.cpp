@@ -18,6 +18,7 @@
 #include "yk6d/core/result.hpp"
 #include "yk6d/generator/generator.hpp"
 #include "yk6d/trainer/checkpoint.hpp"
+#include "yk6d/trainer/bench_infer.hpp"
 #include "yk6d/trainer/load_net.hpp"
 #include "yk6d/trainer/data.hpp"
 #include "yk6d/trainer/infer.hpp"
@@ -148,7 +149,7 @@ void registerBenchPredict(CLI::App& bench) {
       const int w = static_cast<int>(cap.get(cv::CAP_PROP_FRAME_WIDTH)), h = static_cast<int>(cap.get(cv::CAP_PROP_FRAME_HEIGHT));
       cam = geometry::PinholeCamera::fromIntrinsics(0.9 * w, 0.9 * w, 0.5 * w - 0.5, 0.5 * h - 0.5, w, h);  // poses need not be right to be timed
     }
-    trainer::LoadedNet ln = o->weights.empty() ? freshBenchNet(o->model) : trainer::loadNet(o->weights).take();
+    trainer::LoadedNet ln = o->weights.empty() ? trainer::untrainedBenchNet(o->model) : trainer::loadNet(o->weights).take();
     if (o->weights.empty()) {
       ln.net->eval();
       ln.setMemoryFormat(trainer::memoryFormatFor("auto", torch::kCPU), /*fold=*/true);  // as a loaded checkpoint runs

@@ -20,6 +20,7 @@
 #include "yk6d/core/stats.hpp"
 #include "yk6d/generator/bop.hpp"
 #include "yk6d/generator/generator.hpp"
+#include "yk6d/trainer/bench_infer.hpp"
 #include "yk6d/trainer/checkpoint.hpp"
 #include "yk6d/trainer/load_net.hpp"
 #include "yk6d/trainer/export.hpp"
@@ -108,28 +109,7 @@ std::vector<double> negativeMaxScores(const std::string& weights, const std::vec
   return max_scores;
 }
 
-trainer::LoadedNet freshBenchNet(const std::string& model_cfg) {
-  trainer::LoadedNet ln;
-  const trainer::ModelSpec spec = trainer::loadModelSpec(model_cfg, 1).take();
-  ln.net = trainer::Yk6dNet(spec);
-  ln.meta.model_name = spec.name;
-  ln.meta.model_yaml = spec.yaml_text;
-  ln.meta.scale = spec.scale;
-  ln.meta.keypoints = spec.keypoints;
-  trainer::ObjectInfo obj;  // a 10 cm cube
-  obj.obj_id = 1;
-  obj.name = "cube";
-  obj.box.min = Eigen::Vector3d::Constant(-0.05);
-  obj.box.max = Eigen::Vector3d::Constant(0.05);
-  obj.diameter = 0.1 * std::sqrt(3.0);
-  trainer::expandSymmetries(obj);
-  ln.meta.objects.objects = {obj};
-  ln.meta.coding.depth = {0.3, 1.5};
-  return ln;
-}
-
-// yk6d bench infer: per input size, preprocess (letterbox + tensor), network and postprocess (DFL, SVD, sigma -> t,
-// NMS) ms on a 640 x 480 image, and the same network exported to ONNX in OpenCV DNN.
+// yk6d bench infer: trainer::benchInfer (bench_infer.hpp) on the network as predict runs it, printed.
 void registerBenchNetwork(CLI::App& bench) {
   auto* cmd = bench.add_subcommand("infer", "Inference ms per image: preprocess, network, postprocess; LibTorch against OpenCV DNN (ONNX)");
   struct Opts {
@@ -162,7 +142,7 @@ void registerBenchNetwork(CLI::App& bench) {
       if (!o->fuse) throw Failure("--no-fuse: only with --model (a checkpoint loads with BatchNorm folded, as predict runs it)");
       ln = trainer::loadNet(o->weights).take();
     } else {
-      ln = freshBenchNet(o->model);
+      ln = trainer::untrainedBenchNet(o->model);
     }
     const bool cuda = o->device == "cuda" || (o->device == "auto" && torch::cuda::is_available());
     if (cuda && !torch::cuda::is_available()) throw Failure("--device cuda: this LibTorch has no CUDA or no GPU is visible");
@@ -171,83 +151,27 @@ void registerBenchNetwork(CLI::App& bench) {
     ln.net->eval();
     const auto format = trainer::memoryFormatFor(o->memory_format, device);
     ln.setMemoryFormat(format, /*fold=*/o->fuse);  // after the move: the folded weights follow the device and the format
-    torch::InferenceMode im;
-
-    cv::Mat bgr(480, 640, CV_8UC3);
-    cv::theRNG().state = 1;
-    cv::randu(bgr, cv::Scalar::all(0), cv::Scalar::all(255));
-    const auto cam = geometry::PinholeCamera::fromIntrinsics(572.4, 573.6, 325.3, 242.0, 640, 480);
-    trainer::DecodeOptions dopts;
-    dopts.coding = ln.meta.coding;
-    using yk6d::median;  // core/stats.hpp: numpy's, the mean of the two middles
-    using Clock = std::chrono::steady_clock;
-    auto ms_since = [](Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); };
-
-    struct Timing {
-      double pre = 0, net = 0, post = 0;
-      std::string input;  // W x H of the network's input
-    };
-    // Medians over the timed passes, with predict's letterbox (rect: each side padded to a multiple of 32) or
-    // training's (imgsz x imgsz).
-    auto timeRuns = [&](int imgsz, bool rect) {
-      std::vector<double> pre, net, post;
-      Timing t;
-      for (int i = 0; i < 3 + o->iters; ++i) {
-        auto t0 = Clock::now();
-        std::vector<torch::Tensor> images;
-        const std::vector<geometry::Letterbox> lbs = trainer::batchLetterboxes(std::vector<cv::Size>(static_cast<size_t>(o->batch), bgr.size()), imgsz, rect);
-        const std::vector<geometry::PinholeCamera> cams(static_cast<size_t>(o->batch), cam);
-        for (const auto& lb : lbs) images.push_back(trainer::imageTensor(bgr, lb));
-        const torch::Tensor x = torch::stack(images).contiguous(format);
-        const double t_pre = ms_since(t0);
-        t0 = Clock::now();
-        const trainer::HeadOutput out = ln.forward(x);
-        (void)out.box.sum().item<float>();  // waits for the device
-        const double t_net = ms_since(t0);
-        t0 = Clock::now();
-        const auto dets = trainer::decode(out, lbs, cams, ln.meta.objects, dopts);
-        const double t_post = ms_since(t0);
-        if (i >= 3) {
-          pre.push_back(t_pre / o->batch);
-          net.push_back(t_net / o->batch);
-          post.push_back(t_post / o->batch);
-        }
-        t.input = std::to_string(x.size(3)) + "x" + std::to_string(x.size(2));
-      }
-      t.pre = median(pre);
-      t.net = median(net);
-      t.post = median(post);
-      return t;
-    };
-
+    trainer::BenchInferOptions bo;
+    bo.imgsz = o->imgsz;
+    bo.batch = o->batch;
+    bo.iters = o->iters;
+    bo.onnx = o->onnx;
+    bo.format = format;
     nlohmann::ordered_json runs = nlohmann::ordered_json::array();
-    for (int imgsz : o->imgsz) {
-      std::vector<double> onnx_net;
-      const Timing rect = timeRuns(imgsz, /*rect=*/true), square = timeRuns(imgsz, /*rect=*/false);
+    for (const trainer::BenchInferRun& run : trainer::benchInfer(ln, bo)) {
       nlohmann::ordered_json r;
-      r["imgsz"] = imgsz;
-      r["input"] = rect.input;  // what predict, eval and the API feed the network
-      r["preprocess_ms"] = rect.pre;
-      r["network_ms"] = rect.net;
-      r["postprocess_ms"] = rect.post;
-      r["total_ms"] = rect.pre + rect.net + rect.post;
-      r["square_input"] = square.input;  // training's letterbox, and an ONNX export's static input
-      r["square_network_ms"] = square.net;
-      r["square_total_ms"] = square.pre + square.net + square.post;
-      if (o->onnx) {
-        const fs::path tmp = fs::temp_directory_path() / ("yk6d_bench_" + std::to_string(::getpid()) + "_" + std::to_string(imgsz) + ".onnx");
-        trainer::exportOnnx(ln, tmp.string(), imgsz).take();
-        auto dnn = trainer::OnnxNet::load(tmp.string());
-        fs::remove(tmp);
-        if (!dnn) throw Failure(dnn.error());
-        const torch::Tensor x = torch::stack({trainer::imageTensor(bgr, geometry::Letterbox::compute(bgr.cols, bgr.rows, imgsz, imgsz))});
-        for (int i = 0; i < 3 + o->iters; ++i) {
-          const auto t0 = Clock::now();
-          (void)dnn.value().forward(x);
-          if (i >= 3) onnx_net.push_back(ms_since(t0));
-        }
-        r["opencv_dnn_network_ms"] = median(onnx_net);
-        r["libtorch_over_opencv_dnn"] = square.net / median(onnx_net);  // the same square input
+      r["imgsz"] = run.imgsz;
+      r["input"] = run.input;
+      r["preprocess_ms"] = run.preprocess_ms;
+      r["network_ms"] = run.network_ms;
+      r["postprocess_ms"] = run.postprocess_ms;
+      r["total_ms"] = run.total_ms;
+      r["square_input"] = run.square_input;
+      r["square_network_ms"] = run.square_network_ms;
+      r["square_total_ms"] = run.square_total_ms;
+      if (run.opencv_dnn_network_ms >= 0) {
+        r["opencv_dnn_network_ms"] = run.opencv_dnn_network_ms;
+        r["libtorch_over_opencv_dnn"] = run.square_network_ms / run.opencv_dnn_network_ms;  // the same square input
       }
       runs.push_back(r);
     }

@@ -30,8 +30,6 @@ struct LoadedNet;
 }
 
 namespace yk6d::app {
-// An untrained network of `model_cfg` with one 10 cm cube as its object: what the benches time without --weights.
-trainer::LoadedNet freshBenchNet(const std::string& model_cfg);
 // `yk6d info --model CFG`: the network's layers, parameters and GFLOPs (cmd_train.cpp, which owns LibTorch).
 void printNetworkInfo(const std::string& cfg, int imgsz, int nc, bool json);
 // `yk6d eval --weights`: runs the network on the split and returns the BOP results CSV it wrote.

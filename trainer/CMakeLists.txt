@@ -16,7 +16,7 @@ set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${PROJECT_SOURCE_
 
 # Few, large translation units: each LibTorch include costs ~20 s on two cores.
 add_library(yk6d_trainer STATIC src/model.cpp src/loss.cpp src/data.cpp src/infer.cpp src/config.cpp src/sources.cpp
-                               src/checkpoint.cpp src/load_net.cpp src/validator.cpp src/trainer.cpp src/flat.cpp src/pose_coding.cpp src/export.cpp
+                               src/checkpoint.cpp src/load_net.cpp src/bench_infer.cpp src/validator.cpp src/trainer.cpp src/flat.cpp src/pose_coding.cpp src/export.cpp
                                src/distributed.cpp)
 # Data-parallel training: LibTorch exports ProcessGroupGloo; its header needs Gloo's (Debian: libgloo-dev, headers
 # only). Without them yk6d builds and trains on one process, and WORLD_SIZE > 1 is an error that says so.

@@ -147,32 +147,8 @@ Eigen::Matrix4d nodeMatrix(const tinygltf::Node& n) {
   return T * R * S;
 }
 
-}  // namespace
-
-Result<Model> loadGltf(const std::string& path, const LoadOptions& opts, FileMetadata& meta) {
-  tinygltf::TinyGLTF loader;
-  loader.SetImageLoader(&decodeImage, nullptr);
-  tinygltf::Model g;
-  std::string err, warn;
-  std::string ext = path.size() >= 4 ? path.substr(path.size() - 4) : std::string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char ch) { return std::tolower(ch); });
-  const bool binary = ext == ".glb";  // loadModel() dispatches here on the extension in any case
-  const bool ok = binary ? loader.LoadBinaryFromFile(&g, &err, &warn, path) : loader.LoadASCIIFromFile(&g, &err, &warn, path);
-  if (!ok) {
-    std::string why = err.empty() ? "corrupt glTF" : err;
-    why.erase(std::remove(why.begin(), why.end(), '\n'), why.end());
-    return makeError(path, "cannot read glTF: " + why);
-  }
-  if (!meta.unit) meta.unit = Unit::Metre;  // glTF 2.0 specifies metres
-
-  for (const auto& e : g.extensionsRequired)
-    for (const char* undecoded : kUndecodedExtensions)
-      if (e == undecoded)
-        return makeError(path, "needs glTF extension " + e + ", which yk6d cannot decode (re-export it without compression, "
-                               "with PNG or JPEG textures)");
-
-  Model m;
-  Mesh& mesh = m.mesh;
+// The textures, decoded (or left empty without opts.load_textures), in glTF's order.
+Result<bool> readTextures(const tinygltf::Model& g, const std::string& path, const LoadOptions& opts, Mesh& mesh) {
   for (size_t ti = 0; ti < g.textures.size(); ++ti) {
     Texture t;
     const int src = g.textures[ti].source;
@@ -189,8 +165,12 @@ Result<Model> loadGltf(const std::string& path, const LoadOptions& opts, FileMet
     }
     mesh.textures.push_back(std::move(t));
   }
-  std::vector<int> uv_sets;              // per material: the TEXCOORD_n its colour texture reads
-  std::vector<Eigen::Matrix3f> uv_maps;  // and the KHR_texture_transform applied to it (identity without one)
+  return true;
+}
+
+// The materials as Phong ones; per material, the TEXCOORD_n its colour texture reads (uv_sets) and the
+// KHR_texture_transform applied to it (uv_maps, identity without one).
+void readMaterials(const tinygltf::Model& g, Mesh& mesh, std::vector<int>& uv_sets, std::vector<Eigen::Matrix3f>& uv_maps) {
   for (const auto& gm : g.materials) {
     Material mat;
     mat.name = gm.name;
@@ -254,108 +234,101 @@ Result<Model> loadGltf(const std::string& path, const LoadOptions& opts, FileMet
     uv_sets.push_back(std::max(uv_set, 0));
     uv_maps.push_back(uv_map);
   }
-  const int default_material = static_cast<int>(mesh.materials.size());
-  bool need_default = false;
+}
 
-  std::function<Result<bool>(int, const Eigen::Matrix4d&, int)> visit;
-  visit = [&](int node_idx, const Eigen::Matrix4d& parent, int depth) -> Result<bool> {
-    if (node_idx < 0 || node_idx >= static_cast<int>(g.nodes.size()) || depth > 64)
-      return makeError(path, "invalid node hierarchy");
-    const tinygltf::Node& node = g.nodes[node_idx];
-    const Eigen::Matrix4d M = parent * nodeMatrix(node);
-    const Eigen::Matrix3d N = M.topLeftCorner<3, 3>().inverse().transpose();
-    if (node.mesh >= 0 && node.mesh < static_cast<int>(g.meshes.size())) {
-      for (const auto& prim : g.meshes[node.mesh].primitives) {
-        const int mode = prim.mode == -1 ? TINYGLTF_MODE_TRIANGLES : prim.mode;
-        if (mode != TINYGLTF_MODE_TRIANGLES && mode != TINYGLTF_MODE_TRIANGLE_STRIP && mode != TINYGLTF_MODE_TRIANGLE_FAN)
-          continue;  // points and lines have no surface
-        auto pos_it = prim.attributes.find("POSITION");
-        if (pos_it == prim.attributes.end()) return makeError(path, "primitive without POSITION data");
-        const size_t pos_count = pos_it->second >= 0 && pos_it->second < static_cast<int>(g.accessors.size())
-                                     ? g.accessors[pos_it->second].count : 0;
-        // Attributes with as many elements as POSITION, each as floats; UVs from the set the material names.
-        auto attr = [&](const std::string& name, int min_comp, int max_comp) -> std::optional<std::vector<float>> {
-          auto it = prim.attributes.find(name);
-          if (it == prim.attributes.end()) return std::nullopt;
-          auto v = readAccessor<float>(g, it->second);
-          if (!v) return std::nullopt;
-          const int nc = tinygltf::GetNumComponentsInType(g.accessors[it->second].type);
-          if (nc < min_comp || nc > max_comp || v->size() != pos_count * static_cast<size_t>(nc)) return std::nullopt;
-          return v;
-        };
-        const auto pos = attr("POSITION", 3, 3);
-        if (!pos)
-          return makeError(path, "primitive without valid POSITION data (an accessor missing or past its buffer's end)");
-        const auto nrm = attr("NORMAL", 3, 3);
-        const bool has_material = prim.material >= 0 && prim.material < default_material;
-        const int uv_set = has_material ? uv_sets[prim.material] : 0;
-        const auto uv = attr("TEXCOORD_" + std::to_string(uv_set), 2, 2);
-        const Eigen::Matrix3f uv_map = has_material ? uv_maps[prim.material] : Eigen::Matrix3f::Identity();
-        const auto col = attr("COLOR_0", 3, 4);
-        const int col_nc = col ? static_cast<int>(col->size() / std::max<size_t>(pos_count, 1)) : 0;
-        const auto base = static_cast<std::uint32_t>(mesh.positions.size());
-        for (size_t v = 0; v < pos_count; ++v) {
-          const float* p = &(*pos)[v * 3];
-          mesh.positions.push_back((M * Eigen::Vector4d(p[0], p[1], p[2], 1.0)).head<3>().cast<float>());
-          if (nrm) {
-            const float* n = &(*nrm)[v * 3];
-            mesh.normals.push_back((N * Eigen::Vector3d(n[0], n[1], n[2])).normalized().cast<float>());
-          }
-          mesh.uvs.push_back(uv ? (uv_map * Eigen::Vector3f((*uv)[v * 2], (*uv)[v * 2 + 1], 1.0f)).head<2>().eval()
-                                : Eigen::Vector2f::Zero());
-          if (col) {
-            const float* c = &(*col)[v * col_nc];
-            mesh.colors.emplace_back(c[0], c[1], c[2], col_nc == 4 ? c[3] : 1.0f);
-            m.vertex_colors = true;
-          } else {
-            mesh.colors.emplace_back(1, 1, 1, 1);
-          }
-        }
-        if (!nrm) mesh.normals.resize(mesh.positions.size(), Eigen::Vector3f::Zero());
-        SubMesh sm;
-        sm.first_index = static_cast<std::uint32_t>(mesh.indices.size());
-        if (has_material) {
-          sm.material = prim.material;
-        } else {
-          sm.material = default_material;
-          need_default = true;
-        }
-        std::vector<std::uint32_t> order;  // the vertices in drawing order
-        if (prim.indices >= 0) {
-          auto idx = readAccessor<std::uint32_t>(g, prim.indices);
-          if (!idx) return makeError(path, "invalid index accessor");
-          for (const std::uint32_t i : *idx)
-            // Checked here, before normals are computed from them (ASan found the read past the vertices).
-            if (i >= pos_count)
-              return makeError(path, "index " + std::to_string(i) + " beyond its primitive's " + std::to_string(pos_count) +
-                                         " vertices");
-          order = std::move(*idx);
-        } else {
-          order.resize(pos_count);
-          for (size_t k = 0; k < pos_count; ++k) order[k] = static_cast<std::uint32_t>(k);
-        }
-        if (mode == TINYGLTF_MODE_TRIANGLES) {
-          for (const std::uint32_t i : order) mesh.indices.push_back(base + i);
-        } else {
-          // glTF 2.0, 3.7.2.1: strip triangle i is (v_i, v_i+(1+i%2), v_i+(2-i%2)); fan triangle i is (v_0, v_i+1, v_i+2).
-          for (size_t i = 0; i + 2 < order.size(); ++i) {
-            const bool fan = mode == TINYGLTF_MODE_TRIANGLE_FAN;
-            const std::uint32_t tri[3] = {fan ? order[0] : order[i], order[fan ? i + 1 : i + 1 + i % 2],
-                                          order[fan ? i + 2 : i + 2 - i % 2]};
-            for (const std::uint32_t v : tri) mesh.indices.push_back(base + v);
-          }
-        }
-        mesh.indices.resize(sm.first_index + (mesh.indices.size() - sm.first_index) / 3 * 3);
-        sm.index_count = static_cast<std::uint32_t>(mesh.indices.size()) - sm.first_index;
-        if (sm.index_count) mesh.submeshes.push_back(sm);
-      }
-    }
-    for (int child : node.children) {
-      auto r = visit(child, M, depth + 1);
-      if (!r) return r;
-    }
-    return true;
+// One primitive of a node whose world matrix is M (normals by N), appended to m's mesh; points and lines are
+// skipped. need_default is set when it has no material of its own.
+Result<bool> appendPrimitive(const tinygltf::Model& g, const tinygltf::Primitive& prim, const Eigen::Matrix4d& M, const Eigen::Matrix3d& N,
+                             const std::vector<int>& uv_sets, const std::vector<Eigen::Matrix3f>& uv_maps, int default_material,
+                             const std::string& path, Model& m, bool& need_default) {
+  Mesh& mesh = m.mesh;
+  const int mode = prim.mode == -1 ? TINYGLTF_MODE_TRIANGLES : prim.mode;
+  if (mode != TINYGLTF_MODE_TRIANGLES && mode != TINYGLTF_MODE_TRIANGLE_STRIP && mode != TINYGLTF_MODE_TRIANGLE_FAN)
+    return true;  // points and lines have no surface
+  auto pos_it = prim.attributes.find("POSITION");
+  if (pos_it == prim.attributes.end()) return makeError(path, "primitive without POSITION data");
+  const size_t pos_count = pos_it->second >= 0 && pos_it->second < static_cast<int>(g.accessors.size())
+                               ? g.accessors[pos_it->second].count : 0;
+  // Attributes with as many elements as POSITION, each as floats; UVs from the set the material names.
+  auto attr = [&](const std::string& name, int min_comp, int max_comp) -> std::optional<std::vector<float>> {
+    auto it = prim.attributes.find(name);
+    if (it == prim.attributes.end()) return std::nullopt;
+    auto v = readAccessor<float>(g, it->second);
+    if (!v) return std::nullopt;
+    const int nc = tinygltf::GetNumComponentsInType(g.accessors[it->second].type);
+    if (nc < min_comp || nc > max_comp || v->size() != pos_count * static_cast<size_t>(nc)) return std::nullopt;
+    return v;
   };
+  const auto pos = attr("POSITION", 3, 3);
+  if (!pos)
+    return makeError(path, "primitive without valid POSITION data (an accessor missing or past its buffer's end)");
+  const auto nrm = attr("NORMAL", 3, 3);
+  const bool has_material = prim.material >= 0 && prim.material < default_material;
+  const int uv_set = has_material ? uv_sets[prim.material] : 0;
+  const auto uv = attr("TEXCOORD_" + std::to_string(uv_set), 2, 2);
+  const Eigen::Matrix3f uv_map = has_material ? uv_maps[prim.material] : Eigen::Matrix3f::Identity();
+  const auto col = attr("COLOR_0", 3, 4);
+  const int col_nc = col ? static_cast<int>(col->size() / std::max<size_t>(pos_count, 1)) : 0;
+  const auto base = static_cast<std::uint32_t>(mesh.positions.size());
+  for (size_t v = 0; v < pos_count; ++v) {
+    const float* p = &(*pos)[v * 3];
+    mesh.positions.push_back((M * Eigen::Vector4d(p[0], p[1], p[2], 1.0)).head<3>().cast<float>());
+    if (nrm) {
+      const float* n = &(*nrm)[v * 3];
+      mesh.normals.push_back((N * Eigen::Vector3d(n[0], n[1], n[2])).normalized().cast<float>());
+    }
+    mesh.uvs.push_back(uv ? (uv_map * Eigen::Vector3f((*uv)[v * 2], (*uv)[v * 2 + 1], 1.0f)).head<2>().eval()
+                          : Eigen::Vector2f::Zero());
+    if (col) {
+      const float* c = &(*col)[v * col_nc];
+      mesh.colors.emplace_back(c[0], c[1], c[2], col_nc == 4 ? c[3] : 1.0f);
+      m.vertex_colors = true;
+    } else {
+      mesh.colors.emplace_back(1, 1, 1, 1);
+    }
+  }
+  if (!nrm) mesh.normals.resize(mesh.positions.size(), Eigen::Vector3f::Zero());
+  SubMesh sm;
+  sm.first_index = static_cast<std::uint32_t>(mesh.indices.size());
+  if (has_material) {
+    sm.material = prim.material;
+  } else {
+    sm.material = default_material;
+    need_default = true;
+  }
+  std::vector<std::uint32_t> order;  // the vertices in drawing order
+  if (prim.indices >= 0) {
+    auto idx = readAccessor<std::uint32_t>(g, prim.indices);
+    if (!idx) return makeError(path, "invalid index accessor");
+    for (const std::uint32_t i : *idx)
+      // Checked here, before normals are computed from them (ASan found the read past the vertices).
+      if (i >= pos_count)
+        return makeError(path, "index " + std::to_string(i) + " beyond its primitive's " + std::to_string(pos_count) +
+                                   " vertices");
+    order = std::move(*idx);
+  } else {
+    order.resize(pos_count);
+    for (size_t k = 0; k < pos_count; ++k) order[k] = static_cast<std::uint32_t>(k);
+  }
+  if (mode == TINYGLTF_MODE_TRIANGLES) {
+    for (const std::uint32_t i : order) mesh.indices.push_back(base + i);
+  } else {
+    // glTF 2.0, 3.7.2.1: strip triangle i is (v_i, v_i+(1+i%2), v_i+(2-i%2)); fan triangle i is (v_0, v_i+1, v_i+2).
+    for (size_t i = 0; i + 2 < order.size(); ++i) {
+      const bool fan = mode == TINYGLTF_MODE_TRIANGLE_FAN;
+      const std::uint32_t tri[3] = {fan ? order[0] : order[i], order[fan ? i + 1 : i + 1 + i % 2],
+                                    order[fan ? i + 2 : i + 2 - i % 2]};
+      for (const std::uint32_t v : tri) mesh.indices.push_back(base + v);
+    }
+  }
+  mesh.indices.resize(sm.first_index + (mesh.indices.size() - sm.first_index) / 3 * 3);
+  sm.index_count = static_cast<std::uint32_t>(mesh.indices.size()) - sm.first_index;
+  if (sm.index_count) mesh.submeshes.push_back(sm);
+  return true;
+}
+
+// The nodes to start from: the default scene's, or without scenes every node that is no other node's child.
+Result<std::vector<int>> sceneRoots(const tinygltf::Model& g, const std::string& path) {
   std::vector<int> roots;
   if (!g.scenes.empty()) {
     const int scene = g.defaultScene >= 0 ? g.defaultScene : 0;
@@ -371,7 +344,63 @@ Result<Model> loadGltf(const std::string& path, const LoadOptions& opts, FileMet
     for (int i = 0; i < static_cast<int>(g.nodes.size()); ++i)
       if (!is_child[i]) roots.push_back(i);
   }
-  for (int r : roots) {
+  return roots;
+}
+
+}  // namespace
+
+Result<Model> loadGltf(const std::string& path, const LoadOptions& opts, FileMetadata& meta) {
+  tinygltf::TinyGLTF loader;
+  loader.SetImageLoader(&decodeImage, nullptr);
+  tinygltf::Model g;
+  std::string err, warn;
+  std::string ext = path.size() >= 4 ? path.substr(path.size() - 4) : std::string();
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char ch) { return std::tolower(ch); });
+  const bool binary = ext == ".glb";  // loadModel() dispatches here on the extension in any case
+  const bool ok = binary ? loader.LoadBinaryFromFile(&g, &err, &warn, path) : loader.LoadASCIIFromFile(&g, &err, &warn, path);
+  if (!ok) {
+    std::string why = err.empty() ? "corrupt glTF" : err;
+    why.erase(std::remove(why.begin(), why.end(), '\n'), why.end());
+    return makeError(path, "cannot read glTF: " + why);
+  }
+  if (!meta.unit) meta.unit = Unit::Metre;  // glTF 2.0 specifies metres
+
+  for (const auto& e : g.extensionsRequired)
+    for (const char* undecoded : kUndecodedExtensions)
+      if (e == undecoded)
+        return makeError(path, "needs glTF extension " + e + ", which yk6d cannot decode (re-export it without compression, "
+                               "with PNG or JPEG textures)");
+
+  Model m;
+  Mesh& mesh = m.mesh;
+  if (auto r = readTextures(g, path, opts, mesh); !r) return Error{r.error()};
+  std::vector<int> uv_sets;              // per material: the TEXCOORD_n its colour texture reads
+  std::vector<Eigen::Matrix3f> uv_maps;  // and the KHR_texture_transform applied to it
+  readMaterials(g, mesh, uv_sets, uv_maps);
+  const int default_material = static_cast<int>(mesh.materials.size());
+  bool need_default = false;
+
+  std::function<Result<bool>(int, const Eigen::Matrix4d&, int)> visit;
+  visit = [&](int node_idx, const Eigen::Matrix4d& parent, int depth) -> Result<bool> {
+    if (node_idx < 0 || node_idx >= static_cast<int>(g.nodes.size()) || depth > 64)
+      return makeError(path, "invalid node hierarchy");
+    const tinygltf::Node& node = g.nodes[node_idx];
+    const Eigen::Matrix4d M = parent * nodeMatrix(node);
+    const Eigen::Matrix3d N = M.topLeftCorner<3, 3>().inverse().transpose();
+    if (node.mesh >= 0 && node.mesh < static_cast<int>(g.meshes.size())) {
+      for (const auto& prim : g.meshes[node.mesh].primitives) {
+        if (auto r = appendPrimitive(g, prim, M, N, uv_sets, uv_maps, default_material, path, m, need_default); !r) return r;
+      }
+    }
+    for (int child : node.children) {
+      auto r = visit(child, M, depth + 1);
+      if (!r) return r;
+    }
+    return true;
+  };
+  auto roots = sceneRoots(g, path);
+  if (!roots) return Error{roots.error()};
+  for (int r : roots.value()) {
     auto res = visit(r, Eigen::Matrix4d::Identity(), 0);
     if (!res) return Error{res.error()};
   }
