@@ -305,15 +305,11 @@ std::string cameraFallbackWarning(const std::string& split_dir, const std::vecto
          std::to_string(scenes.size()) + " scene(s)) have no scene_camera.json entry; their K is camera.json's";
 }
 
-Result<std::vector<ImageGt>> Reader::scene(int scene_id) const {
+namespace {
+
+// scene_gt.json: which images exist, and their instances' poses (metres).
+Result<std::map<int, ImageGt>> readSceneGt(const fs::path& dir, int scene_id) {
   std::error_code ec;
-  const fs::path dir = sceneDir(scene_id);
-  if (!fs::is_directory(dir, ec)) return makeError(dir.string(), "no such scene folder");
-
-  auto dataset_camera = readDatasetCamera(fs::path(split_dir_).parent_path() / "camera.json");
-  if (!dataset_camera) return Error{dataset_camera.error()};
-  const DatasetCamera& dcam = *dataset_camera;
-
   // scene_gt.json decides which images exist. std::map keeps im_id order ("10" sorts before "9" as text).
   std::map<int, ImageGt> images;
   const fs::path gt_path = dir / "scene_gt.json";
@@ -344,11 +340,15 @@ Result<std::vector<ImageGt>> Reader::scene(int scene_id) const {
     }
   });
   if (!ok) return Error{ok.error()};
+  return images;
+}
 
+// scene_camera.json's K and depth_scale, else camera.json's; has_camera marks the images the scene file gave.
+Result<bool> readSceneCameras(const fs::path& dir, const DatasetCamera& dcam, std::map<int, ImageGt>& images, std::map<int, bool>& has_camera) {
+  std::error_code ec;
   const fs::path cam_path = dir / "scene_camera.json";
-  std::map<int, bool> has_camera;
   if (fs::exists(cam_path, ec)) {
-    ok = parseFile(cam_path, [&](const json& j) {
+    auto ok = parseFile(cam_path, [&](const json& j) {
       for (const auto& [key, e] : j.items()) {
         const int im_id = idKey(key, "an image id");
         const auto it = images.find(im_id);
@@ -374,10 +374,15 @@ Result<std::vector<ImageGt>> Reader::scene(int scene_id) const {
     im.K_from_camera_json = true;
     if (dcam.depth_scale) im.depth_scale = *dcam.depth_scale;
   }
+  return true;
+}
 
+// scene_gt_info.json (optional): boxes, pixel counts, visible fraction.
+Result<bool> readSceneGtInfo(const fs::path& dir, std::map<int, ImageGt>& images) {
+  std::error_code ec;
   const fs::path info_path = dir / "scene_gt_info.json";
   if (fs::exists(info_path, ec)) {
-    ok = parseFile(info_path, [&](const json& j) {
+    auto ok = parseFile(info_path, [&](const json& j) {
       forEachInstance(j, images, [&](int im_id, std::size_t k, const json& e, GtInstance& g) {
         const std::string where = instanceWhere(im_id, k);
         if (!e.is_object()) throw BadField(where + ": expected a JSON object");
@@ -392,10 +397,15 @@ Result<std::vector<ImageGt>> Reader::scene(int scene_id) const {
     });
     if (!ok) return Error{ok.error()};
   }
+  return true;
+}
 
+// scene_gt_kp.json (optional, yk6d's): the 9 keypoints and their visibility.
+Result<bool> readSceneKeypoints(const fs::path& dir, std::map<int, ImageGt>& images) {
+  std::error_code ec;
   const fs::path kp_path = dir / "scene_gt_kp.json";
   if (fs::exists(kp_path, ec)) {
-    ok = parseFile(kp_path, [&](const json& j) {
+    auto ok = parseFile(kp_path, [&](const json& j) {
       forEachInstance(j, images, [&](int im_id, std::size_t k, const json& e, GtInstance& g) {
         const std::string where = instanceWhere(im_id, k);
         const int obj_id = integer(field(e, "obj_id", where), where + ": obj_id");
@@ -418,10 +428,14 @@ Result<std::vector<ImageGt>> Reader::scene(int scene_id) const {
     });
     if (!ok) return Error{ok.error()};
   }
+  return true;
+}
 
+// Each image's rgb/gray and depth files, and the scene's image size: the first image's, else camera.json's,
+// else a mask's (BOP scenes have one camera).
+Result<bool> findSceneImages(const fs::path& dir, const DatasetCamera& dcam, std::map<int, ImageGt>& images, int& width, int& height) {
   // Image files; the size comes from the first image of the scene (BOP scenes have one camera), else
   // camera.json, else a mask.
-  int width = 0, height = 0;
   for (auto& [im_id, im] : images) {
     const std::string stem = imageStem(im_id);
     im.rgb_path = findImage(dir, stem, {"rgb", "gray"}, {".png", ".jpg", ".jpeg", ".tif", ".tiff"});
@@ -450,6 +464,30 @@ Result<std::vector<ImageGt>> Reader::scene(int scene_id) const {
   }
   if (width == 0)
     return makeError(dir.string(), "image size unknown: no rgb/ or gray/ images, no camera.json width/height");
+  return true;
+}
+
+}  // namespace
+
+Result<std::vector<ImageGt>> Reader::scene(int scene_id) const {
+  std::error_code ec;
+  const fs::path dir = sceneDir(scene_id);
+  if (!fs::is_directory(dir, ec)) return makeError(dir.string(), "no such scene folder");
+
+  auto dataset_camera = readDatasetCamera(fs::path(split_dir_).parent_path() / "camera.json");
+  if (!dataset_camera) return Error{dataset_camera.error()};
+  const DatasetCamera& dcam = *dataset_camera;
+
+  auto gt = readSceneGt(dir, scene_id);
+  if (!gt) return Error{gt.error()};
+  std::map<int, ImageGt> images = std::move(gt).take();
+  const fs::path cam_path = dir / "scene_camera.json";
+  std::map<int, bool> has_camera;
+  if (auto r = readSceneCameras(dir, dcam, images, has_camera); !r) return Error{r.error()};
+  if (auto r = readSceneGtInfo(dir, images); !r) return Error{r.error()};
+  if (auto r = readSceneKeypoints(dir, images); !r) return Error{r.error()};
+  int width = 0, height = 0;
+  if (auto r = findSceneImages(dir, dcam, images, width, height); !r) return Error{r.error()};
 
   std::vector<ImageGt> out;
   out.reserve(images.size());
