@@ -100,6 +100,84 @@ nlohmann::ordered_json modeJson(const ModeResult& r) {
   return j;
 }
 
+// The network alone on the clip's first frame, letterboxed: bench infer's network_ms, in this run (median ms).
+double networkAloneMs(trainer::LoadedNet& ln, const std::string& source, int imgsz, int iters, std::string& input) {
+  cv::Mat first;
+  {
+    cv::VideoCapture cap(source, cv::CAP_FFMPEG);
+    if (!cap.read(first) || first.empty()) throw Failure(source + ": no frame could be read");
+  }
+  torch::InferenceMode im;
+  const auto lbs = trainer::batchLetterboxes({first.size()}, imgsz, ln.meta.rect);
+  const torch::Tensor x = torch::stack({trainer::imageTensor(first, lbs[0])});
+  input = std::to_string(x.size(3)) + "x" + std::to_string(x.size(2));
+  std::vector<double> t;
+  for (int i = 0; i < 3 + iters; ++i) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const trainer::HeadOutput out = ln.forward(x);
+    (void)out.box.sum().item<float>();
+    if (i >= 3) t.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+  }
+  return median(t);
+}
+
+enum class Mode { Sequential, PosesOnly, Annotated, Live };
+
+// One pass of the predict path over the clip in `mode`, its outputs in tmp.
+ModeResult runPredictMode(Mode mode, trainer::LoadedNet& ln, const std::string& source, const geometry::PinholeCamera& cam,
+                          const trainer::InferOptions& io, const fs::path& tmp, int frames, double live_fps) {
+  trainer::StreamOptions so;
+  so.jsonl_out = (tmp / (mode == Mode::Annotated ? "annotated.jsonl" : "poses.jsonl")).string();
+  if (mode == Mode::Annotated || mode == Mode::Sequential) so.video_out = (tmp / "annotated.avi").string();
+  so.pipeline = mode != Mode::Sequential;  // one thread: every stage on it, so they add up to the frame time
+  so.max_frames = frames;
+  ModeResult r;
+  const auto onFrame = [&r](const trainer::StreamFrame& f) {
+    r.stages.push_back(f.stages);
+    r.latency.push_back(f.latency);
+    r.dropped += f.dropped;
+  };
+  const auto t0 = std::chrono::steady_clock::now();
+  if (mode == Mode::Live) {  // the clip as a camera: a frame every 1 / live_fps s, only the newest taken
+    auto cap = std::make_shared<cv::VideoCapture>(source, cv::CAP_FFMPEG);
+    trainer::FrameSource src;
+    src.live = true;
+    const auto period = std::chrono::duration<double>(1.0 / live_fps);
+    auto next = std::make_shared<std::chrono::steady_clock::time_point>(std::chrono::steady_clock::now());
+    src.read = [cap, period, next](cv::Mat& f) {
+      std::this_thread::sleep_until(*next);  // a camera's read blocks until its next frame
+      *next += std::chrono::duration_cast<std::chrono::steady_clock::duration>(period);
+      return cap->read(f);
+    };
+    so.max_frames = 0;
+    r.frames = trainer::predictFrames(ln, src, source, cam, io, so, onFrame).take();
+  } else {
+    r.frames = trainer::predictStream(ln, source, cam, io, so, onFrame).take();
+  }
+  r.wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return r;
+}
+
+// bench predict's text output, from its JSON.
+void printBenchPredict(const nlohmann::ordered_json& j, const ModeResult& live) {
+  const double network_ms = j["network_ms"].get<double>(), rate = 1000.0 / network_ms;
+  const std::string input = j["input"].get<std::string>();
+  std::printf("predict on %s (%s, input %s, %d threads): network alone %.1f ms (%.0f frames/s)\n", j["source"].get<std::string>().c_str(),
+              j["size"].get<std::string>().c_str(), input.c_str(), at::get_num_threads(), network_ms, rate);
+  for (const char* mode : {"sequential", "poses_only", "annotated", "live"}) {
+    const auto& m = j[mode];
+    const auto& md = m["median"];
+    std::printf("%-10s %.1f frames/s, latency %.1f ms; median ms: read %.2f, letterbox %.2f, network %.2f, heads %.2f, draw %.2f, encode %.2f, json %.2f "
+                "(stages %.1f of %.1f ms per frame)\n",
+                mode, m["fps"].get<double>(), m["latency_ms"].get<double>(), md["read_ms"].get<double>(), md["letterbox_ms"].get<double>(),
+                md["network_ms"].get<double>(), md["heads_ms"].get<double>(), md["draw_ms"].get<double>(), md["encode_ms"].get<double>(),
+                md["json_ms"].get<double>(), m["stages_sum_ms"].get<double>(), m["frame_ms"].get<double>());
+  }
+  std::printf("poses only at %.2f x the network's rate; annotated at %.2f x poses only; as a camera: latency %.2f x the network, %lld of %lld frames dropped\n",
+              j["poses_only_fps_over_network_rate"].get<double>(), j["annotated_fps_over_poses_only"].get<double>(),
+              j["live_latency_over_network"].get<double>(), static_cast<long long>(live.dropped), static_cast<long long>(live.dropped + live.frames));
+}
+
 }  // namespace
 
 void registerBenchPredict(CLI::App& bench) {
@@ -158,62 +236,10 @@ void registerBenchPredict(CLI::App& bench) {
     io.imgsz = o->imgsz;
     io.decode.conf = 0.25;
 
-    // The network alone on one letterboxed frame of the clip: bench infer's network_ms, in this run.
-    cv::Mat first;
-    {
-      cv::VideoCapture cap(source, cv::CAP_FFMPEG);
-      if (!cap.read(first) || first.empty()) throw Failure(source + ": no frame could be read");
-    }
-    double network_ms = 0;
     std::string input;
-    {
-      torch::InferenceMode im;
-      const auto lbs = trainer::batchLetterboxes({first.size()}, o->imgsz, ln.meta.rect);
-      const torch::Tensor x = torch::stack({trainer::imageTensor(first, lbs[0])});
-      input = std::to_string(x.size(3)) + "x" + std::to_string(x.size(2));
-      std::vector<double> t;
-      for (int i = 0; i < 3 + o->iters; ++i) {
-        const auto t0 = std::chrono::steady_clock::now();
-        const trainer::HeadOutput out = ln.forward(x);
-        (void)out.box.sum().item<float>();
-        if (i >= 3) t.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
-      }
-      network_ms = median(t);
-    }
+    const double network_ms = networkAloneMs(ln, source, o->imgsz, o->iters, input);
 
-    enum class Mode { Sequential, PosesOnly, Annotated, Live };
-    auto runMode = [&](Mode mode) {
-      trainer::StreamOptions so;
-      so.jsonl_out = (tmp / (mode == Mode::Annotated ? "annotated.jsonl" : "poses.jsonl")).string();
-      if (mode == Mode::Annotated || mode == Mode::Sequential) so.video_out = (tmp / "annotated.avi").string();
-      so.pipeline = mode != Mode::Sequential;  // one thread: every stage on it, so they add up to the frame time
-      so.max_frames = o->frames;
-      ModeResult r;
-      const auto onFrame = [&](const trainer::StreamFrame& f) {
-        r.stages.push_back(f.stages);
-        r.latency.push_back(f.latency);
-        r.dropped += f.dropped;
-      };
-      const auto t0 = std::chrono::steady_clock::now();
-      if (mode == Mode::Live) {  // the clip as a camera: a frame every 1 / live_fps s, only the newest taken
-        auto cap = std::make_shared<cv::VideoCapture>(source, cv::CAP_FFMPEG);
-        trainer::FrameSource src;
-        src.live = true;
-        const auto period = std::chrono::duration<double>(1.0 / o->live_fps);
-        auto next = std::make_shared<std::chrono::steady_clock::time_point>(std::chrono::steady_clock::now());
-        src.read = [cap, period, next](cv::Mat& f) {
-          std::this_thread::sleep_until(*next);  // a camera's read blocks until its next frame
-          *next += std::chrono::duration_cast<std::chrono::steady_clock::duration>(period);
-          return cap->read(f);
-        };
-        so.max_frames = 0;
-        r.frames = trainer::predictFrames(ln, src, source, cam, io, so, onFrame).take();
-      } else {
-        r.frames = trainer::predictStream(ln, source, cam, io, so, onFrame).take();
-      }
-      r.wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-      return r;
-    };
+    auto runMode = [&](Mode mode) { return runPredictMode(mode, ln, source, cam, io, tmp, o->frames, o->live_fps); };
     runMode(Mode::PosesOnly);  // warm-up: the first frames pay for allocations and the decoder's start
     const ModeResult sequential = runMode(Mode::Sequential), poses = runMode(Mode::PosesOnly), annotated = runMode(Mode::Annotated),
                      live = runMode(Mode::Live);
@@ -243,20 +269,7 @@ void registerBenchPredict(CLI::App& bench) {
       std::cout << j.dump(2) << "\n";
       return;
     }
-    std::printf("predict on %s (%s, input %s, %d threads): network alone %.1f ms (%.0f frames/s)\n", j["source"].get<std::string>().c_str(),
-                j["size"].get<std::string>().c_str(), input.c_str(), at::get_num_threads(), network_ms, rate);
-    for (const char* mode : {"sequential", "poses_only", "annotated", "live"}) {
-      const auto& m = j[mode];
-      const auto& md = m["median"];
-      std::printf("%-10s %.1f frames/s, latency %.1f ms; median ms: read %.2f, letterbox %.2f, network %.2f, heads %.2f, draw %.2f, encode %.2f, json %.2f "
-                  "(stages %.1f of %.1f ms per frame)\n",
-                  mode, m["fps"].get<double>(), m["latency_ms"].get<double>(), md["read_ms"].get<double>(), md["letterbox_ms"].get<double>(),
-                  md["network_ms"].get<double>(), md["heads_ms"].get<double>(), md["draw_ms"].get<double>(), md["encode_ms"].get<double>(),
-                  md["json_ms"].get<double>(), m["stages_sum_ms"].get<double>(), m["frame_ms"].get<double>());
-    }
-    std::printf("poses only at %.2f x the network's rate; annotated at %.2f x poses only; as a camera: latency %.2f x the network, %lld of %lld frames dropped\n",
-                j["poses_only_fps_over_network_rate"].get<double>(), j["annotated_fps_over_poses_only"].get<double>(),
-                j["live_latency_over_network"].get<double>(), static_cast<long long>(live.dropped), static_cast<long long>(live.dropped + live.frames));
+    printBenchPredict(j, live);
   });
 }
 
