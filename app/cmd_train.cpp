@@ -485,6 +485,28 @@ void registerTrain(CLI::App& app) {
 volatile std::sig_atomic_t g_interrupted = 0;
 extern "C" void onInterrupt(int) { g_interrupted = 1; }
 
+namespace {
+
+// predict's --source list: image files and folders' images, and videos or camera indices, in the order given.
+void splitSources(const std::vector<std::string>& sources, std::vector<std::string>& images, std::vector<std::string>& streams) {
+  for (const auto& s : sources) {
+    if (fs::is_directory(s)) {
+      auto list = generator::listImages(s).take();
+      if (list.empty()) throw Failure(s + ": no images in this folder");
+      images.insert(images.end(), list.begin(), list.end());
+    } else if (trainer::isVideoSource(s)) {
+      if (!trainer::isCameraIndex(s) && !fs::exists(s)) throw Failure(s + ": no such video file");
+      streams.push_back(s);
+    } else if (fs::exists(s)) {
+      images.push_back(s);
+    } else {
+      throw Failure(s + ": no such image or folder");
+    }
+  }
+}
+
+}  // namespace
+
 void registerPredict(CLI::App& app) {
   auto* cmd = app.add_subcommand("predict", "Estimate 6D poses on images, videos or a camera and draw their 3D boxes (runs/predict/<name>/)");
   struct Opts {
@@ -518,20 +540,7 @@ void registerPredict(CLI::App& app) {
   cmd->callback([o]() {
     const geometry::PinholeCamera cam = parseCamera(o->camera);
     std::vector<std::string> images, streams;
-    for (const auto& s : o->sources) {
-      if (fs::is_directory(s)) {
-        auto list = generator::listImages(s).take();
-        if (list.empty()) throw Failure(s + ": no images in this folder");
-        images.insert(images.end(), list.begin(), list.end());
-      } else if (trainer::isVideoSource(s)) {
-        if (!trainer::isCameraIndex(s) && !fs::exists(s)) throw Failure(s + ": no such video file");
-        streams.push_back(s);
-      } else if (fs::exists(s)) {
-        images.push_back(s);
-      } else {
-        throw Failure(s + ": no such image or folder");
-      }
-    }
+    splitSources(o->sources, images, streams);
     trainer::setTorchThreads(0);
     trainer::LoadedNet ln = trainer::loadNet(o->weights, o->model).take();
     trainer::InferOptions io;
