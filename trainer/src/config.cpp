@@ -186,6 +186,28 @@ Field f(std::vector<std::string>& v) {  // gen: a list of KEY=value
           [&v](YAML::Emitter& e) { e << YAML::Flow << v; }};
 }
 
+// An enumerated key: its YAML names, each value once; anything else is "KEY must be A or B (got X)".
+template <class E>
+Field f(E& v, const char* key, std::initializer_list<std::pair<E, const char*>> names) {
+  const std::vector<std::pair<E, const char*>> table(names);
+  return {[&v, key, table](const YAML::Node& n) {
+            const std::string s = scalar(n);
+            std::string all;
+            for (size_t i = 0; i < table.size(); ++i) {
+              if (s == table[i].second) {
+                v = table[i].first;
+                return;
+              }
+              all += (i == 0 ? "" : i + 1 == table.size() ? " or " : ", ") + std::string(table[i].second);
+            }
+            throw BadValue(std::string(key) + " must be " + all + " (got " + s + ")");
+          },
+          [&v, table](YAML::Emitter& e) {
+            for (const auto& [value, name] : table)
+              if (value == v) e << name;
+          }};
+}
+
 // Key order = configs/train.yaml order (args.yaml reads like it).
 std::vector<std::pair<std::string, Field>> fields(TrainConfig& c) {
   return {
@@ -195,12 +217,12 @@ std::vector<std::pair<std::string, Field>> fields(TrainConfig& c) {
       {"train_images", f(c.train_images)}, {"val_images", f(c.val_images)}, {"val_set", f(c.val_set)}, {"val_data", f(c.val_data)},
       {"val_list", f(c.val_list)}, {"imgsz", f(c.imgsz)}, {"rect", f(c.rect)}, {"visib_min", f(c.visib_min)}, {"calib_visib", f(c.calib_visib)}, {"calib_images", f(c.calib_images)}, {"kpt", f(c.kpt)}, {"rot_ch", f(c.rot_ch)}, {"depth_ch", f(c.depth_ch)}, {"weights", f(c.weights)},
       {"weights_strict", f(c.weights_strict)}, {"weights_classes", f(c.weights_classes)},
-      {"epochs", f(c.epochs)}, {"epoch_images", f(c.epoch_images)}, {"batch", f(c.batch)}, {"time", f(c.time)}, {"optimizer", f(c.optimizer)},
+      {"epochs", f(c.epochs)}, {"epoch_images", f(c.epoch_images)}, {"batch", f(c.batch)}, {"time", f(c.time)}, {"optimizer", f(c.optimizer, "optimizer", {{Optimizer::AdamW, "AdamW"}, {Optimizer::SGD, "SGD"}})},
       {"lr0", f(c.lr0)}, {"lrf", f(c.lrf)}, {"cos_lr", f(c.cos_lr)}, {"momentum", f(c.momentum)}, {"weight_decay", f(c.weight_decay)},
       {"warmup_epochs", f(c.warmup_epochs)}, {"grad_clip", f(c.grad_clip)}, {"ema", f(c.ema)}, {"flat_params", f(c.flat_params)}, {"ema_decay", f(c.ema_decay)},
       {"ema_tau", f(c.ema_tau)}, {"seed", f(c.seed)},
-      {"box", f(c.box)}, {"cls", f(c.cls)}, {"dfl", f(c.dfl)}, {"rot", f(c.rot)}, {"rot_raw", f(c.rot_raw)}, {"depth", f(c.depth)}, {"depth_loss", f(c.depth_loss)}, {"kp", f(c.kp)}, {"kobj", f(c.kobj)},
-      {"sym_min", f(c.sym_min)}, {"sym_targets", f(c.sym_targets)}, {"sym_hints", f(c.sym_hints)}, {"kp_mask", f(c.kp_mask)}, {"topk", f(c.topk)}, {"cls_target", f(c.cls_target)}, {"cls_loss", f(c.cls_loss)}, {"tal_alpha", f(c.tal_alpha)}, {"tal_beta", f(c.tal_beta)},
+      {"box", f(c.box)}, {"cls", f(c.cls)}, {"dfl", f(c.dfl)}, {"rot", f(c.rot)}, {"rot_raw", f(c.rot_raw)}, {"depth", f(c.depth)}, {"depth_loss", f(c.depth_loss, "depth_loss", {{DepthLoss::SmoothL1, "smooth_l1"}, {DepthLoss::Bce, "bce"}})}, {"kp", f(c.kp)}, {"kobj", f(c.kobj)},
+      {"sym_min", f(c.sym_min)}, {"sym_targets", f(c.sym_targets, "sym_targets", {{SymTargets::Canonical, "canonical"}, {SymTargets::Raw, "raw"}})}, {"sym_hints", f(c.sym_hints)}, {"kp_mask", f(c.kp_mask, "kp_mask", {{KpMask::Inside, "inside"}, {KpMask::Visible, "visible"}})}, {"topk", f(c.topk)}, {"cls_target", f(c.cls_target, "cls_target", {{ClsTarget::Iou, "iou"}, {ClsTarget::One, "one"}})}, {"cls_loss", f(c.cls_loss, "cls_loss", {{ClsLoss::Bce, "bce"}, {ClsLoss::Qfl, "qfl"}})}, {"tal_alpha", f(c.tal_alpha)}, {"tal_beta", f(c.tal_beta)},
       {"conf", f(c.conf)}, {"iou", f(c.iou)}, {"max_det", f(c.max_det)}, {"overlays", f(c.overlays)},
       {"project", f(c.project)}, {"name", f(c.name)}, {"exist_ok", f(c.exist_ok)}, {"device", f(c.device)}, {"memory_format", f(c.memory_format)}, {"threads", f(c.threads)},
       {"workers", f(c.workers)}, {"dist_timeout", f(c.dist_timeout)}, {"dist_bucket_mb", f(c.dist_bucket_mb)}, {"freeze_bn", f(c.freeze_bn)}, {"gen", f(c.gen_overrides)},
@@ -276,12 +298,6 @@ Result<bool> check(const TrainConfig& c) {
   if (c.val_images < 0) return bad("val_images must be >= 0");
   if (c.calib_images < 0) return bad("calib_images must be >= 0");
   if (c.train_images < 0) return bad("train_images must be >= 0");
-  if (c.optimizer != "AdamW" && c.optimizer != "SGD") return bad("optimizer must be AdamW or SGD (got " + c.optimizer + ")");
-  if (c.kp_mask != "inside" && c.kp_mask != "visible") return bad("kp_mask must be inside or visible");
-  if (c.depth_loss != "smooth_l1" && c.depth_loss != "bce") return bad("depth_loss must be smooth_l1 or bce");
-  if (c.cls_target != "iou" && c.cls_target != "one") return bad("cls_target must be iou or one (got " + c.cls_target + ")");
-  if (c.cls_loss != "bce" && c.cls_loss != "qfl") return bad("cls_loss must be bce or qfl (got " + c.cls_loss + ")");
-  if (c.sym_targets != "canonical" && c.sym_targets != "raw") return bad("sym_targets must be canonical or raw");
   if (!parseRotFrame(c.rot_frame).ok()) return bad(parseRotFrame(c.rot_frame).error());
   if (!parseDepthNorm(c.depth_norm).ok()) return bad(parseDepthNorm(c.depth_norm).error());
   if (c.f_ref < 0) return bad("f_ref must be >= 0");

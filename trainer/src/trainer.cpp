@@ -511,7 +511,7 @@ class Trainer {
     std::vector<torch::Tensor> decay_params, no_decay_params;
     for (const auto& p : net_->named_parameters()) (decays(p.key(), p.value()) ? decay_params : no_decay_params).push_back(p.value());
     const double lr0 = cfg_.lr0, wd = cfg_.weight_decay, m = cfg_.momentum;
-    sgd_ = cfg_.optimizer == "SGD";
+    sgd_ = cfg_.optimizer == Optimizer::SGD;
     std::vector<torch::optim::OptimizerParamGroup> groups;
     if (sgd_) {
       groups.emplace_back(decay_params, std::make_unique<torch::optim::SGDOptions>(torch::optim::SGDOptions(lr0).momentum(m).nesterov(true).weight_decay(wd)));
@@ -529,25 +529,25 @@ class Trainer {
     warmup_ = static_cast<std::int64_t>(std::llround(cfg_.warmup_epochs * static_cast<double>(ipe_)));
     lo_.box = cfg_.box;  // lo_.reduce: set by setupDistributed
     lo_.cls = cfg_.cls;
-    lo_.qfl_beta = cfg_.cls_loss == "qfl" ? 2.0 : 0.0;  // GFL's beta
+    lo_.qfl_beta = cfg_.cls_loss == ClsLoss::Qfl ? 2.0 : 0.0;  // GFL's beta
     lo_.dfl = cfg_.dfl;
     lo_.rot = cfg_.rot;
     lo_.rot_raw = cfg_.rot_raw;
     lo_.depth = cfg_.depth;
-    lo_.depth_bce = cfg_.depth_loss == "bce";
+    lo_.depth_bce = cfg_.depth_loss == DepthLoss::Bce;
     lo_.kp = cfg_.kp;
     lo_.kobj = cfg_.kobj;
     lo_.sym_min = cfg_.sym_min;
-    lo_.kp_inside = cfg_.kp_mask == "inside";
+    lo_.kp_inside = cfg_.kp_mask == KpMask::Inside;
     lo_.assigner.topk = cfg_.topk;
-    lo_.assigner.presence_targets = cfg_.cls_target == "one";
+    lo_.assigner.presence_targets = cfg_.cls_target == ClsTarget::One;
     lo_.assigner.alpha = cfg_.tal_alpha;
     lo_.assigner.beta = cfg_.tal_beta;
     bo_.imgsz = cfg_.imgsz;
     bo_.rect = cfg_.rect;
     bo_.visib_min = cfg_.visib_min;
     bo_.coding = coding_;
-    bo_.sym_canonical = cfg_.sym_targets == "canonical";
+    bo_.sym_canonical = cfg_.sym_targets == SymTargets::Canonical;
     bo_.visib_tolerance = gen_cfg_.visib_tolerance;
   }
 

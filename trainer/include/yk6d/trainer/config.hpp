@@ -10,6 +10,14 @@
 
 namespace yk6d::trainer {
 
+// Enumerated keys, parsed once when the config is read (configs/train.yaml names each value).
+enum class Optimizer { AdamW, SGD };
+enum class DepthLoss { SmoothL1, Bce };      // smooth_l1 | bce
+enum class SymTargets { Canonical, Raw };    // canonical | raw
+enum class KpMask { Inside, Visible };       // inside | visible
+enum class ClsLoss { Bce, Qfl };             // bce | qfl
+enum class ClsTarget { Iou, One };           // iou | one
+
 // One entry of `data`: "stream" or "bop:SPLIT_DIR", with an optional "@WEIGHT".
 struct DataSourceSpec {
   std::string kind = "stream";   // stream | bop
@@ -57,7 +65,7 @@ struct TrainConfig {
   // --- schedule
   int epochs = 30, epoch_images = 2000, batch = 16;
   double time = 0;
-  std::string optimizer = "AdamW";
+  Optimizer optimizer = Optimizer::AdamW;
   double lr0 = 0.002, lrf = 0.01;
   bool cos_lr = true;
   double momentum = 0.937, weight_decay = 0.0005, warmup_epochs = 1.0, grad_clip = 10.0;
@@ -67,15 +75,15 @@ struct TrainConfig {
   int seed = 0;
   // --- loss
   double box = 7.5, cls = 0.5, dfl = 1.5, rot = 1.0, rot_raw = 0.0, depth = 5.0, kp = 1.0, kobj = 1.0;
-  std::string depth_loss = "smooth_l1";  // smooth_l1 (the paper's, on sigma) or bce (on sigma's logit)
+  DepthLoss depth_loss = DepthLoss::SmoothL1;  // smooth_l1 (the paper's, on sigma) or bce (on sigma's logit)
   bool sym_min = true;
-  std::string sym_targets = "canonical";
+  SymTargets sym_targets = SymTargets::Canonical;
   bool sym_hints = false;
-  std::string kp_mask = "inside";
+  KpMask kp_mask = KpMask::Inside;
   int topk = 10;
   bool rect = true;  // letterbox to multiples of 32, not to imgsz x imgsz (BatchOptions::rect)
-  std::string cls_loss = "bce";    // bce (Ultralytics) or qfl: the quality focal loss, |target - score|^2 x BCE (LossOptions::qfl_beta)
-  std::string cls_target = "iou";  // iou (Ultralytics) or one: the best anchor's class target (AssignerOptions)
+  ClsLoss cls_loss = ClsLoss::Bce;       // bce (Ultralytics) or qfl: the quality focal loss, |target - score|^2 x BCE (LossOptions::qfl_beta)
+  ClsTarget cls_target = ClsTarget::Iou;  // iou (Ultralytics) or one: the best anchor's class target (AssignerOptions)
   double tal_alpha = 0.5, tal_beta = 6.0;
   // --- validation and prediction
   double conf = 0.25, iou = 0.7;
