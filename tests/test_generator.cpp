@@ -15,6 +15,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <set>
+#include <sstream>
 #include <thread>
 
 #include "yk6d/generator/augment.hpp"
@@ -1453,4 +1454,18 @@ TEST(BopSource, BadInputNamesTheFile) {
   EXPECT_NE(r.error().find("000001/scene_gt.json"), std::string::npos) << r.error();
   for (const std::string& e : {r.error(), bad_mask.error(), bad_image.error()}) EXPECT_EQ(e.find('\n'), std::string::npos);
   fs::remove_all(dir);
+}
+
+// The struct's defaults and the bundled configs/generate.yaml (which loadConfig reads first) agree key by key:
+// a program that fills GeneratorConfig{} by hand renders what `yk6d generate` renders.
+TEST(GeneratorConfig, StructDefaultsEqualTheBundledYaml) {
+  const std::string from_struct = generator::toYaml(generator::GeneratorConfig{}), from_yaml = generator::toYaml(generator::loadConfig("").take());
+  std::istringstream a(from_struct), b(from_yaml);
+  std::string la, lb;
+  int line = 0;
+  while (std::getline(a, la) && std::getline(b, lb)) {
+    ++line;
+    EXPECT_EQ(la, lb) << "line " << line;
+  }
+  EXPECT_EQ(from_struct.size(), from_yaml.size());
 }

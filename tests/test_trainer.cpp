@@ -2461,3 +2461,17 @@ TEST(Stream, PipelinedEqualsSequentialAndALiveSourceDropsFrames) {
   const double net_med = network[network.size() / 2];
   EXPECT_LT(latency[latency.size() * 9 / 10], 3.0 * net_med + 0.005) << "latency stays about one frame: no queue builds up";
 }
+
+// Defaults are written twice, in the struct and in the bundled YAML that every run loads first: they must agree,
+// key by key, or a program that fills TrainConfig{} by hand trains something else than `yk6d train`.
+TEST(Config, TrainConfigDefaultsEqualTheBundledYaml) {
+  const std::string from_struct = TrainConfig{}.yaml(), from_yaml = loadTrainConfig("", {}).take().yaml();
+  std::istringstream a(from_struct), b(from_yaml);
+  std::string la, lb;
+  int line = 0;
+  while (std::getline(a, la) && std::getline(b, lb)) {
+    ++line;
+    EXPECT_EQ(la, lb) << "line " << line;
+  }
+  EXPECT_EQ(from_struct.size(), from_yaml.size());
+}

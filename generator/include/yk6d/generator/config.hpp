@@ -15,7 +15,7 @@ struct GeneratorConfig {
   std::string assets;
   std::vector<std::string> objects{"woodToy"};
   std::vector<int> obj_ids;
-  std::vector<std::string> distractors;
+  std::vector<std::string> distractors{"tetrapak", "iphone", "kalender", "teddyBear", "kitchenaid", "mamadeira", "desklamp"};
   int targets_per_image = 1;  // 0 = automatic from the image share one instance covers (resolveTargetsPerImage)
   double target_size = 0.0;  // > 0: every target model scaled to this diameter (metres); 0 keeps real sizes
   int distractors_per_image = 2;
