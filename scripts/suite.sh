@@ -90,11 +90,16 @@ while read -r name assets views size sp kinds; do
   mkdir -p "$work"
   if [[ -n $dir ]] && jq -e --arg n "$name" '.[] | select(.name == $n) | .symmetry == "not analysed"' "$dir/models/models.json" >/dev/null; then
     # Its symmetries, as a user declares them: measured by `yk6d info --symmetry` and written into a copy of
-    # the folder's models.json (every path made absolute, so the meshes stay where they are).
+    # the folder's models.json. A mesh takes its symmetries from the models.json beside it, so the object's own
+    # folder is copied next to that copy; every other path is made absolute (those meshes stay where they are).
     YK6D_ASSETS=$dir "$yk6d" info --symmetry --json "$name" >"$work/symmetry.json"
     mkdir -p "$work/assets/models"
+    rel=$(jq -r --arg n "$name" '.[] | select(.name == $n) | .path' "$dir/models/models.json")
+    rm -rf "$work/assets/$(dirname "$rel")"
+    mkdir -p "$work/assets/$(dirname "$(dirname "$rel")")"
+    cp -r "$dir/$(dirname "$rel")" "$work/assets/$(dirname "$rel")"
     jq --arg n "$name" --arg root "$dir" --slurpfile m "$work/symmetry.json" \
-      'map(.path = ($root + "/" + .path) | if .name == $n then . + $m[0].models_json + {symmetry: "measured by yk6d info --symmetry"} else . end)' \
+      'map(if .name == $n then . + $m[0].models_json + {symmetry: "measured by yk6d info --symmetry"} else .path = ($root + "/" + .path) end)' \
       "$dir/models/models.json" >"$work/assets/models/models.json"
     echo "   symmetry: $(jq -c .models_json "$work/symmetry.json")"
     dir=$PWD/$work/assets
