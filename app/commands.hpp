@@ -17,6 +17,9 @@ void registerTrain(CLI::App& app);
 void registerPredict(CLI::App& app);
 void registerExport(CLI::App& app);  // cmd_train.cpp
 void registerLaunch(CLI::App& app);  // local data-parallel ranks
+void registerBoard(CLI::App& app);
+void registerCalibrate(CLI::App& app);
+void registerAnnotate(CLI::App& app);
 
 // `yk6d bench infer`: network forward latency and images/s (cmd_train.cpp).
 void registerBenchNetwork(CLI::App& bench);

@@ -57,6 +57,9 @@ int main(int argc, char** argv) {
   yk6d::app::registerPredict(app);
   yk6d::app::registerExport(app);
   yk6d::app::registerLaunch(app);
+  yk6d::app::registerBoard(app);
+  yk6d::app::registerCalibrate(app);
+  yk6d::app::registerAnnotate(app);
   yk6d::app::registerBench(app);
   try {
     app.parse(argc, argv);

@@ -26,7 +26,8 @@ packages=(
   build-essential cmake pkg-config
   libeigen3-dev libnanoflann-dev            # geometry
   libassimp-dev libtinygltf-dev libmeshoptimizer-dev  # model loading, simplification
-  libopencv-dev                             # images, reference projections in tests
+  libopencv-dev libopencv-contrib-dev       # images, reference projections in tests; ArUco boards (calib)
+  zlib1g-dev                                # the board PNG's resolution chunk
   nlohmann-json3-dev libcli11-dev libyaml-cpp-dev  # JSON, CLI, configs
   libvulkan-dev mesa-vulkan-drivers glslang-tools vulkan-validationlayers  # renderer (lavapipe on CPU)
   libtorch-dev libopenblas0-pthread         # trainer (LibTorch, CPU; OpenBLAS instead of the reference BLAS: 2x faster inference)

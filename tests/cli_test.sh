@@ -152,6 +152,34 @@ expect_error "$TMP/nan.obj" info "$TMP/nan.obj" --json
 # An unknown object name.
 expect_error noSuchObject info noSuchObject
 
+# ---- board, calibrate, annotate (calib/) ------------------------------------------------------------------
+out=$("$YK6D" board --type charuco --squares 5x4 --square-mm 30 --dpi 100 --out "$TMP/boards/b.png" 2>"$TMP/err")
+rc=$?
+[[ $rc -eq 0 && -s "$TMP/boards/b.png" && -s "$TMP/boards/b.yaml" ]] && pass || fail "board exited with $rc or wrote no b.png + b.yaml: $(cat "$TMP/err")"
+grep -q "charuco:5x4:30:22.5:DICT_5X5_100" <<<"$out" && pass || fail "board does not print its inline form: $out"
+grep -q '^square_mm: 30' "$TMP/boards/b.yaml" && pass || fail "b.yaml has no square_mm: 30: $(cat "$TMP/boards/b.yaml")"
+# The sheet at 100 dpi: 5 x 118 px squares plus two 39 px margins across.
+[[ $(od -An -tu1 -j16 -N8 "$TMP/boards/b.png" | awk '{print $3*256+$4, $7*256+$8}') == "668 550" ]] && pass \
+  || fail "b.png is not 668 x 550 px: $(od -An -tu1 -j16 -N8 "$TMP/boards/b.png")"
+expect_error "DICT_NOPE" board --dict DICT_NOPE
+expect_error "--squares '7by5'" board --squares 7by5
+mkdir -p "$TMP/empty"
+expect_error "$TMP/empty" calibrate --images "$TMP/empty" --board "$TMP/boards/b.yaml"
+printf 'type: [charuco\n' >"$TMP/broken.yaml"
+expect_error "$TMP/broken.yaml" calibrate --images "$TMP/empty" --board "$TMP/broken.yaml"
+printf 'not a video' >"$TMP/clip.mp4"
+expect_error "$TMP/clip.mp4" calibrate --images "$TMP/clip.mp4" --board "$TMP/boards/b.yaml"
+cp "$TMP/boards/b.png" "$TMP/empty/blank.png"  # the sheet itself, but a 30 mm chessboard is asked for
+expect_error "no board found in any of the 1 images" calibrate --images "$TMP/empty" --board chessboard:9x6:30
+printf '{"fx": 500}' >"$TMP/cam_bad.json"
+expect_error "$TMP/cam_bad.json" annotate --images "$TMP/empty" --board "$TMP/boards/b.yaml" --camera "$TMP/cam_bad.json" --model woodToy \
+  --out "$TMP/ann" --object-pose "1 0 0 0 1 0 0 0 1 0 0 0"
+printf '{"fx": 500, "fy": 500, "cx": 319.5, "cy": 239.5, "width": 640, "height": 480}' >"$TMP/cam.json"
+expect_error "camera.json: is 640x480, the photos 668x550" annotate --images "$TMP/empty" --board "$TMP/boards/b.yaml" --camera "$TMP/cam.json" \
+  --model woodToy --out "$TMP/ann" --object-pose "1 0 0 0 1 0 0 0 1 0 0 0"
+expect_error "--object-pose" annotate --images "$TMP/empty" --board "$TMP/boards/b.yaml" --camera "$TMP/cam.json" --model woodToy \
+  --out "$TMP/ann" --object-pose "1 0 0"
+
 # ---- summary --------------------------------------------------------------------------------------------
 if [[ $failures -ne 0 ]]; then
   echo "cli_test: $failures failed, $checks passed" >&2

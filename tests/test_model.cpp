@@ -413,6 +413,32 @@ TEST(BundledAssets, LoadByNameOrPath) {
   expectCleanError(m::loadModelByNameOrPath("/no/such/dir/model.obj"), "/no/such/dir/model.obj");
 }
 
+TEST(BundledAssets, ARegistryEntryDeclaresItsMeshEvenWhenItLiesElsewhere) {
+  // A second asset folder that points at the bundled mamadeira (continuous about Y beside it) and declares it
+  // otherwise: loading through that registry takes the registry's entry, a plain loadModel the file's own.
+  TempDir tmp;
+  fs::create_directories(tmp.path() / "models");
+  const std::string mesh = kAssets + "/models/mamadeira/mamadeira.obj";
+  std::ofstream(tmp.path() / "models" / "models.json")
+      << json::array({{{"name", "bottle"}, {"path", mesh}, {"symmetry_type", "none"},
+                       {"symmetry_hint", {{"type", "discrete"}, {"axis", "X"}, {"order", 2}}}}}).dump();
+  auto reg = m::AssetRegistry::open(tmp.path().string());
+  ASSERT_TRUE(reg.ok()) << reg.error();
+  const m::AssetEntry* e = reg->find("bottle");
+  ASSERT_NE(e, nullptr);
+  const auto mine = m::loadEntry(*e);
+  ASSERT_TRUE(mine.ok()) << mine.error();
+  EXPECT_EQ(mine->name, "bottle");
+  EXPECT_TRUE(mine->symmetries.empty());
+  ASSERT_EQ(mine->symmetry_hint.discrete.size(), 1u);
+  EXPECT_NEAR(mine->symmetry_hint.discrete[0].R_m2c(0, 0), 1.0, 1e-12);  // a half turn about X
+  EXPECT_NEAR(mine->symmetry_hint.discrete[0].R_m2c(1, 1), -1.0, 1e-12);
+  const auto beside = m::loadModel(e->path);
+  ASSERT_TRUE(beside.ok()) << beside.error();
+  EXPECT_EQ(beside->name, "mamadeira");
+  EXPECT_EQ(beside->symmetries.continuous.size(), 1u);
+}
+
 // ---------------------------------------------------------------------------------------------------------
 // exactDiameter vs brute force
 // ---------------------------------------------------------------------------------------------------------

@@ -169,9 +169,11 @@ Result<bool> Writer::write(const Sample& s) const {
   const std::vector<int> rgb_params = jpeg ? std::vector<int>{cv::IMWRITE_JPEG_QUALITY, opts_.jpeg_quality}
                                            : std::vector<int>{cv::IMWRITE_PNG_COMPRESSION, 3};
   if (auto r = writeImageAtomic(scene / "rgb" / (stem + (jpeg ? ".jpg" : ".png")), s.rgb, rgb_params); !r) return r;
-  cv::Mat depth_u16;
-  s.depth.convertTo(depth_u16, CV_16U, kMm / opts_.depth_scale);  // rounds and saturates at 65535
-  if (auto r = writeImageAtomic(scene / "depth" / (stem + ".png"), depth_u16, {cv::IMWRITE_PNG_COMPRESSION, 1}); !r) return r;
+  if (!s.depth.empty()) {  // a photo (yk6d annotate) has none
+    cv::Mat depth_u16;
+    s.depth.convertTo(depth_u16, CV_16U, kMm / opts_.depth_scale);  // rounds and saturates at 65535
+    if (auto r = writeImageAtomic(scene / "depth" / (stem + ".png"), depth_u16, {cv::IMWRITE_PNG_COMPRESSION, 1}); !r) return r;
+  }
   const std::vector<int> mask_params = {cv::IMWRITE_PNG_COMPRESSION, 1, cv::IMWRITE_PNG_STRATEGY, cv::IMWRITE_PNG_STRATEGY_RLE};
   ojson gt = ojson::array(), info = ojson::array(), kp = ojson::array();
   for (size_t g = 0; g < s.instances.size(); ++g) {

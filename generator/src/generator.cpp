@@ -42,7 +42,7 @@ Result<model::Model> resolveModel(const std::string& spec, const model::AssetReg
     }
   }
   if (registry) {
-    if (const model::AssetEntry* e = registry->find(name)) return model::loadModel(e->path, opts);
+    if (const model::AssetEntry* e = registry->find(name)) return model::loadEntry(*e, opts);
   }
   return model::loadModelByNameOrPath(name, opts);
 }
@@ -232,7 +232,7 @@ Result<Generator> Generator::create(const GeneratorConfig& cfg, std::uint64_t se
       std::error_code ec;
       // A target is never its own clutter, by file or by name (a cache holds copies of the bundled models).
       if (target_names.count(e.name) || target_paths.count(fs::weakly_canonical(e.path, ec).string())) continue;
-      auto m = model::loadModel(e.path, opts);
+      auto m = model::loadEntry(e, opts);
       if (!m) return makeError("distractor_assets", m.error());
       warnOnce(m->warnings);
       impl->distractors.push_back(std::move(m).value());
@@ -302,8 +302,21 @@ Result<Generator> Generator::create(const GeneratorConfig& cfg, std::uint64_t se
 }
 
 Result<std::vector<RenderedImage>> Generator::render(const std::vector<std::int64_t>& indices, int renderer) {
+  std::vector<SceneSpec> specs;
+  try {
+    for (std::int64_t i : indices) specs.push_back(impl_->sampler->sample(imageSeed(impl_->seed, i)));
+  } catch (const std::exception& e) {
+    return Error{e.what()};
+  }
+  return renderScenes(std::move(specs), indices, renderer);
+}
+
+Result<std::vector<RenderedImage>> Generator::renderScenes(std::vector<SceneSpec> specs, const std::vector<std::int64_t>& indices, int renderer) {
   Impl& g = *impl_;
   if (renderer < 0 || renderer >= static_cast<int>(g.renderers.size())) return makeError("generator", "no such renderer");
+  if (specs.size() != indices.size()) return makeError("generator", "one index per scene");
+  for (const auto& s : specs)
+    if (s.camera.width != g.cfg.width || s.camera.height != g.cfg.height) return makeError("generator", "a scene's camera is not the config's image size");
   // Two callers on one renderer (two Streams on one Generator) take turns instead of racing on its Vulkan state.
   std::lock_guard<std::mutex> renderer_lock(*g.render_mu[static_cast<size_t>(renderer)]);
   const auto t_start = std::chrono::steady_clock::now();
@@ -321,7 +334,7 @@ Result<std::vector<RenderedImage>> Generator::render(const std::vector<std::int6
   try {
     for (size_t i = 0; i < indices.size(); ++i) {
       out[i].index = indices[i];
-      out[i].spec = g.sampler->sample(imageSeed(g.seed, indices[i]));
+      out[i].spec = std::move(specs[i]);
       backgrounds[i] = g.backgroundRgba(out[i].spec);
     }
   } catch (const std::exception& e) {

@@ -162,6 +162,16 @@ geometry::Symmetries symmetryHintOf(const AssetEntry& e) {
 
 namespace detail {
 
+FileMetadata metadataOf(const AssetEntry& e) {
+  FileMetadata meta;
+  meta.name = e.name;
+  meta.unit = e.unit;
+  meta.symmetries = symmetriesOf(e);
+  meta.symmetry_hint = symmetryHintOf(e);
+  meta.symmetries_in_box_frame = true;
+  return meta;
+}
+
 FileMetadata metadataBeside(const std::string& path) {
   FileMetadata meta;
   const fs::path file(path);
@@ -191,16 +201,8 @@ FileMetadata metadataBeside(const std::string& path) {
       std::fprintf(stderr, "warning: %s (ignored for %s)\n", entries.error().c_str(), path.c_str());
       continue;
     }
-    for (const auto& e : *entries) {
-      if (e.path == me) {
-        meta.name = e.name;
-        meta.unit = e.unit;
-        meta.symmetries = symmetriesOf(e);
-        meta.symmetry_hint = symmetryHintOf(e);
-        meta.symmetries_in_box_frame = true;
-        return meta;
-      }
-    }
+    for (const auto& e : *entries)
+      if (e.path == me) return metadataOf(e);
   }
   return meta;
 }
@@ -259,7 +261,11 @@ Result<Model> loadModelByNameOrPath(const std::string& name_or_path, const LoadO
     for (const auto& x : reg->entries()) names += (names.empty() ? "" : ", ") + x.name;
     return makeError(name_or_path, "unknown object (not a file; known names: " + names + ")");
   }
-  return loadModel(e->path, opts);
+  return loadEntry(*e, opts);
+}
+
+Result<Model> loadEntry(const AssetEntry& entry, const LoadOptions& opts) {
+  return detail::loadWith(entry.path, opts, detail::metadataOf(entry));
 }
 
 }  // namespace yk6d::model

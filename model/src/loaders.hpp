@@ -20,6 +20,8 @@ struct FileMetadata {
 };
 
 FileMetadata metadataBeside(const std::string& path);
+// Loads PATH with META as its metadata (loadModel passes metadataBeside(PATH); a registry, its own entry's).
+Result<Model> loadWith(const std::string& path, const LoadOptions& opts, FileMetadata meta);
 
 // `ext`: the file's extension, lower-cased, with its dot (".obj").
 Result<Model> loadAssimp(const std::string& path, const std::string& ext, const LoadOptions& opts);

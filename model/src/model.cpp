@@ -232,18 +232,25 @@ Result<Model> finalise(Model m, const LoadOptions& opts, const FileMetadata& met
 Result<Model> loadModel(const std::string& path, const LoadOptions& opts) {
   std::error_code ec;
   if (!fs::exists(path, ec)) return makeError(path, "no such file");
+  return detail::loadWith(path, opts, detail::metadataBeside(path));
+}
+
+namespace detail {
+
+Result<Model> loadWith(const std::string& path, const LoadOptions& opts, FileMetadata meta) {
+  std::error_code ec;
+  if (!fs::exists(path, ec)) return makeError(path, "no such file");
   if (fs::is_directory(path, ec)) return makeError(path, "is a directory, not a model file");
   std::string ext = fs::path(path).extension().string();
   std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char ch) { return std::tolower(ch); });
-
-  detail::FileMetadata meta = detail::metadataBeside(path);
-  Result<Model> loaded = (ext == ".gltf" || ext == ".glb") ? detail::loadGltf(path, opts, meta)
-                                                           : detail::loadAssimp(path, ext, opts);
+  Result<Model> loaded = (ext == ".gltf" || ext == ".glb") ? loadGltf(path, opts, meta) : loadAssimp(path, ext, opts);
   if (!loaded) return loaded;
   Model m = std::move(loaded).value();
   m.path = path;
   if (m.name.empty()) m.name = fs::path(path).stem().string();
-  return detail::finalise(std::move(m), opts, meta);
+  return finalise(std::move(m), opts, meta);
 }
+
+}  // namespace detail
 
 }  // namespace yk6d::model

@@ -49,6 +49,7 @@ class [[nodiscard]] Result {
   T* operator->() { return &value(); }
   const T* operator->() const { return &value(); }
   T& operator*() & { return value(); }
+  const T& operator*() const& { return value(); }
 
   // Value or throw Failure (for code paths that propagate by exception).
   T take() && {

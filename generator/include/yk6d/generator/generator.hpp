@@ -59,6 +59,9 @@ class Generator {
   // Independent Vulkan renderers (config key `renderers`): on lavapipe each runs its geometry stage on one
   // thread, so two renderers fed from two threads keep both cores busy.
   int renderers() const;
+  // The render stage for scenes the caller made (tools that know their poses: annotate). Each camera must be
+  // the config's image size; `indices` number the images (scene and image ids).
+  Result<std::vector<RenderedImage>> renderScenes(std::vector<SceneSpec> specs, const std::vector<std::int64_t>& indices, int renderer = 0);
   // Labels and augmentation; thread-safe.
   Sample finish(RenderedImage&& r) const;
   // render + finish for a few images (tests, tools).

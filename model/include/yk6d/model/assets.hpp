@@ -49,6 +49,10 @@ geometry::Symmetries symmetriesOf(const AssetEntry& e);
 // Its near-symmetries (symmetry_hint), same frame: turns by 360/order degrees about the axis, or continuous.
 geometry::Symmetries symmetryHintOf(const AssetEntry& e);
 
+// Loads an entry's mesh with the entry's own name, unit, symmetries and hint, whatever models.json lies beside
+// the mesh: a registry that points at meshes elsewhere declares them itself.
+Result<Model> loadEntry(const AssetEntry& entry, const LoadOptions& opts = {});
+
 // Resolves NAME_OR_PATH: an existing file is loaded directly (metadata looked up beside it); otherwise a
 // name in the default registry.
 Result<Model> loadModelByNameOrPath(const std::string& name_or_path, const LoadOptions& opts = {});

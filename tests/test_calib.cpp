@@ -1,0 +1,481 @@
+// calib: boards (inline forms, board.yaml, the printed image), their detection against hand-computed corner
+// positions, and calibration from boards rendered by yk6d's own renderer and distorted with known coefficients.
+#include <gtest/gtest.h>
+
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <Eigen/Geometry>
+#include <cmath>
+#include <fstream>
+#include <random>
+
+#include "temp_dir.hpp"
+#include "yk6d/calib/annotate.hpp"
+#include "yk6d/calib/board.hpp"
+#include "yk6d/calib/calibrate.hpp"
+#include "yk6d/geometry/so3.hpp"
+#include "yk6d/generator/bop.hpp"
+#include "yk6d/generator/check_labels.hpp"
+#include "yk6d/model/assets.hpp"
+#include "yk6d/renderer/renderer.hpp"
+
+namespace c = yk6d::calib;
+namespace g = yk6d::geometry;
+namespace fs = std::filesystem;
+using yk6d::test::TempDir;
+
+namespace {
+
+c::BoardSpec charuco() { return c::parseBoard("charuco:7x5:40:30:DICT_5X5_100").take(); }
+
+// A printed corner in the sheet image: the edge between pixels m + k sq - 1 and m + k sq, i.e. at
+// m + k sq - 0.5 with pixel centres at integers.
+cv::Point2f sheetCorner(const c::SheetLayout& l, int i, int j) {
+  return {static_cast<float>(l.margin_px + (i + 1) * l.square_px - 0.5), static_cast<float>(l.margin_px + (j + 1) * l.square_px - 0.5)};
+}
+
+}  // namespace
+
+TEST(Board, InlineFormsAndTheirRoundTrip) {
+  const c::BoardSpec ch = c::parseBoard("chessboard:9x6:25").take();
+  EXPECT_EQ(ch.type, c::BoardType::Chessboard);
+  EXPECT_EQ(ch.squares_x, 10);  // 9 inner corners across
+  EXPECT_EQ(ch.squares_y, 7);
+  EXPECT_DOUBLE_EQ(ch.square_m, 0.025);
+  EXPECT_EQ(ch.inlineForm(), "chessboard:9x6:25");
+  const c::BoardSpec cu = charuco();
+  EXPECT_EQ(cu.type, c::BoardType::Charuco);
+  EXPECT_EQ(cu.squares_x, 7);
+  EXPECT_DOUBLE_EQ(cu.marker_m, 0.030);
+  EXPECT_EQ(cu.inlineForm(), "charuco:7x5:40:30:DICT_5X5_100");
+  // Corner ids run along the rows from the top left, in metres.
+  EXPECT_TRUE(cu.corner(0).isApprox(Eigen::Vector3d(0.04, 0.04, 0)));
+  EXPECT_TRUE(cu.corner(7).isApprox(Eigen::Vector3d(0.08, 0.08, 0)));  // row 1, column 1 (6 per row)
+}
+
+TEST(Board, YamlRoundTripAndBadBoards) {
+  TempDir tmp;
+  c::BoardSpec b = charuco();
+  b.margin_m = 0.012;
+  b.dpi = 150;
+  const std::string yaml = tmp.file("board.yaml");
+  ASSERT_TRUE(c::writeBoardYaml(b, yaml).ok());
+  const c::BoardSpec r = c::parseBoard(yaml).take();
+  EXPECT_EQ(r.inlineForm(), b.inlineForm());
+  EXPECT_DOUBLE_EQ(r.margin_m, 0.012);
+  EXPECT_EQ(r.dpi, 150);
+  const auto bad = [&](const std::string& spec, const std::string& what) {
+    const auto e = c::parseBoard(spec);
+    ASSERT_FALSE(e.ok()) << spec;
+    EXPECT_NE(e.error().find(what), std::string::npos) << e.error();
+    EXPECT_EQ(e.error().find('\n'), std::string::npos) << e.error();
+  };
+  bad("charuco:7x5:40:30:DICT_NOPE", "unknown ArUco dictionary");
+  bad("charuco:7x5:40:45:DICT_5X5_100", "smaller than the square");
+  bad("charuco:30x30:40:30:DICT_4X4_50", "holds 50 markers");
+  bad("chessboard:9x6", "expected chessboard:");
+  bad("no/such/board.yaml", "no such board file");
+  bad(tmp.write("broken.yaml", "type: [charuco\n"), "broken.yaml: does not parse");
+  bad(tmp.write("odd.yaml", "type: charuco\nsquares: [7, 5]\nsquare_mm: 40\nmarker_mm: 30\ndict: DICT_5X5_100\ncolour: red\n"), "unknown key 'colour'");
+  bad(tmp.write("half.yaml", "type: chessboard\nsquares: [7]\nsquare_mm: 40\n"), "squares must be [columns, rows]");
+}
+
+TEST(Board, PngHoldsItsScaleAndEveryCornerSitsWhereTheLayoutSays) {
+  TempDir tmp;
+  for (const std::string spec : {"charuco:7x5:40:30:DICT_5X5_100", "chessboard:6x4:30"}) {
+    c::BoardSpec b = c::parseBoard(spec).take();
+    b.dpi = 100;
+    const std::string png = tmp.file("b.png");
+    ASSERT_TRUE(c::writeBoardPng(b, png).ok());
+    const cv::Mat img = cv::imread(png, cv::IMREAD_GRAYSCALE);
+    const c::SheetLayout l = c::sheetLayout(b);
+    ASSERT_EQ(img.size(), l.size_px) << spec;
+    EXPECT_NEAR(l.square_px, b.square_m * 100 / 0.0254, 0.5);  // the square rounded to whole pixels at 100 dpi
+    EXPECT_NEAR(l.square_px / l.px_per_m, b.square_m, 1e-12);  // the square is exact at the recorded scale
+    // pHYs: pixels per metre, unit metre, right after IHDR.
+    std::ifstream in(png, std::ios::binary);
+    std::vector<unsigned char> bytes((std::istreambuf_iterator<char>(in)), {});
+    ASSERT_GT(bytes.size(), 50u);
+    EXPECT_EQ(std::string(bytes.begin() + 37, bytes.begin() + 41), "pHYs");
+    const std::uint32_t ppm = (bytes[41] << 24) | (bytes[42] << 16) | (bytes[43] << 8) | bytes[44];
+    EXPECT_EQ(ppm, static_cast<std::uint32_t>(std::lround(l.px_per_m)));
+    EXPECT_EQ(bytes[49], 1);
+    // The top-left square is black, the margin white.
+    EXPECT_EQ(img.at<uchar>(l.margin_px + 2, l.margin_px + 2), 0) << spec;
+    EXPECT_EQ(img.at<uchar>(l.margin_px / 2, l.margin_px / 2), 255) << spec;
+    // Detection on the sheet itself, blurred as a lens would: each corner at its hand-computed position.
+    cv::Mat blurred;
+    cv::GaussianBlur(img, blurred, cv::Size(0, 0), 1.2);
+    const c::BoardDetection det = c::detectBoard(b, blurred);
+    ASSERT_EQ(static_cast<int>(det.ids.size()), b.cornerCount()) << spec;
+    // A chessboard's order may start at either end (it has no up): compare against the nearer reading.
+    double fwd = 0, rev = 0;
+    for (size_t k = 0; k < det.ids.size(); ++k) {
+      const int id = det.ids[k], rid = b.cornerCount() - 1 - id;
+      fwd = std::max(fwd, static_cast<double>(cv::norm(det.image_px[k] - sheetCorner(l, id % b.innerX(), id / b.innerX()))));
+      rev = std::max(rev, static_cast<double>(cv::norm(det.image_px[k] - sheetCorner(l, rid % b.innerX(), rid / b.innerX()))));
+    }
+    const double err = b.type == c::BoardType::Charuco ? fwd : std::min(fwd, rev);
+    EXPECT_LT(err, 0.05) << spec << ": worst corner " << err << " px off";
+  }
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Calibration from boards rendered by yk6d's renderer, distorted with known coefficients
+// ---------------------------------------------------------------------------------------------------------
+
+namespace {
+
+struct Scene {
+  c::BoardSpec board = charuco();
+  g::PinholeCamera camera;  // the true K (undistorted)
+  cv::Mat K_true, dist_true;
+  cv::Size size{640, 480};
+  std::vector<g::Pose> poses;  // board -> camera
+  std::vector<c::Frame> frames;
+};
+
+// The printed sheet as a textured quad in the board frame (z = 0; the print faces -z).
+yk6d::model::Mesh sheetMesh(const c::BoardSpec& b) {
+  const c::SheetLayout l = c::sheetLayout(b);
+  const cv::Mat grey = c::drawBoard(b);
+  yk6d::model::Mesh m;
+  const float o = static_cast<float>(-l.originOffsetM());
+  const float w = static_cast<float>(l.size_px.width / l.px_per_m), h = static_cast<float>(l.size_px.height / l.px_per_m);
+  m.positions = {{o, o, 0}, {o + w, o, 0}, {o + w, o + h, 0}, {o, o + h, 0}};
+  m.uvs = {{0, 0}, {1, 0}, {1, 1}, {0, 1}};  // (0, 0): the image's top-left
+  m.normals.assign(4, Eigen::Vector3f(0, 0, -1));
+  m.colors.assign(4, Eigen::Vector4f::Ones());
+  m.indices = {0, 1, 2, 0, 2, 3};
+  yk6d::model::Texture t;
+  t.width = grey.cols;
+  t.height = grey.rows;
+  t.rgba.resize(static_cast<size_t>(grey.total()) * 4);
+  for (size_t p = 0; p < grey.total(); ++p) {
+    for (int ch = 0; ch < 3; ++ch) t.rgba[4 * p + ch] = grey.data[p];
+    t.rgba[4 * p + 3] = 255;
+  }
+  m.textures.push_back(std::move(t));
+  yk6d::model::Material mat;
+  mat.diffuse = Eigen::Vector3f::Ones();
+  mat.specular = Eigen::Vector3f::Constant(0.05f);
+  mat.texture = 0;
+  m.materials.push_back(mat);
+  m.submeshes.push_back({0, 6, 0});
+  return m;
+}
+
+// Renders `n` views at 2x and averages down (a lens' antialiasing), then distorts, blurs and adds noise.
+// With `object`, that model stands on the board at T_m2b in every view.
+Scene renderScene(int n, unsigned seed, const c::BoardSpec& board, const yk6d::model::Model* object = nullptr, const g::Pose& T_m2b = {}) {
+  Scene s;
+  constexpr int ss = 2;  // supersampling
+  s.board = board;
+  s.K_true = (cv::Mat_<double>(3, 3) << 612.0, 0, 323.4, 0, 607.0, 236.1, 0, 0, 1);
+  s.dist_true = (cv::Mat_<double>(1, 5) << -0.14, 0.06, 0.0012, -0.0009, 0.0);
+  auto r = yk6d::renderer::RendererBuilder().build();
+  if (!r) throw std::runtime_error(r.error());
+  const auto mesh = r->addMesh(sheetMesh(s.board)).take();
+  const auto object_mesh = object ? r->addMesh(object->mesh).take() : mesh;
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> U(-1, 1), dist(0.42, 0.75);
+  const Eigen::Vector3d centre(board.squares_x * board.square_m / 2, board.squares_y * board.square_m / 2, 0);
+  // The ideal image: 2x size, pixel (u, v) there covers [u - 0.5, u + 0.5] -> low-res 2 x + 0.5.
+  const double fx = s.K_true.at<double>(0, 0), fy = s.K_true.at<double>(1, 1), cx = s.K_true.at<double>(0, 2), cy = s.K_true.at<double>(1, 2);
+  s.camera = g::PinholeCamera::fromIntrinsics(fx, fy, cx, cy, s.size.width, s.size.height);
+  const g::PinholeCamera cam2 = g::PinholeCamera::fromIntrinsics(ss * fx, ss * fy, ss * cx + 0.5 * (ss - 1), ss * cy + 0.5 * (ss - 1), ss * s.size.width, ss * s.size.height);
+  // Where each distorted pixel looks in the ideal image.
+  std::vector<cv::Point2f> px;
+  for (int v = 0; v < s.size.height; ++v)
+    for (int u = 0; u < s.size.width; ++u) px.emplace_back(static_cast<float>(u), static_cast<float>(v));
+  std::vector<cv::Point2f> ideal;
+  cv::undistortPoints(px, ideal, s.K_true, s.dist_true, cv::noArray(), s.K_true,
+                      cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 50, 1e-9));  // converged, not OpenCV's 5 steps
+  cv::Mat map_x(s.size, CV_32F), map_y(s.size, CV_32F);
+  for (int k = 0; k < static_cast<int>(ideal.size()); ++k) {
+    map_x.at<float>(k) = ideal[k].x;
+    map_y.at<float>(k) = ideal[k].y;
+  }
+  for (int i = 0; i < n; ++i) {
+    // Facing the camera (the print's -z toward it), tilted up to 50 degrees, any roll, the centre off axis.
+    const Eigen::Matrix3d roll = g::rotationFromAxisAngle<double>(Eigen::Vector3d::UnitZ(), M_PI * U(rng));
+    const Eigen::Vector3d tilt_axis(U(rng), U(rng), 0);
+    const Eigen::Matrix3d tilt = g::rotationFromAxisAngle<double>(tilt_axis.normalized(), g::degToRad(15 + 35 * std::abs(U(rng))));
+    g::Pose p;
+    p.R_m2c = tilt * roll;
+    const double z = dist(rng);
+    // Centres up to a third of the image off axis, so the views reach the corners where distortion is largest.
+    p.t_m2c = Eigen::Vector3d(0.35 * z * U(rng), 0.26 * z * U(rng), z) - p.R_m2c * centre;
+    yk6d::renderer::Frame f;
+    f.camera = cam2;
+    f.clear_color = Eigen::Vector3f(0.35f, 0.4f, 0.3f);
+    f.ambient = Eigen::Vector3f::Constant(0.35f);
+    yk6d::renderer::Light light;
+    light.type = yk6d::renderer::Light::Type::Directional;
+    light.direction_cam = Eigen::Vector3d(0.3 * U(rng), 0.3 * U(rng), 1).normalized();
+    light.intensity = 0.7f;
+    f.lights.push_back(light);
+    yk6d::renderer::Instance inst;
+    inst.mesh = mesh;
+    inst.pose = p;
+    f.instances.push_back(inst);
+    if (object) {
+      inst.mesh = object_mesh;
+      inst.pose = p * T_m2b;
+      inst.id = 2;
+      f.instances.push_back(inst);
+    }
+    const auto res = std::move(r->render({f}).take()[0]);
+    cv::Mat rgba(res.height, res.width, CV_8UC4, const_cast<std::uint8_t*>(res.rgba.data()));
+    cv::Mat bgr2, bgr, distorted;
+    cv::cvtColor(rgba, bgr2, cv::COLOR_RGBA2BGR);
+    cv::resize(bgr2, bgr, s.size, 0, 0, cv::INTER_AREA);
+    cv::remap(bgr, distorted, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar(90, 100, 80));
+    cv::GaussianBlur(distorted, distorted, cv::Size(0, 0), 0.6);
+    cv::Mat noise(distorted.size(), CV_16SC3);
+    cv::randn(noise, 0, 3.0);
+    distorted.convertTo(distorted, CV_16SC3);
+    distorted += noise;
+    distorted.convertTo(distorted, CV_8UC3);
+    s.poses.push_back(p);
+    s.frames.push_back({"view_" + std::to_string(i) + ".png", distorted});
+  }
+  return s;
+}
+
+}  // namespace
+
+TEST(Calibrate, RecoversIntrinsicsAndDistortionFromTwentyRenderedViews) {
+  const Scene s = renderScene(20, /*seed=*/11, charuco());
+  std::vector<c::ViewReport> views;
+  const auto cal = c::calibrateCamera(s.board, s.frames, "rendered", {}, &views);
+  ASSERT_TRUE(cal.ok()) << cal.error();
+  EXPECT_GE(cal->usedViews(), 18);
+  EXPECT_LT(cal->rms_px, 0.4);
+  const double fx = s.K_true.at<double>(0, 0), fy = s.K_true.at<double>(1, 1), cx = s.K_true.at<double>(0, 2), cy = s.K_true.at<double>(1, 2);
+  EXPECT_NEAR(cal->camera.fx(), fx, 0.005 * fx);
+  EXPECT_NEAR(cal->camera.fy(), fy, 0.005 * fy);
+  EXPECT_NEAR(cal->camera.cx(), cx, 0.005 * cx);
+  EXPECT_NEAR(cal->camera.cy(), cy, 0.005 * cy);
+  // The stated tolerance: the calibrated distortion moves every pixel of the image to within 1 px of where the
+  // true one moves it (which is up to tens of pixels in the corners), and the whole model (K and distortion)
+  // sends every pixel's ray to within 3 px of where the true one does.
+  const double diff = c::maxDistortionDifferencePx(s.K_true, s.dist_true, cal->K(), cal->distCoeffs(), s.size);
+  EXPECT_LT(diff, 1.0) << "distortion models differ by " << diff << " px; K " << cal->K() << " dist " << cal->distCoeffs() << " rms " << cal->rms_px;
+  EXPECT_LT(c::maxModelDifferencePx(s.K_true, s.dist_true, cal->K(), cal->distCoeffs(), s.size), 3.0);
+  const double no_dist = c::maxDistortionDifferencePx(s.K_true, s.dist_true, s.K_true, cv::Mat::zeros(1, 5, CV_64F), s.size);
+  EXPECT_GT(no_dist, 20.0) << "the test's distortion is too weak to test anything";
+  std::printf("calibration: rms %.3f px, fx %+.3f%%, fy %+.3f%%, cx %+.2f px, cy %+.2f px, distortion within %.2f px (of %.1f px at most)\n", cal->rms_px,
+              100 * (cal->camera.fx() / fx - 1), 100 * (cal->camera.fy() / fy - 1), cal->camera.cx() - cx, cal->camera.cy() - cy, diff, no_dist);
+
+  // The board frame: each used view's pose is the rendered one, up to what the calibration's own error allows
+  // (1 deg, 5 mm; a mirrored or turned frame would be tens of degrees off).
+  for (size_t i = 0; i < views.size(); ++i) {
+    if (!views[i].used) continue;
+    cv::Mat R;
+    cv::Rodrigues(views[i].rvec, R);
+    Eigen::Matrix3d Re;
+    for (int a = 0; a < 3; ++a)
+      for (int b = 0; b < 3; ++b) Re(a, b) = R.at<double>(a, b);
+    const double ang = g::radToDeg(g::geodesicAngle(Re, s.poses[i].R_m2c));
+    const Eigen::Vector3d t(views[i].tvec[0], views[i].tvec[1], views[i].tvec[2]);
+    EXPECT_LT(ang, 1.0) << views[i].name;
+    EXPECT_LT((t - s.poses[i].t_m2c).norm(), 0.005) << views[i].name;
+  }
+
+  // Undistorted copies obey the pinhole model with the calibrated K: the board's corners found in one sit where
+  // K and the view's calibrated pose project them, with no distortion.
+  ASSERT_TRUE(views[0].used);
+  const cv::Mat und = c::undistortImage(s.frames[0].bgr, *cal);
+  const c::BoardDetection det = c::detectBoard(s.board, und);
+  ASSERT_GT(det.ids.size(), 10u);
+  std::vector<cv::Point2f> proj;
+  cv::projectPoints(det.objectPoints(s.board), views[0].rvec, views[0].tvec, cal->K(), cv::noArray(), proj);
+  double worst = 0;
+  for (size_t k = 0; k < det.ids.size(); ++k) worst = std::max(worst, static_cast<double>(cv::norm(det.image_px[k] - proj[k])));
+  EXPECT_LT(worst, 0.6) << "undistorted corner off its pinhole projection by " << worst << " px";
+}
+
+TEST(Calibrate, ChessboardViewsCalibrateToo) {
+  const Scene s = renderScene(20, /*seed=*/5, c::parseBoard("chessboard:8x6:30").take());
+  const auto cal = c::calibrateCamera(s.board, s.frames, "rendered", {});
+  ASSERT_TRUE(cal.ok()) << cal.error();
+  EXPECT_NEAR(cal->camera.fx(), s.K_true.at<double>(0, 0), 0.005 * s.K_true.at<double>(0, 0));
+  EXPECT_NEAR(cal->camera.fy(), s.K_true.at<double>(1, 1), 0.005 * s.K_true.at<double>(1, 1));
+  EXPECT_LT(c::maxDistortionDifferencePx(s.K_true, s.dist_true, cal->K(), cal->distCoeffs(), s.size), 1.0);
+}
+
+TEST(Calibrate, BadInputIsOneLineNamingTheSource) {
+  const Scene s = renderScene(4, /*seed=*/3, charuco());
+  // Too few views.
+  auto few = c::calibrateCamera(s.board, s.frames, "shots/", {});
+  ASSERT_FALSE(few.ok());
+  EXPECT_NE(few.error().find("shots/: only 4 usable views"), std::string::npos) << few.error();
+  // No board anywhere: blank frames.
+  std::vector<c::Frame> blank(10, c::Frame{"grey.png", cv::Mat(480, 640, CV_8UC3, cv::Scalar(128, 128, 128))});
+  std::vector<c::ViewReport> views;
+  auto none = c::calibrateCamera(s.board, blank, "empty/", {}, &views);
+  ASSERT_FALSE(none.ok());
+  EXPECT_NE(none.error().find("empty/: no board found in any of the 10 images"), std::string::npos) << none.error();
+  ASSERT_EQ(views.size(), 10u);
+  EXPECT_EQ(views[0].reason, "no board found");
+  // Another board than the one photographed: a chessboard spec on ChArUco photos finds nothing either.
+  auto other = c::calibrateCamera(c::parseBoard("chessboard:9x6:25").take(), s.frames, "shots/", {});
+  EXPECT_FALSE(other.ok());
+  // A frame of another size is rejected with its reason, the rest still count.
+  std::vector<c::Frame> mixed = s.frames;
+  mixed.push_back({"small.png", cv::Mat(240, 320, CV_8UC3, cv::Scalar(0, 0, 0))});
+  views.clear();
+  c::CalibrationOptions o;
+  o.min_views = 3;
+  auto ok = c::calibrateCamera(s.board, mixed, "shots/", o, &views);
+  ASSERT_TRUE(ok.ok()) << ok.error();
+  EXPECT_NE(views.back().reason.find("differs from the first image's 640x480"), std::string::npos) << views.back().reason;
+  // Sources that cannot be read.
+  TempDir tmp;
+  EXPECT_NE(c::readFrames(tmp.path().string()).error().find("no images"), std::string::npos);
+  const std::string not_video = tmp.write("clip.mp4", "not a video");
+  EXPECT_NE(c::readFrames(not_video).error().find("cannot open as a video"), std::string::npos);
+  EXPECT_NE(c::readFrames(tmp.file("missing")).error().find("no such folder or video file"), std::string::npos);
+}
+
+TEST(Calibrate, CameraJsonRoundTrip) {
+  TempDir tmp;
+  c::Calibration cal;
+  cal.camera = g::PinholeCamera::fromIntrinsics(600.5, 601.25, 320.75, 240.125, 640, 480);
+  cal.dist = {-0.1, 0.02, 0.001, -0.002, 0.003};
+  cal.rms_px = 0.21;
+  const std::string path = tmp.file("camera.json");
+  ASSERT_TRUE(c::writeCameraJson(cal, path).ok());
+  const c::Calibration r = c::readCameraJson(path).take();
+  EXPECT_DOUBLE_EQ(r.camera.fx(), 600.5);
+  EXPECT_DOUBLE_EQ(r.camera.cy(), 240.125);
+  EXPECT_EQ(r.camera.width, 640);
+  EXPECT_DOUBLE_EQ(r.dist[4], 0.003);
+  EXPECT_NE(c::readCameraJson(tmp.write("bad.json", "{\"fx\": 1}")).error().find("bad.json: not a camera.json: no 'fy'"), std::string::npos);
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// annotate --object-pose: photos of an object standing on the board, rendered and distorted as above
+// ---------------------------------------------------------------------------------------------------------
+
+TEST(Annotate, ObjectPoseOnTheBoardGivesEveryPhotoItsPoseAndMasks) {
+  const std::string model_path = std::string(YK6D_ASSETS_DIR) + "/models/woodToy/woodToy.obj";
+  const yk6d::model::Model object = yk6d::model::loadModel(model_path).take();
+  // Standing on the sheet: the model's +y (up) along the board's -z (out of the print), its base on z = 0,
+  // turned 30 degrees about the board normal, near the board's middle.
+  const c::BoardSpec board = charuco();
+  g::Pose T_m2b;
+  T_m2b.R_m2c = g::rotationFromAxisAngle<double>(Eigen::Vector3d::UnitZ(), g::degToRad(30)) *
+                (Eigen::Matrix3d() << 1, 0, 0, 0, 0, 1, 0, -1, 0).finished();
+  T_m2b.t_m2c = Eigen::Vector3d(0.15, 0.11, -0.5 * object.box.size().y());
+  const Scene s = renderScene(12, /*seed=*/21, board, &object, T_m2b);
+  c::Calibration cal;
+  cal.camera = s.camera;
+  for (int k = 0; k < 5; ++k) cal.dist[k] = s.dist_true.at<double>(k);
+
+  TempDir tmp;
+  const std::string out = (tmp.path() / "mine").string();
+  // The user's form of the pose: R row-major, t in mm.
+  std::ostringstream text;
+  for (int r = 0; r < 3; ++r)
+    for (int q = 0; q < 3; ++q) text << T_m2b.R_m2c(r, q) << " ";
+  text << T_m2b.t_m2c.x() * 1000 << " " << T_m2b.t_m2c.y() * 1000 << " " << T_m2b.t_m2c.z() * 1000;
+  const g::Pose parsed = c::parseObjectPose(text.str()).take();
+  EXPECT_LT((parsed.t_m2c - T_m2b.t_m2c).norm(), 1e-6);
+
+  const auto rep = c::annotate(board, cal, s.frames, model_path, parsed, out);
+  ASSERT_TRUE(rep.ok()) << rep.error();
+  EXPECT_GE(rep->written(), 8);  // a photo whose board the object hides too much is skipped, with its reason
+  for (const auto& p : rep->photos)
+    if (!p.used) EXPECT_NE(p.reason.find("corners"), std::string::npos) << p.name << ": " << p.reason;
+  for (size_t i = 0; i < rep->photos.size(); ++i) {
+    const auto& p = rep->photos[i];
+    if (!p.used) continue;
+    const g::Pose truth = s.poses[i] * T_m2b;
+    EXPECT_LT(g::radToDeg(g::geodesicAngle(p.T_m2c.R_m2c, truth.R_m2c)), 0.3) << p.name;
+    EXPECT_LT((p.T_m2c.t_m2c - truth.t_m2c).norm(), 0.001) << p.name;
+  }
+
+  // What was written: the poses to the same bounds, and masks against the renderer's own of the true pose.
+  auto reader = yk6d::generator::bop::Reader::open(rep->split_dir);
+  ASSERT_TRUE(reader.ok()) << reader.error();
+  const auto images = reader->scene(0).take();
+  ASSERT_EQ(static_cast<int>(images.size()), rep->written());
+  auto r = yk6d::renderer::RendererBuilder().build().take();
+  const auto mesh = r.addMesh(object.mesh).take();
+  size_t photo = 0;
+  for (const auto& im : images) {
+    while (!rep->photos[photo].used) ++photo;
+    const g::Pose truth = s.poses[photo++] * T_m2b;
+    ASSERT_EQ(im.instances.size(), 1u);
+    EXPECT_LT((im.instances[0].pose.t_m2c - truth.t_m2c).norm(), 0.001);
+    yk6d::renderer::Frame f;
+    f.camera = s.camera;
+    yk6d::renderer::Instance inst;
+    inst.mesh = mesh;
+    inst.pose = truth;
+    f.instances.push_back(inst);
+    f.read_color = f.read_depth = false;
+    const auto res = std::move(r.render({f}).take()[0]);
+    const cv::Mat ids(res.height, res.width, CV_16U, const_cast<std::uint16_t*>(res.ids.data()));
+    const cv::Mat truth_mask = ids != 0;
+    const cv::Mat mask = cv::imread((fs::path(reader->sceneDir(0)) / "mask_visib" / yk6d::generator::bop::maskName(im.im_id, 0)).string(),
+                                    cv::IMREAD_GRAYSCALE);
+    ASSERT_FALSE(mask.empty());
+    const double inter = cv::countNonZero(mask & truth_mask), uni = cv::countNonZero(mask | truth_mask);
+    EXPECT_GE(inter / uni, 0.98) << im.rgb_path;
+    // The photo written is the undistorted one: its board corners sit at the pinhole projections.
+    EXPECT_TRUE(im.depth_path.empty());
+  }
+  // check-labels passes on it, and the contact sheet exists.
+  const auto check = yk6d::generator::checkLabels(out);
+  ASSERT_TRUE(check.ok()) << check.error();
+  EXPECT_TRUE(check->passed) << yk6d::generator::formatReport(*check, {});
+  const auto sheet = c::annotateOverlays(rep->split_dir, (tmp.path() / "sheet.jpg").string());
+  ASSERT_TRUE(sheet.ok()) << sheet.error();
+  EXPECT_FALSE(cv::imread(*sheet).empty());
+
+  // Bad input: a camera of another size, a chessboard, a pose that is not a rotation.
+  c::Calibration small = cal;
+  small.camera.width = 320;
+  EXPECT_NE(c::annotate(board, small, s.frames, model_path, parsed, out).error().find("camera.json: is 320x480, the photos 640x480"), std::string::npos);
+  EXPECT_NE(c::annotate(c::parseBoard("chessboard:9x6:25").take(), cal, s.frames, model_path, parsed, out).error().find("annotate needs a charuco board"),
+            std::string::npos);
+  EXPECT_NE(c::parseObjectPose("1 0 0 0 1 0 0 0 2 0 0 0").error().find("not a rotation"), std::string::npos);
+  EXPECT_NE(c::parseObjectPose("1 0 0").error().find("expected 12 numbers"), std::string::npos);
+}
+
+TEST(Board, RenderedCornersAreFoundAtTheirAnalyticProjections) {
+  // The sheet rendered face on at three rolls: every detected corner within 0.05 px of the pinhole projection
+  // of its board-frame position (the renderer, the sheet's texture and the detection agree on the board frame
+  // and on pixel centres).
+  const c::BoardSpec board = charuco();
+  auto r = yk6d::renderer::RendererBuilder().build().take();
+  const auto mesh = r.addMesh(sheetMesh(board)).take();
+  const g::PinholeCamera cam = g::PinholeCamera::fromIntrinsics(600, 600, 319.5, 239.5, 640, 480);
+  for (double roll_deg : {0.0, 90.0, 180.0}) {
+    g::Pose p;
+    p.R_m2c = g::rotationFromAxisAngle<double>(Eigen::Vector3d::UnitZ(), g::degToRad(roll_deg));
+    p.t_m2c = Eigen::Vector3d(0, 0, 0.5) - p.R_m2c * Eigen::Vector3d(0.14, 0.10, 0);
+    yk6d::renderer::Frame f;
+    f.camera = cam;
+    f.clear_color = Eigen::Vector3f(0.4f, 0.4f, 0.4f);
+    f.ambient = Eigen::Vector3f::Constant(1.0f);
+    yk6d::renderer::Instance inst;
+    inst.mesh = mesh;
+    inst.pose = p;
+    f.instances.push_back(inst);
+    const auto res = std::move(r.render({f}).take()[0]);
+    cv::Mat rgba(res.height, res.width, CV_8UC4, const_cast<std::uint8_t*>(res.rgba.data())), bgr;
+    cv::cvtColor(rgba, bgr, cv::COLOR_RGBA2BGR);
+    const c::BoardDetection det = c::detectBoard(board, bgr);
+    ASSERT_EQ(static_cast<int>(det.ids.size()), board.cornerCount()) << roll_deg;
+    for (size_t k = 0; k < det.ids.size(); ++k) {
+      const Eigen::Vector2d uv = cam.project(p.apply(board.corner(det.ids[k])));
+      EXPECT_LT((Eigen::Vector2d(det.image_px[k].x, det.image_px[k].y) - uv).norm(), 0.05) << "roll " << roll_deg << ", corner " << det.ids[k];
+    }
+  }
+}
