@@ -5,13 +5,54 @@
 #include "yk6d/calib/annotate.hpp"
 #include "yk6d/generator/check_labels.hpp"
 #include "yk6d/geometry/so3.hpp"
+#include "yk6d/model/assets.hpp"
+#include "yk6d/trainer/infer.hpp"
+#include "yk6d/trainer/load_net.hpp"
 
 namespace yk6d::app {
+
+namespace {
+
+// --weights: the network's estimate in every photo with the board, robustly averaged in the board frame, then
+// refined by render-and-compare over all photos at once.
+geometry::Pose objectFromWeights(const std::string& weights, const std::string& model, const calib::BoardSpec& board, const calib::Calibration& cal,
+                                 const calib::BoardViews& views) {
+  trainer::LoadedNet ln = trainer::loadNet(weights).take();
+  trainer::InferOptions io;
+  io.decode.conf = checkpointConf(weights, -1);
+  std::vector<std::optional<geometry::Pose>> T_m2c(views.photos.size());
+  std::vector<geometry::Pose> T_b2c;
+  std::vector<cv::Mat> photos;
+  for (size_t i = 0; i < views.photos.size(); ++i) {
+    if (!views.photos[i].used) continue;
+    T_b2c.push_back(views.photos[i].board.T_b2c);
+    photos.push_back(views.undistorted[i]);
+    const auto dets = trainer::predictImage(ln, views.undistorted[i], cal.camera, io).take();
+    const auto best = std::max_element(dets.begin(), dets.end(), [](const auto& a, const auto& b) { return a.score < b.score; });
+    if (best != dets.end()) T_m2c[i] = best->pose;
+  }
+  const std::vector<geometry::Pose> in_board = calib::estimatesInBoardFrame(views, T_m2c);
+  const calib::PoseMean mean = calib::robustMeanPose(in_board).take();
+  std::printf("annotate: the object on the board from %d of %zu photos' estimates (%d kept; spread %.1f deg, %.1f mm)\n", mean.total, photos.size(),
+              mean.kept, mean.spread_deg, mean.spread_m * 1e3);
+  const model::Model m = model::loadModelByNameOrPath(model).take();
+  const calib::RefineReport ref = calib::refineObjectOnBoard(m, board, cal.camera, photos, T_b2c, mean.T_m2b).take();
+  const double turn = geometry::radToDeg(geometry::geodesicAngle(ref.T_m2b.R_m2c, mean.T_m2b.R_m2c));
+  std::printf("  refined by render-and-compare: outline cost %.2f -> %.2f px in %d evaluations (moved %.2f deg, %.1f mm)\n", ref.cost_before, ref.cost_after,
+              ref.evaluations, turn, (ref.T_m2b.t_m2c - mean.T_m2b.t_m2c).norm() * 1e3);
+  std::printf("  as --object-pose:");
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) std::printf(" %.6f", ref.T_m2b.R_m2c(r, c));
+  std::printf("  %.2f %.2f %.2f\n", ref.T_m2b.t_m2c.x() * 1e3, ref.T_m2b.t_m2c.y() * 1e3, ref.T_m2b.t_m2c.z() * 1e3);
+  return ref.T_m2b;
+}
+
+}  // namespace
 
 void registerAnnotate(CLI::App& app) {
   auto* cmd = app.add_subcommand("annotate", "Label photos of an object standing on a ChArUco board: a BOP split with poses and masks (docs/real-data.md)");
   struct Opts {
-    std::string images, board, camera, model, out, object_pose, split = "train_real";
+    std::string images, board, camera, model, out, object_pose, weights, split = "train_real";
     int obj_id = 1, max_frames = 300;
     bool no_check = false;
   };
@@ -21,8 +62,10 @@ void registerAnnotate(CLI::App& app) {
   cmd->add_option("--camera", o->camera, "camera.json from `yk6d calibrate`")->required();
   cmd->add_option("--model", o->model, "The object's mesh (or a bundled name)")->required();
   cmd->add_option("--out", o->out, "Dataset folder: writes OUT/models and OUT/<split>/000000/...")->required();
-  cmd->add_option("--object-pose", o->object_pose, "The object on the board: \"R(9, row-major) t(3, mm)\", model -> board frame (docs/conventions.md)")
-      ->required();
+  auto* pose_opt = cmd->add_option("--object-pose", o->object_pose, "The object on the board: \"R(9, row-major) t(3, mm)\", model -> board frame (docs/conventions.md)");
+  auto* weights_opt = cmd->add_option("--weights", o->weights, "Instead of --object-pose: a yk6d checkpoint trained on the object; its estimates, "
+                                                               "robustly averaged in the board frame, then refined over all photos by render-and-compare");
+  pose_opt->excludes(weights_opt);
   cmd->add_option("--split", o->split, "Split folder name")->capture_default_str();
   cmd->add_option("--obj-id", o->obj_id, "BOP object id")->capture_default_str()->check(CLI::Range(1, 65535));
   cmd->add_option("--max-frames", o->max_frames, "A video: frames taken evenly over the clip (0: all)")->capture_default_str();
@@ -30,12 +73,15 @@ void registerAnnotate(CLI::App& app) {
   cmd->callback([o]() {
     const calib::BoardSpec board = calib::parseBoard(o->board).take();
     const calib::Calibration cal = calib::readCameraJson(o->camera).take();
-    const geometry::Pose T_m2b = calib::parseObjectPose(o->object_pose).take();
+    if (o->object_pose.empty() == o->weights.empty()) throw Failure("annotate: give the object's place on the board, --object-pose or --weights");
+    const std::optional<geometry::Pose> given = o->object_pose.empty() ? std::nullopt : std::optional(calib::parseObjectPose(o->object_pose).take());
     const std::vector<calib::Frame> frames = calib::readFrames(o->images, o->max_frames).take();
     calib::AnnotateOptions opts;
     opts.split = o->split;
     opts.obj_id = o->obj_id;
-    const calib::AnnotateReport rep = calib::annotate(board, cal, frames, o->model, T_m2b, o->out, opts).take();
+    calib::BoardViews views = calib::locateBoards(board, cal, frames, opts).take();
+    const geometry::Pose T_m2b = given ? *given : objectFromWeights(o->weights, o->model, board, cal, views);
+    const calib::AnnotateReport rep = calib::writeAnnotated(std::move(views), cal, o->model, T_m2b, o->out, opts).take();
     int skipped = 0;
     for (const auto& p : rep.photos)
       if (!p.used) {

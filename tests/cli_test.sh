@@ -179,6 +179,8 @@ expect_error "camera.json: is 640x480, the photos 668x550" annotate --images "$T
   --model woodToy --out "$TMP/ann" --object-pose "1 0 0 0 1 0 0 0 1 0 0 0"
 expect_error "--object-pose" annotate --images "$TMP/empty" --board "$TMP/boards/b.yaml" --camera "$TMP/cam.json" --model woodToy \
   --out "$TMP/ann" --object-pose "1 0 0"
+expect_error "--object-pose or --weights" annotate --images "$TMP/empty" --board "$TMP/boards/b.yaml" --camera "$TMP/cam.json" --model woodToy \
+  --out "$TMP/ann"
 
 # ---- summary --------------------------------------------------------------------------------------------
 if [[ $failures -ne 0 ]]; then

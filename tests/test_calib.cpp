@@ -137,36 +137,6 @@ struct Scene {
   std::vector<c::Frame> frames;
 };
 
-// The printed sheet as a textured quad in the board frame (z = 0; the print faces -z).
-yk6d::model::Mesh sheetMesh(const c::BoardSpec& b) {
-  const c::SheetLayout l = c::sheetLayout(b);
-  const cv::Mat grey = c::drawBoard(b);
-  yk6d::model::Mesh m;
-  const float o = static_cast<float>(-l.originOffsetM());
-  const float w = static_cast<float>(l.size_px.width / l.px_per_m), h = static_cast<float>(l.size_px.height / l.px_per_m);
-  m.positions = {{o, o, 0}, {o + w, o, 0}, {o + w, o + h, 0}, {o, o + h, 0}};
-  m.uvs = {{0, 0}, {1, 0}, {1, 1}, {0, 1}};  // (0, 0): the image's top-left
-  m.normals.assign(4, Eigen::Vector3f(0, 0, -1));
-  m.colors.assign(4, Eigen::Vector4f::Ones());
-  m.indices = {0, 1, 2, 0, 2, 3};
-  yk6d::model::Texture t;
-  t.width = grey.cols;
-  t.height = grey.rows;
-  t.rgba.resize(static_cast<size_t>(grey.total()) * 4);
-  for (size_t p = 0; p < grey.total(); ++p) {
-    for (int ch = 0; ch < 3; ++ch) t.rgba[4 * p + ch] = grey.data[p];
-    t.rgba[4 * p + 3] = 255;
-  }
-  m.textures.push_back(std::move(t));
-  yk6d::model::Material mat;
-  mat.diffuse = Eigen::Vector3f::Ones();
-  mat.specular = Eigen::Vector3f::Constant(0.05f);
-  mat.texture = 0;
-  m.materials.push_back(mat);
-  m.submeshes.push_back({0, 6, 0});
-  return m;
-}
-
 // Renders `n` views at 2x and averages down (a lens' antialiasing), then distorts, blurs and adds noise.
 // With `object`, that model stands on the board at T_m2b in every view.
 Scene renderScene(int n, unsigned seed, const c::BoardSpec& board, const yk6d::model::Model* object = nullptr, const g::Pose& T_m2b = {}) {
@@ -177,9 +147,10 @@ Scene renderScene(int n, unsigned seed, const c::BoardSpec& board, const yk6d::m
   s.dist_true = (cv::Mat_<double>(1, 5) << -0.14, 0.06, 0.0012, -0.0009, 0.0);
   auto r = yk6d::renderer::RendererBuilder().build();
   if (!r) throw std::runtime_error(r.error());
-  const auto mesh = r->addMesh(sheetMesh(s.board)).take();
+  const auto mesh = r->addMesh(c::sheetMesh(s.board)).take();
   const auto object_mesh = object ? r->addMesh(object->mesh).take() : mesh;
   std::mt19937 rng(seed);
+  cv::RNG noise_rng(seed);
   std::uniform_real_distribution<double> U(-1, 1), dist(0.42, 0.75);
   const Eigen::Vector3d centre(board.squares_x * board.square_m / 2, board.squares_y * board.square_m / 2, 0);
   // The ideal image: 2x size, pixel (u, v) there covers [u - 0.5, u + 0.5] -> low-res 2 x + 0.5.
@@ -235,7 +206,7 @@ Scene renderScene(int n, unsigned seed, const c::BoardSpec& board, const yk6d::m
     cv::remap(bgr, distorted, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar(90, 100, 80));
     cv::GaussianBlur(distorted, distorted, cv::Size(0, 0), 0.6);
     cv::Mat noise(distorted.size(), CV_16SC3);
-    cv::randn(noise, 0, 3.0);
+    noise_rng.fill(noise, cv::RNG::NORMAL, 0, 3.0);  // its own generator: the same images whichever tests ran before
     distorted.convertTo(distorted, CV_16SC3);
     distorted += noise;
     distorted.convertTo(distorted, CV_8UC3);
@@ -454,7 +425,7 @@ TEST(Board, RenderedCornersAreFoundAtTheirAnalyticProjections) {
   // and on pixel centres).
   const c::BoardSpec board = charuco();
   auto r = yk6d::renderer::RendererBuilder().build().take();
-  const auto mesh = r.addMesh(sheetMesh(board)).take();
+  const auto mesh = r.addMesh(c::sheetMesh(board)).take();
   const g::PinholeCamera cam = g::PinholeCamera::fromIntrinsics(600, 600, 319.5, 239.5, 640, 480);
   for (double roll_deg : {0.0, 90.0, 180.0}) {
     g::Pose p;
@@ -478,4 +449,65 @@ TEST(Board, RenderedCornersAreFoundAtTheirAnalyticProjections) {
       EXPECT_LT((Eigen::Vector2d(det.image_px[k].x, det.image_px[k].y) - uv).norm(), 0.05) << "roll " << roll_deg << ", corner " << det.ids[k];
     }
   }
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// annotate --weights: per-photo estimates to one object-on-board pose, then render-and-compare
+// ---------------------------------------------------------------------------------------------------------
+
+TEST(Annotate, RobustMeanAndRefinementRecoverTheObjectOnTheBoard) {
+  const yk6d::model::Model object = yk6d::model::loadModel(std::string(YK6D_ASSETS_DIR) + "/models/woodToy/woodToy.obj").take();
+  const c::BoardSpec board = charuco();
+  g::Pose T_m2b;
+  T_m2b.R_m2c = g::rotationFromAxisAngle<double>(Eigen::Vector3d::UnitZ(), g::degToRad(-50)) *
+                (Eigen::Matrix3d() << 1, 0, 0, 0, 0, 1, 0, -1, 0).finished();
+  T_m2b.t_m2c = Eigen::Vector3d(0.13, 0.10, -0.5 * object.box.size().y());
+  const Scene s = renderScene(12, /*seed=*/33, board, &object, T_m2b);
+  c::Calibration cal;
+  cal.camera = s.camera;
+  for (int k = 0; k < 5; ++k) cal.dist[k] = s.dist_true.at<double>(k);
+  const c::BoardViews views = c::locateBoards(board, cal, s.frames).take();
+
+  // A network's estimates: a shared bias (6 mm along the board's x, 4 degrees about its normal), per-photo noise
+  // (2 degrees, 3 mm), and two photos far off; mapped into the board frame through each photo's board pose.
+  std::mt19937 rng(7);
+  std::normal_distribution<double> n(0, 1);
+  const g::Pose bias{g::rotationFromAxisAngle<double>(Eigen::Vector3d::UnitZ(), g::degToRad(4)), Eigen::Vector3d(0.006, 0, 0)};
+  std::vector<g::Pose> in_board, T_b2c;
+  std::vector<cv::Mat> photos;
+  int k = 0;
+  for (size_t i = 0; i < views.photos.size(); ++i) {
+    if (!views.photos[i].used) continue;
+    const Eigen::Vector3d axis(n(rng), n(rng), n(rng));
+    g::Pose noisy{g::rotationFromAxisAngle<double>(axis.normalized(), g::degToRad(2 * std::abs(n(rng)))), Eigen::Vector3d(n(rng), n(rng), n(rng)) * 0.003};
+    if (k++ < 2) noisy = {g::rotationFromAxisAngle<double>(Eigen::Vector3d::UnitX(), g::degToRad(90)), Eigen::Vector3d(0.05, 0, 0)};
+    const g::Pose est_m2c = s.poses[i] * (bias * T_m2b) * noisy;  // what the network says in photo i
+    in_board.push_back(views.photos[i].board.T_b2c.inverse() * est_m2c);
+    T_b2c.push_back(views.photos[i].board.T_b2c);
+    photos.push_back(views.undistorted[i]);
+  }
+  ASSERT_GE(in_board.size(), 8u);
+  const c::PoseMean mean = c::robustMeanPose(in_board).take();
+  EXPECT_EQ(mean.kept, mean.total - 2);  // the two far-off photos dropped
+  const double rot_before = g::radToDeg(g::geodesicAngle(mean.T_m2b.R_m2c, T_m2b.R_m2c));
+  const double t_before = (mean.T_m2b.t_m2c - T_m2b.t_m2c).norm();
+  EXPECT_GT(rot_before, 2.0);  // the bias is there before refinement
+  EXPECT_GT(t_before, 0.003);
+
+  const c::RefineReport ref = c::refineObjectOnBoard(object, board, s.camera, photos, T_b2c, mean.T_m2b).take();
+  const double rot_after = g::radToDeg(g::geodesicAngle(ref.T_m2b.R_m2c, T_m2b.R_m2c));
+  const double t_after = (ref.T_m2b.t_m2c - T_m2b.t_m2c).norm();
+  std::printf("refinement: %.2f deg %.1f mm (outline cost %.2f px) -> %.2f deg %.1f mm (%.2f px), %d evaluations\n", rot_before, t_before * 1000,
+              ref.cost_before, rot_after, t_after * 1000, ref.cost_after, ref.evaluations);
+  EXPECT_LT(ref.cost_after, ref.cost_before);
+  EXPECT_LT(rot_after, 1.0);
+  EXPECT_LT(t_after, 0.002);
+
+  // Estimates that disagree (the object moved): an error that says so.
+  std::vector<g::Pose> scattered;
+  for (int q = 0; q < 8; ++q)
+    scattered.push_back({g::rotationFromAxisAngle<double>(Eigen::Vector3d::UnitZ(), g::degToRad(45.0 * q)), Eigen::Vector3d(0.04 * q, 0, 0)});
+  const auto bad = c::robustMeanPose(scattered);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.error().find("disagree in the board frame"), std::string::npos) << bad.error();
 }

@@ -1,6 +1,7 @@
 #include "yk6d/calib/annotate.hpp"
 
 #include <opencv2/calib3d.hpp>
+#include <opencv2/core/optim.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -12,6 +13,9 @@
 #include <sstream>
 
 #include "yk6d/core/atomic_file.hpp"
+#include "yk6d/core/stats.hpp"
+#include "yk6d/geometry/so3.hpp"
+#include "yk6d/renderer/renderer.hpp"
 #include "yk6d/generator/bop.hpp"
 #include "yk6d/generator/generator.hpp"
 #include "yk6d/viz/overlay.hpp"
@@ -122,22 +126,21 @@ Result<geometry::Pose> parseObjectPose(const std::string& text) {
   return p;
 }
 
-Result<AnnotateReport> annotate(const BoardSpec& board, const Calibration& cal, const std::vector<Frame>& frames, const std::string& model_path,
-                                const geometry::Pose& T_m2b, const std::string& dataset_dir, const AnnotateOptions& opts) {
-  if (frames.empty()) return makeError(dataset_dir, "no photos to annotate");
+Result<BoardViews> locateBoards(const BoardSpec& board, const Calibration& cal, const std::vector<Frame>& frames, const AnnotateOptions& opts) {
+  if (frames.empty()) return makeError("annotate", "no photos");
   const cv::Size size = frames.front().bgr.size();
   if (size.width != cal.camera.width || size.height != cal.camera.height)
     return makeError("camera.json", "is " + std::to_string(cal.camera.width) + "x" + std::to_string(cal.camera.height) + ", the photos " +
                                         std::to_string(size.width) + "x" + std::to_string(size.height) + " (calibrate at the photos' size)");
   if (board.type != BoardType::Charuco) return makeError("board", "a chessboard has no up, so it gives no board pose; annotate needs a charuco board");
-  AnnotateReport rep;
-  std::vector<cv::Mat> undistorted(frames.size());  // the photos written (used ones)
+  BoardViews v;
+  v.undistorted.resize(frames.size());
   for (size_t i = 0; i < frames.size(); ++i) {
     AnnotatedPhoto p;
     p.name = frames[i].name;
     if (frames[i].bgr.size() != size) {
       p.reason = "its size differs from the first photo's";
-      rep.photos.push_back(p);
+      v.photos.push_back(p);
       continue;
     }
     cv::Mat und = undistortImage(frames[i].bgr, cal);
@@ -151,13 +154,29 @@ Result<AnnotateReport> annotate(const BoardSpec& board, const Calibration& cal, 
     } else {
       p.used = true;
       p.board = *bp;
-      p.T_m2c = bp->T_b2c * T_m2b;
-      undistorted[i] = und;
+      v.undistorted[i] = und;
     }
-    rep.photos.push_back(p);
+    v.photos.push_back(p);
   }
-  if (rep.written() == 0) return makeError(dataset_dir, "the board was not found in any of the " + std::to_string(frames.size()) + " photos");
+  if (std::none_of(v.photos.begin(), v.photos.end(), [](const AnnotatedPhoto& p) { return p.used; }))
+    return makeError("annotate", "the board was not found in any of the " + std::to_string(frames.size()) + " photos");
+  return v;
+}
 
+Result<AnnotateReport> annotate(const BoardSpec& board, const Calibration& cal, const std::vector<Frame>& frames, const std::string& model_path,
+                                const geometry::Pose& T_m2b, const std::string& dataset_dir, const AnnotateOptions& opts) {
+  auto views = locateBoards(board, cal, frames, opts);
+  if (!views) return Error{views.error()};
+  return writeAnnotated(std::move(views).value(), cal, model_path, T_m2b, dataset_dir, opts);
+}
+
+Result<AnnotateReport> writeAnnotated(BoardViews views, const Calibration& cal, const std::string& model_path, const geometry::Pose& T_m2b,
+                                      const std::string& dataset_dir, const AnnotateOptions& opts) {
+  AnnotateReport rep;
+  rep.photos = std::move(views.photos);
+  std::vector<cv::Mat>& undistorted = views.undistorted;
+  for (auto& p : rep.photos)
+    if (p.used) p.T_m2c = p.board.T_b2c * T_m2b;
   auto gen = generator::Generator::create(labelConfig(cal.camera, model_path, opts), /*seed=*/0);
   if (!gen) return Error{gen.error()};
   auto writer = gen->createWriter(dataset_dir);
@@ -255,6 +274,220 @@ Result<std::string> annotateOverlays(const std::string& split_dir, const std::st
   cv::imencode(".jpg", sheet, jpg, {cv::IMWRITE_JPEG_QUALITY, 90});
   if (auto w = writeFileAtomic(out_jpg, jpg.data(), jpg.size()); !w) return Error{w.error()};
   return out_jpg;
+}
+
+}  // namespace yk6d::calib
+
+namespace yk6d::calib {
+
+namespace {
+
+// The rotation nearest to M in the Frobenius norm (the chordal L2 mean's last step).
+Eigen::Matrix3d nearestRotation(const Eigen::Matrix3d& M) {
+  Eigen::JacobiSVD<Eigen::Matrix3d> svd(M, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
+  D(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1 : 1;
+  return svd.matrixU() * D * svd.matrixV().transpose();
+}
+
+geometry::Pose meanPose(const std::vector<geometry::Pose>& poses) {
+  Eigen::Matrix3d R = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d t = Eigen::Vector3d::Zero();
+  for (const auto& p : poses) {
+    R += p.R_m2c;
+    t += p.t_m2c;
+  }
+  return {nearestRotation(R), t / static_cast<double>(poses.size())};
+}
+
+double angleDeg(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) { return geometry::radToDeg(geometry::geodesicAngle(a, b)); }
+
+}  // namespace
+
+std::vector<geometry::Pose> estimatesInBoardFrame(const BoardViews& views, const std::vector<std::optional<geometry::Pose>>& T_m2c) {
+  std::vector<geometry::Pose> out;
+  for (size_t i = 0; i < views.photos.size() && i < T_m2c.size(); ++i)
+    if (views.photos[i].used && T_m2c[i]) out.push_back(views.photos[i].board.T_b2c.inverse() * *T_m2c[i]);
+  return out;
+}
+
+Result<PoseMean> robustMeanPose(const std::vector<geometry::Pose>& T_m2b, double max_deg, double max_m) {
+  if (T_m2b.empty()) return makeError("annotate", "no object estimate in any photo (is the object in view, and the weights its own?)");
+  // A first centre that outliers cannot drag: the estimate with the smallest median distance to the others.
+  size_t best = 0;
+  double best_score = 1e18;
+  for (size_t i = 0; i < T_m2b.size(); ++i) {
+    std::vector<double> d;
+    for (const auto& q : T_m2b) d.push_back(angleDeg(T_m2b[i].R_m2c, q.R_m2c) / max_deg + (T_m2b[i].t_m2c - q.t_m2c).norm() / max_m);
+    const double score = median(d);
+    if (score < best_score) best_score = score, best = i;
+  }
+  const geometry::Pose centre = T_m2b[best];
+  std::vector<geometry::Pose> kept;
+  for (const auto& q : T_m2b)
+    if (angleDeg(centre.R_m2c, q.R_m2c) <= max_deg && (centre.t_m2c - q.t_m2c).norm() <= max_m) kept.push_back(q);
+  PoseMean m;
+  m.total = static_cast<int>(T_m2b.size());
+  m.kept = static_cast<int>(kept.size());
+  if (2 * m.kept < m.total) {
+    char why[200];
+    std::snprintf(why, sizeof why,
+                  "the object estimates disagree in the board frame: only %d of %d lie within %.0f deg and %.0f mm of each other (the object "
+                  "moved on the board, or the weights are for another object)",
+                  m.kept, m.total, max_deg, max_m * 1000);
+    return makeError("annotate", why);
+  }
+  m.T_m2b = meanPose(kept);
+  std::vector<double> dr, dt;
+  for (const auto& q : kept) {
+    dr.push_back(angleDeg(m.T_m2b.R_m2c, q.R_m2c));
+    dt.push_back((m.T_m2b.t_m2c - q.t_m2c).norm());
+  }
+  m.spread_deg = median(dr);
+  m.spread_m = median(dt);
+  return m;
+}
+
+namespace {
+
+// The chamfer cost of the object's outline against each photo's edges that the board's print does not explain.
+class OutlineCost : public cv::MinProblemSolver::Function {
+ public:
+  OutlineCost(renderer::Renderer* r, renderer::MeshHandle object, std::vector<geometry::Pose> T_b2c, geometry::PinholeCamera cam_small,
+              std::vector<cv::Mat> dist_maps, geometry::Pose T_m2b_0, double clip_small, double scale)
+      : r_(r), object_(object), T_b2c_(std::move(T_b2c)), cam_(std::move(cam_small)), dt_(std::move(dist_maps)), T0_(T_m2b_0),
+        clip_(clip_small), scale_(scale) {}
+
+  int getDims() const override { return 6; }
+  // x: a turn (radians, axis-angle) about the object's centre in the board frame, then a shift (metres).
+  geometry::Pose poseAt(const double* x) const {
+    const Eigen::Vector3d w(x[0], x[1], x[2]);
+    const double angle = w.norm();
+    const Eigen::Matrix3d dR = angle > 1e-12 ? geometry::rotationFromAxisAngle<double>(w / angle, angle) : Eigen::Matrix3d::Identity();
+    return {dR * T0_.R_m2c, T0_.t_m2c + Eigen::Vector3d(x[3], x[4], x[5])};
+  }
+  double calc(const double* x) const override {
+    ++evaluations_;
+    return costOf(poseAt(x));
+  }
+  double costOf(const geometry::Pose& T_m2b) const {
+    std::vector<renderer::Frame> frames;
+    for (const auto& T : T_b2c_) {
+      renderer::Frame f;
+      f.camera = cam_;
+      f.read_color = f.read_depth = false;
+      renderer::Instance inst;
+      inst.mesh = object_;
+      inst.pose = T * T_m2b;
+      f.instances.push_back(inst);
+      frames.push_back(f);
+    }
+    auto res = r_->render(frames);
+    if (!res) return 1e9;
+    double total = 0;
+    for (size_t v = 0; v < frames.size(); ++v) {
+      const auto& fr = (*res)[v];
+      const cv::Mat mask = cv::Mat(fr.height, fr.width, CV_16U, const_cast<std::uint16_t*>(fr.ids.data())) != 0;
+      cv::Mat inner;
+      cv::erode(mask, inner, cv::Mat());
+      const cv::Mat outline = mask & ~inner;
+      const int n = cv::countNonZero(outline);
+      total += n == 0 ? clip_ : cv::mean(dt_[v], outline)[0];
+    }
+    return total / static_cast<double>(frames.size()) / scale_;  // full-size pixels
+  }
+  mutable int evaluations_ = 0;
+
+ private:
+  renderer::Renderer* r_;
+  renderer::MeshHandle object_;
+  std::vector<geometry::Pose> T_b2c_;
+  geometry::PinholeCamera cam_;
+  std::vector<cv::Mat> dt_;
+  geometry::Pose T0_;
+  double clip_, scale_;
+};
+
+}  // namespace
+
+Result<RefineReport> refineObjectOnBoard(const model::Model& object, const BoardSpec& board, const geometry::PinholeCamera& camera,
+                                         const std::vector<cv::Mat>& photos, const std::vector<geometry::Pose>& T_b2c,
+                                         const geometry::Pose& T_m2b_init, const RefineOptions& opts) {
+  if (photos.empty() || photos.size() != T_b2c.size()) return makeError("annotate", "refinement needs one board pose per photo");
+  renderer::RendererBuilder rb;
+  if (!opts.device.empty()) rb.device(opts.device);
+  auto r = rb.build();
+  if (!r) return Error{r.error()};
+  auto object_mesh = r->addMesh(object.mesh);
+  if (!object_mesh) return Error{object_mesh.error()};
+  auto sheet = r->addMesh(sheetMesh(board));
+  if (!sheet) return Error{sheet.error()};
+  const int w = std::max(16, static_cast<int>(std::lround(camera.width * opts.scale)));
+  const int h = std::max(16, static_cast<int>(std::lround(camera.height * opts.scale)));
+  const geometry::PinholeCamera cam = camera.resized(w, h);
+  const double clip = opts.edge_clip_px * opts.scale;
+  // Per photo: its edges, less those of the board's print rendered where the board is, as a distance map.
+  std::vector<renderer::Frame> board_frames;
+  for (const auto& T : T_b2c) {
+    renderer::Frame f;
+    f.camera = cam;
+    f.ambient = Eigen::Vector3f::Ones();
+    f.clear_color = Eigen::Vector3f::Constant(0.5f);
+    f.read_depth = false;
+    renderer::Instance inst;
+    inst.mesh = *sheet;
+    inst.pose = T;
+    f.instances.push_back(inst);
+    board_frames.push_back(f);
+  }
+  auto boards = r->render(board_frames);
+  if (!boards) return Error{boards.error()};
+  std::vector<cv::Mat> dist_maps;
+  for (size_t v = 0; v < photos.size(); ++v) {
+    cv::Mat small, grey, edges, board_grey, board_edges;
+    cv::resize(photos[v], small, cv::Size(w, h), 0, 0, cv::INTER_AREA);
+    cv::cvtColor(small, grey, cv::COLOR_BGR2GRAY);
+    cv::GaussianBlur(grey, grey, cv::Size(0, 0), 1.0);
+    cv::Canny(grey, edges, opts.canny_low, opts.canny_high);
+    const auto& br = (*boards)[v];
+    cv::cvtColor(cv::Mat(br.height, br.width, CV_8UC4, const_cast<std::uint8_t*>(br.rgba.data())), board_grey, cv::COLOR_RGBA2GRAY);
+    cv::GaussianBlur(board_grey, board_grey, cv::Size(0, 0), 1.0);
+    cv::Canny(board_grey, board_edges, opts.canny_low, opts.canny_high);
+    cv::dilate(board_edges, board_edges, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(opts.board_edge_dilate, opts.board_edge_dilate)));
+    edges &= ~board_edges;
+    cv::Mat dt;
+    cv::distanceTransform(~edges, dt, cv::DIST_L2, cv::DIST_MASK_PRECISE);
+    cv::min(dt, clip, dt);
+    dist_maps.push_back(dt);
+  }
+  auto fn = cv::makePtr<OutlineCost>(&r.value(), *object_mesh, T_b2c, cam, std::move(dist_maps), T_m2b_init, clip, opts.scale);
+  RefineReport rep;
+  rep.cost_before = fn->costOf(T_m2b_init);
+  const double rad = geometry::degToRad(opts.step_deg);
+  cv::Mat x = cv::Mat::zeros(1, 6, CV_64F);
+  double best = rep.cost_before;
+  for (int round = 0; round <= opts.restarts && fn->evaluations_ < opts.max_evaluations; ++round) {
+    // Each round starts a fresh simplex (half the size of the last) at the best point so far.
+    const double shrink = std::pow(0.5, round);
+    auto solver = cv::DownhillSolver::create();
+    solver->setFunction(fn);
+    solver->setInitStep(cv::Mat(std::vector<double>{rad * shrink, rad * shrink, rad * shrink, opts.step_m * shrink, opts.step_m * shrink, opts.step_m * shrink})
+                            .reshape(1, 1));
+    solver->setTermCriteria(cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, std::max(20, opts.max_evaluations - fn->evaluations_), 1e-6));
+    cv::Mat xr = x.clone();
+    const double cost = solver->minimize(xr);
+    if (cost >= best * 0.999) break;  // no real gain: done
+    best = cost;
+    x = xr;
+  }
+  rep.T_m2b = fn->poseAt(x.ptr<double>());
+  rep.cost_after = best;
+  rep.evaluations = fn->evaluations_;
+  if (!(rep.cost_after <= rep.cost_before)) {  // never worse than the start
+    rep.T_m2b = T_m2b_init;
+    rep.cost_after = rep.cost_before;
+  }
+  return rep;
 }
 
 }  // namespace yk6d::calib

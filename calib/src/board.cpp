@@ -225,6 +225,37 @@ cv::Mat drawBoard(const BoardSpec& b) {
   return img;
 }
 
+model::Mesh sheetMesh(const BoardSpec& b) {
+  const SheetLayout l = sheetLayout(b);
+  const cv::Mat grey = drawBoard(b);
+  model::Mesh m;
+  const float o = static_cast<float>(-l.originOffsetM());
+  const float w = static_cast<float>(l.size_px.width / l.px_per_m), h = static_cast<float>(l.size_px.height / l.px_per_m);
+  m.positions = {{o, o, 0}, {o + w, o, 0}, {o + w, o + h, 0}, {o, o + h, 0}};
+  m.uvs = {{0, 0}, {1, 0}, {1, 1}, {0, 1}};  // (0, 0): the image's top-left
+  m.normals.assign(4, Eigen::Vector3f(0, 0, -1));
+  m.colors.assign(4, Eigen::Vector4f::Ones());
+  m.indices = {0, 1, 2, 0, 2, 3};
+  model::Texture t;
+  t.width = grey.cols;
+  t.height = grey.rows;
+  t.source = "<board " + b.inlineForm() + ">";
+  t.rgba.resize(static_cast<size_t>(grey.total()) * 4);
+  for (size_t p = 0; p < grey.total(); ++p) {
+    for (int ch = 0; ch < 3; ++ch) t.rgba[4 * p + ch] = grey.data[p];
+    t.rgba[4 * p + 3] = 255;
+  }
+  m.textures.push_back(std::move(t));
+  model::Material mat;
+  mat.name = "board";
+  mat.diffuse = Eigen::Vector3f::Ones();
+  mat.specular = Eigen::Vector3f::Constant(0.05f);
+  mat.texture = 0;
+  m.materials.push_back(mat);
+  m.submeshes.push_back({0, 6, 0});
+  return m;
+}
+
 Result<bool> writeBoardPng(const BoardSpec& b, const std::string& path) {
   const std::vector<unsigned char> png = pngWithResolution(drawBoard(b), pixelsPerMetre(b));
   return writeFileAtomic(path, png.data(), png.size());

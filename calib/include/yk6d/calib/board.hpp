@@ -13,6 +13,7 @@
 #include <Eigen/Core>
 
 #include "yk6d/core/result.hpp"
+#include "yk6d/model/mesh.hpp"
 
 namespace yk6d::calib {
 
@@ -58,6 +59,9 @@ struct SheetLayout {
 SheetLayout sheetLayout(const BoardSpec& b);
 // The printable sheet: 8-bit grey, dpi pixels per inch, the grid plus its margin.
 cv::Mat drawBoard(const BoardSpec& b);
+// The printed sheet as a textured quad in the board frame (z = 0, the print facing -z), to render the board as a
+// camera sees it.
+model::Mesh sheetMesh(const BoardSpec& b);
 // PNG bytes of drawBoard with the resolution recorded (pHYs), written atomically.
 Result<bool> writeBoardPng(const BoardSpec& b, const std::string& path);
 
