@@ -9,6 +9,7 @@
 #include <Eigen/Geometry>
 #include <cmath>
 #include <fstream>
+#include <cstdlib>
 #include <random>
 
 #include "temp_dir.hpp"
@@ -408,6 +409,13 @@ TEST(Annotate, ObjectPoseOnTheBoardGivesEveryPhotoItsPoseAndMasks) {
   const auto sheet = c::annotateOverlays(rep->split_dir, (tmp.path() / "sheet.jpg").string());
   ASSERT_TRUE(sheet.ok()) << sheet.error();
   EXPECT_FALSE(cv::imread(*sheet).empty());
+
+  // It trains like any BOP split: two epochs on it, validated on it.
+  const std::string cmd = std::string(YK6D_BINARY) + " train imgsz=64 batch=2 epochs=2 epoch_images=4 calib_images=0 data=bop:" + rep->split_dir +
+                          " val_data=bop:" + rep->split_dir + " project=" + (tmp.path() / "runs").string() + " name=real > " +
+                          (tmp.path() / "train.log").string() + " 2>&1";
+  EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  EXPECT_TRUE(fs::exists(tmp.path() / "runs" / "real" / "weights" / "last.pt"));
 
   // Bad input: a camera of another size, a chessboard, a pose that is not a rotation.
   c::Calibration small = cal;
