@@ -333,20 +333,36 @@ TEST(Calibrate, CameraJsonRoundTrip) {
 // annotate --object-pose: photos of an object standing on the board, rendered and distorted as above
 // ---------------------------------------------------------------------------------------------------------
 
-TEST(Annotate, ObjectPoseOnTheBoardGivesEveryPhotoItsPoseAndMasks) {
-  const std::string model_path = std::string(YK6D_ASSETS_DIR) + "/models/woodToy/woodToy.obj";
-  const yk6d::model::Model object = yk6d::model::loadModel(model_path).take();
-  // Standing on the sheet: the model's +y (up) along the board's -z (out of the print), its base on z = 0,
-  // turned 30 degrees about the board normal, near the board's middle.
-  const c::BoardSpec board = charuco();
+namespace {
+
+// The object upright on the print: its +y (up) along the board's -z (out of the sheet), its base on z = 0,
+// turned about the board normal and placed at (x, y) on the board (metres).
+g::Pose standingOnTheBoard(const yk6d::model::Model& object, double turn_deg, double x, double y) {
   g::Pose T_m2b;
-  T_m2b.R_m2c = g::rotationFromAxisAngle<double>(Eigen::Vector3d::UnitZ(), g::degToRad(30)) *
+  T_m2b.R_m2c = g::rotationFromAxisAngle<double>(Eigen::Vector3d::UnitZ(), g::degToRad(turn_deg)) *
                 (Eigen::Matrix3d() << 1, 0, 0, 0, 0, 1, 0, -1, 0).finished();
-  T_m2b.t_m2c = Eigen::Vector3d(0.15, 0.11, -0.5 * object.box.size().y());
-  const Scene s = renderScene(12, /*seed=*/21, board, &object, T_m2b);
+  T_m2b.t_m2c = Eigen::Vector3d(x, y, -0.5 * object.box.size().y());
+  return T_m2b;
+}
+
+// The scene's own camera model, as a perfect calibration would give it.
+c::Calibration trueCalibration(const Scene& s) {
   c::Calibration cal;
   cal.camera = s.camera;
   for (int k = 0; k < 5; ++k) cal.dist[k] = s.dist_true.at<double>(k);
+  return cal;
+}
+
+}  // namespace
+
+TEST(Annotate, ObjectPoseOnTheBoardGivesEveryPhotoItsPoseAndMasks) {
+  const std::string model_path = std::string(YK6D_ASSETS_DIR) + "/models/woodToy/woodToy.obj";
+  const yk6d::model::Model object = yk6d::model::loadModel(model_path).take();
+  // Standing on the sheet near its middle, turned 30 degrees about the board normal.
+  const c::BoardSpec board = charuco();
+  const g::Pose T_m2b = standingOnTheBoard(object, /*turn_deg=*/30, /*x=*/0.15, /*y=*/0.11);
+  const Scene s = renderScene(12, /*seed=*/21, board, &object, T_m2b);
+  const c::Calibration cal = trueCalibration(s);
 
   TempDir tmp;
   const std::string out = (tmp.path() / "mine").string();
@@ -466,14 +482,9 @@ TEST(Board, RenderedCornersAreFoundAtTheirAnalyticProjections) {
 TEST(Annotate, RobustMeanAndRefinementRecoverTheObjectOnTheBoard) {
   const yk6d::model::Model object = yk6d::model::loadModel(std::string(YK6D_ASSETS_DIR) + "/models/woodToy/woodToy.obj").take();
   const c::BoardSpec board = charuco();
-  g::Pose T_m2b;
-  T_m2b.R_m2c = g::rotationFromAxisAngle<double>(Eigen::Vector3d::UnitZ(), g::degToRad(-50)) *
-                (Eigen::Matrix3d() << 1, 0, 0, 0, 0, 1, 0, -1, 0).finished();
-  T_m2b.t_m2c = Eigen::Vector3d(0.13, 0.10, -0.5 * object.box.size().y());
+  const g::Pose T_m2b = standingOnTheBoard(object, /*turn_deg=*/-50, /*x=*/0.13, /*y=*/0.10);
   const Scene s = renderScene(12, /*seed=*/33, board, &object, T_m2b);
-  c::Calibration cal;
-  cal.camera = s.camera;
-  for (int k = 0; k < 5; ++k) cal.dist[k] = s.dist_true.at<double>(k);
+  const c::Calibration cal = trueCalibration(s);
   const c::BoardViews views = c::locateBoards(board, cal, s.frames).take();
 
   // A network's estimates: a shared bias (6 mm along the board's x, 4 degrees about its normal), per-photo noise
