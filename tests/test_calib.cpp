@@ -10,6 +10,7 @@
 #include <cmath>
 #include <fstream>
 #include <cstdlib>
+#include <sys/wait.h>
 #include <random>
 
 #include "temp_dir.hpp"
@@ -432,6 +433,28 @@ TEST(Annotate, ObjectPoseOnTheBoardGivesEveryPhotoItsPoseAndMasks) {
                           (tmp.path() / "train.log").string() + " 2>&1";
   EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
   EXPECT_TRUE(fs::exists(tmp.path() / "runs" / "real" / "weights" / "last.pt"));
+
+  // The CLI on the same photos, as a user runs it: --object-pose labels them, checks them and draws the contact
+  // sheet; --weights of a network that has trained two epochs finds no usable estimate, and says so in one line.
+  const fs::path shots = tmp.path() / "shots";
+  fs::create_directories(shots);
+  for (const auto& f : s.frames) cv::imwrite((shots / f.name).string(), f.bgr);
+  ASSERT_TRUE(c::writeCameraJson(cal, (tmp.path() / "camera.json").string()).ok());
+  ASSERT_TRUE(c::writeBoardYaml(board, (tmp.path() / "board.yaml").string()).ok());
+  const std::string common = std::string(YK6D_BINARY) + " annotate --images " + shots.string() + " --board " + (tmp.path() / "board.yaml").string() +
+                             " --camera " + (tmp.path() / "camera.json").string() + " --model " + model_path;
+  const std::string cli_out = (tmp.path() / "cli").string();
+  EXPECT_EQ(std::system((common + " --out " + cli_out + " --object-pose \"" + text.str() + "\" > " + (tmp.path() / "cli.log").string() + " 2>&1").c_str()), 0);
+  EXPECT_TRUE(fs::exists(fs::path(cli_out) / "annotate_overlays.jpg"));
+  EXPECT_TRUE(fs::exists(fs::path(cli_out) / "train_real" / "000000" / "scene_gt.json"));
+  const std::string err = (tmp.path() / "weights.err").string();
+  const int rc = std::system((common + " --out " + (tmp.path() / "cli_w").string() + " --weights " + (tmp.path() / "runs" / "real" / "weights" / "last.pt").string() +
+                              " > /dev/null 2> " + err).c_str());
+  EXPECT_EQ(WEXITSTATUS(rc), 2);
+  std::ifstream err_in(err);
+  const std::string err_text((std::istreambuf_iterator<char>(err_in)), {});
+  EXPECT_TRUE(err_text.find("no object estimate") != std::string::npos || err_text.find("disagree in the board frame") != std::string::npos) << err_text;
+  EXPECT_EQ(std::count(err_text.begin(), err_text.end(), '\n'), 1) << err_text;
 
   // Bad input: a camera of another size, a chessboard, a pose that is not a rotation.
   c::Calibration small = cal;
