@@ -81,7 +81,7 @@ set_tests_properties(install_test PROPERTIES TIMEOUT 600)
 
 # calib: boards, their detection, calibration on boards rendered by the renderer and distorted (issue 43).
 yk6d_add_test(test_calib test_calib.cpp)
-target_link_libraries(test_calib PRIVATE yk6d_calib yk6d_generator yk6d_renderer yk6d_model yk6d_geometry opencv_core opencv_calib3d opencv_imgproc opencv_imgcodecs)
+target_link_libraries(test_calib PRIVATE yk6d_calib yk6d_generator yk6d_renderer yk6d_model yk6d_geometry opencv_core opencv_calib3d opencv_imgproc opencv_imgcodecs opencv_videoio)
 # The annotated split trains: the test runs `yk6d train data=bop:...` on it.
 target_compile_definitions(test_calib PRIVATE YK6D_BINARY="$<TARGET_FILE:yk6d>")
 add_dependencies(test_calib yk6d)

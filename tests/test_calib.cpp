@@ -5,6 +5,7 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
 
 #include <Eigen/Geometry>
 #include <cmath>
@@ -312,6 +313,24 @@ TEST(Calibrate, BadInputIsOneLineNamingTheSource) {
   const std::string not_video = tmp.write("clip.mp4", "not a video");
   EXPECT_NE(c::readFrames(not_video).error().find("cannot open as a video"), std::string::npos);
   EXPECT_NE(c::readFrames(tmp.file("missing")).error().find("no such folder or video file"), std::string::npos);
+}
+
+TEST(Calibrate, ReadFramesTakesAVideoEvenly) {
+  TempDir tmp;
+  const std::string clip = tmp.file("clip.avi");
+  {
+    cv::VideoWriter w(clip, cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 10, cv::Size(64, 48));
+    ASSERT_TRUE(w.isOpened());
+    for (int k = 0; k < 30; ++k) w.write(cv::Mat(48, 64, CV_8UC3, cv::Scalar(8 * k, 0, 0)));  // frame k: blue 8 k
+  }
+  const auto some = c::readFrames(clip, 10).take();
+  ASSERT_EQ(some.size(), 10u);
+  for (size_t k = 0; k < some.size(); ++k) {
+    EXPECT_EQ(some[k].name, "frame_" + std::to_string(3 * k));
+    EXPECT_NEAR(cv::mean(some[k].bgr)[0], 24.0 * k, 3.0) << some[k].name;  // the frame itself, not a neighbour
+  }
+  EXPECT_EQ(c::readFrames(clip, 0).take().size(), 30u);
+  EXPECT_EQ(c::readFrames(clip, 100).take().size(), 30u);
 }
 
 TEST(Calibrate, CameraJsonRoundTrip) {

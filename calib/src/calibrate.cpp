@@ -46,14 +46,20 @@ Result<std::vector<Frame>> readFrames(const std::string& source, int max_frames)
     cv::utils::logging::setLogLevel(level);
   }
   if (!cap.isOpened()) return makeError(source, "cannot open as a video (OpenCV VideoCapture); give a folder of photos or a video file");
-  std::vector<cv::Mat> all;
-  for (cv::Mat f; cap.read(f);) all.push_back(f.clone());
-  if (all.empty()) return makeError(source, "the video holds no frames that decode");
-  const size_t n = max_frames > 0 ? std::min(all.size(), static_cast<size_t>(max_frames)) : all.size();
-  for (size_t k = 0; k < n; ++k) {
-    const size_t idx = n == all.size() ? k : k * all.size() / n;  // evenly over the clip
-    frames.push_back({"frame_" + std::to_string(idx), all[idx]});
+  // Frames evenly over the clip, decoded one by one and kept only when chosen (a long clip never sits in memory).
+  const auto total = static_cast<std::int64_t>(cap.get(cv::CAP_PROP_FRAME_COUNT));  // the container's count; may be 0 or a little off
+  const std::int64_t n = max_frames > 0 && total > 0 ? std::min<std::int64_t>(total, max_frames) : total;
+  std::int64_t next = 0;  // the k-th chosen frame is k * total / n
+  for (std::int64_t idx = 0; cap.grab(); ++idx) {
+    const bool chosen = total <= 0 || max_frames <= 0 || (next < n && idx == next * total / n);
+    if (!chosen) continue;
+    cv::Mat f;
+    if (!cap.retrieve(f) || f.empty()) continue;
+    frames.push_back({"frame_" + std::to_string(idx), f.clone()});
+    ++next;
+    if (total <= 0 && max_frames > 0 && static_cast<std::int64_t>(frames.size()) >= max_frames) break;  // no count: the first ones
   }
+  if (frames.empty()) return makeError(source, "the video holds no frames that decode");
   return frames;
 }
 
