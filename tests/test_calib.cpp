@@ -465,8 +465,6 @@ TEST(Annotate, ObjectPoseOnTheBoardGivesEveryPhotoItsPoseAndMasks) {
   const std::string cli_out = (tmp.path() / "cli").string();
   EXPECT_EQ(std::system((common + " --out " + cli_out + " --object-pose \"" + text.str() + "\" > " + (tmp.path() / "cli.log").string() + " 2>&1").c_str()), 0);
   EXPECT_TRUE(fs::exists(fs::path(cli_out) / "annotate_overlays.jpg"));
-  if (const char* keep = std::getenv("YK6D_KEEP_TEST_OUTPUT"))  // docs/img/annotate_overlays.jpg is made this way
-    fs::copy_file(fs::path(cli_out) / "annotate_overlays.jpg", fs::path(keep) / "annotate_overlays.jpg", fs::copy_options::overwrite_existing);
   EXPECT_TRUE(fs::exists(fs::path(cli_out) / "train_real" / "000000" / "scene_gt.json"));
   const std::string err = (tmp.path() / "weights.err").string();
   const int rc = std::system((common + " --out " + (tmp.path() / "cli_w").string() + " --weights " + (tmp.path() / "runs" / "real" / "weights" / "last.pt").string() +
