@@ -2458,8 +2458,12 @@ TEST(Stream, PipelinedEqualsSequentialAndALiveSourceDropsFrames) {
   EXPECT_EQ(n + dropped, *produced) << "every frame processed or counted as dropped";
   std::sort(latency.begin(), latency.end());
   std::sort(network.begin(), network.end());
-  const double net_med = network[network.size() / 2];
-  EXPECT_LT(latency[latency.size() * 9 / 10], 3.0 * net_med + 0.005) << "latency stays about one frame: no queue builds up";
+  // A queue would hold every frame the network could not take: 300 frames at 1 ms against passes of ~10 ms, so
+  // the last would wait seconds. Without one a frame waits at most for the pass before its own. The bound is in
+  // network passes as this run measured them (p90, which follows the machine's load) plus 50 ms of scheduling:
+  // far below any queue, and not a speed target (those live in `yk6d bench predict`).
+  const double net_p90 = network[network.size() * 9 / 10];
+  EXPECT_LT(latency[latency.size() * 9 / 10], 4.0 * net_p90 + 0.05) << "latency stays about one frame: no queue builds up";
 }
 
 // Defaults are written twice, in the struct and in the bundled YAML that every run loads first: they must agree,
