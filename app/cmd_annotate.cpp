@@ -15,8 +15,16 @@ namespace {
 
 // --weights: the network's estimate in every photo with the board, robustly averaged in the board frame, then
 // refined by render-and-compare over all photos at once.
+// Prints a pose as an --object-pose string.
+void printObjectPose(const char* what, const geometry::Pose& T_m2b) {
+  std::printf("  %s as --object-pose:", what);
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) std::printf(" %.6f", T_m2b.R_m2c(r, c));
+  std::printf("  %.2f %.2f %.2f\n", T_m2b.t_m2c.x() * 1e3, T_m2b.t_m2c.y() * 1e3, T_m2b.t_m2c.z() * 1e3);
+}
+
 geometry::Pose objectFromWeights(const std::string& weights, const std::string& model, const calib::BoardSpec& board, const calib::Calibration& cal,
-                                 const calib::BoardViews& views) {
+                                 const calib::BoardViews& views, bool refine) {
   trainer::LoadedNet ln = trainer::loadNet(weights).take();
   trainer::InferOptions io;
   io.decode.conf = checkpointConf(weights, -1);
@@ -35,15 +43,14 @@ geometry::Pose objectFromWeights(const std::string& weights, const std::string& 
   const calib::PoseMean mean = calib::robustMeanPose(in_board).take();
   std::printf("annotate: the object on the board from %d of %zu photos' estimates (%d kept; spread %.1f deg, %.1f mm)\n", mean.total, photos.size(),
               mean.kept, mean.spread_deg, mean.spread_m * 1e3);
+  printObjectPose("the robust mean", mean.T_m2b);
+  if (!refine) return mean.T_m2b;
   const model::Model m = model::loadModelByNameOrPath(model).take();
   const calib::RefineReport ref = calib::refineObjectOnBoard(m, board, cal.camera, photos, T_b2c, mean.T_m2b).take();
   const double turn = geometry::radToDeg(geometry::geodesicAngle(ref.T_m2b.R_m2c, mean.T_m2b.R_m2c));
   std::printf("  refined by render-and-compare: outline cost %.2f -> %.2f px in %d evaluations (moved %.2f deg, %.1f mm)\n", ref.cost_before, ref.cost_after,
               ref.evaluations, turn, (ref.T_m2b.t_m2c - mean.T_m2b.t_m2c).norm() * 1e3);
-  std::printf("  as --object-pose:");
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 3; ++c) std::printf(" %.6f", ref.T_m2b.R_m2c(r, c));
-  std::printf("  %.2f %.2f %.2f\n", ref.T_m2b.t_m2c.x() * 1e3, ref.T_m2b.t_m2c.y() * 1e3, ref.T_m2b.t_m2c.z() * 1e3);
+  printObjectPose("refined", ref.T_m2b);
   return ref.T_m2b;
 }
 
@@ -54,7 +61,7 @@ void registerAnnotate(CLI::App& app) {
   struct Opts {
     std::string images, board, camera, model, out, object_pose, weights, split = "train_real";
     int obj_id = 1, max_frames = 300;
-    bool no_check = false;
+    bool no_check = false, no_refine = false;
   };
   auto o = std::make_shared<Opts>();
   cmd->add_option("--images", o->images, "Folder of photos, or a video file (as shot: camera.json undistorts them)")->required();
@@ -70,6 +77,8 @@ void registerAnnotate(CLI::App& app) {
   cmd->add_option("--obj-id", o->obj_id, "BOP object id")->capture_default_str()->check(CLI::Range(1, 65535));
   cmd->add_option("--max-frames", o->max_frames, "A video: frames taken evenly over the clip (0: all)")->capture_default_str();
   cmd->add_flag("--no-check", o->no_check, "Skip check-labels on the result");
+  cmd->add_flag("--no-refine", o->no_refine, "--weights: keep the estimates' robust mean (no render-and-compare; for an object whose outline the photos do not show well)")
+      ->needs(weights_opt);
   cmd->callback([o]() {
     const calib::BoardSpec board = calib::parseBoard(o->board).take();
     const calib::Calibration cal = calib::readCameraJson(o->camera).take();
@@ -80,7 +89,7 @@ void registerAnnotate(CLI::App& app) {
     opts.split = o->split;
     opts.obj_id = o->obj_id;
     calib::BoardViews views = calib::locateBoards(board, cal, frames, opts).take();
-    const geometry::Pose T_m2b = given ? *given : objectFromWeights(o->weights, o->model, board, cal, views);
+    const geometry::Pose T_m2b = given ? *given : objectFromWeights(o->weights, o->model, board, cal, views, !o->no_refine);
     const calib::AnnotateReport rep = calib::writeAnnotated(std::move(views), cal, o->model, T_m2b, o->out, opts).take();
     int skipped = 0;
     for (const auto& p : rep.photos)

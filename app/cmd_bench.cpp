@@ -208,7 +208,7 @@ void registerBench(CLI::App& app) {
   render->add_option("--background-mode", o->bg_mode, "copy: frame-sized pixels copied in; texture: photo sampled by a shader")
       ->capture_default_str()->check(CLI::IsMember({"copy", "texture"}));
   render->add_flag("--json", o->json, "Print JSON only");
-  registerBenchNetwork(*bench);
+  registerBenchInfer(*bench);
   registerBenchData(*bench);
   registerBenchTrain(*bench);
   registerBenchPredict(*bench);

@@ -3,7 +3,6 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
-#include <torch/torch.h>
 
 #include <algorithm>
 #include <chrono>
@@ -107,18 +106,7 @@ double networkAloneMs(trainer::LoadedNet& ln, const std::string& source, int img
     cv::VideoCapture cap(source, cv::CAP_FFMPEG);
     if (!cap.read(first) || first.empty()) throw Failure(source + ": no frame could be read");
   }
-  torch::InferenceMode im;
-  const auto lbs = trainer::batchLetterboxes({first.size()}, imgsz, ln.meta.rect);
-  const torch::Tensor x = torch::stack({trainer::imageTensor(first, lbs[0])});
-  input = std::to_string(x.size(3)) + "x" + std::to_string(x.size(2));
-  std::vector<double> t;
-  for (int i = 0; i < 3 + iters; ++i) {
-    const auto t0 = std::chrono::steady_clock::now();
-    const trainer::HeadOutput out = ln.forward(x);
-    (void)out.box.sum().item<float>();
-    if (i >= 3) t.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
-  }
-  return median(t);
+  return trainer::networkMs(ln, first, imgsz, iters, &input);
 }
 
 enum class Mode { Sequential, PosesOnly, Annotated, Live };
@@ -163,7 +151,7 @@ void printBenchPredict(const nlohmann::ordered_json& j, const ModeResult& live) 
   const double network_ms = j["network_ms"].get<double>(), rate = 1000.0 / network_ms;
   const std::string input = j["input"].get<std::string>();
   std::printf("predict on %s (%s, input %s, %d threads): network alone %.1f ms (%.0f frames/s)\n", j["source"].get<std::string>().c_str(),
-              j["size"].get<std::string>().c_str(), input.c_str(), at::get_num_threads(), network_ms, rate);
+              j["size"].get<std::string>().c_str(), input.c_str(), trainer::torchThreads(), network_ms, rate);
   for (const char* mode : {"sequential", "poses_only", "annotated", "live"}) {
     const auto& m = j[mode];
     const auto& md = m["median"];
@@ -229,8 +217,7 @@ void registerBenchPredict(CLI::App& bench) {
     }
     trainer::LoadedNet ln = o->weights.empty() ? trainer::untrainedBenchNet(o->model) : trainer::loadNet(o->weights).take();
     if (o->weights.empty()) {
-      ln.net->eval();
-      ln.setMemoryFormat(trainer::memoryFormatFor("auto", torch::kCPU), /*fold=*/true);  // as a loaded checkpoint runs
+      trainer::placeBenchNet(ln, "cpu", "auto", /*fold=*/true).take();  // as a loaded checkpoint runs
     }
     trainer::InferOptions io;
     io.imgsz = o->imgsz;
@@ -250,7 +237,7 @@ void registerBenchPredict(CLI::App& bench) {
     j["size"] = std::to_string(cam.width) + "x" + std::to_string(cam.height);
     j["imgsz"] = o->imgsz;
     j["input"] = input;
-    j["threads"] = at::get_num_threads();
+    j["threads"] = trainer::torchThreads();
     j["cv_threads"] = cv::getNumThreads();
     const char* wait = std::getenv("OMP_WAIT_POLICY");
     j["omp_wait_policy"] = wait ? wait : "default";

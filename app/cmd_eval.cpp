@@ -11,7 +11,11 @@
 #include "yk6d/generator/bop.hpp"
 #include "yk6d/generator/bop_source.hpp"
 #include "yk6d/trainer/evaluate.hpp"
+#include "yk6d/trainer/infer.hpp"
+#include "yk6d/trainer/load_net.hpp"
 #include "yk6d/trainer/train.hpp"
+
+namespace fs = std::filesystem;
 
 namespace yk6d::app {
 
@@ -20,6 +24,53 @@ namespace {
 void writeJson(const std::string& path, const std::string& text) {
   if (path.empty()) return;
   writeTextAtomic(path, text).take();
+}
+
+// The network half of `eval --weights`: runs the network on the split and writes results.csv into out_dir;
+// *obj_ids = the objects the network knows.
+std::string predictToCsv(const std::string& weights, const std::string& data, const std::string& split, const std::string& model_cfg,
+                         double conf, int imgsz, const std::string& out_dir, int overlays, const std::vector<std::pair<int, int>>& images,
+                         std::vector<int>* obj_ids, const std::string& pose, std::optional<bool> rect) {
+  trainer::setTorchThreads(0);
+  trainer::LoadedNet ln = trainer::loadNet(weights, model_cfg).take();
+  if (obj_ids)
+    for (const auto& o : ln.meta.objects.objects) obj_ids->push_back(o.obj_id);
+  trainer::InferOptions io;
+  io.decode.conf = conf;
+  io.decode.pose = trainer::parsePoseSource(pose).take();
+  io.imgsz = imgsz;
+  io.rect = rect;
+  io.overlay_dir = overlays > 0 ? (fs::path(out_dir) / "overlays").string() : "";
+  io.max_overlays = overlays;
+  io.images = images;
+  std::error_code ec;
+  fs::create_directories(out_dir, ec);
+  if (ec) throw Failure(out_dir + ": cannot create folder: " + ec.message());
+  const auto est = trainer::predictBop(ln, data, split, io).take();
+  const std::string csv = (fs::path(out_dir) / "results.csv").string();
+  trainer::writeBopResultsCsv(csv, est).take();
+  return csv;
+}
+
+// `eval --negatives DIR`: the highest detection score on each of DIR's photos (0 without any).
+std::vector<double> negativeMaxScores(const std::string& weights, const std::vector<std::string>& images, const std::string& model_cfg, int imgsz,
+                                      std::optional<bool> rect) {
+  trainer::setTorchThreads(0);
+  trainer::LoadedNet ln = trainer::loadNet(weights, model_cfg).take();
+  trainer::InferOptions io;
+  io.decode.conf = 0.0;  // every score: the distribution is reported
+  io.decode.max_det = 1;
+  io.imgsz = imgsz;
+  io.rect = rect;
+  // Scores do not depend on K: any camera will do (predictImages scales it to each image).
+  const auto dets = trainer::predictImages(ln, images, geometry::PinholeCamera::fromIntrinsics(500, 500, 319.5, 239.5, 640, 480), io).take();
+  std::vector<double> max_scores;
+  for (const auto& d : dets) {
+    double m = 0;
+    for (const auto& x : d) m = std::max(m, x.score);
+    max_scores.push_back(m);
+  }
+  return max_scores;
 }
 
 }  // namespace

@@ -85,3 +85,8 @@ target_link_libraries(test_calib PRIVATE yk6d_calib yk6d_generator yk6d_renderer
 # The annotated split trains: the test runs `yk6d train data=bop:...` on it.
 target_compile_definitions(test_calib PRIVATE YK6D_BINARY="$<TARGET_FILE:yk6d>")
 add_dependencies(test_calib yk6d)
+# Not a test: the photos of the annotate experiments (scripts/experiments/annotate_weights.sh), from the same scenes.
+add_executable(yk6d_board_shots tools/board_shots.cpp)
+target_include_directories(yk6d_board_shots PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(yk6d_board_shots PRIVATE yk6d_calib yk6d_renderer yk6d_model yk6d_geometry CLI11::CLI11 opencv_core opencv_calib3d opencv_imgproc opencv_imgcodecs yk6d_warnings)
+target_compile_definitions(yk6d_board_shots PRIVATE YK6D_ASSETS_DIR="${PROJECT_SOURCE_DIR}/assets")

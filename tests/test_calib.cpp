@@ -14,6 +14,7 @@
 #include <sys/wait.h>
 #include <random>
 
+#include "board_scene.hpp"
 #include "temp_dir.hpp"
 #include "yk6d/calib/annotate.hpp"
 #include "yk6d/calib/board.hpp"
@@ -28,10 +29,13 @@ namespace c = yk6d::calib;
 namespace g = yk6d::geometry;
 namespace fs = std::filesystem;
 using yk6d::test::TempDir;
+using yk6d::test::charuco;
+using yk6d::test::renderScene;
+using yk6d::test::Scene;
+using yk6d::test::standingOnTheBoard;
+using yk6d::test::trueCalibration;
 
 namespace {
-
-c::BoardSpec charuco() { return c::parseBoard("charuco:7x5:40:30:DICT_5X5_100").take(); }
 
 // A printed corner in the sheet image: the edge between pixels m + k sq - 1 and m + k sq, i.e. at
 // m + k sq - 0.5 with pixel centres at integers.
@@ -126,100 +130,8 @@ TEST(Board, PngHoldsItsScaleAndEveryCornerSitsWhereTheLayoutSays) {
 }
 
 // ---------------------------------------------------------------------------------------------------------
-// Calibration from boards rendered by yk6d's renderer, distorted with known coefficients
+// Calibration from boards rendered by yk6d's renderer, distorted with known coefficients (board_scene.hpp)
 // ---------------------------------------------------------------------------------------------------------
-
-namespace {
-
-struct Scene {
-  c::BoardSpec board = charuco();
-  g::PinholeCamera camera;  // the true K (undistorted)
-  cv::Mat K_true, dist_true;
-  cv::Size size{640, 480};
-  std::vector<g::Pose> poses;  // board -> camera
-  std::vector<c::Frame> frames;
-};
-
-// Renders `n` views at 2x and averages down (a lens' antialiasing), then distorts, blurs and adds noise.
-// With `object`, that model stands on the board at T_m2b in every view.
-Scene renderScene(int n, unsigned seed, const c::BoardSpec& board, const yk6d::model::Model* object = nullptr, const g::Pose& T_m2b = {}) {
-  Scene s;
-  constexpr int ss = 2;  // supersampling
-  s.board = board;
-  s.K_true = (cv::Mat_<double>(3, 3) << 612.0, 0, 323.4, 0, 607.0, 236.1, 0, 0, 1);
-  s.dist_true = (cv::Mat_<double>(1, 5) << -0.14, 0.06, 0.0012, -0.0009, 0.0);
-  auto r = yk6d::renderer::RendererBuilder().build();
-  if (!r) throw std::runtime_error(r.error());
-  const auto mesh = r->addMesh(c::sheetMesh(s.board)).take();
-  const auto object_mesh = object ? r->addMesh(object->mesh).take() : mesh;
-  std::mt19937 rng(seed);
-  cv::RNG noise_rng(seed);
-  std::uniform_real_distribution<double> U(-1, 1), dist(0.42, 0.75);
-  const Eigen::Vector3d centre(board.squares_x * board.square_m / 2, board.squares_y * board.square_m / 2, 0);
-  // The ideal image: 2x size, pixel (u, v) there covers [u - 0.5, u + 0.5] -> low-res 2 x + 0.5.
-  const double fx = s.K_true.at<double>(0, 0), fy = s.K_true.at<double>(1, 1), cx = s.K_true.at<double>(0, 2), cy = s.K_true.at<double>(1, 2);
-  s.camera = g::PinholeCamera::fromIntrinsics(fx, fy, cx, cy, s.size.width, s.size.height);
-  const g::PinholeCamera cam2 = g::PinholeCamera::fromIntrinsics(ss * fx, ss * fy, ss * cx + 0.5 * (ss - 1), ss * cy + 0.5 * (ss - 1), ss * s.size.width, ss * s.size.height);
-  // Where each distorted pixel looks in the ideal image.
-  std::vector<cv::Point2f> px;
-  for (int v = 0; v < s.size.height; ++v)
-    for (int u = 0; u < s.size.width; ++u) px.emplace_back(static_cast<float>(u), static_cast<float>(v));
-  std::vector<cv::Point2f> ideal;
-  cv::undistortPoints(px, ideal, s.K_true, s.dist_true, cv::noArray(), s.K_true,
-                      cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 50, 1e-9));  // converged, not OpenCV's 5 steps
-  cv::Mat map_x(s.size, CV_32F), map_y(s.size, CV_32F);
-  for (int k = 0; k < static_cast<int>(ideal.size()); ++k) {
-    map_x.at<float>(k) = ideal[k].x;
-    map_y.at<float>(k) = ideal[k].y;
-  }
-  for (int i = 0; i < n; ++i) {
-    // Facing the camera (the print's -z toward it), tilted up to 50 degrees, any roll, the centre off axis.
-    const Eigen::Matrix3d roll = g::rotationFromAxisAngle<double>(Eigen::Vector3d::UnitZ(), M_PI * U(rng));
-    const Eigen::Vector3d tilt_axis(U(rng), U(rng), 0);
-    const Eigen::Matrix3d tilt = g::rotationFromAxisAngle<double>(tilt_axis.normalized(), g::degToRad(15 + 35 * std::abs(U(rng))));
-    g::Pose p;
-    p.R_m2c = tilt * roll;
-    const double z = dist(rng);
-    // Centres up to a third of the image off axis, so the views reach the corners where distortion is largest.
-    p.t_m2c = Eigen::Vector3d(0.35 * z * U(rng), 0.26 * z * U(rng), z) - p.R_m2c * centre;
-    yk6d::renderer::Frame f;
-    f.camera = cam2;
-    f.clear_color = Eigen::Vector3f(0.35f, 0.4f, 0.3f);
-    f.ambient = Eigen::Vector3f::Constant(0.35f);
-    yk6d::renderer::Light light;
-    light.type = yk6d::renderer::Light::Type::Directional;
-    light.direction_cam = Eigen::Vector3d(0.3 * U(rng), 0.3 * U(rng), 1).normalized();
-    light.intensity = 0.7f;
-    f.lights.push_back(light);
-    yk6d::renderer::Instance inst;
-    inst.mesh = mesh;
-    inst.pose = p;
-    f.instances.push_back(inst);
-    if (object) {
-      inst.mesh = object_mesh;
-      inst.pose = p * T_m2b;
-      inst.id = 2;
-      f.instances.push_back(inst);
-    }
-    const auto res = std::move(r->render({f}).take()[0]);
-    cv::Mat rgba(res.height, res.width, CV_8UC4, const_cast<std::uint8_t*>(res.rgba.data()));
-    cv::Mat bgr2, bgr, distorted;
-    cv::cvtColor(rgba, bgr2, cv::COLOR_RGBA2BGR);
-    cv::resize(bgr2, bgr, s.size, 0, 0, cv::INTER_AREA);
-    cv::remap(bgr, distorted, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar(90, 100, 80));
-    cv::GaussianBlur(distorted, distorted, cv::Size(0, 0), 0.6);
-    cv::Mat noise(distorted.size(), CV_16SC3);
-    noise_rng.fill(noise, cv::RNG::NORMAL, 0, 3.0);  // its own generator: the same images whichever tests ran before
-    distorted.convertTo(distorted, CV_16SC3);
-    distorted += noise;
-    distorted.convertTo(distorted, CV_8UC3);
-    s.poses.push_back(p);
-    s.frames.push_back({"view_" + std::to_string(i) + ".png", distorted});
-  }
-  return s;
-}
-
-}  // namespace
 
 TEST(Calibrate, RecoversIntrinsicsAndDistortionFromTwentyRenderedViews) {
   const Scene s = renderScene(20, /*seed=*/11, charuco());
@@ -353,28 +265,6 @@ TEST(Calibrate, CameraJsonRoundTrip) {
 // annotate --object-pose: photos of an object standing on the board, rendered and distorted as above
 // ---------------------------------------------------------------------------------------------------------
 
-namespace {
-
-// The object upright on the print: its +y (up) along the board's -z (out of the sheet), its base on z = 0,
-// turned about the board normal and placed at (x, y) on the board (metres).
-g::Pose standingOnTheBoard(const yk6d::model::Model& object, double turn_deg, double x, double y) {
-  g::Pose T_m2b;
-  T_m2b.R_m2c = g::rotationFromAxisAngle<double>(Eigen::Vector3d::UnitZ(), g::degToRad(turn_deg)) *
-                (Eigen::Matrix3d() << 1, 0, 0, 0, 0, 1, 0, -1, 0).finished();
-  T_m2b.t_m2c = Eigen::Vector3d(x, y, -0.5 * object.box.size().y());
-  return T_m2b;
-}
-
-// The scene's own camera model, as a perfect calibration would give it.
-c::Calibration trueCalibration(const Scene& s) {
-  c::Calibration cal;
-  cal.camera = s.camera;
-  for (int k = 0; k < 5; ++k) cal.dist[k] = s.dist_true.at<double>(k);
-  return cal;
-}
-
-}  // namespace
-
 TEST(Annotate, ObjectPoseOnTheBoardGivesEveryPhotoItsPoseAndMasks) {
   const std::string model_path = std::string(YK6D_ASSETS_DIR) + "/models/woodToy/woodToy.obj";
   const yk6d::model::Model object = yk6d::model::loadModel(model_path).take();
@@ -398,7 +288,9 @@ TEST(Annotate, ObjectPoseOnTheBoardGivesEveryPhotoItsPoseAndMasks) {
   ASSERT_TRUE(rep.ok()) << rep.error();
   EXPECT_GE(rep->written(), 8);  // a photo whose board the object hides too much is skipped, with its reason
   for (const auto& p : rep->photos)
-    if (!p.used) EXPECT_NE(p.reason.find("corners"), std::string::npos) << p.name << ": " << p.reason;
+    if (!p.used) {
+      EXPECT_NE(p.reason.find("corners"), std::string::npos) << p.name << ": " << p.reason;
+    }
   for (size_t i = 0; i < rep->photos.size(); ++i) {
     const auto& p = rep->photos[i];
     if (!p.used) continue;

@@ -9,7 +9,6 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
-#include <set>
 #include <sstream>
 
 #include "yk6d/core/atomic_file.hpp"
@@ -24,13 +23,6 @@ namespace yk6d::calib {
 namespace fs = std::filesystem;
 
 namespace {
-
-cv::Mat toCv(const Eigen::Matrix3d& K) {
-  cv::Mat k(3, 3, CV_64F);
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 3; ++c) k.at<double>(r, c) = K(r, c);
-  return k;
-}
 
 geometry::Pose fromRvecTvec(const cv::Mat& rvec, const cv::Mat& tvec) {
   cv::Mat R;
@@ -79,14 +71,9 @@ Result<BoardPose> boardPose(const BoardSpec& board, const geometry::PinholeCamer
   if (board.type != BoardType::Charuco) return makeError("board", "a chessboard has no up, so it gives no board pose; annotate needs a charuco board");
   if (static_cast<int>(det.ids.size()) < min_corners)
     return makeError("board", det.ids.empty() ? "not found" : "only " + std::to_string(det.ids.size()) + " corners (needs " + std::to_string(min_corners) + ")");
-  std::set<int> rows, cols;
-  for (int id : det.ids) {
-    rows.insert(id / board.innerX());
-    cols.insert(id % board.innerX());
-  }
-  if (rows.size() < 2 || cols.size() < 2) return makeError("board", "its corners lie on one line of the board");
+  if (!det.spansAPlane(board)) return makeError("board", "its corners lie on one line of the board");
   const std::vector<cv::Point3f> obj = det.objectPoints(board);
-  const cv::Mat K = toCv(camera.K);
+  const cv::Mat K = cameraMatrix(camera);
   cv::Mat rvec, tvec;
   if (!cv::solvePnP(obj, det.image_px, K, cv::noArray(), rvec, tvec, false, cv::SOLVEPNP_IPPE)) return makeError("board", "no pose (PnP failed)");
   cv::solvePnPRefineLM(obj, det.image_px, K, cv::noArray(), rvec, tvec);

@@ -8,6 +8,7 @@
 #include <zlib.h>
 
 #include <algorithm>
+#include <set>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -259,6 +260,15 @@ model::Mesh sheetMesh(const BoardSpec& b) {
 Result<bool> writeBoardPng(const BoardSpec& b, const std::string& path) {
   const std::vector<unsigned char> png = pngWithResolution(drawBoard(b), pixelsPerMetre(b));
   return writeFileAtomic(path, png.data(), png.size());
+}
+
+bool BoardDetection::spansAPlane(const BoardSpec& b) const {
+  std::set<int> rows, cols;
+  for (int id : ids) {
+    rows.insert(id / b.innerX());
+    cols.insert(id % b.innerX());
+  }
+  return rows.size() >= 2 && cols.size() >= 2;
 }
 
 std::vector<cv::Point3f> BoardDetection::objectPoints(const BoardSpec& b) const {

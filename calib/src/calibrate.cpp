@@ -4,19 +4,18 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
-#include <opencv2/core/utils/logger.hpp>
 #include <opencv2/videoio.hpp>
 
 #include <algorithm>
 #include <cstdlib>
 #include <cmath>
 #include <filesystem>
-#include <set>
 
 #include "yk6d/core/atomic_file.hpp"
 #include "yk6d/core/json_file.hpp"
 #include "yk6d/core/stats.hpp"
 #include "yk6d/generator/backgrounds.hpp"
+#include "yk6d/viz/video.hpp"
 
 namespace yk6d::calib {
 namespace fs = std::filesystem;
@@ -37,15 +36,7 @@ Result<std::vector<Frame>> readFrames(const std::string& source, int max_frames)
   }
   if (!fs::is_regular_file(source, ec)) return makeError(source, "no such folder or video file");
   cv::VideoCapture cap;
-  {
-    // FFmpeg prints its own line for a file it cannot parse ("moov atom not found"); the error below says it
-    // once. OpenCV reads the level when it first opens FFmpeg, so a user's own setting stays.
-    ::setenv("OPENCV_FFMPEG_LOGLEVEL", "-8", /*overwrite=*/0);  // AV_LOG_QUIET
-    const auto level = cv::utils::logging::setLogLevel(cv::utils::logging::LOG_LEVEL_SILENT);
-    cap.open(source, cv::CAP_FFMPEG);
-    cv::utils::logging::setLogLevel(level);
-  }
-  if (!cap.isOpened()) return makeError(source, "cannot open as a video (OpenCV VideoCapture); give a folder of photos or a video file");
+  if (!viz::openVideoQuietly(cap, source)) return makeError(source, "cannot open as a video (OpenCV VideoCapture); give a folder of photos or a video file");
   // Frames evenly over the clip, decoded one by one and kept only when chosen (a long clip never sits in memory).
   const auto total = static_cast<std::int64_t>(cap.get(cv::CAP_PROP_FRAME_COUNT));  // the container's count; may be 0 or a little off
   const std::int64_t n = max_frames > 0 && total > 0 ? std::min<std::int64_t>(total, max_frames) : total;
@@ -67,26 +58,18 @@ int Calibration::usedViews() const {
   return static_cast<int>(std::count_if(views.begin(), views.end(), [](const ViewReport& v) { return v.used; }));
 }
 
-cv::Mat Calibration::K() const {
+cv::Mat cameraMatrix(const geometry::PinholeCamera& camera) {
   cv::Mat k(3, 3, CV_64F);
   for (int r = 0; r < 3; ++r)
     for (int c = 0; c < 3; ++c) k.at<double>(r, c) = camera.K(r, c);
   return k;
 }
 
+cv::Mat Calibration::K() const { return cameraMatrix(camera); }
+
 cv::Mat Calibration::distCoeffs() const { return cv::Mat(1, 5, CV_64F, const_cast<double*>(dist.data())).clone(); }
 
 namespace {
-
-// A view's corners span at least two board rows and two board columns (else the homography is undetermined).
-bool spansAPlane(const BoardSpec& b, const std::vector<int>& ids) {
-  std::set<int> rows, cols;
-  for (int id : ids) {
-    rows.insert(id / b.innerX());
-    cols.insert(id % b.innerX());
-  }
-  return rows.size() >= 2 && cols.size() >= 2;
-}
 
 struct Solve {
   cv::Mat K, dist;
@@ -125,7 +108,7 @@ Result<bool> calibrateInto(const BoardSpec& board, const std::vector<Frame>& fra
       found_any += v.corners > 0;
       if (v.corners == 0) v.reason = det.markers > 0 ? "markers found, but no board corner between them" : "no board found";
       else if (v.corners < opts.min_corners) v.reason = "only " + std::to_string(v.corners) + " corners (needs " + std::to_string(opts.min_corners) + ")";
-      else if (!spansAPlane(board, det.ids)) v.reason = "its corners lie on one line of the board";
+      else if (!det.spansAPlane(board)) v.reason = "its corners lie on one line of the board";
       else {
         obj.push_back(det.objectPoints(board));
         img.push_back(det.image_px);

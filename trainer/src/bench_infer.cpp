@@ -123,4 +123,49 @@ std::vector<BenchInferRun> benchInfer(LoadedNet& ln, const BenchInferOptions& o)
   return runs;
 }
 
+Result<BenchPlacement> placeBenchNet(LoadedNet& ln, const std::string& device, const std::string& memory_format, bool fold) {
+  const bool has_cuda = torch::cuda::is_available();
+  const bool cuda = device == "cuda" || (device == "auto" && has_cuda);
+  if (cuda && !has_cuda) return Error{"--device cuda: this LibTorch has no CUDA or no GPU is visible"};
+  const torch::Device dev = cuda ? torch::Device(torch::kCUDA) : torch::Device(torch::kCPU);
+  ln.net->to(dev);
+  ln.net->eval();
+  const torch::MemoryFormat format = memoryFormatFor(memory_format, dev);
+  ln.setMemoryFormat(format, fold);  // after the move: the folded weights follow the device and the format
+  return BenchPlacement{dev.str(), format};
+}
+
+double networkMs(LoadedNet& ln, const cv::Mat& bgr, int imgsz, int iters, std::string* input) {
+  torch::InferenceMode im;
+  const auto lbs = batchLetterboxes({bgr.size()}, imgsz, ln.meta.rect);
+  const torch::Tensor x = torch::stack({imageTensor(bgr, lbs[0])});
+  if (input) *input = std::to_string(x.size(3)) + "x" + std::to_string(x.size(2));
+  std::vector<double> t;
+  for (int i = 0; i < 3 + iters; ++i) {
+    const auto t0 = Clock::now();
+    const HeadOutput out = ln.forward(x);
+    (void)out.box.sum().item<float>();  // waits for the device
+    if (i >= 3) t.push_back(msSince(t0));
+  }
+  return median(t);
+}
+
+double gemmPeakGflops(double seconds) {
+  torch::NoGradGuard ng;
+  constexpr std::int64_t n = 1024;
+  const torch::Tensor a = torch::rand({n, n}), b = torch::rand({n, n});
+  torch::Tensor c = torch::mm(a, b);  // warm-up: threads and buffers
+  const auto t0 = Clock::now();
+  int reps = 0;
+  double elapsed = 0;
+  while (elapsed < seconds) {
+    torch::mm_out(c, a, b);
+    ++reps;
+    elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
+  }
+  return 2.0 * static_cast<double>(n * n * n) * reps / elapsed / 1e9;
+}
+
+int torchThreads() { return at::get_num_threads(); }
+
 }  // namespace yk6d::trainer

@@ -357,4 +357,18 @@ HeadOutput OnnxNet::forward(const torch::Tensor& images_in) {
   return h;
 }
 
+Result<double> exportDifference(LoadedNet& net, const std::string& onnx) {
+  auto back = OnnxNet::load(onnx);
+  if (!back) return Error{back.error()};
+  torch::NoGradGuard ng;
+  const int s = back->imgsz();
+  const torch::Tensor x = torch::rand({1, 3, s, s}, torch::TensorOptions().dtype(torch::kFloat));
+  const HeadOutput a = net.forward(x), b = back->forward(x);
+  double max_diff = 0;
+  const std::vector<std::pair<torch::Tensor, torch::Tensor>> pairs{{a.box, b.box}, {a.cls, b.cls}, {a.rot, b.rot}, {a.depth, b.depth}, {a.kp, b.kp}};
+  for (const auto& [ta, tb] : pairs)
+    if (ta.defined()) max_diff = std::max(max_diff, (ta - tb).abs().max().item<double>() / std::max(1.0, ta.abs().max().item<double>()));
+  return max_diff;
+}
+
 }  // namespace yk6d::trainer

@@ -20,7 +20,6 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
-#include <opencv2/core/utils/logger.hpp>
 #include <opencv2/videoio.hpp>
 #include <nlohmann/json.hpp>
 
@@ -31,6 +30,7 @@
 #include "yk6d/geometry/so3.hpp"
 #include "yk6d/trainer/loss.hpp"
 #include "yk6d/viz/overlay.hpp"
+#include "yk6d/viz/video.hpp"
 
 namespace fs = std::filesystem;
 
@@ -765,16 +765,7 @@ Result<std::int64_t> predictStream(LoadedNet& net, const std::string& source, co
   const bool is_camera = isCameraIndex(source);
   if (!is_camera && !fs::exists(source)) return makeError(source, "no such video file");
   auto cap = std::make_shared<cv::VideoCapture>();
-  {
-    // OpenCV logs every backend it tries on a bad file; the one-line error below says it.
-    const auto level = cv::utils::logging::setLogLevel(cv::utils::logging::LOG_LEVEL_SILENT);
-    // A camera index is /dev/videoN through V4L2, as Linux cameras are: CAP_ANY would also probe gphoto2 and
-    // FireWire over libusb, slowly, and those backends leak what they allocate when no camera is there.
-    if (is_camera) cap->open(std::stoi(source), cv::CAP_V4L2);
-    else cap->open(source, cv::CAP_FFMPEG);
-    cv::utils::logging::setLogLevel(level);
-  }
-  if (!cap->isOpened()) return makeError(source, is_camera ? "cannot open this camera" : "cannot open as a video (OpenCV VideoCapture)");
+  if (!viz::openVideoQuietly(*cap, source, is_camera)) return makeError(source, is_camera ? "cannot open this camera" : "cannot open as a video (OpenCV VideoCapture)");
   FrameSource src;
   src.read = [cap](cv::Mat& frame) { return cap->read(frame); };
   src.live = is_camera;

@@ -71,6 +71,8 @@ struct BoardDetection {
   std::vector<int> ids;
   int markers = 0;  // ChArUco: markers found
   std::vector<cv::Point3f> objectPoints(const BoardSpec& b) const;  // the ids' corners, metres
+  // The corners lie on at least two board rows and two columns (else the homography is undetermined).
+  bool spansAPlane(const BoardSpec& b) const;
 };
 
 // Finds the board in a grey or BGR photo. No board: an empty detection. A chessboard is found whole or not at

@@ -46,9 +46,12 @@ struct Calibration {
   double rms_px = 0;                        // over every corner of the used views
   std::vector<ViewReport> views;            // in the frames' order
   int usedViews() const;
-  cv::Mat K() const;
+  cv::Mat K() const;  // cameraMatrix(camera)
   cv::Mat distCoeffs() const;
 };
+
+// `camera`'s K as OpenCV's 3x3 CV_64F camera matrix.
+cv::Mat cameraMatrix(const geometry::PinholeCamera& camera);
 
 // Finds the board in every frame and calibrates. Errors name `source` and the problem: no board in any frame,
 // fewer usable views than options.min_views. `views`, when given, gets every frame's report, also on an error.

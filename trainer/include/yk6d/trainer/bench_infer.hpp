@@ -6,6 +6,9 @@
 #include <string>
 #include <vector>
 
+#include <opencv2/core.hpp>
+
+#include "yk6d/core/result.hpp"
 #include "yk6d/trainer/load_net.hpp"
 
 namespace yk6d::trainer {
@@ -31,5 +34,24 @@ struct BenchInferRun {
 
 // Times `net` as it stands (device, layout and BatchNorm folding are the caller's).
 std::vector<BenchInferRun> benchInfer(LoadedNet& net, const BenchInferOptions& opts);
+
+// Moves `net` to `device` (auto: CUDA when this LibTorch has it and a GPU is visible, else cpu; or cpu, cuda)
+// in eval mode and `memory_format` (auto, contiguous, channels-last), BatchNorm folded when `fold`. An error
+// when cuda is asked for and there is none.
+struct BenchPlacement {
+  std::string device;          // "cpu", "cuda"
+  torch::MemoryFormat format;  // the weights' layout, which the input should share (BenchInferOptions::format)
+};
+Result<BenchPlacement> placeBenchNet(LoadedNet& net, const std::string& device, const std::string& memory_format, bool fold);
+
+// The network alone on `bgr` letterboxed as predict does (rect when the checkpoint was trained so): the median
+// ms of `iters` passes after 3 warm-up ones. `input` gets the tensor's W x H.
+double networkMs(LoadedNet& net, const cv::Mat& bgr, int imgsz, int iters, std::string* input = nullptr);
+
+// The machine's float GEMM rate on LibTorch's threads: 1024^2 matmuls repeated for about `seconds` (GFLOP/s).
+double gemmPeakGflops(double seconds);
+
+// LibTorch's intra-op thread count, as set by setTorchThreads (train.hpp).
+int torchThreads();
 
 }  // namespace yk6d::trainer

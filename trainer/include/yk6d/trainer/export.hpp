@@ -20,6 +20,10 @@ inline constexpr const char* kOnnxOutputs[] = {"box", "cls", "rot", "depth", "kp
 // yk6d_meta (the checkpoint's meta YAML, which decoding reads back).
 Result<bool> exportOnnx(LoadedNet& net, const std::string& path, int imgsz = 0);
 
+// `net` in LibTorch against the export at `onnx` in OpenCV DNN on one random input: the largest difference of
+// any output relative to that output's largest value (trained logits run to tens). `export` refuses over 1e-3.
+Result<double> exportDifference(LoadedNet& net, const std::string& onnx);
+
 // An export's checkpoint meta (its yk6d_meta; imgsz the static input side) without loading the network.
 Result<CheckpointMeta> readOnnxMeta(const std::string& path);
 
