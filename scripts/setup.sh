@@ -5,19 +5,21 @@
 #   scripts/setup.sh --test             install + build + run the test suite (ctest)
 #   scripts/setup.sh --sanitize         install + build with ASan + UBSan (+ LSan) into build-asan/, run the unit suite there
 #   scripts/setup.sh --test --sanitize  both suites, the normal one first (what CI runs)
-# Environment: BUILD_DIR (default build), ASAN_BUILD_DIR (default build-asan), BUILD_TYPE (default Release),
-# JOBS (default nproc).
+#   scripts/setup.sh --tsan             install + build with ThreadSanitizer into build-tsan/, run the threaded tests there
+# Environment: BUILD_DIR (default build), ASAN_BUILD_DIR (default build-asan), TSAN_BUILD_DIR (default
+# build-tsan), BUILD_TYPE (default Release), JOBS (default nproc).
 set -euo pipefail
 
 cd "$(dirname "$0")/.."
-demo=0 test=0 sanitize=0
+demo=0 test=0 sanitize=0 tsan=0
 for arg in "$@"; do
   case "$arg" in
     --demo) demo=1 ;;
     --test) test=1 ;;
     --sanitize) sanitize=1 ;;
-    -h|--help) sed -n '2,9p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
-    *) echo "setup.sh: unknown option '$arg' (use --demo, --test, --sanitize or --help)" >&2; exit 2 ;;
+    --tsan) tsan=1 ;;
+    -h|--help) sed -n '2,10p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    *) echo "setup.sh: unknown option '$arg' (use --demo, --test, --sanitize, --tsan or --help)" >&2; exit 2 ;;
   esac
 done
 
@@ -54,7 +56,7 @@ fi
 
 build_dir=${BUILD_DIR:-build}
 jobs=${JOBS:-$(nproc)}
-if ((demo || test || !sanitize)); then
+if ((demo || test || !(sanitize || tsan))); then
   if [[ ! -f $build_dir/CMakeCache.txt ]]; then
     cmake -S . -B "$build_dir" -DCMAKE_BUILD_TYPE="${BUILD_TYPE:-Release}" >/dev/null
   fi
@@ -86,4 +88,23 @@ if ((sanitize)); then
   # Left out: the two overfit runs (hundreds of LibTorch steps, 9 minutes each under ASan, where every tensor
   # allocation goes through its allocator). The other training tests run the same code paths for a few steps.
   ctest --test-dir "$asan_dir" -L unit -E '^test_trainer\.Train\.Overfits' --output-on-failure -j "$jobs"
+fi
+
+if ((tsan)); then
+  # The tests whose code runs on several threads (the generator's pipeline and workers, the training stream and
+  # loaders, predict's reader and writer threads, calibration and annotation, data-parallel ranks) under
+  # ThreadSanitizer. A race report fails its test. tests/sanitizers/tsan.supp names only other projects'
+  # libraries, each with its reason. Not in CI (docs/hardening.md gives its cost).
+  tsan_dir=${TSAN_BUILD_DIR:-build-tsan}
+  if [[ ! -f $tsan_dir/CMakeCache.txt ]]; then
+    cmake -S . -B "$tsan_dir" -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_FLAGS_RELEASE="-O1 -DNDEBUG" -DYK6D_SANITIZE=thread >/dev/null
+  fi
+  SECONDS=0
+  cmake --build "$tsan_dir" -j "$jobs" --target yk6d test_generator test_trainer test_calib test_distributed
+  echo "setup: thread-sanitizer build took ${SECONDS} s"
+  export TSAN_OPTIONS=${TSAN_OPTIONS:-halt_on_error=1:second_deadlock_stack=1:suppressions=$PWD/tests/sanitizers/tsan.supp}
+  SECONDS=0
+  ctest --test-dir "$tsan_dir" -L unit -R '^test_(generator|trainer|calib|distributed)\.' -E '^test_trainer\.Train\.Overfits' \
+    --output-on-failure -j "$jobs"
+  echo "setup: thread-sanitizer tests took ${SECONDS} s"
 fi
