@@ -10,7 +10,7 @@
 #include "yk6d/generator/backgrounds.hpp"
 #include "yk6d/generator/bop.hpp"
 #include "yk6d/generator/bop_source.hpp"
-#include "yk6d/trainer/evaluate.hpp"
+#include "yk6d/eval/evaluate.hpp"
 #include "yk6d/trainer/infer.hpp"
 #include "yk6d/trainer/load_net.hpp"
 #include "yk6d/trainer/train.hpp"
@@ -125,41 +125,41 @@ void registerEval(CLI::App& app) {
       throw Failure("eval: --conf, --pose and --overlays apply to --data, which is not given (photos alone: --fp-conf sets the threshold)");
     const double fp_conf = o->weights.empty() ? (o->fp_conf >= 0 ? o->fp_conf : 0.25) : checkpointConf(o->weights, o->fp_conf);
     // The photos first: a bad folder fails before the dataset is run.
-    std::optional<trainer::NegativeStats> negatives;
+    std::optional<eval::NegativeStats> negatives;
     if (!o->negatives.empty()) {
       auto photos = generator::listImages(o->negatives);
       if (!photos) throw Failure("--negatives " + photos.error());
-      negatives = trainer::negativeStats(o->negatives, photos.value(), negativeMaxScores(o->weights, photos.value(), o->model, o->imgsz, letterboxChoice(o->square, o->rect)), fp_conf);
+      negatives = eval::negativeStats(o->negatives, photos.value(), negativeMaxScores(o->weights, photos.value(), o->model, o->imgsz, letterboxChoice(o->square, o->rect)), fp_conf);
     }
-    trainer::EvalReport r;
+    eval::EvalReport r;
     r.negatives = negatives;
     if (o->data.empty()) {  // only the photos
-      std::fputs(trainer::formatNegatives(*r.negatives).c_str(), stdout);
-      writeJson(o->json, trainer::reportJson(r));
+      std::fputs(eval::formatNegatives(*r.negatives).c_str(), stdout);
+      writeJson(o->json, eval::reportJson(r));
       return;
     }
     std::vector<std::pair<int, int>> images;
     if (!o->targets.empty()) images = generator::readImageList(o->targets).take();
     if (!o->weights.empty()) {
       // Fail before running the network if the dataset cannot be scored.
-      trainer::findSplit(o->data, o->split).take();
+      eval::findSplit(o->data, o->split).take();
       generator::bop::readModelsInfo((std::filesystem::path(o->data) / "models" / "models_info.json").string()).take();
       const std::string dir = trainer::newRunDir(o->project, o->name);
       o->results = predictToCsv(o->weights, o->data, o->split, o->model, o->conf, o->imgsz, dir, o->overlays, images, &o->objects, o->pose, letterboxChoice(o->square, o->rect));
       std::fprintf(stderr, "eval: estimates in %s\n", o->results.c_str());
     }
-    const auto estimates = trainer::readBopResultsCsv(o->results).take();
-    trainer::EvalOptions eo;
+    const auto estimates = eval::readBopResultsCsv(o->results).take();
+    eval::EvalOptions eo;
     eo.split = o->split;
     eo.visib_min = o->visib_min;
     eo.objects = o->objects;
     eo.images = images;  // with --weights: the objects the network knows (as validation scores them)
     eo.fp_conf = fp_conf;
     eo.calib_visib = o->calib_visib;
-    r = trainer::evaluate(o->data, estimates, eo).take();
+    r = eval::evaluate(o->data, estimates, eo).take();
     r.negatives = negatives;
-    std::fputs(trainer::formatReport(r).c_str(), stdout);
-    writeJson(o->json, trainer::reportJson(r));
+    std::fputs(eval::formatReport(r).c_str(), stdout);
+    writeJson(o->json, eval::reportJson(r));
   });
 }
 

@@ -93,10 +93,10 @@ void registerPredict(CLI::App& app) {
     std::fprintf(stderr, "predict: detections from score %.4g%s\n", io.decode.conf, from.c_str());
     io.decode.pose = trainer::parsePoseSource(o->pose).take();
     io.overlay_dir = trainer::newRunDir(o->project, o->name);
-    std::vector<trainer::PoseEstimate> rows;  // --save-csv
+    std::vector<eval::PoseEstimate> rows;  // --save-csv
     auto addRows = [&](int scene_id, std::int64_t im_id, const std::vector<trainer::Detection>& dets, double secs) {
       for (const auto& d : dets) {
-        trainer::PoseEstimate e;
+        eval::PoseEstimate e;
         e.scene_id = scene_id;
         e.im_id = static_cast<int>(im_id);
         e.obj_id = d.obj_id;

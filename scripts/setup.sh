@@ -103,6 +103,8 @@ if ((tsan)); then
   cmake --build "$tsan_dir" -j "$jobs" --target yk6d test_generator test_trainer test_calib test_distributed
   echo "setup: thread-sanitizer build took ${SECONDS} s"
   export TSAN_OPTIONS=${TSAN_OPTIONS:-halt_on_error=1:second_deadlock_stack=1:suppressions=$PWD/tests/sanitizers/tsan.supp}
+  # OpenBLAS on one thread: its workers hand over through spin-waits TSan cannot see (tsan.supp says more).
+  export OPENBLAS_NUM_THREADS=1
   SECONDS=0
   ctest --test-dir "$tsan_dir" -L unit -R '^test_(generator|trainer|calib|distributed)\.' -E '^test_trainer\.Train\.Overfits' \
     --output-on-failure -j "$jobs"

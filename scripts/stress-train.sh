@@ -20,6 +20,7 @@ export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1:detect_odr_v
 export LSAN_OPTIONS=${LSAN_OPTIONS:-suppressions=$supp/lsan.supp:print_suppressions=0}
 export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1:suppressions=$supp/ubsan.supp}
 export TSAN_OPTIONS=${TSAN_OPTIONS:-halt_on_error=1:second_deadlock_stack=1:suppressions=$supp/tsan.supp}
+export OPENBLAS_NUM_THREADS=1  # as setup.sh --tsan (tests/sanitizers/tsan.supp); for both builds alike
 hogs=()
 trap 'kill "${hogs[@]}" 2>/dev/null || true' EXIT
 for _ in 1 2; do (while :; do :; done) & hogs+=($!); done

@@ -7,7 +7,7 @@
 #include <filesystem>
 #include <fstream>
 
-#include "yk6d/trainer/evaluate.hpp"
+#include "yk6d/eval/evaluate.hpp"
 
 using namespace yk6d;
 namespace fs = std::filesystem;
@@ -77,8 +77,8 @@ fs::path writeResults(const std::string& name, const std::function<void(Eigen::M
   return p;
 }
 
-trainer::EvalReport score(const fs::path& csv) {
-  return trainer::evaluate(data().dir.string(), trainer::readBopResultsCsv(csv.string()).take()).take();
+eval::EvalReport score(const fs::path& csv) {
+  return eval::evaluate(data().dir.string(), eval::readBopResultsCsv(csv.string()).take()).take();
 }
 
 }  // namespace
@@ -184,7 +184,7 @@ TEST(Eval, DeclaredDiscreteSymmetryForgivesItsTurns) {
         out << "," << e["cam_t_m2c"][0].get<double>() << " " << e["cam_t_m2c"][1].get<double>() << " " << e["cam_t_m2c"][2].get<double>() << ",0.01\n";
       }
     out.close();
-    return trainer::evaluate(dir.string(), trainer::readBopResultsCsv(p.string()).take()).take();
+    return eval::evaluate(dir.string(), eval::readBopResultsCsv(p.string()).take()).take();
   };
   const auto quarter = results(90), eighth = results(45);
   ASSERT_EQ(quarter.objects.size(), 1u);
@@ -212,7 +212,7 @@ TEST(Eval, MissingEstimatesCountAsWrongAndJsonHasTheKeys) {
   EXPECT_EQ(r.missing, gtCount(2));
   for (const auto& o : r.objects) EXPECT_DOUBLE_EQ(o.add_s_01d, o.obj_id == 1 ? 1.0 : 0.0);
   EXPECT_DOUBLE_EQ(r.mean.add_s_01d, 0.5);
-  const json j = json::parse(trainer::reportJson(r));
+  const json j = json::parse(eval::reportJson(r));
   for (const char* k : {"obj_id", "name", "count", "add_s_01d", "proj2d_5px", "cm5deg5", "rot_err_med_deg", "trans_err_med_mm"})
     EXPECT_TRUE(j["objects"][0].contains(k)) << k;
   for (const char* k : {"add_s_01d", "proj2d_5px", "cm5deg5", "rot_err_med_deg", "trans_err_med_mm"}) EXPECT_TRUE(j["mean"].contains(k)) << k;
@@ -229,13 +229,13 @@ TEST(Eval, MalformedResultsNameTheLine) {
   };
   for (const auto& [row, why] : cases) {
     std::ofstream(p) << "scene_id,im_id,obj_id,score,R,t,time\n" << row;
-    auto r = trainer::readBopResultsCsv(p.string());
+    auto r = eval::readBopResultsCsv(p.string());
     ASSERT_FALSE(r.ok()) << row;
     EXPECT_NE(r.error().find(p.string() + ":2"), std::string::npos) << r.error();
     EXPECT_NE(r.error().find(why), std::string::npos) << r.error();
   }
-  EXPECT_FALSE(trainer::readBopResultsCsv("/nonexistent/results.csv").ok());
-  auto no_data = trainer::evaluate("/nonexistent/dataset", {});
+  EXPECT_FALSE(eval::readBopResultsCsv("/nonexistent/results.csv").ok());
+  auto no_data = eval::evaluate("/nonexistent/dataset", {});
   ASSERT_FALSE(no_data.ok());
   EXPECT_NE(no_data.error().find("/nonexistent/dataset"), std::string::npos);
 }
@@ -246,29 +246,29 @@ namespace {
 
 // A 10 cm cube (no symmetry) seen by a 160 x 120 camera; poses 0.5 m in front of it.
 struct FpScene {
-  static trainer::ScoringModel makeCube() {
+  static eval::ScoringModel makeCube() {
     std::vector<Eigen::Vector3d> pts;
     for (int c = 0; c < 8; ++c) pts.emplace_back((c & 1) ? 0.05 : -0.05, (c & 2) ? 0.05 : -0.05, (c & 4) ? 0.05 : -0.05);
-    return trainer::ScoringModel("cube", pts, 0.1 * std::sqrt(3.0), {});
+    return eval::ScoringModel("cube", pts, 0.1 * std::sqrt(3.0), {});
   }
-  trainer::ScoringModel cube = makeCube();
+  eval::ScoringModel cube = makeCube();
   geometry::PinholeCamera cam = geometry::PinholeCamera::fromIntrinsics(143, 143, 80, 60, 160, 120);
-  std::map<int, const trainer::ScoringModel*> models{{1, &cube}, {2, &cube}};
+  std::map<int, const eval::ScoringModel*> models{{1, &cube}, {2, &cube}};
   static geometry::Pose at(double x, double y) {
     geometry::Pose p;
     p.t_m2c = {x, y, 0.5};
     return p;
   }
-  trainer::GtPose gt(int im, int obj, double x, double y) const {
-    trainer::GtPose g;
+  eval::GtPose gt(int im, int obj, double x, double y) const {
+    eval::GtPose g;
     g.im_id = im;
     g.obj_id = obj;
     g.pose = at(x, y);
     g.camera = cam;
     return g;
   }
-  static trainer::PoseEstimate est(int im, int obj, double score, double x, double y) {
-    trainer::PoseEstimate e;
+  static eval::PoseEstimate est(int im, int obj, double score, double x, double y) {
+    eval::PoseEstimate e;
     e.im_id = im;
     e.obj_id = obj;
     e.score = score;
@@ -282,8 +282,8 @@ struct FpScene {
 TEST(FalsePositives, CountsUnmatchedWrongClassAndImagesWithoutObjects) {
   FpScene s;
   // Image 0 shows object 1 at the centre; image 1 shows nothing; image 2 shows object 1 on the left.
-  const std::vector<trainer::GtPose> gts = {s.gt(0, 1, 0, 0), s.gt(2, 1, -0.1, 0)};
-  const std::vector<trainer::PoseEstimate> ests = {
+  const std::vector<eval::GtPose> gts = {s.gt(0, 1, 0, 0), s.gt(2, 1, -0.1, 0)};
+  const std::vector<eval::PoseEstimate> ests = {
       FpScene::est(0, 1, 0.9, 0.005, 0),  // matches the GT (box IoU ~0.9): true positive
       FpScene::est(0, 1, 0.8, 0, 0),      // the same GT again, already taken: false positive (a duplicate)
       FpScene::est(0, 2, 0.7, 0, 0),      // right place, wrong class: false positive
@@ -293,17 +293,17 @@ TEST(FalsePositives, CountsUnmatchedWrongClassAndImagesWithoutObjects) {
       FpScene::est(2, 1, 0.95, -0.1, 0),  // true positive
       FpScene::est(3, 1, 0.99, 0, 0),     // an image not scored: ignored
   };
-  const auto st = trainer::countFalsePositives(gts, ests, {{0, 0}, {0, 1}, {0, 2}}, s.models, /*conf=*/0.25);
+  const auto st = eval::countFalsePositives(gts, ests, {{0, 0}, {0, 1}, {0, 2}}, s.models, /*conf=*/0.25);
   EXPECT_EQ(st.images, 3);
   EXPECT_EQ(st.detections, 6);
   EXPECT_EQ(st.false_positives, 4);
   EXPECT_EQ(st.images_with_fp, 2);
   EXPECT_DOUBLE_EQ(st.perImage(), 4.0 / 3.0);
   // The duplicate is the lower-scoring one: with the 0.9 estimate gone, the 0.8 one is the true positive.
-  std::vector<trainer::PoseEstimate> fewer(ests.begin() + 1, ests.end());
-  EXPECT_EQ(trainer::countFalsePositives(gts, fewer, {{0, 0}, {0, 1}, {0, 2}}, s.models, 0.25).false_positives, 3);
+  std::vector<eval::PoseEstimate> fewer(ests.begin() + 1, ests.end());
+  EXPECT_EQ(eval::countFalsePositives(gts, fewer, {{0, 0}, {0, 1}, {0, 2}}, s.models, 0.25).false_positives, 3);
   // Above every score: nothing is counted.
-  const auto none = trainer::countFalsePositives(gts, ests, {{0, 0}, {0, 1}, {0, 2}}, s.models, 1.0);
+  const auto none = eval::countFalsePositives(gts, ests, {{0, 0}, {0, 1}, {0, 2}}, s.models, 1.0);
   EXPECT_EQ(none.detections, 0);
   EXPECT_EQ(none.false_positives, 0);
 }
@@ -311,8 +311,8 @@ TEST(FalsePositives, CountsUnmatchedWrongClassAndImagesWithoutObjects) {
 TEST(FalsePositives, CalibrationKeepsTheAskedShareOfTrueDetections) {
   FpScene s;
   // 100 images, each with one object found at score (i + 1) / 100, and a stray detection at 0.3 on every 10th.
-  std::vector<trainer::GtPose> gts;
-  std::vector<trainer::PoseEstimate> ests;
+  std::vector<eval::GtPose> gts;
+  std::vector<eval::PoseEstimate> ests;
   std::vector<std::pair<int, int>> images;
   for (int i = 0; i < 100; ++i) {
     gts.push_back(s.gt(i, 1, 0, 0));
@@ -320,31 +320,31 @@ TEST(FalsePositives, CalibrationKeepsTheAskedShareOfTrueDetections) {
     if (i % 10 == 0) ests.push_back(FpScene::est(i, 1, 0.3, 0.15, 0.1));
     images.emplace_back(0, i);
   }
-  const auto c99 = trainer::calibrateScores(gts, gts, ests, images, s.models, 0.99);
+  const auto c99 = eval::calibrateScores(gts, gts, ests, images, s.models, 0.99);
   EXPECT_EQ(c99.true_detections, 100);
   EXPECT_DOUBLE_EQ(c99.threshold, 0.02);  // 99 of the 100 scores are >= 0.02
   EXPECT_EQ(c99.at_threshold.false_positives, 10);
-  const auto c50 = trainer::calibrateScores(gts, gts, ests, images, s.models, 0.5);
+  const auto c50 = eval::calibrateScores(gts, gts, ests, images, s.models, 0.5);
   EXPECT_DOUBLE_EQ(c50.threshold, 0.51);  // 50 scores are >= 0.51
   EXPECT_EQ(c50.at_threshold.false_positives, 0);
   EXPECT_EQ(c50.at_threshold.detections, 50);
   // Two estimates on one GT: the higher score is the true detection, the other a false positive.
-  const std::vector<trainer::PoseEstimate> dup = {FpScene::est(0, 1, 0.8, 0.004, 0), FpScene::est(0, 1, 0.9, 0, 0.004)};
-  const auto cd = trainer::calibrateScores({gts[0]}, {gts[0]}, dup, {{0, 0}}, s.models, 1.0);
+  const std::vector<eval::PoseEstimate> dup = {FpScene::est(0, 1, 0.8, 0.004, 0), FpScene::est(0, 1, 0.9, 0, 0.004)};
+  const auto cd = eval::calibrateScores({gts[0]}, {gts[0]}, dup, {{0, 0}}, s.models, 1.0);
   EXPECT_EQ(cd.true_detections, 1);
   EXPECT_DOUBLE_EQ(cd.threshold, 0.9);
   EXPECT_EQ(cd.at_threshold.false_positives, 0);  // the 0.8 one is below the threshold
-  EXPECT_EQ(trainer::countFalsePositives({gts[0]}, dup, {{0, 0}}, s.models, 0.5).false_positives, 1);
+  EXPECT_EQ(eval::countFalsePositives({gts[0]}, dup, {{0, 0}}, s.models, 0.5).false_positives, 1);
   // A barely visible instance (not to be kept found) does not lower the threshold, and finding it is no false positive.
-  const std::vector<trainer::GtPose> two = {s.gt(0, 1, 0, 0), s.gt(0, 1, 0.15, 0)};
-  const std::vector<trainer::PoseEstimate> found = {FpScene::est(0, 1, 0.9, 0, 0), FpScene::est(0, 1, 0.2, 0.15, 0)};
-  const auto cv = trainer::calibrateScores({two[0]}, two, found, {{0, 0}}, s.models, 1.0);
+  const std::vector<eval::GtPose> two = {s.gt(0, 1, 0, 0), s.gt(0, 1, 0.15, 0)};
+  const std::vector<eval::PoseEstimate> found = {FpScene::est(0, 1, 0.9, 0, 0), FpScene::est(0, 1, 0.2, 0.15, 0)};
+  const auto cv = eval::calibrateScores({two[0]}, two, found, {{0, 0}}, s.models, 1.0);
   EXPECT_DOUBLE_EQ(cv.threshold, 0.9);
-  EXPECT_EQ(trainer::countFalsePositives(two, found, {{0, 0}}, s.models, 0.1).false_positives, 0);
+  EXPECT_EQ(eval::countFalsePositives(two, found, {{0, 0}}, s.models, 0.1).false_positives, 0);
 }
 
 TEST(FalsePositives, NegativeFractionIsTheHandCount) {
-  const auto n = trainer::negativeStats("photos", {"photos/a.jpg", "photos/b.png", "photos/c.jpg", "photos/d.jpg", "photos/e.jpg"},
+  const auto n = eval::negativeStats("photos", {"photos/a.jpg", "photos/b.png", "photos/c.jpg", "photos/d.jpg", "photos/e.jpg"},
                                         {0.0, 0.1, 0.24, 0.25, 0.9}, 0.25);
   EXPECT_EQ(n.images, 5);
   EXPECT_EQ(n.images_with_detection, 2);
@@ -355,46 +355,46 @@ TEST(FalsePositives, NegativeFractionIsTheHandCount) {
   EXPECT_EQ(firing[0].first, "e.jpg");
   EXPECT_DOUBLE_EQ(firing[0].second, 0.9);
   EXPECT_EQ(firing[1].first, "d.jpg");
-  EXPECT_NE(trainer::formatNegatives(n).find("firing: e.jpg 0.900, d.jpg 0.250"), std::string::npos) << trainer::formatNegatives(n);
-  trainer::EvalReport r;
+  EXPECT_NE(eval::formatNegatives(n).find("firing: e.jpg 0.900, d.jpg 0.250"), std::string::npos) << eval::formatNegatives(n);
+  eval::EvalReport r;
   r.negatives = n;
-  const json j = json::parse(trainer::reportJson(r));
+  const json j = json::parse(eval::reportJson(r));
   EXPECT_FALSE(j.contains("objects"));
   EXPECT_DOUBLE_EQ(j["false_positives"]["negatives"]["fraction"].get<double>(), 0.4);
   EXPECT_EQ(j["false_positives"]["negatives"]["max_score_histogram"][2].get<int>(), 2);  // 0.24 and 0.25 in [0.2, 0.3)
   ASSERT_EQ(j["false_positives"]["negatives"]["firing"].size(), 2u);
   EXPECT_EQ(j["false_positives"]["negatives"]["firing"][1]["image"].get<std::string>(), "d.jpg");
   // Nothing firing: no list in the text, an empty one in the JSON.
-  const auto quiet = trainer::negativeStats("photos", {"a.jpg"}, {0.1}, 0.25);
-  EXPECT_EQ(trainer::formatNegatives(quiet).find("firing"), std::string::npos);
+  const auto quiet = eval::negativeStats("photos", {"a.jpg"}, {0.1}, 0.25);
+  EXPECT_EQ(eval::formatNegatives(quiet).find("firing"), std::string::npos);
   r.negatives = quiet;
-  EXPECT_TRUE(json::parse(trainer::reportJson(r))["false_positives"]["negatives"]["firing"].empty());
-  EXPECT_THROW(trainer::negativeStats("photos", {"a.jpg"}, {0.1, 0.2}, 0.25), std::invalid_argument);
+  EXPECT_TRUE(json::parse(eval::reportJson(r))["false_positives"]["negatives"]["firing"].empty());
+  EXPECT_THROW(eval::negativeStats("photos", {"a.jpg"}, {0.1, 0.2}, 0.25), std::invalid_argument);
   // A long file name is printed whole.
   const std::string long_name(300, 'x');
-  const auto wide = trainer::negativeStats("photos", {"photos/" + long_name + ".jpg"}, {0.5}, 0.25);
-  EXPECT_NE(trainer::formatNegatives(wide).find("firing: " + long_name + ".jpg 0.500\n"), std::string::npos) << trainer::formatNegatives(wide);
+  const auto wide = eval::negativeStats("photos", {"photos/" + long_name + ".jpg"}, {0.5}, 0.25);
+  EXPECT_NE(eval::formatNegatives(wide).find("firing: " + long_name + ".jpg 0.500\n"), std::string::npos) << eval::formatNegatives(wide);
 }
 
 TEST(FalsePositives, EvaluateCountsThemOnASplit) {
   // Exact poses: no false positive; every estimate also copied 20 cm to the side: one false positive each.
-  const auto exact = trainer::readBopResultsCsv(writeResults("fp_exact", [](Eigen::Matrix3d&, Eigen::Vector3d&, int) {}).string()).take();
-  auto moved = trainer::readBopResultsCsv(writeResults("fp_moved", [](Eigen::Matrix3d&, Eigen::Vector3d& t, int) { t.x() += 200; }).string()).take();
+  const auto exact = eval::readBopResultsCsv(writeResults("fp_exact", [](Eigen::Matrix3d&, Eigen::Vector3d&, int) {}).string()).take();
+  auto moved = eval::readBopResultsCsv(writeResults("fp_moved", [](Eigen::Matrix3d&, Eigen::Vector3d& t, int) { t.x() += 200; }).string()).take();
   for (auto& e : moved) e.score = 0.5;  // below the exact ones: they take the GT first
-  std::vector<trainer::PoseEstimate> both = exact;
+  std::vector<eval::PoseEstimate> both = exact;
   both.insert(both.end(), moved.begin(), moved.end());
-  trainer::EvalOptions eo;
+  eval::EvalOptions eo;
   eo.fp_conf = 0.25;
-  const auto r0 = trainer::evaluate(data().dir.string(), exact, eo).take();
+  const auto r0 = eval::evaluate(data().dir.string(), exact, eo).take();
   ASSERT_TRUE(r0.false_positives.has_value());
   EXPECT_EQ(r0.false_positives->images, 8);
   EXPECT_EQ(r0.false_positives->false_positives, 0);
-  const auto r1 = trainer::evaluate(data().dir.string(), both, eo).take();
+  const auto r1 = eval::evaluate(data().dir.string(), both, eo).take();
   EXPECT_EQ(r1.false_positives->detections, 32);
   EXPECT_EQ(r1.false_positives->false_positives, 16);
   EXPECT_DOUBLE_EQ(r1.mean.add_s_01d, r0.mean.add_s_01d);  // pose figures take the best estimate per GT either way
   // Without fp_conf nothing is counted and the JSON is as before.
-  EXPECT_FALSE(trainer::evaluate(data().dir.string(), exact).take().false_positives.has_value());
+  EXPECT_FALSE(eval::evaluate(data().dir.string(), exact).take().false_positives.has_value());
 }
 
 TEST(FalsePositives, EvaluateCalibratesOnInstancesVisibleEnough) {
@@ -407,11 +407,11 @@ TEST(FalsePositives, EvaluateCalibratesOnInstancesVisibleEnough) {
   ASSERT_EQ(std::system(cmd.c_str()), 0);
   const json gt = json::parse(readFile(dir / "train_synt" / "000000" / "scene_gt.json"));
   const json info = json::parse(readFile(dir / "train_synt" / "000000" / "scene_gt_info.json"));
-  std::vector<trainer::PoseEstimate> estimates;
+  std::vector<eval::PoseEstimate> estimates;
   std::vector<double> visib;
   for (const auto& [im, list] : gt.items())
     for (size_t k = 0; k < list.size(); ++k) {
-      trainer::PoseEstimate e;
+      eval::PoseEstimate e;
       e.im_id = std::stoi(im);
       e.obj_id = list[k]["obj_id"];
       for (int i = 0; i < 9; ++i) e.pose.R_m2c(i / 3, i % 3) = list[k]["cam_R_m2c"][i];
@@ -427,11 +427,11 @@ TEST(FalsePositives, EvaluateCalibratesOnInstancesVisibleEnough) {
     return lo;
   };
   ASSERT_LT(lowestFrom(0.0), 0.5) << "no instance under half visible: the test would not tell the settings apart";
-  trainer::EvalOptions eo;
+  eval::EvalOptions eo;
   eo.fp_conf = 0.25;
   for (double cv : {0.0, 0.5}) {
     eo.calib_visib = cv;
-    const auto r = trainer::evaluate(dir.string(), estimates, eo).take();
+    const auto r = eval::evaluate(dir.string(), estimates, eo).take();
     ASSERT_TRUE(r.calibration.has_value());
     EXPECT_NEAR(r.calibration->threshold, lowestFrom(cv), 1e-9) << "calib_visib " << cv;
   }

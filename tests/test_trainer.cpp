@@ -32,7 +32,7 @@
 #include "yk6d/trainer/checkpoint.hpp"
 #include "yk6d/trainer/load_net.hpp"
 #include "yk6d/trainer/decode.hpp"
-#include "yk6d/trainer/evaluate.hpp"
+#include "yk6d/eval/evaluate.hpp"
 #include "yk6d/trainer/export.hpp"
 #include "yk6d/trainer/flat.hpp"
 #include "yk6d/trainer/infer.hpp"
@@ -48,6 +48,7 @@
 namespace fs = std::filesystem;
 using namespace yk6d;
 using namespace yk6d::trainer;
+using namespace yk6d::eval;
 
 namespace {
 

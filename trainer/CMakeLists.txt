@@ -1,8 +1,5 @@
-# trainer: evaluation (yk6d_eval, no LibTorch: `yk6d eval --results` works anywhere) and the network, loss,
-# training loop and inference (yk6d_trainer, LibTorch). The trainer consumes the generator; nothing here renders.
-add_library(yk6d_eval STATIC src/evaluate.cpp)
-target_include_directories(yk6d_eval PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(yk6d_eval PUBLIC yk6d_core yk6d_geometry yk6d_generator PRIVATE yk6d_model nlohmann_json::nlohmann_json yk6d_warnings)
+# trainer: the network, loss, training loop and inference (yk6d_trainer, LibTorch); it scores with eval/. The
+# trainer consumes the generator; nothing here renders.
 
 set(generated ${CMAKE_CURRENT_BINARY_DIR}/generated)
 file(READ ${PROJECT_SOURCE_DIR}/configs/train.yaml YK6D_TRAIN_YAML)

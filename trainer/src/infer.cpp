@@ -325,9 +325,9 @@ std::vector<std::vector<Detection>> runGroup(LoadedNet& net, const std::vector<P
 
 }  // namespace
 
-Result<std::vector<PoseEstimate>> predictBop(LoadedNet& net, const std::string& dataset_dir, const std::string& split,
+Result<std::vector<eval::PoseEstimate>> predictBop(LoadedNet& net, const std::string& dataset_dir, const std::string& split,
                                              const InferOptions& opts) {
-  auto split_dir = findSplit(dataset_dir, split);
+  auto split_dir = eval::findSplit(dataset_dir, split);
   if (!split_dir) return Error{split_dir.error()};
   auto reader = generator::bop::Reader::open(split_dir.value());
   if (!reader) return Error{reader.error()};
@@ -344,7 +344,7 @@ Result<std::vector<PoseEstimate>> predictBop(LoadedNet& net, const std::string& 
   }
   if (all.empty()) return makeError(split_dir.value(), "none of the listed images is in this split");
   if (const std::string w = generator::bop::cameraFallbackWarning(split_dir.value(), all); !w.empty()) std::fprintf(stderr, "%s\n", w.c_str());
-  std::vector<PoseEstimate> est;
+  std::vector<eval::PoseEstimate> est;
   ProgressBar bar("predict", static_cast<std::int64_t>(all.size()), "img");
   int overlays = 0;
   // Groups of up to opts.batch consecutive images of one size: a rect input then depends on its own image only
@@ -375,7 +375,7 @@ Result<std::vector<PoseEstimate>> predictBop(LoadedNet& net, const std::string& 
     const auto dets = runGroup(net, group, imgsz, opts.rect.value_or(net.meta.rect), dopts, secs);
     for (size_t j = 0; j < group.size(); ++j) {
       for (const auto& d : dets[j]) {
-        PoseEstimate e;
+        eval::PoseEstimate e;
         e.scene_id = group[j].scene_id;
         e.im_id = group[j].im_id;
         e.obj_id = d.obj_id;
@@ -773,7 +773,7 @@ Result<std::int64_t> predictStream(LoadedNet& net, const std::string& source, co
   return predictFrames(net, src, source, camera, opts, stream, on_frame);
 }
 
-Result<bool> writeBopResultsCsv(const std::string& path, const std::vector<PoseEstimate>& estimates) {
+Result<bool> writeBopResultsCsv(const std::string& path, const std::vector<eval::PoseEstimate>& estimates) {
   std::ostringstream out;
   out << "scene_id,im_id,obj_id,score,R,t,time\n" << std::setprecision(9);
   for (const auto& e : estimates) {

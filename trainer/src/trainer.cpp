@@ -177,7 +177,7 @@ class Trainer {
       meta_.ema_updates = ema_.updates;
       result.epoch_losses.push_back(stats->loss);
       result.last_loss = stats->loss;
-      const EvalReport val = validate();
+      const eval::EvalReport val = validate();
       const double elapsed = std::chrono::duration<double>(Clock::now() - t_start).count() + elapsed_before_;
       save(*stats, val, elapsed);
       result.add_s_01d = val.mean.add_s_01d;
@@ -336,11 +336,11 @@ class Trainer {
 
   void setupValidation() {
     if (!lead()) {  // rank 0 validates for all
-      validator_ = std::make_unique<Validator>(ValData{}, objects_, std::map<int, ScoringModel>{}, ValOptions{});
+      validator_ = std::make_unique<Validator>(ValData{}, objects_, std::map<int, eval::ScoringModel>{}, ValOptions{});
       return;
     }
     ValData vd;
-    std::map<int, ScoringModel> models;
+    std::map<int, eval::ScoringModel> models;
     if (!cfg_.val_data.empty()) {
       const std::string dir = cfg_.val_data.rfind("bop:", 0) == 0 ? cfg_.val_data.substr(4) : cfg_.val_data;
       generator::BopSourceOptions o;
@@ -351,7 +351,7 @@ class Trainer {
       if (!src) throw Failure("val_data: " + src.error());
       vd.bop = std::make_shared<const generator::BopSource>(std::move(src).value());
       vd.name = "bop:" + dir + " (" + std::to_string(vd.bop->size()) + " images)";
-      for (int id : vd.bop->objIds()) models.emplace(id, loadScoringModel(vd.bop->modelsDir(), id, vd.bop->model(id)).take());
+      for (int id : vd.bop->objIds()) models.emplace(id, eval::loadScoringModel(vd.bop->modelsDir(), id, vd.bop->model(id)).take());
       nameAsClasses(models);
     } else if (!cfg_.usesStream()) {
       // Held-out stream images would show the generator's objects, not the BOP sources' ones.
@@ -395,21 +395,21 @@ class Trainer {
   generator::GeneratorConfig heldOutConfig() const { return trainer::heldOutConfig(gen_cfg_); }
 
   // The stream's targets as scoring takes them (declared symmetries; hints stay out of scoring), named as the classes.
-  std::map<int, ScoringModel> streamScoringModels() const {
-    std::map<int, ScoringModel> models;
+  std::map<int, eval::ScoringModel> streamScoringModels() const {
+    std::map<int, eval::ScoringModel> models;
     const auto stream = std::find_if(parts_.begin(), parts_.end(), [](const MixPart& p) { return p.stream != nullptr; });
     if (stream == parts_.end()) return models;
     const auto& g = stream->stream;
     for (size_t i = 0; i < g->targets().size(); ++i) {
       const auto& mdl = g->targets()[i];
-      models.emplace(g->objIds()[i], ScoringModel(mdl.name, mdl.points(), mdl.diameter, mdl.symmetries));
+      models.emplace(g->objIds()[i], eval::ScoringModel(mdl.name, mdl.points(), mdl.diameter, mdl.symmetries));
     }
     nameAsClasses(models);
     return models;
   }
 
   // Reports name objects as the classes do (names: in the config), not as their model files.
-  void nameAsClasses(std::map<int, ScoringModel>& models) const {
+  void nameAsClasses(std::map<int, eval::ScoringModel>& models) const {
     for (auto& [id, m] : models)
       if (objects_.classOf(id) >= 0) m.setName(objects_.objects[static_cast<size_t>(objects_.classOf(id))].name);
   }
@@ -448,7 +448,7 @@ class Trainer {
     Validator calibrator(std::move(cd), objects_, streamScoringModels(), val_opts_);
     LoadedNet best = loadNet(best_pt.string()).take();
     best.net->to(device_);
-    const EvalReport r = calibrator.run(best.net, device_, /*mosaic_path=*/"").take();
+    const eval::EvalReport r = calibrator.run(best.net, device_, /*mosaic_path=*/"").take();
     if (!r.calibration || r.calibration->true_detections == 0) {
       std::fprintf(stderr, "train: calibration found no true detection in %s; best.pt keeps %s\n", source.c_str(),
                    best.meta.score_calibration.empty() ? "its threshold" : best.meta.score_calibration.c_str());
@@ -806,8 +806,8 @@ class Trainer {
   }
 
   // ------------------------------------------------------------------------------------------ validate
-  EvalReport validate() {
-    EvalReport r;
+  eval::EvalReport validate() {
+    eval::EvalReport r;
     r.mean.rot_err_med_deg = 180;
     r.mean.trans_err_med_mm = std::numeric_limits<double>::infinity();
     if (validator_->empty() || !lead()) return r;
@@ -829,7 +829,7 @@ class Trainer {
   }
 
   // ------------------------------------------------------------------------------------------ save
-  void save(const EpochStats& st, const EvalReport& val, double elapsed) {
+  void save(const EpochStats& st, const eval::EvalReport& val, double elapsed) {
     if (!lead()) return;
     // This epoch's calibrated threshold goes with the weights it was measured on (the EMA ones best.pt keeps):
     // predict's default --conf. -1 without a true detection to calibrate on.

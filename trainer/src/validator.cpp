@@ -11,11 +11,11 @@
 
 namespace yk6d::trainer {
 
-std::vector<GtPose> groundTruth(const generator::Sample& s, const ObjectTable& objects, double visib_min) {
-  std::vector<GtPose> out;
+std::vector<eval::GtPose> groundTruth(const generator::Sample& s, const ObjectTable& objects, double visib_min) {
+  std::vector<eval::GtPose> out;
   for (const auto& gt : s.instances) {
     if (objects.classOf(gt.obj_id) < 0 || gt.visib_fract < visib_min) continue;
-    GtPose g;
+    eval::GtPose g;
     g.scene_id = s.scene_id;
     g.im_id = s.im_id;
     g.obj_id = gt.obj_id;
@@ -27,10 +27,10 @@ std::vector<GtPose> groundTruth(const generator::Sample& s, const ObjectTable& o
   return out;
 }
 
-std::vector<PoseEstimate> estimates(const generator::Sample& s, const std::vector<Detection>& dets) {
-  std::vector<PoseEstimate> out;
+std::vector<eval::PoseEstimate> estimates(const generator::Sample& s, const std::vector<Detection>& dets) {
+  std::vector<eval::PoseEstimate> out;
   for (const auto& d : dets) {
-    PoseEstimate e;
+    eval::PoseEstimate e;
     e.scene_id = s.scene_id;
     e.im_id = s.im_id;
     e.obj_id = d.obj_id;
@@ -42,11 +42,11 @@ std::vector<PoseEstimate> estimates(const generator::Sample& s, const std::vecto
   return out;
 }
 
-double fitness(const EvalReport& r) {
+double fitness(const eval::EvalReport& r) {
   return r.mean.add_s_01d + 0.1 * r.mean.proj2d_5px + 0.01 * (1.0 - r.mean.rot_err_med_deg / 180.0);
 }
 
-Validator::Validator(ValData data, ObjectTable objects, std::map<int, ScoringModel> models, ValOptions opts)
+Validator::Validator(ValData data, ObjectTable objects, std::map<int, eval::ScoringModel> models, ValOptions opts)
     : data_(std::move(data)), objects_(std::move(objects)), models_(std::move(models)), opts_(opts) {}
 
 namespace {
@@ -84,12 +84,12 @@ cv::Mat mosaic(const std::vector<cv::Mat>& tiles) {
 
 }  // namespace
 
-Result<EvalReport> Validator::run(Yk6dNet& net, const torch::Device& device, const std::string& mosaic_path) {
+Result<eval::EvalReport> Validator::run(Yk6dNet& net, const torch::Device& device, const std::string& mosaic_path) {
   net->eval();
   torch::NoGradGuard ng;
-  std::vector<GtPose> gts, gts_calib, gts_any_visib;  // scored instances; to keep found; every instance (false positives)
+  std::vector<eval::GtPose> gts, gts_calib, gts_any_visib;  // scored instances; to keep found; every instance (false positives)
   std::vector<std::pair<int, int>> images;
-  std::vector<PoseEstimate> ests;
+  std::vector<eval::PoseEstimate> ests;
   std::vector<cv::Mat> tiles;
   std::vector<double> kp_errors;
   BatchOptions bo;
@@ -166,12 +166,12 @@ Result<EvalReport> Validator::run(Yk6dNet& net, const torch::Device& device, con
   }
   net->train();
   if (!mosaic_path.empty() && !tiles.empty()) cv::imwrite(mosaic_path, mosaic(tiles));
-  std::map<int, const ScoringModel*> ptrs;
+  std::map<int, const eval::ScoringModel*> ptrs;
   for (const auto& [id, m] : models_) ptrs[id] = &m;
   if (gts.empty()) return makeError("validation: no ground-truth instance of the learnt objects is visible enough (visib_min) in " + data_.name);
-  auto report = scorePoses(gts, ests, ptrs);
+  auto report = eval::scorePoses(gts, ests, ptrs);
   if (report && !kp_errors.empty()) report->kp_err_med_px = median(kp_errors);
-  if (report) report->calibration = calibrateScores(gts_calib, gts_any_visib, ests, images, ptrs, /*keep=*/0.99);
+  if (report) report->calibration = eval::calibrateScores(gts_calib, gts_any_visib, ests, images, ptrs, /*keep=*/0.99);
   return report;
 }
 

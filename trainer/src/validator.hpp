@@ -13,7 +13,7 @@
 #include "yk6d/generator/generator.hpp"
 #include "yk6d/trainer/data.hpp"
 #include "yk6d/trainer/decode.hpp"
-#include "yk6d/trainer/evaluate.hpp"
+#include "yk6d/eval/evaluate.hpp"
 #include "yk6d/trainer/model.hpp"
 
 namespace yk6d::trainer {
@@ -40,26 +40,26 @@ struct ValOptions {
 };
 
 // GT instances of the learnt objects that are visible enough, as scorePoses takes them.
-std::vector<GtPose> groundTruth(const generator::Sample& s, const ObjectTable& objects, double visib_min);
+std::vector<eval::GtPose> groundTruth(const generator::Sample& s, const ObjectTable& objects, double visib_min);
 // Detections as scorePoses takes them.
-std::vector<PoseEstimate> estimates(const generator::Sample& s, const std::vector<Detection>& dets);
+std::vector<eval::PoseEstimate> estimates(const generator::Sample& s, const std::vector<Detection>& dets);
 
 class Validator {
  public:
-  Validator(ValData data, ObjectTable objects, std::map<int, ScoringModel> models, ValOptions opts);
+  Validator(ValData data, ObjectTable objects, std::map<int, eval::ScoringModel> models, ValOptions opts);
   bool empty() const { return data_.size() == 0; }
   const ValData& data() const { return data_; }
   // Runs `net` (eval mode inside, train mode after) and scores it; writes the overlay mosaic to `mosaic_path`.
-  Result<EvalReport> run(Yk6dNet& net, const torch::Device& device, const std::string& mosaic_path);
+  Result<eval::EvalReport> run(Yk6dNet& net, const torch::Device& device, const std::string& mosaic_path);
 
  private:
   ValData data_;
   ObjectTable objects_;
-  std::map<int, ScoringModel> models_;
+  std::map<int, eval::ScoringModel> models_;
   ValOptions opts_;
 };
 
 // Fitness for best.pt: ADD(-S) first, then 2D projection, then the rotation median.
-double fitness(const EvalReport& r);
+double fitness(const eval::EvalReport& r);
 
 }  // namespace yk6d::trainer

@@ -12,7 +12,7 @@
 #include "yk6d/core/result.hpp"
 #include "yk6d/trainer/checkpoint.hpp"
 #include "yk6d/trainer/decode.hpp"
-#include "yk6d/trainer/evaluate.hpp"
+#include "yk6d/eval/evaluate.hpp"
 
 namespace yk6d::trainer {
 
@@ -34,7 +34,7 @@ struct InferOptions {
 Result<int> runInputSize(const LoadedNet& net, int requested, std::optional<bool> rect = std::nullopt);
 
 // Estimates for every image of the split (BOP results rows, time = forward + decode seconds per image).
-Result<std::vector<PoseEstimate>> predictBop(LoadedNet& net, const std::string& dataset_dir, const std::string& split,
+Result<std::vector<eval::PoseEstimate>> predictBop(LoadedNet& net, const std::string& dataset_dir, const std::string& split,
                                              const InferOptions& opts);
 
 // Detections on one BGR image (8-bit, 3 channels) with intrinsics `camera` (scaled to the image's size when it
@@ -110,6 +110,6 @@ Result<std::int64_t> predictStream(LoadedNet& net, const std::string& source, co
                                    const std::function<void(const StreamFrame&)>& on_frame);
 
 // Writes estimates as a BOP results CSV (R row-major, t in mm).
-Result<bool> writeBopResultsCsv(const std::string& path, const std::vector<PoseEstimate>& estimates);
+Result<bool> writeBopResultsCsv(const std::string& path, const std::vector<eval::PoseEstimate>& estimates);
 
 }  // namespace yk6d::trainer

@@ -9,7 +9,7 @@
 #include "yk6d/core/memory.hpp"
 #include "yk6d/core/result.hpp"
 #include "yk6d/trainer/config.hpp"
-#include "yk6d/trainer/evaluate.hpp"
+#include "yk6d/eval/evaluate.hpp"
 
 namespace yk6d::trainer {
 
@@ -23,7 +23,7 @@ struct TrainResult {
   std::vector<double> epoch_losses;  // mean total loss of each epoch run in this call
   // Validation of the last epoch.
   double add_s_01d = 0, rot_err_med_deg = 180, trans_err_med_mm = 0;
-  EvalReport val;
+  eval::EvalReport val;
   // Where this call's training steps spent their time (seconds; bench train). data: waiting for samples
   // (prefetched on loader threads); targets: letterbox + labels (makeBatch); loss includes assignment.
   struct StepTimes {

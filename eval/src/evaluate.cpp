@@ -1,4 +1,4 @@
-#include "yk6d/trainer/evaluate.hpp"
+#include "yk6d/eval/evaluate.hpp"
 
 #include <nlohmann/json.hpp>
 
@@ -21,7 +21,7 @@
 #include "yk6d/geometry/so3.hpp"
 #include "yk6d/model/model.hpp"
 
-namespace yk6d::trainer {
+namespace yk6d::eval {
 
 namespace fs = std::filesystem;
 namespace bop = generator::bop;
@@ -567,4 +567,4 @@ std::string reportJson(const EvalReport& r) {
   return j.dump(2) + "\n";
 }
 
-}  // namespace yk6d::trainer
+}  // namespace yk6d::eval

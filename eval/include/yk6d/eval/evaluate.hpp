@@ -18,7 +18,7 @@
 #include "yk6d/geometry/metrics.hpp"
 #include "yk6d/geometry/pose.hpp"
 
-namespace yk6d::trainer {
+namespace yk6d::eval {
 
 // One row of a BOP results CSV: scene_id,im_id,obj_id,score,R,t,time (R row-major, 9 numbers separated by
 // spaces; t in mm, 3 numbers). In memory t is in metres.
@@ -191,4 +191,4 @@ std::string formatNegatives(const NegativeStats& n);
 //                                    max_score_histogram (10 bins of 0.1)}}}  (each part when measured)
 std::string reportJson(const EvalReport& r);
 
-}  // namespace yk6d::trainer
+}  // namespace yk6d::eval
