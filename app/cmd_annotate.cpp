@@ -13,8 +13,6 @@ namespace yk6d::app {
 
 namespace {
 
-// --weights: the network's estimate in every photo with the board, robustly averaged in the board frame, then
-// refined by render-and-compare over all photos at once.
 // Prints a pose as an --object-pose string.
 void printObjectPose(const char* what, const geometry::Pose& T_m2b) {
   std::printf("  %s as --object-pose:", what);
@@ -23,6 +21,8 @@ void printObjectPose(const char* what, const geometry::Pose& T_m2b) {
   std::printf("  %.2f %.2f %.2f\n", T_m2b.t_m2c.x() * 1e3, T_m2b.t_m2c.y() * 1e3, T_m2b.t_m2c.z() * 1e3);
 }
 
+// --weights: the network's estimate in every photo with the board, robustly averaged in the board frame, then
+// refined by render-and-compare over all photos at once (unless `refine` is false).
 geometry::Pose objectFromWeights(const std::string& weights, const std::string& model, const calib::BoardSpec& board, const calib::Calibration& cal,
                                  const calib::BoardViews& views, bool refine) {
   trainer::LoadedNet ln = trainer::loadNet(weights).take();
