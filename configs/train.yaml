@@ -18,6 +18,7 @@ depth_norm: none               # sigma encodes t_z (none, the paper's) or t_z x 
 f_ref: 0                       # depth_norm focal: reference focal length in input pixels (0 = the first source's at imgsz)
 planar_twin: false             # flat objects (box's thin side < 0.1 x its longest): the rotation loss takes the nearer of the pose's two planar twins, decoding picks one by the keypoints (docs/suite.md)
 train_images: 0                # stream: 0 = endless fresh images; N > 0 = cycle over the first N (a fixed set)
+stream_reuse: 1                # stream: each render trains this many times, each under a fresh augmentation draw (1 = every image a new render; docs/experiments.md, issue 41)
 val_images: 64                 # held-out stream images generated once at start (no augmentation, no procedural backgrounds or distractors), scored each epoch (when data has the stream and val_data is "")
 val_set: heldout               # heldout (fresh images, another seed) or train (the fixed set: does the run fit it?)
 val_data: ""                   # bop:SPLIT_DIR: validate on a BOP split instead of stream images

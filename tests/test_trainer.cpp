@@ -1684,6 +1684,110 @@ TEST(Sources, HeldOutImagesAreTheStreamsWithoutAugmentationOrProceduralParts) {
   EXPECT_EQ(h.negatives, with.negatives);  // validation keeps the stream's negatives (calibration drops them)
 }
 
+// stream_reuse = 2: a block of 2 x kReusePool draws shows its kReusePool renders in order, then again shuffled;
+// each draw is freshly augmented, labels follow a reused copy's zoom, and a resumed mix continues exactly.
+TEST(Sources, StreamReuseTrainsEachRenderTwiceUnderFreshAugmentation) {
+  auto gc = generator::loadConfig("", {"width=96", "height=72", "fx=90", "fy=90", "cx=48", "cy=36", "d_min=0.3", "d_max=0.5",
+                                       "distractors_per_image=0", "renderers=1", "zoom=0.3"})
+                .take();
+  auto mixOf = [&](const generator::GeneratorConfig& augment, std::int64_t first) {
+    MixPart part;
+    part.stream = std::make_shared<generator::Generator>(generator::Generator::create(withoutPhotometric(gc), 5).take());
+    part.name = "stream";
+    MixOptions mo;
+    mo.seed = 5;
+    mo.reuse = 2;
+    mo.augment = augment;
+    return std::make_unique<SampleMix>(std::vector<MixPart>{part}, first, mo);
+  };
+  const int n = 2 * kReusePool;
+  auto mix = mixOf(gc, 0);
+  std::vector<generator::Sample> draws;
+  for (int i = 0; i < n + 8; ++i) draws.push_back(mix->next());
+  // Second path: the renders themselves, from a generator of the same config and seed.
+  auto clean = generator::Generator::create(withoutPhotometric(gc), 5).take();
+  std::vector<std::int64_t> idx(kReusePool);
+  std::iota(idx.begin(), idx.end(), 0);
+  const auto renders = clean.generate(idx).take();
+  std::vector<int> uses(kReusePool, 0);
+  bool shuffled = false;
+  int rezoomed = 0;
+  for (int i = 0; i < n; ++i) {
+    const generator::Sample& d = draws[static_cast<size_t>(i)];
+    ASSERT_GE(d.index, 0);
+    ASSERT_LT(d.index, kReusePool);
+    ++uses[static_cast<size_t>(d.index)];
+    if (i < kReusePool) {
+      EXPECT_EQ(d.index, i) << "the first pass is the renders in order";
+    } else {
+      shuffled = shuffled || d.index != i - kReusePool;
+    }
+    const generator::Sample& r = renders[static_cast<size_t>(d.index)];
+    ASSERT_EQ(d.instances.size(), r.instances.size());
+    EXPECT_GT(cv::norm(d.rgb, r.rgb, cv::NORM_L1), 0.0) << "draw " << i << " was not augmented";
+    for (size_t k = 0; k < d.instances.size(); ++k) {
+      // A pose is the render's whatever the zoom (it changes K), and the keypoints are its projection by K.
+      EXPECT_LT((d.instances[k].pose.R_m2c - r.instances[k].pose.R_m2c).norm(), 1e-12);
+      const auto kps = geometry::keypointsInCamera(geometry::modelKeypoints(clean.targets()[0].box), d.instances[k].pose);
+      for (int q = 0; q < geometry::kNumKeypoints; ++q)
+        EXPECT_LT((d.instances[k].keypoints[q].uv - d.camera.project(kps[q])).norm(), 1e-6) << "draw " << i << " keypoint " << q;
+    }
+    if (i < kReusePool) {
+      EXPECT_LT((d.camera.K - r.camera.K).norm(), 1e-12) << "the first use keeps the render's own zoom";
+    } else {
+      rezoomed += (d.camera.K - r.camera.K).norm() > 1e-3;
+    }
+  }
+  EXPECT_TRUE(shuffled);
+  EXPECT_GT(rezoomed, kReusePool / 2) << "later uses draw a zoom of their own";
+  for (int r = 0; r < kReusePool; ++r) EXPECT_EQ(uses[static_cast<size_t>(r)], 2) << "render " << r;
+  EXPECT_EQ(draws[static_cast<size_t>(n)].index, kReusePool) << "the next block starts at the next render";
+  // The two uses of a render differ (fresh draws), and the pooled render was not changed by either.
+  const auto second = std::find_if(draws.begin() + kReusePool, draws.begin() + n, [](const generator::Sample& d) { return d.index == 3; });
+  EXPECT_GT(cv::norm(second->rgb, draws[3].rgb, cv::NORM_L1), 0.0);
+  // Without augmentation in the mix, every draw is its render, pixel for pixel.
+  generator::GeneratorConfig none = withoutPhotometric(gc);
+  none.zoom = 0;
+  auto plain = mixOf(none, 0);
+  for (int i = 0; i < n; ++i) {
+    const generator::Sample d = plain->next();
+    EXPECT_EQ(cv::norm(d.rgb, renders[static_cast<size_t>(d.index)].rgb, cv::NORM_INF), 0.0) << "draw " << i;
+  }
+  // Noise alone (std 2): every use, the second included, carries one layer of it, so the pooled render was not
+  // changed by the first use's augmentation (two layers would give a std of 2.8).
+  generator::GeneratorConfig noise = none;
+  noise.noise_std = 2;
+  auto noisy = mixOf(noise, 0);
+  for (int i = 0; i < n; ++i) {
+    const generator::Sample d = noisy->next();
+    cv::Mat diff;
+    cv::subtract(d.rgb, renders[static_cast<size_t>(d.index)].rgb, diff, cv::noArray(), CV_32F);
+    cv::Scalar mean, stddev;
+    cv::meanStdDev(diff.reshape(1), mean, stddev);
+    EXPECT_NEAR(stddev[0], 2.0, 0.4) << "draw " << i;
+  }
+  // Resumed in the second pass and in the next block's first: the same draws.
+  for (std::int64_t first : {std::int64_t{100}, std::int64_t{n + 2}}) {
+    auto resumed = mixOf(gc, first);
+    for (std::int64_t i = first; i < first + 4; ++i) {
+      const generator::Sample d = resumed->next();
+      EXPECT_EQ(d.index, draws[static_cast<size_t>(i)].index) << "draw " << i;
+      EXPECT_EQ(cv::norm(d.rgb, draws[static_cast<size_t>(i)].rgb, cv::NORM_INF), 0.0) << "draw " << i;
+    }
+  }
+  // Its keys: a fixed set or data-parallel ranks do not combine with it.
+  EXPECT_FALSE(loadTrainConfig("", {"stream_reuse=0"}).ok());
+  auto both = loadTrainConfig("", {"stream_reuse=2", "train_images=8"});
+  ASSERT_FALSE(both.ok());
+  EXPECT_NE(both.error().find("stream_reuse"), std::string::npos) << both.error();
+  MixPart part;
+  part.stream = std::make_shared<generator::Generator>(generator::Generator::create(withoutPhotometric(gc), 5).take());
+  MixOptions ranks;
+  ranks.reuse = 2;
+  ranks.share = RankShare{0, 2, 4};
+  EXPECT_THROW(SampleMix({part}, 0, ranks), Failure);
+}
+
 TEST(Sources, DataListParsesBothForms) {
   auto cli = parseDataSources("bop:/d/lm/train_pbr@0.5,bop:/d/lm/test@0.3,stream@0.2").take();
   ASSERT_EQ(cli.size(), 3u);

@@ -8,6 +8,18 @@
 
 namespace yk6d::generator {
 
+Sample deepCopy(const Sample& s) {
+  Sample c = s;
+  c.rgb = s.rgb.clone();
+  c.depth = s.depth.clone();
+  for (auto& l : c.instances) {
+    l.mask = l.mask.clone();
+    l.mask_visib = l.mask_visib.clone();
+    l.mask_canvas = l.mask_canvas.clone();
+  }
+  return c;
+}
+
 BoxXywh maskBox(const cv::Mat& mask) {
   const cv::Rect r = cv::boundingRect(mask);
   if (r.width <= 0 || r.height <= 0) return {};

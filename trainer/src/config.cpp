@@ -214,7 +214,7 @@ std::vector<std::pair<std::string, Field>> fields(TrainConfig& c) {
       {"model", f(c.model)}, {"data", f(c.data)}, {"generate", f(c.generate)}, {"objects", f(c.objects)}, {"names", f(c.names)},
       {"symmetric", f(c.symmetric)}, {"images", f(c.images)}, {"bg_replace", f(c.bg_replace)}, {"bop_negatives", f(c.bop_negatives)}, {"d_min", f(c.d_min)}, {"d_max", f(c.d_max)},
       {"rot_frame", f(c.rot_frame)}, {"depth_norm", f(c.depth_norm)}, {"f_ref", f(c.f_ref)}, {"planar_twin", f(c.planar_twin)},
-      {"train_images", f(c.train_images)}, {"val_images", f(c.val_images)}, {"val_set", f(c.val_set)}, {"val_data", f(c.val_data)},
+      {"train_images", f(c.train_images)}, {"stream_reuse", f(c.stream_reuse)}, {"val_images", f(c.val_images)}, {"val_set", f(c.val_set)}, {"val_data", f(c.val_data)},
       {"val_list", f(c.val_list)}, {"imgsz", f(c.imgsz)}, {"rect", f(c.rect)}, {"visib_min", f(c.visib_min)}, {"calib_visib", f(c.calib_visib)}, {"calib_images", f(c.calib_images)}, {"kpt", f(c.kpt)}, {"rot_ch", f(c.rot_ch)}, {"depth_ch", f(c.depth_ch)}, {"weights", f(c.weights)},
       {"weights_strict", f(c.weights_strict)}, {"weights_classes", f(c.weights_classes)},
       {"epochs", f(c.epochs)}, {"epoch_images", f(c.epoch_images)}, {"batch", f(c.batch)}, {"time", f(c.time)}, {"optimizer", f(c.optimizer, "optimizer", {{Optimizer::AdamW, "AdamW"}, {Optimizer::SGD, "SGD"}})},
@@ -314,6 +314,9 @@ Result<bool> check(const TrainConfig& c) {
   for (const auto& s : c.data) streams += s.kind == "stream";
   if (streams > 1) return bad("data lists the stream more than once");
   if (c.train_images > 0 && streams == 0) return bad("train_images applies to the stream, which data does not list");
+  if (c.stream_reuse < 1 || c.stream_reuse > 64) return bad("stream_reuse must be in 1..64 (got " + std::to_string(c.stream_reuse) + ")");
+  if (c.stream_reuse > 1 && streams == 0) return bad("stream_reuse applies to the stream, which data does not list");
+  if (c.stream_reuse > 1 && c.train_images > 0) return bad("stream_reuse and train_images exclude each other (a fixed set is reused already)");
   if (!(c.lr0 > 0)) return bad("lr0 must be > 0");
   for (const auto& [k, v] : std::vector<std::pair<const char*, double>>{{"box", c.box}, {"cls", c.cls}, {"dfl", c.dfl}, {"rot", c.rot}, {"rot_raw", c.rot_raw}, {"depth", c.depth},
                                                                        {"kp", c.kp}, {"kobj", c.kobj}, {"lrf", c.lrf}, {"momentum", c.momentum},

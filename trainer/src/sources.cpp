@@ -5,6 +5,7 @@
 #include <optional>
 #include <random>
 
+#include "yk6d/generator/augment.hpp"
 #include "yk6d/generator/backgrounds.hpp"
 #include "yk6d/generator/scene.hpp"
 
@@ -18,7 +19,9 @@ std::vector<MixPart> openSources(const TrainConfig& cfg, const generator::Genera
     part.weight = spec.weight;
     part.name = spec.text();
     if (spec.kind == "stream") {
-      if (!stream) stream = std::make_shared<generator::Generator>(generator::Generator::create(gen, static_cast<std::uint64_t>(cfg.seed)).take());
+      if (!stream)
+        stream = std::make_shared<generator::Generator>(
+            generator::Generator::create(cfg.stream_reuse > 1 ? withoutPhotometric(gen) : gen, static_cast<std::uint64_t>(cfg.seed)).take());
       part.stream = stream;
     } else {
       generator::BopSourceOptions o;
@@ -94,6 +97,7 @@ MixOptions mixOptions(const TrainConfig& cfg, const generator::GeneratorConfig& 
   MixOptions mo;
   mo.seed = static_cast<std::uint64_t>(cfg.seed);
   mo.train_images = cfg.train_images;
+  mo.reuse = cfg.stream_reuse;
   mo.workers = std::max(1, cfg.workers);
   mo.ahead = std::max(32, 2 * cfg.batch);
   mo.augment = gen;
@@ -118,6 +122,14 @@ std::vector<double> normaliseWeights(const std::vector<double>& w) {
   const double total = given + left;
   for (size_t i = 0; i < w.size(); ++i) out[i] = (w[i] > 0 ? w[i] : left / unweighted) / total;
   return out;
+}
+
+generator::GeneratorConfig withoutPhotometric(const generator::GeneratorConfig& stream) {
+  generator::GeneratorConfig c = stream;
+  c.hsv_h = c.hsv_s = c.hsv_v = 0;
+  c.blur_prob = 0;
+  c.noise_std = 0;
+  return c;
 }
 
 generator::GeneratorConfig heldOutConfig(const generator::GeneratorConfig& stream) {
@@ -167,6 +179,12 @@ SampleMix::SampleMix(std::vector<MixPart> parts, std::int64_t first, MixOptions 
       auto r = parts_[k].stream->generate(idx);
       if (!r) throw Failure(r.error());
       fixed_ = std::move(r).take();
+    } else if (opts_.reuse > 1) {
+      if (opts_.share.world > 1)
+        throw Failure("stream_reuse > 1 needs a single process (data-parallel ranks would each render every block)");
+      pool_.resize(kReusePool);
+      const std::int64_t block = drawn_[k] / (static_cast<std::int64_t>(kReusePool) * opts_.reuse);
+      stream_ = std::make_unique<generator::Stream>(parts_[k].stream, block * kReusePool, -1, std::max(1, opts_.workers), 48);
     } else {
       const RankShare share = opts_.share;
       if (share.world <= 1) {
@@ -185,9 +203,9 @@ SampleMix::SampleMix(std::vector<MixPart> parts, std::int64_t first, MixOptions 
       }
     }
   }
-  bool any_bop = false;
-  for (const auto& p : parts_) any_bop = any_bop || p.bop != nullptr;
-  for (int t = 0; any_bop && t < std::max(1, opts_.workers); ++t)
+  bool loads = opts_.reuse > 1 && opts_.train_images == 0;  // reused renders are augmented on the loader threads
+  for (const auto& p : parts_) loads = loads || p.bop != nullptr;
+  for (int t = 0; loads && t < std::max(1, opts_.workers); ++t)
     loaders_.emplace_back([this] {
       for (;;) {
         std::packaged_task<Result<generator::Sample>()> task;
@@ -228,6 +246,52 @@ size_t SampleMix::bopImage(int part, std::int64_t ordinal) {
   return order[static_cast<size_t>(ordinal % n)];
 }
 
+void SampleMix::submit(Slot& s, std::function<Result<generator::Sample>()> load) {
+  std::packaged_task<Result<generator::Sample>()> task([load = std::move(load)]() -> Result<generator::Sample> {
+    try {
+      return load();
+    } catch (const std::exception& e) {
+      return makeError(e.what());
+    }
+  });
+  s.loading = task.get_future();
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    tasks_.push_back(std::move(task));
+  }
+  cv_.notify_one();
+}
+
+std::shared_ptr<const generator::Sample> SampleMix::pooledRender(std::int64_t ordinal, int* use) {
+  const std::int64_t per_block = static_cast<std::int64_t>(kReusePool) * opts_.reuse;
+  const std::int64_t block = ordinal / per_block, in_block = ordinal % per_block;
+  *use = static_cast<int>(in_block / kReusePool);
+  const int slot = static_cast<int>(in_block % kReusePool);
+  if (block != pool_block_) {
+    // Every pass after the first visits all of a block's renders, so the stream stands at this block's first.
+    pool_block_ = block;
+    pool_filled_ = 0;
+  }
+  int render = slot;
+  if (*use > 0) {
+    const std::int64_t key = block * 64 + *use;
+    if (key != pass_key_) {
+      pass_order_.resize(kReusePool);
+      std::iota(pass_order_.begin(), pass_order_.end(), 0);
+      std::mt19937_64 rng(generator::imageSeed(opts_.seed ^ 0x7061737365735f5full, key));  // "passes__"
+      std::shuffle(pass_order_.begin(), pass_order_.end(), rng);
+      pass_key_ = key;
+    }
+    render = pass_order_[static_cast<size_t>(slot)];
+  }
+  while (pool_filled_ <= render) {
+    auto sample = stream_->next();
+    if (!sample) throw Failure("generator stream ended");
+    pool_[static_cast<size_t>(pool_filled_++)] = std::make_shared<const generator::Sample>(std::move(*sample));
+  }
+  return pool_[static_cast<size_t>(render)];
+}
+
 void SampleMix::topUp() {
   while (static_cast<int>(slots_.size()) < std::max(1, opts_.ahead)) {
     Slot s;
@@ -239,23 +303,24 @@ void SampleMix::topUp() {
     if (p.bop) {
       const size_t image = bopImage(s.part, s.ordinal);
       const std::uint64_t aug_seed = generator::imageSeed(opts_.seed + 0x51ed27u * static_cast<std::uint64_t>(s.part + 1), s.ordinal);
-      auto bop = p.bop;
-      const generator::GeneratorConfig* aug = &opts_.augment;
-      const double bg = opts_.bg_replace;
-      auto photos = opts_.photos;
-      std::packaged_task<Result<generator::Sample>()> task([bop, image, aug_seed, aug, bg, photos]() -> Result<generator::Sample> {
-        try {
-          return bop->loadAugmented(image, aug_seed, *aug, bg, photos.get());
-        } catch (const std::exception& e) {
-          return makeError(e.what());
-        }
+      submit(s, [bop = p.bop, image, aug_seed, aug = &opts_.augment, bg = opts_.bg_replace, photos = opts_.photos] {
+        return bop->loadAugmented(image, aug_seed, *aug, bg, photos.get());
       });
-      s.loading = task.get_future();
-      {
-        std::lock_guard<std::mutex> lock(mu_);
-        tasks_.push_back(std::move(task));
-      }
-      cv_.notify_one();
+    } else if (!pool_.empty()) {
+      int use = 0;
+      std::shared_ptr<const generator::Sample> render = pooledRender(s.ordinal, &use);
+      const std::uint64_t aug_seed = generator::imageSeed(opts_.seed ^ 0x7265757365ull, s.ordinal);  // "reuse"
+      submit(s, [render, use, aug_seed, aug = &opts_.augment]() -> Result<generator::Sample> {
+        generator::Sample out = generator::deepCopy(*render);
+        std::mt19937_64 rng(aug_seed);
+        generator::AugmentDraw a = generator::drawAugment(*aug, rng);
+        if (use == 0) {  // the render folded its own zoom and in-plane turn in
+          a.zoom = 1;
+          a.inplane_theta = 0;
+        }
+        generator::applyAugment(out, a, *aug);
+        return out;
+      });
     }
     slots_.push_back(std::move(s));
   }

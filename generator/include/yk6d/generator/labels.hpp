@@ -73,6 +73,10 @@ struct Sample {
   std::vector<InstanceLabel> instances;  // targets only (distractors carry no labels)
 };
 
+// A copy whose images and masks have buffers of their own (cv::Mat copies share pixels, and augmentation
+// works in place): for a sample used more than once.
+Sample deepCopy(const Sample& s);
+
 // Box of the non-zero pixels of a CV_8U mask.
 BoxXywh maskBox(const cv::Mat& mask);
 

@@ -48,6 +48,7 @@ struct TrainConfig {
   double f_ref = 0;                     // pixels; 0 = the first source's focal at imgsz
   bool planar_twin = false;             // flat objects: the rotation loss takes the nearer planar twin (PoseCoding)
   int train_images = 0;
+  int stream_reuse = 1;                 // stream: uses per render, each freshly augmented (SampleMix)
   int val_images = 64;
   std::string val_set = "heldout";
   std::string val_data;                 // "" = stream images; bop:DIR = a BOP split

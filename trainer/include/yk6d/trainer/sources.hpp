@@ -30,6 +30,9 @@ std::vector<double> normaliseWeights(const std::vector<double>& weights);
 // The source of draw i for a seed (cumulative shares against a uniform draw from (seed, i)).
 int sourceOfDraw(const std::vector<double>& shares, std::uint64_t seed, std::int64_t i);
 
+// The stream's config for renders that SampleMix augments itself (stream_reuse > 1): no hsv, blur or noise.
+generator::GeneratorConfig withoutPhotometric(const generator::GeneratorConfig& stream);
+
 // The stream's config for held-out images (validation, calibration): no augmentation and none of the
 // training-only randomisation (procedural backgrounds and distractors, decoys, drawn last: the images are those of the
 // same config without them). They look like what predict is given, and runs that differ only in those keys are
@@ -50,9 +53,18 @@ struct RankShare {
   bool owns(std::int64_t g) const { return world <= 1 || (g / batch) % world == rank; }
 };
 
+// Stream render reuse (train key stream_reuse = N > 1): the stream's draws come in blocks of kReusePool x N.
+// A block's first kReusePool draws are its renders in order, each then augmented photometrically (hsv, blur,
+// noise; the render folded in its in-plane turn and zoom); each later pass of kReusePool draws shows the same
+// renders in a shuffled order, each under a fresh draw of the whole augmentation (zoom and in-plane turn as image
+// warps, as for BOP images). So one render trains N times, kReusePool draws apart or more, and the renderer's
+// share of the cores falls by N. Everything is a function of (seed, draw): resumed runs continue exactly.
+constexpr int kReusePool = 64;  // renders held (about 1.3 MB each at 320 x 240 with five targets)
+
 struct MixOptions {
   std::uint64_t seed = 0;
   int train_images = 0;                  // stream: > 0 cycles a fixed set of that many images
+  int reuse = 1;                         // stream: uses per render (kReusePool); its generator must not augment photometrically
   int workers = 1;                       // stream: generator workers; BOP: loader threads
   int ahead = 32;                        // samples loaded ahead of the consumer
   generator::GeneratorConfig augment;    // BOP parts: hsv_*, inplane_rotation, blur_*, noise_std, visib_tolerance
@@ -92,7 +104,11 @@ class SampleMix {
     std::future<Result<generator::Sample>> loading;        // BOP parts
   };
   void topUp();
+  void submit(Slot& s, std::function<Result<generator::Sample>()> load);
   size_t bopImage(int part, std::int64_t ordinal);
+  // Stream reuse: the render of the stream's draw `ordinal`, pulled from the stream as the block needs it, and
+  // which use of it this draw is (0 = the first).
+  std::shared_ptr<const generator::Sample> pooledRender(std::int64_t ordinal, int* use);
 
   std::vector<MixPart> parts_;
   MixOptions opts_;
@@ -102,6 +118,11 @@ class SampleMix {
   std::deque<Slot> slots_;
   std::unique_ptr<generator::Stream> stream_;
   std::vector<generator::Sample> fixed_;
+  std::vector<std::shared_ptr<const generator::Sample>> pool_;  // stream reuse: this block's renders
+  std::int64_t pool_block_ = -1;
+  int pool_filled_ = 0;
+  std::vector<int> pass_order_;                  // stream reuse: the current pass's shuffled render order
+  std::int64_t pass_key_ = -1;
   std::vector<std::vector<size_t>> order_;  // per BOP part: this pass's shuffled image order
   std::vector<std::int64_t> order_pass_;
   // BOP loader threads, first come first served.
