@@ -6,8 +6,8 @@
 #include "yk6d/generator/check_labels.hpp"
 #include "yk6d/geometry/so3.hpp"
 #include "yk6d/model/assets.hpp"
-#include "yk6d/trainer/infer.hpp"
-#include "yk6d/trainer/load_net.hpp"
+#include "yk6d/trainer/inference/infer.hpp"
+#include "yk6d/trainer/weights/load_net.hpp"
 
 namespace yk6d::app {
 
@@ -15,10 +15,7 @@ namespace {
 
 // Prints a pose as an --object-pose string.
 void printObjectPose(const char* what, const geometry::Pose& T_m2b) {
-  std::printf("  %s as --object-pose:", what);
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 3; ++c) std::printf(" %.6f", T_m2b.R_m2c(r, c));
-  std::printf("  %.2f %.2f %.2f\n", T_m2b.t_m2c.x() * 1e3, T_m2b.t_m2c.y() * 1e3, T_m2b.t_m2c.z() * 1e3);
+  std::printf("  %s as --object-pose: %s\n", what, calib::formatObjectPose(T_m2b).c_str());
 }
 
 // --weights: the network's estimate in every photo with the board, robustly averaged in the board frame, then

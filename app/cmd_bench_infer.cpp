@@ -8,10 +8,10 @@
 #include <opencv2/core.hpp>
 
 #include "commands.hpp"
-#include "yk6d/trainer/bench_infer.hpp"
-#include "yk6d/trainer/load_net.hpp"
-#include "yk6d/trainer/model.hpp"
-#include "yk6d/trainer/train.hpp"
+#include "yk6d/trainer/inference/bench_infer.hpp"
+#include "yk6d/trainer/weights/load_net.hpp"
+#include "yk6d/trainer/network/model.hpp"
+#include "yk6d/trainer/training/train.hpp"
 
 namespace fs = std::filesystem;
 

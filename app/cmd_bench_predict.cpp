@@ -16,14 +16,14 @@
 #include "commands.hpp"
 #include "yk6d/core/result.hpp"
 #include "yk6d/generator/generator.hpp"
-#include "yk6d/trainer/checkpoint.hpp"
-#include "yk6d/trainer/bench_infer.hpp"
-#include "yk6d/trainer/load_net.hpp"
-#include "yk6d/trainer/data.hpp"
-#include "yk6d/trainer/infer.hpp"
-#include "yk6d/trainer/model.hpp"
-#include "yk6d/trainer/strides.hpp"
-#include "yk6d/trainer/train.hpp"
+#include "yk6d/trainer/weights/checkpoint.hpp"
+#include "yk6d/trainer/inference/bench_infer.hpp"
+#include "yk6d/trainer/weights/load_net.hpp"
+#include "yk6d/trainer/network/data.hpp"
+#include "yk6d/trainer/inference/infer.hpp"
+#include "yk6d/trainer/network/model.hpp"
+#include "yk6d/trainer/network/strides.hpp"
+#include "yk6d/trainer/training/train.hpp"
 
 namespace yk6d::app {
 

@@ -12,11 +12,12 @@
 
 #include "commands.hpp"
 #include "yk6d/generator/generator.hpp"
-#include "yk6d/trainer/bench_infer.hpp"
-#include "yk6d/trainer/checkpoint.hpp"
-#include "yk6d/trainer/model.hpp"
-#include "yk6d/trainer/sources.hpp"
-#include "yk6d/trainer/train.hpp"
+#include "yk6d/trainer/inference/bench_infer.hpp"
+#include "yk6d/trainer/weights/checkpoint.hpp"
+#include "yk6d/trainer/network/model.hpp"
+#include "yk6d/trainer/training/architecture.hpp"
+#include "yk6d/trainer/training/sources.hpp"
+#include "yk6d/trainer/training/train.hpp"
 
 namespace fs = std::filesystem;
 
@@ -51,7 +52,7 @@ void registerBenchData(CLI::App& bench) {
                                    "workers=" + std::to_string(o->workers), "bg_replace=" + std::to_string(o->bg_replace)};
     for (const auto& g : o->gen) ov.push_back("gen." + g);
     const trainer::TrainConfig cfg = trainer::loadTrainConfig("", ov).take();
-    auto gc = generator::loadConfig(cfg.generate, cfg.gen_overrides).take();
+    auto gc = generator::loadConfig(cfg.generate, cfg.gen_overrides, cfg.gen_origins).take();
     gc.renderers = 1;
     const std::vector<trainer::MixPart> parts = trainer::openSources(cfg, gc);
     const trainer::ObjectTable objects = trainer::objectsOf(parts, cfg);
@@ -130,7 +131,7 @@ void registerBenchTrain(CLI::App& bench) {
     // Training FLOPs per image: 3 x the forward pass (forward, and backward's two products) at the input the
     // stream's images are letterboxed to (rect: padded to multiples of 32 only).
     const trainer::TrainConfig& c0 = runs.front().cfg;
-    const generator::GeneratorConfig gen = generator::loadConfig(c0.generate, c0.gen_overrides).take();
+    const generator::GeneratorConfig gen = generator::loadConfig(c0.generate, c0.gen_overrides, c0.gen_origins).take();
     const geometry::Letterbox lb = c0.rect ? geometry::Letterbox::computeRect(gen.width, gen.height, c0.imgsz, trainer::kMaxStride)
                                            : geometry::Letterbox::compute(gen.width, gen.height, c0.imgsz, c0.imgsz);
     trainer::Yk6dNet net(trainer::runModelSpec(c0, 1).take());

@@ -11,9 +11,9 @@
 #include "yk6d/generator/bop.hpp"
 #include "yk6d/generator/bop_source.hpp"
 #include "yk6d/eval/evaluate.hpp"
-#include "yk6d/trainer/infer.hpp"
-#include "yk6d/trainer/load_net.hpp"
-#include "yk6d/trainer/train.hpp"
+#include "yk6d/trainer/inference/infer.hpp"
+#include "yk6d/trainer/weights/load_net.hpp"
+#include "yk6d/trainer/training/train.hpp"
 
 namespace fs = std::filesystem;
 
@@ -48,7 +48,7 @@ std::string predictToCsv(const std::string& weights, const std::string& data, co
   if (ec) throw Failure(out_dir + ": cannot create folder: " + ec.message());
   const auto est = trainer::predictBop(ln, data, split, io).take();
   const std::string csv = (fs::path(out_dir) / "results.csv").string();
-  trainer::writeBopResultsCsv(csv, est).take();
+  eval::writeBopResultsCsv(csv, est).take();
   return csv;
 }
 

@@ -3,9 +3,9 @@
 #include <filesystem>
 
 #include "commands.hpp"
-#include "yk6d/trainer/checkpoint.hpp"
-#include "yk6d/trainer/export.hpp"
-#include "yk6d/trainer/load_net.hpp"
+#include "yk6d/trainer/weights/checkpoint.hpp"
+#include "yk6d/trainer/weights/export.hpp"
+#include "yk6d/trainer/weights/load_net.hpp"
 
 namespace fs = std::filesystem;
 

@@ -9,9 +9,9 @@
 #include "yk6d/core/atomic_file.hpp"
 #include "yk6d/generator/bop.hpp"
 #include "yk6d/generator/generator.hpp"
-#include "yk6d/trainer/infer.hpp"
-#include "yk6d/trainer/load_net.hpp"
-#include "yk6d/trainer/train.hpp"
+#include "yk6d/trainer/inference/infer.hpp"
+#include "yk6d/trainer/weights/load_net.hpp"
+#include "yk6d/trainer/training/train.hpp"
 
 namespace fs = std::filesystem;
 
@@ -151,7 +151,7 @@ void registerPredict(CLI::App& app) {
     std::signal(SIGINT, SIG_DFL);
     if (o->save_csv) {
       const std::string csv = (fs::path(io.overlay_dir) / "results.csv").string();
-      trainer::writeBopResultsCsv(csv, rows).take();
+      eval::writeBopResultsCsv(csv, rows).take();
       std::printf("predict: %zu pose(s) in %s (BOP results)\n", rows.size(), csv.c_str());
     }
   });

@@ -5,12 +5,10 @@
 #include <iostream>
 
 #include "commands.hpp"
-#include "yk6d/trainer/checkpoint.hpp"
-#include "yk6d/trainer/load_net.hpp"
-#include "yk6d/trainer/model.hpp"
-#include "yk6d/trainer/train.hpp"
-
-namespace fs = std::filesystem;
+#include "yk6d/trainer/weights/checkpoint.hpp"
+#include "yk6d/trainer/weights/load_net.hpp"
+#include "yk6d/trainer/network/model.hpp"
+#include "yk6d/trainer/training/train.hpp"
 
 namespace yk6d::app {
 

@@ -9,7 +9,7 @@
 
 #include "commands.hpp"
 #include "yk6d/core/result.hpp"
-#include "yk6d/trainer/distributed.hpp"
+#include "yk6d/trainer/training/distributed.hpp"
 #include "yk6d_version.hpp"
 
 namespace {

@@ -81,4 +81,5 @@ jpeg_quality: 95               # rgb/ JPEG quality; 0 = PNG
 depth_scale: 0.1               # depth PNG unit in mm (0.1 mm steps, up to 6.5 m)
 threads: 0                     # CPU worker threads (0 = number of cores)
 renderers: 2                   # Vulkan renderers fed in parallel (lavapipe runs each one's geometry on one thread)
+nice: 0                        # Linux nice of the render, label and loader threads (0..19): > 0 lets a training's own threads go first
 device: auto                   # Vulkan device: auto (a GPU if any, else lavapipe), cpu, gpu, or part of its name

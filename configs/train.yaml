@@ -91,3 +91,4 @@ workers: 1                     # generator CPU workers for the stream
 dist_timeout: 600              # seconds; data-parallel (WORLD_SIZE > 1): rendezvous and each collective, so a silent rank ends the run
 dist_bucket_mb: 0              # data-parallel: 0 = one gradient all-reduce after backward (faster with ranks sharing one machine's cores), in place on the flat gradient buffers with flat_params; N = N-MiB buckets, each summed while backward goes on (for ranks on separate machines)
 freeze_bn: false               # BatchNorm on its running statistics while training (small batches; the exact data-parallel test)
+gen: []                        # generator keys for the stream, as a list of KEY=value (configs/generate.yaml); on the command line gen.KEY=value

@@ -1,7 +1,7 @@
 // Fuzz target: the network's model YAML (configs/models/*.yaml): the spec, then the layers built from it when
 // the network is small enough to build in a moment.
 #include "fuzz_util.hpp"
-#include "yk6d/trainer/model.hpp"
+#include "yk6d/trainer/network/model.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   using namespace yk6d;

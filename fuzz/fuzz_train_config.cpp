@@ -1,6 +1,6 @@
 // Fuzz target: the training config, as a YAML file and as key=value overrides (one per line).
 #include "fuzz_util.hpp"
-#include "yk6d/trainer/config.hpp"
+#include "yk6d/trainer/training/config.hpp"
 
 #include <sstream>
 #include <vector>

@@ -13,4 +13,4 @@ add_library(yk6d_generator STATIC
 target_include_directories(yk6d_generator PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include PRIVATE ${generated})
 target_link_libraries(yk6d_generator
   PUBLIC yk6d_core yk6d_geometry yk6d_model yk6d_renderer opencv_core
-  PRIVATE opencv_imgproc opencv_imgcodecs nlohmann_json::nlohmann_json yaml-cpp Threads::Threads yk6d_warnings)
+  PRIVATE opencv_imgproc opencv_imgcodecs nlohmann_json::nlohmann_json yk6d_config Threads::Threads yk6d_warnings)

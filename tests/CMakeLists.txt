@@ -19,6 +19,7 @@ target_link_libraries(test_model PRIVATE yk6d_model nlohmann_json::nlohmann_json
 
 # CLI behaviour: help, `info --json` keys and values, exit code 2 and a one-line error on bad input.
 add_test(NAME cli_help COMMAND yk6d --help)
+add_test(NAME arch_test COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/arch_test.sh ${PROJECT_SOURCE_DIR})
 add_test(NAME cli_info_bundled COMMAND yk6d info woodToy --json)
 add_test(NAME cli_test COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh $<TARGET_FILE:yk6d>)
 

@@ -276,13 +276,16 @@ TEST(Annotate, ObjectPoseOnTheBoardGivesEveryPhotoItsPoseAndMasks) {
 
   TempDir tmp;
   const std::string out = (tmp.path() / "mine").string();
-  // The user's form of the pose: R row-major, t in mm.
+  // The user's form of the pose: R row-major, t in mm, written by hand (a second path to formatObjectPose).
   std::ostringstream text;
   for (int r = 0; r < 3; ++r)
     for (int q = 0; q < 3; ++q) text << T_m2b.R_m2c(r, q) << " ";
   text << T_m2b.t_m2c.x() * 1000 << " " << T_m2b.t_m2c.y() * 1000 << " " << T_m2b.t_m2c.z() * 1000;
   const g::Pose parsed = c::parseObjectPose(text.str()).take();
   EXPECT_LT((parsed.t_m2c - T_m2b.t_m2c).norm(), 1e-6);
+  const g::Pose round_trip = c::parseObjectPose(c::formatObjectPose(T_m2b)).take();
+  EXPECT_LT((round_trip.t_m2c - T_m2b.t_m2c).norm(), 1e-7);
+  EXPECT_LT((round_trip.R_m2c - T_m2b.R_m2c).norm(), 1e-8);
 
   const auto rep = c::annotate(board, cal, s.frames, model_path, parsed, out);
   ASSERT_TRUE(rep.ok()) << rep.error();

@@ -15,10 +15,10 @@
 #include <opencv2/core.hpp>
 
 #include "yk6d/generator/generator.hpp"
-#include "yk6d/trainer/checkpoint.hpp"
-#include "yk6d/trainer/load_net.hpp"
-#include "yk6d/trainer/distributed.hpp"
-#include "yk6d/trainer/sources.hpp"
+#include "yk6d/trainer/weights/checkpoint.hpp"
+#include "yk6d/trainer/weights/load_net.hpp"
+#include "yk6d/trainer/training/distributed.hpp"
+#include "yk6d/trainer/training/sources.hpp"
 
 namespace fs = std::filesystem;
 using namespace yk6d;

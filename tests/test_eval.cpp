@@ -218,6 +218,34 @@ TEST(Eval, MissingEstimatesCountAsWrongAndJsonHasTheKeys) {
   for (const char* k : {"add_s_01d", "proj2d_5px", "cm5deg5", "rot_err_med_deg", "trans_err_med_mm"}) EXPECT_TRUE(j["mean"].contains(k)) << k;
 }
 
+// What writeBopResultsCsv writes, readBopResultsCsv reads back: ids, score, time, and the pose in metres to
+// the 9 digits written (t in mm in the file).
+TEST(Eval, ResultsCsvRoundTrips) {
+  std::vector<eval::PoseEstimate> est(2);
+  est[0].scene_id = 3;
+  est[0].im_id = 17;
+  est[0].obj_id = 5;
+  est[0].score = 0.8125;
+  est[0].time_s = 0.031;
+  est[0].pose.R_m2c = Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+  est[0].pose.t_m2c = {0.0123456, -0.045678, 0.6543219};
+  est[1].obj_id = 1;
+  est[1].score = 0.25;
+  const fs::path p = tempDir("roundtrip") / "results.csv";
+  ASSERT_TRUE(eval::writeBopResultsCsv(p.string(), est).ok());
+  const auto back = eval::readBopResultsCsv(p.string()).take();
+  ASSERT_EQ(back.size(), est.size());
+  for (size_t i = 0; i < est.size(); ++i) {
+    EXPECT_EQ(back[i].scene_id, est[i].scene_id);
+    EXPECT_EQ(back[i].im_id, est[i].im_id);
+    EXPECT_EQ(back[i].obj_id, est[i].obj_id);
+    EXPECT_DOUBLE_EQ(back[i].score, est[i].score);
+    EXPECT_NEAR(back[i].time_s, est[i].time_s, 1e-12);
+    EXPECT_LT((back[i].pose.R_m2c - est[i].pose.R_m2c).norm(), 1e-8);
+    EXPECT_LT((back[i].pose.t_m2c - est[i].pose.t_m2c).norm(), 1e-9);
+  }
+}
+
 TEST(Eval, MalformedResultsNameTheLine) {
   const fs::path p = tempDir("bad") / "bad.csv";
   const std::vector<std::pair<std::string, std::string>> cases = {

@@ -2,10 +2,13 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 #include <signal.h>
+#include <sys/resource.h>
+#include <sys/syscall.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -369,6 +372,53 @@ TEST(Generator, StreamYieldsExactlyTheWrittenSamples) {
     ++n;
   }
   EXPECT_EQ(n, kCount);
+}
+
+// `nice`: the stream's own threads (producer, workers, and the renderer's, which Vulkan starts) run at that nice,
+// the caller's thread keeps its own, and the samples are those of nice 0, pixel for pixel.
+TEST(Generator, NiceLowersOnlyTheStreamsThreads) {
+  auto threadNices = [] {
+    std::map<std::string, int> out;  // "tid name" -> nice
+    for (const auto& e : fs::directory_iterator("/proc/self/task")) {
+      const std::string tid = e.path().filename().string();
+      errno = 0;
+      const int n = ::getpriority(PRIO_PROCESS, static_cast<id_t>(std::stoi(tid)));
+      if (errno != 0) continue;  // ended meanwhile
+      std::string name;
+      std::getline(std::ifstream(e.path() / "comm"), name);
+      out[tid + " " + name] = n;
+    }
+    return out;
+  };
+  auto cfg = generator::loadConfig("", kArgs).take();
+  cfg.renderers = 1;
+  const int own = ::getpriority(PRIO_PROCESS, static_cast<id_t>(::syscall(SYS_gettid)));
+  ASSERT_LT(own, 7) << "the test needs to start below nice 7";
+  auto plain = generator::Generator::create(cfg, /*seed=*/7).take();
+  cfg.nice = 7;
+  auto g = std::make_shared<generator::Generator>(generator::Generator::create(cfg, /*seed=*/7).take());
+  std::map<std::string, int> during;
+  {
+    generator::Stream stream(g, 0, 4, /*workers=*/2, /*capacity=*/2);
+    for (int i = 0; i < 4; ++i) {
+      const auto s = stream.next();
+      ASSERT_TRUE(s.has_value());
+      const auto ref = plain.generate({i}).take();
+      EXPECT_EQ(cv::norm(s->rgb, ref[0].rgb, cv::NORM_INF), 0.0) << "image " << i;
+      if (i == 1) during = threadNices();
+    }
+  }
+  EXPECT_EQ(::getpriority(PRIO_PROCESS, static_cast<id_t>(::syscall(SYS_gettid))), own);
+  int at_seven = 0, renderer_threads = 0;
+  for (const auto& [thread, n] : during) {
+    at_seven += n == 7;
+    if (thread.find("llvmpipe") != std::string::npos && n == 7) ++renderer_threads;
+  }
+  EXPECT_GE(at_seven, 3) << "producer and two workers";
+  if (g->deviceName().find("llvmpipe") != std::string::npos) {
+    EXPECT_GE(renderer_threads, 1) << "lavapipe's rasteriser thread";
+  }
+  EXPECT_FALSE(generator::loadConfig("", {"nice=20"}).ok());
 }
 
 // Two Streams on one Generator (one renderer) at once, each consumed on its own thread: the renderer takes turns,

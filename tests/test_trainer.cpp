@@ -28,22 +28,22 @@
 #include "yk6d/geometry/keypoints.hpp"
 #include "yk6d/geometry/so3.hpp"
 #include "yk6d/core/file_lock.hpp"
-#include "yk6d/trainer/assigner.hpp"
-#include "yk6d/trainer/checkpoint.hpp"
-#include "yk6d/trainer/load_net.hpp"
-#include "yk6d/trainer/decode.hpp"
+#include "yk6d/trainer/network/assigner.hpp"
+#include "yk6d/trainer/weights/checkpoint.hpp"
+#include "yk6d/trainer/weights/load_net.hpp"
+#include "yk6d/trainer/network/decode.hpp"
 #include "yk6d/eval/evaluate.hpp"
-#include "yk6d/trainer/export.hpp"
-#include "yk6d/trainer/flat.hpp"
-#include "yk6d/trainer/infer.hpp"
-#include "yk6d/trainer/loss.hpp"
-#include "yk6d/trainer/model.hpp"
-#include "yk6d/trainer/so3.hpp"
-#include "yk6d/trainer/train.hpp"
+#include "yk6d/trainer/weights/export.hpp"
+#include "yk6d/trainer/training/flat.hpp"
+#include "yk6d/trainer/inference/infer.hpp"
+#include "yk6d/trainer/network/loss.hpp"
+#include "yk6d/trainer/network/model.hpp"
+#include "yk6d/trainer/network/so3.hpp"
+#include "yk6d/trainer/training/train.hpp"
 #include "yk6d/generator/bop_source.hpp"
 #include "yk6d/generator/generator.hpp"
-#include "yk6d/trainer/data.hpp"
-#include "yk6d/trainer/sources.hpp"
+#include "yk6d/trainer/network/data.hpp"
+#include "yk6d/trainer/training/sources.hpp"
 
 namespace fs = std::filesystem;
 using namespace yk6d;
@@ -2583,4 +2583,55 @@ TEST(Config, TrainConfigDefaultsEqualTheBundledYaml) {
     EXPECT_EQ(la, lb) << "line " << line;
   }
   EXPECT_EQ(from_struct.size(), from_yaml.size());
+}
+
+// Both key sets go through one engine (core/config_fields.hpp): an unknown key, a bad scalar and a generator key
+// given to training are each one line naming where it was written and the key; both write their keys back in
+// their bundled YAML's order.
+TEST(Config, OneEngineNamesTheFileAndTheKey) {
+  const fs::path dir = tempDir("engine");
+  auto errorOf = [](const auto& r) { return r.ok() ? std::string("(no error)") : r.error(); };
+  auto expectNames = [](const std::string& e, const std::vector<std::string>& parts) {
+    EXPECT_EQ(e.find('\n'), std::string::npos) << e;
+    for (const auto& p : parts) EXPECT_NE(e.find(p), std::string::npos) << "'" << p << "' not in: " << e;
+  };
+  const std::string unknown = (dir / "unknown.yaml").string(), bad = (dir / "bad.yaml").string(), gen = (dir / "gen.yaml").string(),
+                    gen_bad = (dir / "gen_bad.yaml").string();
+  std::ofstream(unknown) << "imgsz: 256\ncolour: red\n";
+  std::ofstream(bad) << "batch: many\n";
+  std::ofstream(gen) << "gen: [width=320, colour=red]\n";
+  std::ofstream(gen_bad) << "width: wide\n";
+  expectNames(errorOf(loadTrainConfig(unknown, {})), {unknown, "unknown key 'colour'", "configs/train.yaml"});
+  expectNames(errorOf(loadTrainConfig(bad, {})), {bad, "batch", "'many' is not an integer"});
+  expectNames(errorOf(loadTrainConfig("", {"epochs=2.5"})), {"override 'epochs=2.5'", "epochs", "not an integer"});
+  expectNames(errorOf(loadTrainConfig("", {"optimizer=Lion"})), {"optimizer", "AdamW or SGD", "Lion"});
+  expectNames(errorOf(generator::loadConfig(gen_bad, {})), {gen_bad, "width", "'wide' is not an integer"});
+  expectNames(errorOf(generator::loadConfig("", {"width=wide"})), {"command line", "width", "'wide' is not an integer"});
+  // A generator key in a training YAML's gen: list, and one on the command line: the generator names where each was written.
+  const TrainConfig from_file = loadTrainConfig(gen, {}).take();
+  expectNames(errorOf(generator::loadConfig(from_file.generate, from_file.gen_overrides, from_file.gen_origins)),
+              {gen, "unknown key 'colour'", "configs/generate.yaml"});
+  const TrainConfig from_cli = loadTrainConfig("", {"gen.height=oops"}).take();
+  expectNames(errorOf(generator::loadConfig(from_cli.generate, from_cli.gen_overrides, from_cli.gen_origins)),
+              {"command line (gen.height)", "height", "'oops' is not an integer"});
+  // Lists read the same from YAML and from the command line's comma form.
+  EXPECT_EQ(loadTrainConfig("", {"objects=[3, 5]"}).take().objects, (std::vector<int>{3, 5}));
+  EXPECT_EQ(loadTrainConfig("", {"objects=3,5"}).take().objects, (std::vector<int>{3, 5}));
+  // Written back in the bundled files' key order.
+  auto keysOf = [](const std::string& yaml) {
+    std::vector<std::string> keys;
+    std::istringstream in(yaml);
+    for (std::string line; std::getline(in, line);)
+      if (!line.empty() && line[0] != '#' && line[0] != ' ' && line[0] != '-' && line.find(':') != std::string::npos) keys.push_back(line.substr(0, line.find(':')));
+    return keys;
+  };
+  auto fileText = [](const std::string& path) {
+    std::ifstream in(path);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    return ss.str();
+  };
+  const std::string configs = std::string(YK6D_ASSETS_DIR) + "/../configs/";
+  EXPECT_EQ(keysOf(generator::toYaml(generator::GeneratorConfig{})), keysOf(fileText(configs + "generate.yaml")));
+  EXPECT_EQ(keysOf(TrainConfig{}.yaml()), keysOf(fileText(configs + "train.yaml")));
 }

@@ -1,4 +1,4 @@
-# trainer: the network, loss, training loop and inference (yk6d_trainer, LibTorch); it scores with eval/. The
+# trainer: the network, its weights, inference and training (yk6d_trainer, LibTorch); it scores with eval/. The
 # trainer consumes the generator; nothing here renders.
 
 set(generated ${CMAKE_CURRENT_BINARY_DIR}/generated)
@@ -11,15 +11,21 @@ file(CONFIGURE OUTPUT ${generated}/models_dir.hpp
      @ONLY)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/configs/train.yaml)
 
-# Few, large translation units: each LibTorch include costs ~20 s on two cores.
-add_library(yk6d_trainer STATIC src/model.cpp src/loss.cpp src/data.cpp src/infer.cpp src/config.cpp src/sources.cpp
-                               src/checkpoint.cpp src/load_net.cpp src/bench_infer.cpp src/validator.cpp src/trainer.cpp src/flat.cpp src/pose_coding.cpp src/export.cpp
-                               src/distributed.cpp)
+# Four rooms, each only including those before it (tests/arch_test.sh): network (the model, its input and output
+# coding, the loss), weights (checkpoints, ONNX export, loading either), inference (running a trained network),
+# training (config, data sources, the loop, validation, data parallelism). Few, large translation units: each
+# LibTorch include costs ~20 s on two cores (so loadNet lives in export.cpp and decoding in data.cpp).
+add_library(yk6d_trainer STATIC
+  src/network/model.cpp src/network/pose_coding.cpp src/network/loss.cpp src/network/data.cpp
+  src/weights/checkpoint.cpp src/weights/export.cpp
+  src/inference/infer.cpp src/inference/bench_infer.cpp
+  src/training/config.cpp src/training/sources.cpp src/training/architecture.cpp src/training/validator.cpp
+  src/training/trainer.cpp src/training/flat.cpp src/training/distributed.cpp)
 # Data-parallel training: LibTorch exports ProcessGroupGloo; its header needs Gloo's (Debian: libgloo-dev, headers
 # only). Without them yk6d builds and trains on one process, and WORLD_SIZE > 1 is an error that says so.
 find_path(YK6D_GLOO_INCLUDE_DIR gloo/config.h)
 if(YK6D_GLOO_INCLUDE_DIR)
-  set_source_files_properties(src/distributed.cpp PROPERTIES COMPILE_DEFINITIONS "YK6D_HAVE_GLOO;USE_C10D_GLOO")
+  set_source_files_properties(src/training/distributed.cpp PROPERTIES COMPILE_DEFINITIONS "YK6D_HAVE_GLOO;USE_C10D_GLOO")
   message(STATUS "yk6d: data-parallel training with ProcessGroupGloo (gloo headers in ${YK6D_GLOO_INCLUDE_DIR})")
 else()
   message(STATUS "yk6d: no gloo headers (libgloo-dev): data-parallel training disabled")
@@ -27,4 +33,4 @@ endif()
 target_include_directories(yk6d_trainer PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include PRIVATE ${generated} ${PROJECT_BINARY_DIR}/generated)
 target_link_libraries(yk6d_trainer
   PUBLIC yk6d_eval yk6d_generator yk6d_geometry yk6d_core ${TORCH_LIBRARIES} opencv_core
-  PRIVATE yk6d_viz yk6d_model opencv_imgproc opencv_imgcodecs opencv_calib3d opencv_videoio opencv_dnn onnx onnx_proto nlohmann_json::nlohmann_json yaml-cpp yk6d_warnings)
+  PRIVATE yk6d_viz yk6d_model opencv_imgproc opencv_imgcodecs opencv_calib3d opencv_videoio opencv_dnn onnx onnx_proto nlohmann_json::nlohmann_json yk6d_config yk6d_warnings)

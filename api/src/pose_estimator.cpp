@@ -1,4 +1,4 @@
-// yk6d::PoseEstimator over the trainer's inference (trainer/infer.hpp): the public header hides LibTorch.
+// yk6d::PoseEstimator over the trainer's inference (trainer/inference/infer.hpp): the public header hides LibTorch.
 #include "yk6d/yk6d.hpp"
 
 #include <stdexcept>
@@ -7,10 +7,10 @@
 
 #include "yk6d/core/result.hpp"
 #include "yk6d/geometry/camera.hpp"
-#include "yk6d/trainer/checkpoint.hpp"
-#include "yk6d/trainer/load_net.hpp"
-#include "yk6d/trainer/infer.hpp"
-#include "yk6d/trainer/train.hpp"
+#include "yk6d/trainer/weights/checkpoint.hpp"
+#include "yk6d/trainer/weights/load_net.hpp"
+#include "yk6d/trainer/inference/infer.hpp"
+#include "yk6d/trainer/training/train.hpp"
 #include "yk6d_version.hpp"
 
 namespace yk6d {

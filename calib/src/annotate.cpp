@@ -113,6 +113,19 @@ Result<geometry::Pose> parseObjectPose(const std::string& text) {
   return p;
 }
 
+std::string formatObjectPose(const geometry::Pose& T_m2b) {
+  std::string out;
+  char num[32];
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) {
+      std::snprintf(num, sizeof num, "%.9f ", T_m2b.R_m2c(r, c));
+      out += num;
+    }
+  const Eigen::Vector3d t_mm = T_m2b.t_m2c * 1e3;
+  std::snprintf(num, sizeof num, " %.4f %.4f %.4f", t_mm.x(), t_mm.y(), t_mm.z());
+  return out + num;
+}
+
 Result<BoardViews> locateBoards(const BoardSpec& board, const Calibration& cal, const std::vector<Frame>& frames, const AnnotateOptions& opts) {
   if (frames.empty()) return makeError("annotate", "no photos");
   const cv::Size size = frames.front().bgr.size();

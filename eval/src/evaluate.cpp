@@ -7,6 +7,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <iomanip>
 #include <limits>
 #include <map>
 #include <memory>
@@ -14,6 +15,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "yk6d/core/atomic_file.hpp"
 #include "yk6d/core/csv.hpp"
 #include "yk6d/core/stats.hpp"
 #include "yk6d/generator/bop.hpp"
@@ -60,6 +62,19 @@ Result<std::string> findSplit(const std::string& dataset_dir, const std::string&
   if (found.empty()) return makeError(dataset_dir, "no split folder with scenes (scene_gt.json) found");
   if (found.size() > 1) return makeError(dataset_dir, "several splits; choose one with --split");
   return found.front();
+}
+
+Result<bool> writeBopResultsCsv(const std::string& path, const std::vector<PoseEstimate>& estimates) {
+  std::ostringstream out;
+  out << "scene_id,im_id,obj_id,score,R,t,time\n" << std::setprecision(9);
+  for (const auto& e : estimates) {
+    out << e.scene_id << "," << e.im_id << "," << e.obj_id << "," << e.score << ",";
+    for (int i = 0; i < 9; ++i) out << (i ? " " : "") << e.pose.R_m2c(i / 3, i % 3);
+    out << ",";
+    for (int i = 0; i < 3; ++i) out << (i ? " " : "") << e.pose.t_m2c[i] * 1000.0;
+    out << "," << e.time_s << "\n";
+  }
+  return writeTextAtomic(path, out.str());
 }
 
 Result<std::vector<PoseEstimate>> readBopResultsCsv(const std::string& path) {

@@ -1,7 +1,5 @@
 #include "yk6d/generator/config.hpp"
 
-#include <yaml-cpp/yaml.h>
-
 #include <Eigen/Geometry>
 
 #include <algorithm>
@@ -12,96 +10,53 @@
 #include <sstream>
 
 #include "generate_yaml.hpp"  // generated from configs/generate.yaml
+#include "yk6d/core/config_fields.hpp"
 
 namespace yk6d::generator {
 
 namespace {
 
-// One table maps each key to its field, so parsing, overrides and printing never disagree.
-struct FieldRef {
-  std::function<void(const YAML::Node&)> set;
-  std::function<void(YAML::Emitter&)> emit;
-};
-
-template <typename T>
-FieldRef field(T& v) {
-  return {[&v](const YAML::Node& n) {
-            if constexpr (std::is_same_v<T, std::vector<std::string>> || std::is_same_v<T, std::vector<int>>) {
-              if (n.IsNull()) {
-                v.clear();
-                return;
-              }
-              if (n.IsScalar()) {  // "a,b,c" from the command line
-                v.clear();
-                std::stringstream ss(n.as<std::string>());
-                std::string item;
-                while (std::getline(ss, item, ','))
-                  if (!item.empty()) v.push_back(YAML::Node(item).as<typename T::value_type>());
-                return;
-              }
-            }
-            if constexpr (std::is_same_v<T, std::string>) {
-              v = n.IsNull() ? std::string() : n.as<std::string>();
-            } else {
-              v = n.as<T>();
-            }
-          },
-          [&v](YAML::Emitter& e) {
-            if constexpr (std::is_same_v<T, std::vector<std::string>> || std::is_same_v<T, std::vector<int>>) {
-              e << YAML::Flow << v;
-            } else {
-              e << v;
-            }
-          }};
-}
-
-std::map<std::string, FieldRef> fields(GeneratorConfig& c) {
+// Key order = configs/generate.yaml's (toYaml writes them so).
+config::FieldTable fields(GeneratorConfig& c) {
   return {
-      {"assets", field(c.assets)}, {"objects", field(c.objects)}, {"obj_ids", field(c.obj_ids)},
-      {"distractors", field(c.distractors)}, {"targets_per_image", field(c.targets_per_image)}, {"target_size", field(c.target_size)},
-      {"distractors_per_image", field(c.distractors_per_image)}, {"negatives", field(c.negatives)}, {"width", field(c.width)}, {"height", field(c.height)},
-      {"fx", field(c.fx)}, {"fy", field(c.fy)}, {"cx", field(c.cx)}, {"cy", field(c.cy)}, {"k_jitter", field(c.k_jitter)},
-      {"d_min", field(c.d_min)}, {"d_max", field(c.d_max)}, {"views", field(c.views)}, {"rotation", field(c.rotation)}, {"view_axis", field(c.view_axis)},
-      {"elevation_min", field(c.elevation_min)}, {"elevation_max", field(c.elevation_max)},
-      {"inplane_max", field(c.inplane_max)}, {"azimuth_min", field(c.azimuth_min)}, {"azimuth_max", field(c.azimuth_max)}, {"margin", field(c.margin)}, {"distractor_d_min", field(c.distractor_d_min)},
-      {"distractor_d_max", field(c.distractor_d_max)}, {"distractor_margin", field(c.distractor_margin)},
-      {"distractor_size_min", field(c.distractor_size_min)}, {"distractor_size_max", field(c.distractor_size_max)},
-      {"distractor_max_triangles", field(c.distractor_max_triangles)}, {"distractor_primitives", field(c.distractor_primitives)},
-      {"distractor_assets", field(c.distractor_assets)},
-      {"primitive_pool", field(c.primitive_pool)}, {"decoys", field(c.decoys)},
-      {"lights_min", field(c.lights_min)}, {"lights_max", field(c.lights_max)},
-      {"light_distance_min", field(c.light_distance_min)}, {"light_distance_max", field(c.light_distance_max)},
-      {"light_intensity_min", field(c.light_intensity_min)}, {"light_intensity_max", field(c.light_intensity_max)},
-      {"light_color_jitter", field(c.light_color_jitter)}, {"ambient_min", field(c.ambient_min)},
-      {"ambient_max", field(c.ambient_max)}, {"material_jitter", field(c.material_jitter)},
-      {"specular_min", field(c.specular_min)}, {"specular_max", field(c.specular_max)}, {"backgrounds", field(c.backgrounds)},
-      {"background_cache", field(c.background_cache)}, {"background_crop_min", field(c.background_crop_min)},
-      {"background_procedural", field(c.background_procedural)},
-      {"hsv_h", field(c.hsv_h)}, {"hsv_s", field(c.hsv_s)}, {"hsv_v", field(c.hsv_v)},
-      {"inplane_rotation", field(c.inplane_rotation)}, {"zoom", field(c.zoom)}, {"blur_prob", field(c.blur_prob)},
-      {"blur_sigma_max", field(c.blur_sigma_max)}, {"noise_std", field(c.noise_std)},
-      {"visib_tolerance", field(c.visib_tolerance)}, {"split", field(c.split)},
-      {"images_per_scene", field(c.images_per_scene)}, {"jpeg_quality", field(c.jpeg_quality)},
-      {"depth_scale", field(c.depth_scale)}, {"threads", field(c.threads)}, {"renderers", field(c.renderers)},
-      {"device", field(c.device)},
+      {"assets", config::bind(c.assets)}, {"objects", config::bind(c.objects)}, {"obj_ids", config::bind(c.obj_ids)},
+      {"distractors", config::bind(c.distractors)}, {"targets_per_image", config::bind(c.targets_per_image)},
+      {"target_size", config::bind(c.target_size)}, {"distractors_per_image", config::bind(c.distractors_per_image)},
+      {"negatives", config::bind(c.negatives)}, {"width", config::bind(c.width)}, {"height", config::bind(c.height)},
+      {"fx", config::bind(c.fx)}, {"fy", config::bind(c.fy)}, {"cx", config::bind(c.cx)}, {"cy", config::bind(c.cy)},
+      {"k_jitter", config::bind(c.k_jitter)}, {"d_min", config::bind(c.d_min)}, {"d_max", config::bind(c.d_max)},
+      {"views", config::bind(c.views)}, {"rotation", config::bind(c.rotation)},
+      {"view_axis", config::bind(c.view_axis)}, {"elevation_min", config::bind(c.elevation_min)},
+      {"elevation_max", config::bind(c.elevation_max)}, {"inplane_max", config::bind(c.inplane_max)},
+      {"azimuth_min", config::bind(c.azimuth_min)}, {"azimuth_max", config::bind(c.azimuth_max)},
+      {"margin", config::bind(c.margin)}, {"distractor_d_min", config::bind(c.distractor_d_min)},
+      {"distractor_d_max", config::bind(c.distractor_d_max)},
+      {"distractor_margin", config::bind(c.distractor_margin)},
+      {"distractor_size_min", config::bind(c.distractor_size_min)},
+      {"distractor_size_max", config::bind(c.distractor_size_max)},
+      {"distractor_max_triangles", config::bind(c.distractor_max_triangles)},
+      {"distractor_primitives", config::bind(c.distractor_primitives)},
+      {"primitive_pool", config::bind(c.primitive_pool)}, {"decoys", config::bind(c.decoys)},
+      {"distractor_assets", config::bind(c.distractor_assets)}, {"lights_min", config::bind(c.lights_min)},
+      {"lights_max", config::bind(c.lights_max)}, {"light_distance_min", config::bind(c.light_distance_min)},
+      {"light_distance_max", config::bind(c.light_distance_max)},
+      {"light_intensity_min", config::bind(c.light_intensity_min)},
+      {"light_intensity_max", config::bind(c.light_intensity_max)},
+      {"light_color_jitter", config::bind(c.light_color_jitter)}, {"ambient_min", config::bind(c.ambient_min)},
+      {"ambient_max", config::bind(c.ambient_max)}, {"material_jitter", config::bind(c.material_jitter)},
+      {"specular_min", config::bind(c.specular_min)}, {"specular_max", config::bind(c.specular_max)},
+      {"backgrounds", config::bind(c.backgrounds)}, {"background_cache", config::bind(c.background_cache)},
+      {"background_crop_min", config::bind(c.background_crop_min)},
+      {"background_procedural", config::bind(c.background_procedural)}, {"hsv_h", config::bind(c.hsv_h)},
+      {"hsv_s", config::bind(c.hsv_s)}, {"hsv_v", config::bind(c.hsv_v)},
+      {"inplane_rotation", config::bind(c.inplane_rotation)}, {"zoom", config::bind(c.zoom)},
+      {"blur_prob", config::bind(c.blur_prob)}, {"blur_sigma_max", config::bind(c.blur_sigma_max)},
+      {"noise_std", config::bind(c.noise_std)}, {"visib_tolerance", config::bind(c.visib_tolerance)},
+      {"split", config::bind(c.split)}, {"images_per_scene", config::bind(c.images_per_scene)},
+      {"jpeg_quality", config::bind(c.jpeg_quality)}, {"depth_scale", config::bind(c.depth_scale)},
+      {"threads", config::bind(c.threads)}, {"renderers", config::bind(c.renderers)}, {"nice", config::bind(c.nice)},
+      {"device", config::bind(c.device)},
   };
-}
-
-Result<bool> apply(GeneratorConfig& c, const YAML::Node& root, const std::string& where) {
-  if (root.IsNull()) return true;
-  if (!root.IsMap()) return makeError(where, "expected a mapping of key: value");
-  auto table = fields(c);
-  for (const auto& kv : root) {
-    const std::string key = kv.first.as<std::string>();
-    auto it = table.find(key);
-    if (it == table.end()) return makeError(where, "unknown key '" + clipped(key) + "'");
-    try {
-      it->second.set(kv.second);
-    } catch (const YAML::Exception& e) {
-      return makeError(where, "bad value for '" + key + "' (" + e.msg + ")");
-    }
-  }
-  return true;
 }
 
 }  // namespace
@@ -158,6 +113,7 @@ Result<bool> GeneratorConfig::validate() const {
   if (jpeg_quality < 0 || jpeg_quality > 100) return bad("jpeg_quality", "must be in 0..100 (0 = PNG)");
   if (!(depth_scale > 0)) return bad("depth_scale", "must be positive");
   if (renderers < 1 || renderers > 8) return bad("renderers", "must be in 1..8");
+  if (nice < 0 || nice > 19) return bad("nice", "must be in 0..19");
   if (split.empty() || split.find('/') != std::string::npos) return bad("split", "must be a plain folder name");
   return true;
 }
@@ -241,35 +197,20 @@ Result<bool> GeneratorConfig::applyViews() {
   return makeError("config", "views: unknown preset '" + clipped(views) + "' (upright, handheld, any or custom)");
 }
 
-Result<GeneratorConfig> loadConfig(const std::string& file, const std::vector<std::string>& overrides) {
+Result<GeneratorConfig> loadConfig(const std::string& file, const std::vector<std::string>& overrides, const std::vector<std::string>& origins) {
   GeneratorConfig c;
-  try {
-    auto r = apply(c, YAML::Load(defaultConfigYaml()), "configs/generate.yaml (built in)");
-    if (!r) return Error{r.error()};
-  } catch (const YAML::Exception& e) {
-    return makeError("configs/generate.yaml (built in)", e.msg);
-  }
+  auto table = fields(c);
+  if (auto r = config::mergeYaml(table, defaultConfigYaml(), "configs/generate.yaml (built in)", "configs/generate.yaml"); !r) return Error{r.error()};
   if (!file.empty()) {
     std::ifstream in(file);
     if (!in) return makeError(file, "cannot open config file");
-    try {
-      auto r = apply(c, YAML::Load(in), file);
-      if (!r) return Error{r.error()};
-    } catch (const YAML::Exception& e) {
-      return makeError(file, "invalid YAML (" + e.msg + ")");
-    }
+    std::stringstream text;
+    text << in.rdbuf();
+    if (auto r = config::mergeYaml(table, text.str(), file, "configs/generate.yaml"); !r) return Error{r.error()};
   }
-  for (const auto& kv : overrides) {
-    const auto eq = kv.find('=');
-    if (eq == std::string::npos || eq == 0) return makeError("command line", "expected key=value, got '" + kv + "'");
-    YAML::Node n;
-    try {
-      n[kv.substr(0, eq)] = YAML::Load(kv.substr(eq + 1));
-    } catch (const YAML::Exception& e) {
-      return makeError("command line", "bad value in '" + kv + "' (" + e.msg + ")");
-    }
-    auto r = apply(c, n, "command line");
-    if (!r) return Error{r.error()};
+  for (size_t i = 0; i < overrides.size(); ++i) {
+    const std::string where = i < origins.size() ? origins[i] : "command line";
+    if (auto r = config::applyOverride(table, overrides[i], where, "configs/generate.yaml"); !r) return Error{r.error()};
   }
   auto v = c.applyViews();
   if (v) v = c.validate();
@@ -279,14 +220,7 @@ Result<GeneratorConfig> loadConfig(const std::string& file, const std::vector<st
 
 std::string toYaml(const GeneratorConfig& c0) {
   GeneratorConfig c = c0;
-  YAML::Emitter e;
-  e << YAML::BeginMap;
-  for (const auto& [key, f] : fields(c)) {
-    e << YAML::Key << key << YAML::Value;
-    f.emit(e);
-  }
-  e << YAML::EndMap;
-  return std::string(e.c_str()) + "\n";
+  return config::emitYaml(fields(c));
 }
 
 }  // namespace yk6d::generator

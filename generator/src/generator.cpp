@@ -11,7 +11,9 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <set>
+#include <thread>
 
+#include "yk6d/core/thread_nice.hpp"
 #include "yk6d/generator/augment.hpp"
 #include "yk6d/generator/backgrounds.hpp"
 #include "yk6d/geometry/depth.hpp"
@@ -269,29 +271,44 @@ Result<Generator> Generator::create(const GeneratorConfig& cfg, std::uint64_t se
   for (auto& m : decoys.value()) impl->distractors.push_back(std::move(m));
   const size_t first_decoy = impl->distractors.size() - static_cast<size_t>(n_decoys);
 
-  for (int k = 0; k < cfg.renderers; ++k) {
-    // "auto" defers to $YK6D_VK_DEVICE, then the renderer's own preference (GPU, else lavapipe).
-    renderer::RendererBuilder builder;
-    builder.maxFramesInFlight(8);
-    if (cfg.device != "auto") builder.device(cfg.device);
-    auto r = builder.build();
-    if (!r) return Error{r.error()};
-    auto rend = std::make_unique<renderer::Renderer>(std::move(r).value());
-    for (int pass = 0; pass < 2; ++pass) {
-      const auto& models = pass == 0 ? impl->targets : impl->distractors;
-      for (size_t i = 0; i < models.size(); ++i) {
-        const model::Model& m = models[i];
-        // Distractors only need a plausible silhouette: simplify big meshes (geometry is serial on lavapipe).
-        // Targets and decoys keep every triangle: a decoy must differ from a target by its skin alone.
-        const bool exact = pass == 0 || i >= first_decoy;
-        auto h = exact ? rend->addMesh(m.mesh) : rend->addMesh(model::simplified(m.mesh, static_cast<std::size_t>(cfg.distractor_max_triangles)));
-        if (!h) return makeError(m.path, h.error());
-        if (k == 0) (pass == 0 ? impl->target_meshes : impl->distractor_meshes).push_back(h.value());
+  // With `nice`, the renderers (and the threads Vulkan starts for them) are made on a thread at that nice.
+  auto build_renderers = [&]() -> Result<bool> {
+    for (int k = 0; k < cfg.renderers; ++k) {
+      // "auto" defers to $YK6D_VK_DEVICE, then the renderer's own preference (GPU, else lavapipe).
+      renderer::RendererBuilder builder;
+      builder.maxFramesInFlight(8);
+      if (cfg.device != "auto") builder.device(cfg.device);
+      auto r = builder.build();
+      if (!r) return Error{r.error()};
+      auto rend = std::make_unique<renderer::Renderer>(std::move(r).value());
+      for (int pass = 0; pass < 2; ++pass) {
+        const auto& models = pass == 0 ? impl->targets : impl->distractors;
+        for (size_t i = 0; i < models.size(); ++i) {
+          const model::Model& m = models[i];
+          // Distractors only need a plausible silhouette: simplify big meshes (geometry is serial on lavapipe).
+          // Targets and decoys keep every triangle: a decoy must differ from a target by its skin alone.
+          const bool exact = pass == 0 || i >= first_decoy;
+          auto h = exact ? rend->addMesh(m.mesh) : rend->addMesh(model::simplified(m.mesh, static_cast<std::size_t>(cfg.distractor_max_triangles)));
+          if (!h) return makeError(m.path, h.error());
+          if (k == 0) (pass == 0 ? impl->target_meshes : impl->distractor_meshes).push_back(h.value());
+        }
       }
+      impl->renderers.push_back(std::move(rend));
+      impl->render_mu.push_back(std::make_unique<std::mutex>());
     }
-    impl->renderers.push_back(std::move(rend));
-    impl->render_mu.push_back(std::make_unique<std::mutex>());
+    return true;
+  };
+  Result<bool> built = true;
+  if (cfg.nice > 0) {
+    std::thread maker([&] {
+      setThisThreadNice(cfg.nice);
+      built = build_renderers();
+    });
+    maker.join();
+  } else {
+    built = build_renderers();
   }
+  if (!built) return Error{built.error()};
   for (const auto& m : impl->targets) impl->target_kps.push_back(geometry::modelKeypoints(m.box));
   std::vector<Eigen::Matrix3d> target_front;
   for (const auto& m : impl->targets) target_front.push_back(viewFront(impl->cfg, m.box.size()));

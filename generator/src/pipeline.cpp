@@ -4,6 +4,7 @@
 #include <deque>
 
 #include "yk6d/core/memory.hpp"
+#include "yk6d/core/thread_nice.hpp"
 
 namespace yk6d::generator {
 
@@ -113,6 +114,7 @@ Stream::Stream(std::shared_ptr<Generator> g, std::int64_t first, std::int64_t co
 Stream::Stream(std::shared_ptr<Generator> g, IndexFn next_index, std::int64_t count, int workers, int capacity)
     : g_(std::move(g)), count_(count), capacity_(std::max(1, capacity)) {
   producer_ = std::thread([this, workers, next_index = std::move(next_index)]() mutable {
+    if (g_->config().nice > 0) setThisThreadNice(g_->config().nice);  // its workers and renderers inherit it
     // Endless streams are produced in long chunks.
     constexpr std::int64_t kChunk = 1 << 16;
     std::int64_t scheduled = 0;  // indices handed to the pipeline so far

@@ -13,6 +13,7 @@
 #include <fstream>
 
 #include "board_scene.hpp"
+#include "yk6d/calib/annotate.hpp"
 #include "yk6d/model/assets.hpp"
 
 namespace fs = std::filesystem;
@@ -45,10 +46,7 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "error: %s: cannot write camera.json or board.yaml\n", out.c_str());
     return 2;
   }
-  std::ofstream truth(fs::path(out) / "truth.txt");
-  for (int r = 0; r < 3; ++r)
-    for (int q = 0; q < 3; ++q) truth << T_m2b.R_m2c(r, q) << " ";
-  truth << T_m2b.t_m2c.x() * 1000 << " " << T_m2b.t_m2c.y() * 1000 << " " << T_m2b.t_m2c.z() * 1000 << "\n";
+  std::ofstream(fs::path(out) / "truth.txt") << t::c::formatObjectPose(T_m2b) << "\n";
   std::printf("board_shots: %d photos of %s in %s/shots (truth.txt, camera.json, board.yaml)\n", views, model.c_str(), out.c_str());
   return 0;
 }

@@ -27,6 +27,8 @@ Result<BoardPose> boardPose(const BoardSpec& board, const geometry::PinholeCamer
 // "r11 r12 ... r33 tx ty tz": a rotation (row-major) and a translation in millimetres, spaces or commas
 // between them; the rotation must be one (orthonormal within 1e-3, det +1). Returns metres.
 Result<geometry::Pose> parseObjectPose(const std::string& text);
+// The same form for a pose (R to 1e-9, t to 1e-4 mm), which parseObjectPose reads back.
+std::string formatObjectPose(const geometry::Pose& T_m2b);
 
 struct AnnotateOptions {
   std::string split = "train_real";  // the split folder written under the dataset

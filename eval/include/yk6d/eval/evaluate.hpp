@@ -68,6 +68,8 @@ class ScoringModel {
 
 // Reads a BOP results CSV (header line optional). A malformed row is an error naming the file and line.
 Result<std::vector<PoseEstimate>> readBopResultsCsv(const std::string& path);
+// Writes estimates in the same form (R row-major, t in mm, 9 significant digits), atomically.
+Result<bool> writeBopResultsCsv(const std::string& path, const std::vector<PoseEstimate>& estimates);
 
 struct ObjectMetrics {
   int obj_id = 0;

@@ -68,6 +68,7 @@ struct GeneratorConfig {
   double depth_scale = 0.1;
   int threads = 0;
   int renderers = 2;
+  int nice = 0;  // the render, label and loader threads' Linux nice (core/thread_nice.hpp)
   std::string device = "auto";
 
   // Range and consistency checks; errors name the key.
@@ -104,9 +105,11 @@ double resolveTargetsPerImage(GeneratorConfig& cfg, const std::vector<Eigen::Vec
 // The compiled-in configs/generate.yaml.
 const char* defaultConfigYaml();
 
-// defaults <- file (if not empty) <- overrides ("key=value"). Unknown keys and bad values are errors that
-// name the file (or "command line") and the key.
-Result<GeneratorConfig> loadConfig(const std::string& file, const std::vector<std::string>& overrides = {});
+// defaults <- file (if not empty) <- overrides ("key=value"), with one engine (core/config_fields.hpp). Unknown
+// keys and bad values are errors that name the file and the key; an override's error names origins[i] (where
+// it was written: a training YAML's gen: list, say), or "command line".
+Result<GeneratorConfig> loadConfig(const std::string& file, const std::vector<std::string>& overrides = {},
+                                   const std::vector<std::string>& origins = {});
 
 // The effective configuration as YAML (written next to datasets and runs).
 std::string toYaml(const GeneratorConfig& c);
