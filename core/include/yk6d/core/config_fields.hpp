@@ -110,11 +110,12 @@ inline Field bind(std::vector<std::string>& v) {
           [&v](YAML::Emitter& e) { e << YAML::Flow << v; }};
 }
 
-// An enumerated key, parsed once into its enum: each value's YAML name; anything else is "must be A, B or C (got X)".
+// An enumerated key, parsed once into its enum: each value's YAML name; anything else is "KEY must be A, B or C
+// (got X)".
 template <class E>
-Field bindEnum(E& v, std::initializer_list<std::pair<E, const char*>> names) {
+Field bindEnum(E& v, const char* key, std::initializer_list<std::pair<E, const char*>> names) {
   const std::vector<std::pair<E, const char*>> table(names);
-  return {[&v, table](const YAML::Node& n) {
+  return {[&v, key, table](const YAML::Node& n) {
             const std::string s = scalar(n);
             std::string all;
             for (size_t i = 0; i < table.size(); ++i) {
@@ -124,7 +125,7 @@ Field bindEnum(E& v, std::initializer_list<std::pair<E, const char*>> names) {
               }
               all += (i == 0 ? "" : i + 1 == table.size() ? " or " : ", ") + std::string(table[i].second);
             }
-            throw BadValue("must be " + all + " (got " + s + ")");
+            throw BadValue(std::string(key) + " must be " + all + " (got " + s + ")");
           },
           [&v, table](YAML::Emitter& e) {
             for (const auto& [value, name] : table)
