@@ -1,12 +1,14 @@
 # Demo training (scripts/demo.sh): yk6d11n on the stream of configs/demo/generate.yaml, sized to finish in about
 # 16 minutes on 2 CPU cores (time: 16 stops it after the epoch that passes 16 minutes on a slower machine).
-# Three changes from the paper's recipe, each measured in docs/experiments.md (issue 10): five target instances
-# per image, the rotation head in the ray frame, and a 4x wider rotation branch. Keys as configs/train.yaml.
+# Four changes from the paper's recipe, each measured in docs/experiments.md (issues 10 and 41): five target
+# instances per image, the rotation head in the ray frame, a 4x wider rotation branch, and each stream render
+# used twice. Keys as configs/train.yaml.
 model: yk6d11n
 generate: configs/demo/generate.yaml
 imgsz: 256
 batch: 16
-epochs: 23                     # 16 minutes: 20, 22 (channels-last, passive OpenMP wait), 25 (rect letterbox), 23 (five targets cost 8% more)
+epochs: 33                     # 16 minutes: 20, 22 (channels-last, passive OpenMP wait), 25 (rect letterbox), 23 (five targets), 33 (flat parameters, stream_reuse 2)
+stream_reuse: 2                # each render trains twice, freshly augmented: 1.145x the images/s (docs/experiments.md, issue 41)
 epoch_images: 960
 val_images: 64
 warmup_epochs: 0.5

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <functional>
 #include <list>
 #include <map>
 #include <mutex>
@@ -195,6 +196,22 @@ Generator::Generator(Generator&&) noexcept = default;
 Generator& Generator::operator=(Generator&&) noexcept = default;
 Generator::~Generator() = default;
 
+namespace {
+
+// Runs `f` on a thread at `nice` (> 0), so that the threads it starts (Vulkan's) inherit it; at 0, here.
+Result<bool> atNice(int nice, const std::function<Result<bool>()>& f) {
+  if (nice <= 0) return f();
+  Result<bool> out = true;
+  std::thread maker([&] {
+    setThisThreadNice(nice);
+    out = f();
+  });
+  maker.join();
+  return out;
+}
+
+}  // namespace
+
 Result<Generator> Generator::create(const GeneratorConfig& cfg, std::uint64_t seed) {
   auto valid = cfg.validate();
   if (!valid) return Error{valid.error()};
@@ -298,17 +315,7 @@ Result<Generator> Generator::create(const GeneratorConfig& cfg, std::uint64_t se
     }
     return true;
   };
-  Result<bool> built = true;
-  if (cfg.nice > 0) {
-    std::thread maker([&] {
-      setThisThreadNice(cfg.nice);
-      built = build_renderers();
-    });
-    maker.join();
-  } else {
-    built = build_renderers();
-  }
-  if (!built) return Error{built.error()};
+  if (auto built = atNice(cfg.nice, build_renderers); !built) return Error{built.error()};
   for (const auto& m : impl->targets) impl->target_kps.push_back(geometry::modelKeypoints(m.box));
   std::vector<Eigen::Matrix3d> target_front;
   for (const auto& m : impl->targets) target_front.push_back(viewFront(impl->cfg, m.box.size()));
