@@ -390,16 +390,18 @@ TEST(Generator, NiceLowersOnlyTheStreamsThreads) {
     }
     return out;
   };
+  const int own = ::getpriority(PRIO_PROCESS, static_cast<id_t>(::syscall(SYS_gettid)));
+  const int nice = std::min(19, own + 7);  // above whatever nice the test runs at
+  if (nice == own) GTEST_SKIP() << "the test already runs at nice 19";
   auto cfg = generator::loadConfig("", kArgs).take();
   cfg.renderers = 1;
-  const int own = ::getpriority(PRIO_PROCESS, static_cast<id_t>(::syscall(SYS_gettid)));
-  ASSERT_LT(own, 7) << "the test needs to start below nice 7";
   auto plain = generator::Generator::create(cfg, /*seed=*/7).take();
-  cfg.nice = 7;
+  cfg.nice = nice;
   auto g = std::make_shared<generator::Generator>(generator::Generator::create(cfg, /*seed=*/7).take());
   std::map<std::string, int> during;
   {
-    generator::Stream stream(g, 0, 4, /*workers=*/2, /*capacity=*/2);
+    // More images than are taken, and a bound of 2: the producer and its workers are alive when the threads are listed.
+    generator::Stream stream(g, 0, 32, /*workers=*/2, /*capacity=*/2);
     for (int i = 0; i < 4; ++i) {
       const auto s = stream.next();
       ASSERT_TRUE(s.has_value());
@@ -409,12 +411,12 @@ TEST(Generator, NiceLowersOnlyTheStreamsThreads) {
     }
   }
   EXPECT_EQ(::getpriority(PRIO_PROCESS, static_cast<id_t>(::syscall(SYS_gettid))), own);
-  int at_seven = 0, renderer_threads = 0;
+  int lowered = 0, renderer_threads = 0;
   for (const auto& [thread, n] : during) {
-    at_seven += n == 7;
-    if (thread.find("llvmpipe") != std::string::npos && n == 7) ++renderer_threads;
+    lowered += n == nice;
+    if (thread.find("llvmpipe") != std::string::npos && n == nice) ++renderer_threads;
   }
-  EXPECT_GE(at_seven, 3) << "producer and two workers";
+  EXPECT_GE(lowered, 3) << "producer and two workers";
   if (g->deviceName().find("llvmpipe") != std::string::npos) {
     EXPECT_GE(renderer_threads, 1) << "lavapipe's rasteriser thread";
   }
