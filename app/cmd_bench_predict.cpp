@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <iostream>
 #include <numeric>
+#include <sstream>
 #include <thread>
 #include <unistd.h>
 
@@ -44,10 +45,14 @@ double quantile(std::vector<double> v, double q) {
 }
 double mean(const std::vector<double>& v) { return v.empty() ? 0 : std::accumulate(v.begin(), v.end(), 0.0) / static_cast<double>(v.size()); }
 
-// The default clip: `frames` images of woodToy over the bundled photos (320 x 240, the demo's camera), as MJPG.
-geometry::PinholeCamera renderClip(const fs::path& path, int frames) {
-  auto cfg = generator::loadConfig("", {"width=320", "height=240", "fx=286.2", "fy=286.8", "cx=159.5", "cy=119.5", "objects=[woodToy]",
-                                        "views=upright", "distractors_per_image=2", "renderers=1"})
+// The default clip: `frames` images of woodToy over the bundled photos, as MJPG: the demo's camera (320 x 240),
+// or its field of view at another size.
+geometry::PinholeCamera renderClip(const fs::path& path, int frames, int width, int height) {
+  const double s = width / 320.0;  // the demo's focal lengths, scaled with the width
+  auto cfg = generator::loadConfig("", {"width=" + std::to_string(width), "height=" + std::to_string(height), "fx=" + std::to_string(286.2 * s),
+                                        "fy=" + std::to_string(286.8 * s), "cx=" + std::to_string(0.5 * width - 0.5),
+                                        "cy=" + std::to_string(0.5 * height - 0.5), "objects=[woodToy]", "views=upright", "distractors_per_image=2",
+                                        "renderers=1"})
                  .take();
   auto gen = generator::Generator::create(cfg, /*seed=*/44).take();
   std::vector<std::int64_t> idx(static_cast<size_t>(frames));
@@ -113,8 +118,9 @@ enum class Mode { Sequential, PosesOnly, Annotated, Live };
 
 // One pass of the predict path over the clip in `mode`, its outputs in tmp.
 ModeResult runPredictMode(Mode mode, trainer::LoadedNet& ln, const std::string& source, const geometry::PinholeCamera& cam,
-                          const trainer::InferOptions& io, const fs::path& tmp, int frames, double live_fps) {
+                          const trainer::InferOptions& io, const fs::path& tmp, int frames, double live_fps, bool idle_io) {
   trainer::StreamOptions so;
+  so.idle_io = idle_io;
   so.jsonl_out = (tmp / (mode == Mode::Annotated ? "annotated.jsonl" : "poses.jsonl")).string();
   if (mode == Mode::Annotated || mode == Mode::Sequential) so.video_out = (tmp / "annotated.avi").string();
   so.pipeline = mode != Mode::Sequential;  // one thread: every stage on it, so they add up to the frame time
@@ -174,11 +180,13 @@ void registerBenchPredict(CLI::App& bench) {
     std::string source, weights, model = "yk6d11n", camera_json;
     int imgsz = 256, frames = 60, threads = 0, iters = 30, cv_threads = -1;
     double live_fps = 30;
-    bool json = false;
+    bool json = false, normal_io = false;
+    std::string clip_size = "320x240";
   };
   auto o = std::make_shared<Opts>();
-  cmd->add_option("--source", o->source, "Video file (default: a clip rendered from the bundled assets, 320 x 240)");
+  cmd->add_option("--source", o->source, "Video file (default: a clip rendered from the bundled assets, --clip-size)");
   cmd->add_option("--weights", o->weights, "Checkpoint (default: an untrained --model with one 10 cm cube)");
+  cmd->add_option("--clip-size", o->clip_size, "WxH of the rendered clip (the demo camera's field of view)")->capture_default_str();
   cmd->add_option("--model", o->model, "Network config when no --weights")->capture_default_str();
   cmd->add_option("--imgsz", o->imgsz, "Input side")->capture_default_str();
   cmd->add_option("--frames", o->frames, "Frames of the rendered clip, or the most read from --source")->capture_default_str()->check(CLI::Range(2, 100000));
@@ -189,6 +197,7 @@ void registerBenchPredict(CLI::App& bench) {
   cmd->add_option("--cv-threads", o->cv_threads, "OpenCV's threads (decode, resize, encode): -1 = OpenCV's default, 0 or 1 = none beside the caller")
       ->capture_default_str();
   cmd->add_option("--iters", o->iters, "Timed passes of the network alone (after 3 warm-up passes)")->capture_default_str()->check(CLI::Range(1, 100000));
+  cmd->add_flag("--normal-io", o->normal_io, "The reader and writer threads at normal priority, not SCHED_IDLE (predict's default)");
   cmd->add_flag("--json", o->json, "Print JSON only");
   cmd->callback([o]() {
     if (o->imgsz < 64 || o->imgsz % trainer::kMaxStride) throw Failure("--imgsz " + std::to_string(o->imgsz) + ": must be a multiple of 32, at least 64");
@@ -208,7 +217,12 @@ void registerBenchPredict(CLI::App& bench) {
     geometry::PinholeCamera cam;
     if (source.empty()) {
       source = (tmp / "clip.avi").string();
-      cam = renderClip(source, o->frames);
+      int w = 0, h = 0;
+      char x = 0;
+      std::istringstream size(o->clip_size);
+      if (!(size >> w >> x >> h) || x != 'x' || w < 32 || h < 32 || w > 4096 || h > 4096 || !size.eof())
+        throw Failure("--clip-size " + o->clip_size + ": expected WxH, e.g. 640x480");
+      cam = renderClip(source, o->frames, w, h);
     } else {
       cv::VideoCapture cap(source, cv::CAP_FFMPEG);
       if (!cap.isOpened()) throw Failure(source + ": cannot open as a video (OpenCV VideoCapture)");
@@ -224,12 +238,16 @@ void registerBenchPredict(CLI::App& bench) {
     io.decode.conf = 0.25;
 
     std::string input;
-    const double network_ms = networkAloneMs(ln, source, o->imgsz, o->iters, input);
+    const double network_before_ms = networkAloneMs(ln, source, o->imgsz, o->iters, input);
 
-    auto runMode = [&](Mode mode) { return runPredictMode(mode, ln, source, cam, io, tmp, o->frames, o->live_fps); };
+    auto runMode = [&](Mode mode) { return runPredictMode(mode, ln, source, cam, io, tmp, o->frames, o->live_fps, !o->normal_io); };
     runMode(Mode::PosesOnly);  // warm-up: the first frames pay for allocations and the decoder's start
     const ModeResult sequential = runMode(Mode::Sequential), poses = runMode(Mode::PosesOnly), annotated = runMode(Mode::Annotated),
                      live = runMode(Mode::Live);
+    // The network alone again after the modes: the host's speed drifts over a run, and the ratios below compare
+    // the modes with the mean of both measurements, not with whichever end happened to be faster.
+    const double network_after_ms = networkAloneMs(ln, source, o->imgsz, o->iters, input);
+    const double network_ms = 0.5 * (network_before_ms + network_after_ms);
 
     nlohmann::ordered_json j;
     j["bench"] = "predict";
@@ -243,7 +261,10 @@ void registerBenchPredict(CLI::App& bench) {
     j["omp_wait_policy"] = wait ? wait : "default";
     const char* spin = std::getenv("GOMP_SPINCOUNT");
     j["gomp_spincount"] = spin ? spin : "default";
-    j["network_ms"] = network_ms;  // the network alone (bench infer's figure)
+    j["idle_io"] = !o->normal_io;
+    j["network_ms"] = network_ms;  // the network alone (bench infer's figure): the mean of before and after the modes
+    j["network_before_ms"] = network_before_ms;
+    j["network_after_ms"] = network_after_ms;
     j["sequential"] = modeJson(sequential);  // annotated, on one thread: the stage split adds up
     j["poses_only"] = modeJson(poses);        // pipelined from here on
     j["annotated"] = modeJson(annotated);

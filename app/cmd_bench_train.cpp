@@ -168,7 +168,11 @@ void registerBenchTrain(CLI::App& bench) {
     }
     const auto& first = runs.front();
     const char* wait_policy = std::getenv("OMP_WAIT_POLICY");
+    const char* spin = std::getenv("GOMP_SPINCOUNT");
+    const char* blas = std::getenv("OPENBLAS_NUM_THREADS");
     nlohmann::json j = sweep.front();
+    j["gomp_spincount"] = spin ? spin : "default";
+    j["openblas_threads"] = blas ? blas : "1 (keepBlasOnCallingThread)";  // main() sets 1 where the user set nothing
     j.update({{"model", c0.model}, {"imgsz", c0.imgsz}, {"input", std::to_string(lb.dst_width) + "x" + std::to_string(lb.dst_height)},
               {"threads", trainer::torchThreads()}, {"memory_format", first.r.memory_format}, {"omp_wait_policy", wait_policy ? wait_policy : "default"},
               {"train_gflops_per_image", train_gflops_per_image}, {"gemm_peak_gflops_per_s", peak}});

@@ -20,18 +20,20 @@ namespace {
 // main(), so a training command runs itself again once with it set. A value the user set is kept. predict too:
 // there the video decoder's threads share the cores, and with spinning barriers one frame in ten took 150-210 ms
 // instead of 13 (bench predict: 15-22 frames/s against 56-61 with PASSIVE; docs/experiments.md).
-// predict also spins a little (GOMP_SPINCOUNT 3000, a few microseconds) before a thread sleeps: enough to bridge
-// the gaps between one forward pass's parallel regions, too short to take a core from the decoder between
-// frames. At 640 pure PASSIVE made the network 54 ms against 34 (poses only 19-20 frames/s against 26-27; at
-// 256, 64-65 against 70-76; bench predict, docs/experiments.md). Training keeps pure PASSIVE: there a spin took
-// the renderer's share and batch 16 lost 13%.
+// Both also spin a little (GOMP_SPINCOUNT 3000, a few microseconds) before a thread sleeps: enough to bridge
+// the gaps between one pass's parallel regions, too short to take a core from the decoder or the renderer
+// between them. predict at 640: pure PASSIVE made the network 54 ms against 34 (bench predict). Training, once
+// OpenBLAS's own spinning pool was off (keepBlasOnCallingThread): the fixed cost per step 0.091-0.096 s
+// against 0.066, batch 16 37.2-38.3 images/s against 38.9-39.5 (bench train; docs/experiments.md).
 void passiveOpenMpForTraining(char** argv) {
   if (std::getenv("OMP_WAIT_POLICY")) return;
   const std::string a1 = argv[1] ? argv[1] : "", a2 = argv[1] && argv[2] ? argv[2] : "";
   const bool predicting = a1 == "predict" || (a1 == "bench" && a2 == "predict");
   if (a1 != "train" && a1 != "launch" && !predicting && !(a1 == "bench" && a2 == "train")) return;
   ::setenv("OMP_WAIT_POLICY", "PASSIVE", /*overwrite=*/1);
-  if (predicting && !std::getenv("GOMP_SPINCOUNT")) ::setenv("GOMP_SPINCOUNT", "3000", /*overwrite=*/1);
+  if (!std::getenv("GOMP_SPINCOUNT")) ::setenv("GOMP_SPINCOUNT", "3000", /*overwrite=*/1);
+  // OpenBLAS then never starts its pool (keepBlasOnCallingThread stops one that runs; this saves its start).
+  if (!std::getenv("OPENBLAS_NUM_THREADS")) ::setenv("OPENBLAS_NUM_THREADS", "1", /*overwrite=*/1);
   ::execv("/proc/self/exe", argv);  // returns only on failure: go on with the default policy
   ::unsetenv("OMP_WAIT_POLICY");
 }

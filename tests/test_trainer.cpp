@@ -17,6 +17,8 @@
 #include <thread>
 #include <tuple>
 
+#include <dlfcn.h>
+#include <sched.h>
 #include <unistd.h>
 
 #include <nlohmann/json.hpp>
@@ -2484,7 +2486,8 @@ TEST(FlatParams, TrainingMatchesPerTensorAndResumesItsCheckpoints) {
 
 // The pipelined stream (reader, network, writer on three threads) gives the same JSON lines, in frame order, as
 // one thread frame by frame; a live source faster than the network drops frames (each counted once, the rest
-// processed) and keeps every pose within about two network passes of its frame.
+// processed) and keeps every pose within about two network passes of its frame. The reader of a file and the
+// writer run under SCHED_IDLE, a camera's reader and the network's thread at the normal policy.
 TEST(Stream, PipelinedEqualsSequentialAndALiveSourceDropsFrames) {
   const fs::path dir = tempDir("stream");
   const auto r = train(smallConfig(dir, {"epochs=1", "epoch_images=4", "val_images=0", "calib_images=0", "name=stream"})).take();
@@ -2499,10 +2502,12 @@ TEST(Stream, PipelinedEqualsSequentialAndALiveSourceDropsFrames) {
   }
   InferOptions io;
   io.decode.conf = 0;  // every candidate up to max_det: many poses to compare
+  std::set<int> reader_policy, writer_policy;  // sched_getscheduler on the thread that reads, and that writes
   auto fileSource = [&] {
     auto k = std::make_shared<size_t>(0);
     FrameSource src;
-    src.read = [&frames, k](cv::Mat& f) {
+    src.read = [&frames, &reader_policy, k](cv::Mat& f) {
+      reader_policy.insert(::sched_getscheduler(0));
       if (*k >= frames.size()) return false;
       f = frames[(*k)++].clone();
       return true;
@@ -2515,7 +2520,15 @@ TEST(Stream, PipelinedEqualsSequentialAndALiveSourceDropsFrames) {
     so.jsonl_out = (dir / (pipeline ? "piped.jsonl" : "sequential.jsonl")).string();
     so.video_out = (dir / (pipeline ? "piped.avi" : "sequential.avi")).string();
     std::vector<std::int64_t> order;
-    const auto n = predictFrames(net, fileSource(), "frames", cam, io, so, [&](const StreamFrame& f) { order.push_back(f.index); }).take();
+    reader_policy.clear();
+    writer_policy.clear();
+    const auto n = predictFrames(net, fileSource(), "frames", cam, io, so, [&](const StreamFrame& f) {
+                     order.push_back(f.index);
+                     writer_policy.insert(::sched_getscheduler(0));
+                   }).take();
+    const std::set<int> expected_policy{pipeline ? SCHED_IDLE : SCHED_OTHER};
+    EXPECT_EQ(reader_policy, expected_policy) << (pipeline ? "pipelined" : "sequential") << " reader";
+    EXPECT_EQ(writer_policy, expected_policy) << (pipeline ? "pipelined" : "sequential") << " writer";
     EXPECT_EQ(n, 12);
     std::vector<std::int64_t> expected(12);
     std::iota(expected.begin(), expected.end(), 0);
@@ -2527,6 +2540,7 @@ TEST(Stream, PipelinedEqualsSequentialAndALiveSourceDropsFrames) {
     return out;
   };
   const auto seq = lines(false), piped = lines(true);
+  EXPECT_EQ(::sched_getscheduler(0), SCHED_OTHER) << "the caller, which runs the network, keeps its policy";
   ASSERT_EQ(seq.size(), 12u);
   ASSERT_EQ(piped.size(), 12u);
   for (size_t i = 0; i < seq.size(); ++i) {
@@ -2545,7 +2559,9 @@ TEST(Stream, PipelinedEqualsSequentialAndALiveSourceDropsFrames) {
   auto produced = std::make_shared<std::int64_t>(0);
   FrameSource cam_src;
   cam_src.live = true;
-  cam_src.read = [&frames, produced](cv::Mat& f) {
+  std::set<int> camera_policy;
+  cam_src.read = [&frames, produced, &camera_policy](cv::Mat& f) {
+    camera_policy.insert(::sched_getscheduler(0));
     if (*produced >= 300) return false;
     std::this_thread::sleep_for(std::chrono::milliseconds(1));
     f = frames[static_cast<size_t>((*produced)++) % frames.size()].clone();
@@ -2561,6 +2577,7 @@ TEST(Stream, PipelinedEqualsSequentialAndALiveSourceDropsFrames) {
                  }).take();
   EXPECT_GT(dropped, 0);
   EXPECT_EQ(n + dropped, *produced) << "every frame processed or counted as dropped";
+  EXPECT_EQ(camera_policy, std::set<int>{SCHED_OTHER}) << "a camera's frame is read the moment it arrives";
   std::sort(latency.begin(), latency.end());
   std::sort(network.begin(), network.end());
   // A queue would hold every frame the network could not take: 300 frames at 1 ms against passes of ~10 ms, so
@@ -2569,6 +2586,23 @@ TEST(Stream, PipelinedEqualsSequentialAndALiveSourceDropsFrames) {
   // far below any queue, and not a speed target (those live in `yk6d bench predict`).
   const double net_p90 = network[network.size() * 9 / 10];
   EXPECT_LT(latency[latency.size() * 9 / 10], 4.0 * net_p90 + 0.05) << "latency stays about one frame: no queue builds up";
+}
+
+// OpenBLAS's own pool spins after each GEMM and takes a core from LibTorch's OpenMP team: yk6d puts OpenBLAS on
+// its caller's thread, unless the user set OPENBLAS_NUM_THREADS, whose value then stands.
+TEST(Threads, OpenBlasRunsOnItsCallersThread) {
+  using GetThreads = int (*)();
+  auto* get = reinterpret_cast<GetThreads>(::dlsym(RTLD_DEFAULT, "openblas_get_num_threads"));
+  if (!get) GTEST_SKIP() << "LibTorch's BLAS here is not OpenBLAS";
+  if (std::getenv("OPENBLAS_NUM_THREADS")) {
+    EXPECT_FALSE(keepBlasOnCallingThread()) << "the user's value stands";
+    return;
+  }
+  ::setenv("OPENBLAS_NUM_THREADS", "2", /*overwrite=*/1);
+  EXPECT_FALSE(keepBlasOnCallingThread());
+  ::unsetenv("OPENBLAS_NUM_THREADS");
+  EXPECT_TRUE(keepBlasOnCallingThread());
+  EXPECT_EQ(get(), 1);
 }
 
 // Defaults are written twice, in the struct and in the bundled YAML that every run loads first: they must agree,

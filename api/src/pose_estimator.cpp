@@ -30,6 +30,7 @@ PoseEstimator::~PoseEstimator() = default;
 PoseEstimator PoseEstimator::load(const std::string& checkpoint, const EstimatorOptions& options) {
   try {
     if (options.threads > 0) trainer::setTorchThreads(options.threads);
+    trainer::keepBlasOnCallingThread();
     auto impl = std::make_unique<Impl>();
     impl->net = trainer::loadNet(checkpoint).take();
     impl->opts.decode.conf = trainer::runScoreThreshold(impl->net.meta, options.conf);

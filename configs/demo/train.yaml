@@ -1,13 +1,13 @@
 # Demo training (scripts/demo.sh): yk6d11n on the stream of configs/demo/generate.yaml, sized to finish in about
 # 16 minutes on 2 CPU cores (time: 16 stops it after the epoch that passes 16 minutes on a slower machine).
-# Four changes from the paper's recipe, each measured in docs/experiments.md (issues 10 and 41): five target
-# instances per image, the rotation head in the ray frame, a 4x wider rotation branch, and each stream render
-# used twice. Keys as configs/train.yaml.
+# Five changes from the paper's recipe, each measured in docs/experiments.md (issues 10 and 41): five target
+# instances per image, the rotation head in the ray frame, a 4x wider rotation branch, each stream render used
+# twice, and batch 8. Keys as configs/train.yaml.
 model: yk6d11n
 generate: configs/demo/generate.yaml
 imgsz: 256
-batch: 16
-epochs: 33                     # 16 minutes: 20, 22 (channels-last, passive OpenMP wait), 25 (rect letterbox), 23 (five targets), 33 (flat parameters, stream_reuse 2)
+batch: 8                       # twice the optimiser steps of 16 for 0.82x its images/s (one-thread OpenBLAS, a short OpenMP spin): validation ADD(-S) 0.487 against 0.459
+epochs: 30                     # 16 minutes: 20, 22 (channels-last, passive OpenMP wait), 25 (rect letterbox), 23 (five targets), 33 (flat parameters, stream_reuse 2), 30 (batch 8)
 stream_reuse: 2                # each render trains twice, freshly augmented: 1.145x the images/s (docs/experiments.md, issue 41)
 epoch_images: 960
 val_images: 64

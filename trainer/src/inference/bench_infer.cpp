@@ -5,6 +5,9 @@
 #include <filesystem>
 
 #include <unistd.h>
+#include <numeric>
+#include <thread>
+#include <vector>
 
 #include <opencv2/core.hpp>
 
@@ -153,17 +156,29 @@ double networkMs(LoadedNet& ln, const cv::Mat& bgr, int imgsz, int iters, std::s
 double gemmPeakGflops(double seconds) {
   torch::NoGradGuard ng;
   constexpr std::int64_t n = 1024;
-  const torch::Tensor a = torch::rand({n, n}), b = torch::rand({n, n});
-  torch::Tensor c = torch::mm(a, b);  // warm-up: threads and buffers
-  const auto t0 = Clock::now();
-  int reps = 0;
-  double elapsed = 0;
-  while (elapsed < seconds) {
-    torch::mm_out(c, a, b);
-    ++reps;
-    elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
-  }
-  return 2.0 * static_cast<double>(n * n * n) * reps / elapsed / 1e9;
+  // One independent matmul loop per LibTorch thread, each on its own thread and core: the machine's peak,
+  // whatever the BLAS's own threading (OpenBLAS runs on its caller, keepBlasOnCallingThread). Plain threads:
+  // at::parallel_for ran the two loops one after the other here.
+  const int threads = std::max(1, at::get_num_threads());
+  std::vector<double> flops(static_cast<size_t>(threads));
+  std::vector<std::thread> pool;
+  for (int k = 0; k < threads; ++k)
+    pool.emplace_back([&flops, k, seconds] {
+      torch::NoGradGuard guard;
+      const torch::Tensor a = torch::rand({n, n}), b = torch::rand({n, n});
+      torch::Tensor c = torch::mm(a, b);  // warm-up: buffers
+      const auto t0 = Clock::now();
+      int reps = 0;
+      double elapsed = 0;
+      while (elapsed < seconds) {
+        torch::mm_out(c, a, b);
+        ++reps;
+        elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
+      }
+      flops[static_cast<size_t>(k)] = 2.0 * static_cast<double>(n * n * n) * reps / elapsed;
+    });
+  for (auto& t : pool) t.join();
+  return std::accumulate(flops.begin(), flops.end(), 0.0) / 1e9;
 }
 
 int torchThreads() { return at::get_num_threads(); }

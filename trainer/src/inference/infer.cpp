@@ -21,6 +21,7 @@
 #include <nlohmann/json.hpp>
 
 #include "yk6d/core/progress.hpp"
+#include "yk6d/core/thread_nice.hpp"
 #include "yk6d/generator/bop.hpp"
 #include "yk6d/viz/overlay.hpp"
 #include "yk6d/viz/video.hpp"
@@ -290,8 +291,13 @@ double secondsSince(Clock::time_point t) { return std::chrono::duration<double>(
 // the network has not taken by the time the next arrives is dropped, so a pose is never more than a frame old.
 class FrameReader {
  public:
-  FrameReader(FrameSource src, bool threaded) : src_(std::move(src)), threaded_(threaded) {
-    if (threaded_) thread_ = std::thread([this] { run(); });
+  // idle: the thread under SCHED_IDLE (a file only: a camera's frame is read the moment it arrives).
+  FrameReader(FrameSource src, bool threaded, bool idle) : src_(std::move(src)), threaded_(threaded) {
+    if (threaded_)
+      thread_ = std::thread([this, idle] {
+        if (idle && !src_.live) setThisThreadIdle();
+        run();
+      });
   }
   ~FrameReader() {
     {
@@ -481,6 +487,7 @@ Result<std::int64_t> predictFrames(LoadedNet& net, const FrameSource& source, co
   std::thread writer;
   if (stream.pipeline)
     writer = std::thread([&] {
+      if (stream.idle_io) setThisThreadIdle();
       for (;;) {
         std::unique_lock<std::mutex> lock(mu);
         cv.wait(lock, [&] { return !done.empty() || closing; });
@@ -511,7 +518,7 @@ Result<std::int64_t> predictFrames(LoadedNet& net, const FrameSource& source, co
   std::int64_t n = 0;
   std::optional<Error> error;
   {
-    FrameReader reader(source, stream.pipeline);
+    FrameReader reader(source, stream.pipeline, stream.idle_io);
     cv::Mat frame;
     while ((stream.max_frames <= 0 || n < stream.max_frames) && !(stream.stop && stream.stop())) {
       Clock::time_point read_at;

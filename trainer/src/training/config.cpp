@@ -20,21 +20,11 @@ namespace {
 
 using config::BadValue;
 using config::Field;
+using config::intList;
 using config::scalar;
 using config::splitList;
 using config::toDouble;
 using config::toInt;
-
-std::vector<int> intList(const YAML::Node& n) {
-  std::vector<int> out;
-  if (n.IsNull()) return out;
-  if (n.IsSequence()) {
-    for (const auto& x : n) out.push_back(toInt(scalar(x)));
-    return out;
-  }
-  for (const auto& s : splitList(scalar(n), ',')) out.push_back(toInt(s));
-  return out;
-}
 
 DataSourceSpec parseSourceText(const std::string& text) {
   DataSourceSpec s;

@@ -134,10 +134,7 @@ generator::GeneratorConfig withoutPhotometric(const generator::GeneratorConfig& 
 }
 
 generator::GeneratorConfig heldOutConfig(const generator::GeneratorConfig& stream) {
-  generator::GeneratorConfig vc = stream;
-  vc.hsv_h = vc.hsv_s = vc.hsv_v = 0;
-  vc.blur_prob = 0;
-  vc.noise_std = 0;
+  generator::GeneratorConfig vc = withoutPhotometric(stream);
   vc.inplane_rotation = 0;
   vc.zoom = 0;
   vc.background_procedural = 0;

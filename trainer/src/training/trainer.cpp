@@ -18,6 +18,8 @@
 #include <sstream>
 #include <thread>
 
+#include <dlfcn.h>
+
 #include <opencv2/imgcodecs.hpp>
 
 #include "validator.hpp"
@@ -41,10 +43,21 @@ namespace fs = std::filesystem;
 
 namespace yk6d::trainer {
 
+bool keepBlasOnCallingThread() {
+  if (std::getenv("OPENBLAS_NUM_THREADS")) return false;  // the user's choice stands
+  // Looked up rather than linked: LibTorch may sit on another BLAS, which has no such pool.
+  using SetThreads = void (*)(int);
+  auto* set = reinterpret_cast<SetThreads>(::dlsym(RTLD_DEFAULT, "openblas_set_num_threads"));
+  if (!set) return false;
+  set(1);
+  return true;
+}
+
 void setTorchThreads(int threads) {
   static bool done = false;
   if (done) return;
   done = true;
+  keepBlasOnCallingThread();
   const int n = threads > 0 ? threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   at::set_num_threads(n);
   try {

@@ -85,17 +85,18 @@ inline Field bind(std::string& v) {
   return {[&v](const YAML::Node& n) { v = scalar(n); }, [&v](YAML::Emitter& e) { e << v; }};
 }
 // Lists: a YAML sequence, or one "a,b,c" scalar (the command line's form); null or "" is empty.
+inline std::vector<int> intList(const YAML::Node& n) {
+  std::vector<int> out;
+  if (n.IsNull()) return out;
+  if (n.IsSequence()) {
+    for (const auto& x : n) out.push_back(toInt(scalar(x)));
+  } else {
+    for (const auto& s : splitList(scalar(n), ',')) out.push_back(toInt(s));
+  }
+  return out;
+}
 inline Field bind(std::vector<int>& v) {
-  return {[&v](const YAML::Node& n) {
-            std::vector<int> out;
-            if (n.IsSequence()) {
-              for (const auto& x : n) out.push_back(toInt(scalar(x)));
-            } else {
-              for (const auto& s : splitList(scalar(n), ',')) out.push_back(toInt(s));
-            }
-            v = std::move(out);
-          },
-          [&v](YAML::Emitter& e) { e << YAML::Flow << v; }};
+  return {[&v](const YAML::Node& n) { v = intList(n); }, [&v](YAML::Emitter& e) { e << YAML::Flow << v; }};
 }
 inline Field bind(std::vector<std::string>& v) {
   return {[&v](const YAML::Node& n) {
