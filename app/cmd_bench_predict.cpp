@@ -180,7 +180,7 @@ void registerBenchPredict(CLI::App& bench) {
     std::string source, weights, model = "yk6d11n", camera_json;
     int imgsz = 256, frames = 60, threads = 0, iters = 30, cv_threads = -1;
     double live_fps = 30;
-    bool json = false, normal_io = false;
+    bool json = false, idle_io = false;
     std::string clip_size = "320x240";
   };
   auto o = std::make_shared<Opts>();
@@ -197,7 +197,7 @@ void registerBenchPredict(CLI::App& bench) {
   cmd->add_option("--cv-threads", o->cv_threads, "OpenCV's threads (decode, resize, encode): -1 = OpenCV's default, 0 or 1 = none beside the caller")
       ->capture_default_str();
   cmd->add_option("--iters", o->iters, "Timed passes of the network alone (after 3 warm-up passes)")->capture_default_str()->check(CLI::Range(1, 100000));
-  cmd->add_flag("--normal-io", o->normal_io, "The reader and writer threads at normal priority, not SCHED_IDLE (predict's default)");
+  cmd->add_flag("--idle-io", o->idle_io, "The reader and writer threads under SCHED_IDLE (StreamOptions::idle_io; predict's default is normal)");
   cmd->add_flag("--json", o->json, "Print JSON only");
   cmd->callback([o]() {
     if (o->imgsz < 64 || o->imgsz % trainer::kMaxStride) throw Failure("--imgsz " + std::to_string(o->imgsz) + ": must be a multiple of 32, at least 64");
@@ -240,7 +240,7 @@ void registerBenchPredict(CLI::App& bench) {
     std::string input;
     const double network_before_ms = networkAloneMs(ln, source, o->imgsz, o->iters, input);
 
-    auto runMode = [&](Mode mode) { return runPredictMode(mode, ln, source, cam, io, tmp, o->frames, o->live_fps, !o->normal_io); };
+    auto runMode = [&](Mode mode) { return runPredictMode(mode, ln, source, cam, io, tmp, o->frames, o->live_fps, o->idle_io); };
     runMode(Mode::PosesOnly);  // warm-up: the first frames pay for allocations and the decoder's start
     const ModeResult sequential = runMode(Mode::Sequential), poses = runMode(Mode::PosesOnly), annotated = runMode(Mode::Annotated),
                      live = runMode(Mode::Live);
@@ -261,7 +261,7 @@ void registerBenchPredict(CLI::App& bench) {
     j["omp_wait_policy"] = wait ? wait : "default";
     const char* spin = std::getenv("GOMP_SPINCOUNT");
     j["gomp_spincount"] = spin ? spin : "default";
-    j["idle_io"] = !o->normal_io;
+    j["idle_io"] = o->idle_io;
     j["network_ms"] = network_ms;  // the network alone (bench infer's figure): the mean of before and after the modes
     j["network_before_ms"] = network_before_ms;
     j["network_after_ms"] = network_after_ms;

@@ -184,7 +184,7 @@ paste <(echo "$sums") <(echo "$frames") | awk '{ if ($1 < 0.9 * $2 || $1 > 1.1 *
 [[ -z "${OMP_WAIT_POLICY:-}" && -z "${GOMP_SPINCOUNT:-}" ]] && { grep -q '"gomp_spincount": "3000"' bp.json && pass || fail "bench predict without GOMP_SPINCOUNT should spin 3000 before sleeping"; }
 [[ -z "${OMP_WAIT_POLICY:-}" && -z "${GOMP_SPINCOUNT:-}" ]] && { grep -q '"gomp_spincount": "3000"' bt.json && pass || fail "bench train without GOMP_SPINCOUNT should spin 3000 before sleeping"; }
 [[ -z "${OMP_WAIT_POLICY:-}" && -z "${OPENBLAS_NUM_THREADS:-}" ]] && { grep -q '"openblas_threads": "1"' bt.json && pass || fail "bench train without OPENBLAS_NUM_THREADS should run OpenBLAS on one thread"; }
-grep -q '"idle_io": true' bp.json && grep -q '"network_after_ms":' bp.json && pass || fail "bench predict --json: no idle_io or network_after_ms"
+grep -q '"idle_io": false' bp.json && grep -q '"network_after_ms":' bp.json && pass || fail "bench predict --json: no idle_io false or network_after_ms"
 "$YK6D" bench predict --clip-size 640by480 >out 2>err
 rc=$?
 [[ $rc -eq 2 && $(wc -l <err) -eq 1 ]] && grep -q -- "--clip-size 640by480: expected WxH" err && pass || fail "bench predict --clip-size 640by480: rc $rc, $(cat err)"

@@ -2486,8 +2486,8 @@ TEST(FlatParams, TrainingMatchesPerTensorAndResumesItsCheckpoints) {
 
 // The pipelined stream (reader, network, writer on three threads) gives the same JSON lines, in frame order, as
 // one thread frame by frame; a live source faster than the network drops frames (each counted once, the rest
-// processed) and keeps every pose within about two network passes of its frame. The reader of a file and the
-// writer run under SCHED_IDLE, a camera's reader and the network's thread at the normal policy.
+// processed) and keeps every pose within about two network passes of its frame. With idle_io the reader of a
+// file and the writer run under SCHED_IDLE, a camera's reader and the network's thread at the normal policy.
 TEST(Stream, PipelinedEqualsSequentialAndALiveSourceDropsFrames) {
   const fs::path dir = tempDir("stream");
   const auto r = train(smallConfig(dir, {"epochs=1", "epoch_images=4", "val_images=0", "calib_images=0", "name=stream"})).take();
@@ -2517,6 +2517,7 @@ TEST(Stream, PipelinedEqualsSequentialAndALiveSourceDropsFrames) {
   auto lines = [&](bool pipeline) {
     StreamOptions so;
     so.pipeline = pipeline;
+    so.idle_io = pipeline;  // the poses may not depend on it either
     so.jsonl_out = (dir / (pipeline ? "piped.jsonl" : "sequential.jsonl")).string();
     so.video_out = (dir / (pipeline ? "piped.avi" : "sequential.avi")).string();
     std::vector<std::int64_t> order;
@@ -2568,6 +2569,7 @@ TEST(Stream, PipelinedEqualsSequentialAndALiveSourceDropsFrames) {
     return true;
   };
   StreamOptions live;
+  live.idle_io = true;  // a camera's reader stays at the normal policy even so
   std::int64_t dropped = 0;
   std::vector<double> latency, network;
   const auto n = predictFrames(net, cam_src, "camera", cam, io, live, [&](const StreamFrame& f) {

@@ -60,7 +60,8 @@ struct StreamOptions {
   std::string video_out;         // annotated video ("" = none): .mp4 is written as mp4v, anything else as MJPG
   bool draw = true;              // false: the video gets the frames as read, without 3D boxes
   bool pipeline = true;          // reading and writing on their own threads beside the network (false: one thread)
-  bool idle_io = true;           // pipelined: a file's reader and the writer under SCHED_IDLE, on the cores the network leaves
+  bool idle_io = false;          // pipelined: a file's reader and the writer under SCHED_IDLE, on the cores the network leaves.
+                                 // A few % on a quiet machine; under other load they starve (docs/deploy.md)
   std::string jsonl_out;         // one JSON line per frame: frame, time_s, poses ("" = none)
   std::int64_t max_frames = 0;   // 0 = until the source ends
   std::function<bool()> stop;    // polled before each frame (Ctrl-C); may be empty
