@@ -9,9 +9,9 @@
 
 #include "commands.hpp"
 #include "yk6d/trainer/inference/bench_infer.hpp"
+#include "yk6d/trainer/inference/threads.hpp"
 #include "yk6d/trainer/weights/load_net.hpp"
 #include "yk6d/trainer/network/model.hpp"
-#include "yk6d/trainer/training/train.hpp"
 
 namespace fs = std::filesystem;
 

@@ -10,21 +10,21 @@
 #include <filesystem>
 #include <iostream>
 #include <numeric>
-#include <sstream>
 #include <thread>
 #include <unistd.h>
 
 #include "commands.hpp"
 #include "yk6d/core/result.hpp"
+#include "yk6d/core/wxh.hpp"
 #include "yk6d/generator/generator.hpp"
-#include "yk6d/trainer/weights/checkpoint.hpp"
 #include "yk6d/trainer/inference/bench_infer.hpp"
-#include "yk6d/trainer/weights/load_net.hpp"
-#include "yk6d/trainer/network/data.hpp"
 #include "yk6d/trainer/inference/infer.hpp"
+#include "yk6d/trainer/inference/threads.hpp"
+#include "yk6d/trainer/network/data.hpp"
 #include "yk6d/trainer/network/model.hpp"
 #include "yk6d/trainer/network/strides.hpp"
-#include "yk6d/trainer/training/train.hpp"
+#include "yk6d/trainer/weights/checkpoint.hpp"
+#include "yk6d/trainer/weights/load_net.hpp"
 
 namespace yk6d::app {
 
@@ -48,9 +48,9 @@ double mean(const std::vector<double>& v) { return v.empty() ? 0 : std::accumula
 // The default clip: `frames` images of woodToy over the bundled photos, as MJPG: the demo's camera (320 x 240),
 // or its field of view at another size.
 geometry::PinholeCamera renderClip(const fs::path& path, int frames, int width, int height) {
-  const double s = width / 320.0;  // the demo's focal lengths, scaled with the width
-  auto cfg = generator::loadConfig("", {"width=" + std::to_string(width), "height=" + std::to_string(height), "fx=" + std::to_string(286.2 * s),
-                                        "fy=" + std::to_string(286.8 * s), "cx=" + std::to_string(0.5 * width - 0.5),
+  const double scale = width / 320.0;  // the demo's focal lengths, scaled with the width
+  auto cfg = generator::loadConfig("", {"width=" + std::to_string(width), "height=" + std::to_string(height), "fx=" + std::to_string(286.2 * scale),
+                                        "fy=" + std::to_string(286.8 * scale), "cx=" + std::to_string(0.5 * width - 0.5),
                                         "cy=" + std::to_string(0.5 * height - 0.5), "objects=[woodToy]", "views=upright", "distractors_per_image=2",
                                         "renderers=1"})
                  .take();
@@ -60,7 +60,7 @@ geometry::PinholeCamera renderClip(const fs::path& path, int frames, int width, 
   const auto samples = gen.generate(idx).take();
   cv::VideoWriter w(path.string(), cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 30, cv::Size(cfg.width, cfg.height));
   if (!w.isOpened()) throw Failure(path.string() + ": cannot write an MJPG video");
-  for (const auto& s : samples) w.write(s.rgb);
+  for (const auto& sample : samples) w.write(sample.rgb);
   return geometry::PinholeCamera::fromIntrinsics(cfg.fx, cfg.fy, cfg.cx, cfg.cy, cfg.width, cfg.height);
 }
 
@@ -217,12 +217,10 @@ void registerBenchPredict(CLI::App& bench) {
     geometry::PinholeCamera cam;
     if (source.empty()) {
       source = (tmp / "clip.avi").string();
-      int w = 0, h = 0;
-      char x = 0;
-      std::istringstream size(o->clip_size);
-      if (!(size >> w >> x >> h) || x != 'x' || w < 32 || h < 32 || w > 4096 || h > 4096 || !size.eof())
-        throw Failure("--clip-size " + o->clip_size + ": expected WxH, e.g. 640x480");
-      cam = renderClip(source, o->frames, w, h);
+      const auto size = parseWxH(o->clip_size);
+      if (!size || size->first < 32 || size->second < 32 || size->first > 4096 || size->second > 4096)
+        throw Failure("--clip-size " + o->clip_size + ": expected WxH, 32 to 4096 each, e.g. 640x480");
+      cam = renderClip(source, o->frames, size->first, size->second);
     } else {
       cv::VideoCapture cap(source, cv::CAP_FFMPEG);
       if (!cap.isOpened()) throw Failure(source + ": cannot open as a video (OpenCV VideoCapture)");

@@ -13,6 +13,7 @@
 #include "commands.hpp"
 #include "yk6d/generator/generator.hpp"
 #include "yk6d/trainer/inference/bench_infer.hpp"
+#include "yk6d/trainer/inference/threads.hpp"
 #include "yk6d/trainer/weights/checkpoint.hpp"
 #include "yk6d/trainer/network/model.hpp"
 #include "yk6d/trainer/training/architecture.hpp"

@@ -4,6 +4,7 @@
 #include "commands.hpp"
 #include "yk6d/calib/board.hpp"
 #include "yk6d/core/result.hpp"
+#include "yk6d/core/wxh.hpp"
 
 namespace yk6d::app {
 
@@ -24,19 +25,11 @@ void registerBoard(CLI::App& app) {
   cmd->add_option("--dpi", o->dpi, "Resolution of the PNG")->capture_default_str();
   cmd->add_option("--out", o->out, "The PNG; its .yaml (board.png: board.yaml) is written beside it")->capture_default_str();
   cmd->callback([o]() {
-    const std::string grid = o->squares;
-    const auto x = grid.find('x');
+    const auto grid = parseWxH(o->squares);
+    if (!grid) throw Failure("--squares '" + o->squares + "': expected CxR, for example 7x5");
     calib::BoardSpec b;
-    try {
-      if (x == std::string::npos) throw std::invalid_argument("no x");
-      size_t used = 0;
-      b.squares_x = std::stoi(grid.substr(0, x), &used);
-      if (used != x) throw std::invalid_argument("junk");
-      b.squares_y = std::stoi(grid.substr(x + 1), &used);
-      if (used != grid.size() - x - 1) throw std::invalid_argument("junk");
-    } catch (const std::exception&) {
-      throw Failure("--squares '" + grid + "': expected CxR, for example 7x5");
-    }
+    b.squares_x = grid->first;
+    b.squares_y = grid->second;
     b.type = o->type == "charuco" ? calib::BoardType::Charuco : calib::BoardType::Chessboard;
     b.square_m = o->square_mm / 1000.0;
     b.marker_m = b.type == calib::BoardType::Charuco ? (o->marker_mm > 0 ? o->marker_mm : 0.75 * o->square_mm) / 1000.0 : 0.0;

@@ -12,8 +12,9 @@
 #include "yk6d/generator/bop_source.hpp"
 #include "yk6d/eval/evaluate.hpp"
 #include "yk6d/trainer/inference/infer.hpp"
-#include "yk6d/trainer/weights/load_net.hpp"
+#include "yk6d/trainer/inference/threads.hpp"
 #include "yk6d/trainer/training/train.hpp"
+#include "yk6d/trainer/weights/load_net.hpp"
 
 namespace fs = std::filesystem;
 

@@ -10,8 +10,9 @@
 #include "yk6d/generator/bop.hpp"
 #include "yk6d/generator/generator.hpp"
 #include "yk6d/trainer/inference/infer.hpp"
-#include "yk6d/trainer/weights/load_net.hpp"
+#include "yk6d/trainer/inference/threads.hpp"
 #include "yk6d/trainer/training/train.hpp"
+#include "yk6d/trainer/weights/load_net.hpp"
 
 namespace fs = std::filesystem;
 

@@ -5,6 +5,7 @@
 #include <iostream>
 
 #include "commands.hpp"
+#include "yk6d/trainer/inference/threads.hpp"
 #include "yk6d/trainer/weights/checkpoint.hpp"
 #include "yk6d/trainer/weights/load_net.hpp"
 #include "yk6d/trainer/network/model.hpp"

@@ -19,6 +19,7 @@
 #include "yk6d/calib/annotate.hpp"
 #include "yk6d/calib/board.hpp"
 #include "yk6d/calib/calibrate.hpp"
+#include "yk6d/core/wxh.hpp"
 #include "yk6d/geometry/so3.hpp"
 #include "yk6d/generator/bop.hpp"
 #include "yk6d/generator/check_labels.hpp"
@@ -60,6 +61,15 @@ TEST(Board, InlineFormsAndTheirRoundTrip) {
   // Corner ids run along the rows from the top left, in metres.
   EXPECT_TRUE(cu.corner(0).isApprox(Eigen::Vector3d(0.04, 0.04, 0)));
   EXPECT_TRUE(cu.corner(7).isApprox(Eigen::Vector3d(0.08, 0.08, 0)));  // row 1, column 1 (6 per row)
+}
+
+// One parser for every "WxH" the CLI and board descriptions take (--clip-size, --squares, "charuco:7x5:...").
+TEST(Board, SizesAndGridsParseAsWxHAndNothingElse) {
+  EXPECT_EQ(yk6d::parseWxH("640x480"), std::make_pair(640, 480));
+  EXPECT_EQ(yk6d::parseWxH("7x05"), std::make_pair(7, 5));
+  for (const char* bad : {"", "640", "640x", "x480", "-1x2", "+1x2", "640 x480", "640x480 ", "640x480px", "640X480", "6x4x2", "123456x1", "0.5x2"})
+    EXPECT_FALSE(yk6d::parseWxH(bad).has_value()) << "'" << bad << "'";
+  EXPECT_FALSE(c::parseBoard("chessboard:1000x6:25").ok()) << "a board grid stays under 1000 squares a side";
 }
 
 TEST(Board, YamlRoundTripAndBadBoards) {

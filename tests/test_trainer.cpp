@@ -30,6 +30,7 @@
 #include "yk6d/geometry/keypoints.hpp"
 #include "yk6d/geometry/so3.hpp"
 #include "yk6d/core/file_lock.hpp"
+#include "yk6d/trainer/inference/threads.hpp"
 #include "yk6d/trainer/network/assigner.hpp"
 #include "yk6d/trainer/weights/checkpoint.hpp"
 #include "yk6d/trainer/weights/load_net.hpp"

@@ -18,7 +18,7 @@ set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${PROJECT_SOURCE_
 add_library(yk6d_trainer STATIC
   src/network/model.cpp src/network/pose_coding.cpp src/network/loss.cpp src/network/data.cpp
   src/weights/checkpoint.cpp src/weights/export.cpp
-  src/inference/infer.cpp src/inference/bench_infer.cpp
+  src/inference/infer.cpp src/inference/bench_infer.cpp src/inference/threads.cpp
   src/training/config.cpp src/training/sources.cpp src/training/architecture.cpp src/training/validator.cpp
   src/training/trainer.cpp src/training/flat.cpp src/training/distributed.cpp)
 # Data-parallel training: LibTorch exports ProcessGroupGloo; its header needs Gloo's (Debian: libgloo-dev, headers

@@ -10,7 +10,7 @@
 #include "yk6d/trainer/weights/checkpoint.hpp"
 #include "yk6d/trainer/weights/load_net.hpp"
 #include "yk6d/trainer/inference/infer.hpp"
-#include "yk6d/trainer/training/train.hpp"
+#include "yk6d/trainer/inference/threads.hpp"
 #include "yk6d_version.hpp"
 
 namespace yk6d {
@@ -29,8 +29,10 @@ PoseEstimator::~PoseEstimator() = default;
 
 PoseEstimator PoseEstimator::load(const std::string& checkpoint, const EstimatorOptions& options) {
   try {
-    if (options.threads > 0) trainer::setTorchThreads(options.threads);
-    trainer::keepBlasOnCallingThread();
+    if (options.threads > 0)
+      trainer::setTorchThreads(options.threads);
+    else
+      trainer::keepBlasOnCallingThread();  // the embedding app's thread count stands
     auto impl = std::make_unique<Impl>();
     impl->net = trainer::loadNet(checkpoint).take();
     impl->opts.decode.conf = trainer::runScoreThreshold(impl->net.meta, options.conf);

@@ -13,10 +13,11 @@
 #include <cstdio>
 #include <filesystem>
 #include <map>
-#include <regex>
+#include <tuple>
 #include <sstream>
 
 #include "yk6d/core/atomic_file.hpp"
+#include "yk6d/core/wxh.hpp"
 
 namespace yk6d::calib {
 namespace fs = std::filesystem;
@@ -55,11 +56,9 @@ std::string mm(double metres) {
 
 // "7x5" -> (7, 5).
 bool parseGrid(const std::string& s, int& x, int& y) {
-  static const std::regex re("([0-9]{1,3})x([0-9]{1,3})");
-  std::smatch m;
-  if (!std::regex_match(s, m, re)) return false;
-  x = std::stoi(m[1].str());
-  y = std::stoi(m[2].str());
+  const auto grid = parseWxH(s);
+  if (!grid || grid->first > 999 || grid->second > 999) return false;
+  std::tie(x, y) = *grid;
   return true;
 }
 

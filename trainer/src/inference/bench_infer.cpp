@@ -3,18 +3,18 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
-
-#include <unistd.h>
 #include <numeric>
 #include <thread>
 #include <vector>
+
+#include <unistd.h>
 
 #include <opencv2/core.hpp>
 
 #include "yk6d/core/result.hpp"
 #include "yk6d/core/stats.hpp"
-#include "yk6d/trainer/weights/export.hpp"
 #include "yk6d/trainer/inference/infer.hpp"
+#include "yk6d/trainer/weights/export.hpp"
 
 namespace fs = std::filesystem;
 
@@ -180,7 +180,5 @@ double gemmPeakGflops(double seconds) {
   for (auto& t : pool) t.join();
   return std::accumulate(flops.begin(), flops.end(), 0.0) / 1e9;
 }
-
-int torchThreads() { return at::get_num_threads(); }
 
 }  // namespace yk6d::trainer

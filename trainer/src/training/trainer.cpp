@@ -18,8 +18,6 @@
 #include <sstream>
 #include <thread>
 
-#include <dlfcn.h>
-
 #include <opencv2/imgcodecs.hpp>
 
 #include "validator.hpp"
@@ -29,6 +27,7 @@
 #include "yk6d/core/progress.hpp"
 #include "yk6d/generator/generator.hpp"
 #include "yk6d/model/assets.hpp"
+#include "yk6d/trainer/inference/threads.hpp"
 #include "yk6d/trainer/weights/checkpoint.hpp"
 #include "yk6d/trainer/weights/load_net.hpp"
 #include "yk6d/trainer/training/architecture.hpp"
@@ -42,30 +41,6 @@
 namespace fs = std::filesystem;
 
 namespace yk6d::trainer {
-
-bool keepBlasOnCallingThread() {
-  if (std::getenv("OPENBLAS_NUM_THREADS")) return false;  // the user's choice stands
-  // Looked up rather than linked: LibTorch may sit on another BLAS, which has no such pool.
-  using SetThreads = void (*)(int);
-  auto* set = reinterpret_cast<SetThreads>(::dlsym(RTLD_DEFAULT, "openblas_set_num_threads"));
-  if (!set) return false;
-  set(1);
-  return true;
-}
-
-void setTorchThreads(int threads) {
-  static bool done = false;
-  if (done) return;
-  done = true;
-  keepBlasOnCallingThread();
-  const int n = threads > 0 ? threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  at::set_num_threads(n);
-  try {
-    at::set_num_interop_threads(1);
-  } catch (const c10::Error&) {
-    // already started: keep what it has
-  }
-}
 
 std::string newRunDir(const std::string& project, const std::string& name, bool exist_ok) {
   fs::path p = fs::path(project) / name;

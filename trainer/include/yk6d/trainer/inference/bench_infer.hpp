@@ -48,11 +48,8 @@ Result<BenchPlacement> placeBenchNet(LoadedNet& net, const std::string& device, 
 // ms of `iters` passes after 3 warm-up ones. `input` gets the tensor's W x H.
 double networkMs(LoadedNet& net, const cv::Mat& bgr, int imgsz, int iters, std::string* input = nullptr);
 
-// The machine's float GEMM rate: a loop of 1024^2 matmuls on each of LibTorch's thread count of threads at once, for about `seconds`
-// (GFLOP/s).
+// The machine's float GEMM rate (GFLOP/s): 1024 x 1024 matmuls for about `seconds`, one loop on each of
+// torchThreads() threads at once.
 double gemmPeakGflops(double seconds);
-
-// LibTorch's intra-op thread count, as set by setTorchThreads (train.hpp).
-int torchThreads();
 
 }  // namespace yk6d::trainer

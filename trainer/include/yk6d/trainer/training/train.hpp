@@ -52,14 +52,4 @@ Result<TrainResult> resumeTraining(const std::string& last_pt, const std::vector
 // PROJECT/NAME, or (unless exist_ok) PROJECT/NAME2, NAME3, ... when taken: Ultralytics' run folders.
 std::string newRunDir(const std::string& project, const std::string& name, bool exist_ok = false);
 
-// Sets the LibTorch thread counts once (0 = cores). LibTorch here defaults to one thread. Also
-// keepBlasOnCallingThread().
-void setTorchThreads(int threads);
-
-// OpenBLAS (Debian's LibTorch BLAS) to one thread, the caller's, unless OPENBLAS_NUM_THREADS is set. Its own
-// pthread pool spins after every GEMM and so takes a core from LibTorch's OpenMP team; LibTorch parallelises
-// around the GEMMs itself. On 2 cores: training batch 4 +22% images/s, the fixed cost per step 0.120 -> 0.077 s
-// (docs/experiments.md, "OpenBLAS's own threads"). True where it was set.
-bool keepBlasOnCallingThread();
-
 }  // namespace yk6d::trainer
