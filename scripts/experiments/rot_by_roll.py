@@ -6,10 +6,13 @@ and the level one (the camera's x in the model's x-z plane; the x-y plane when t
 the ray. Prints the median per |roll| bin and the ratio issue 40 bounds: median(|roll| > 60) / median(|roll| < 30)
 <= 1.5. For a flat object (its box's thinnest side under half the middle one) it also bins the error by tilt: the
 angle between the ray through the object and its face's normal (0 face on, 90 edge on), from the split's
-models/models_info.json. Standard library only."""
+models/models_info.json. Last, the error's own distribution, and for errors over 150 deg the model axis they turn
+about: a half turn about one axis (an ambiguity: a symmetry not declared, a front and back alike) clusters there;
+a model that has not learnt the rotation yet spreads over every bin and axis. Errors are plain, not modulo the
+object's declared symmetries. Standard library only."""
 import json, math, os, sys
 
-from bop_poses import best_estimates, rot_err_deg  # this folder
+from bop_poses import best_estimates, matmul, rot_err_deg, transpose  # this folder
 
 def cross(a, b):
     return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
@@ -39,6 +42,7 @@ res_csv, split = sys.argv[1], sys.argv[2]
 best = best_estimates(res_csv)
 bins = {"|roll| < 30": [], "30 <= |roll| <= 60": [], "|roll| > 60": []}
 tilt_bins = {}  # 15-degree bins of tilt, flat objects only
+errors = []      # (error deg, the axis it turns about in the model frame: 0, 1, 2), every image
 info_path = os.path.join(os.path.dirname(os.path.normpath(split)), "models", "models_info.json")
 info = json.load(open(info_path)) if os.path.isfile(info_path) else {}
 
@@ -60,6 +64,11 @@ for scene in sorted(os.listdir(split)):
             v = g["cam_R_m2c"]
             R = [v[0:3], v[3:6], v[6:9]]
             err = rot_err_deg(best[key][1], R) if key in best else 180.0
+            if key in best:
+                D = matmul(transpose(R), best[key][1])  # model frame: truth -> estimate
+                # Near a half turn the antisymmetric part vanishes: the axis is the largest column of (D + I) / 2.
+                w = [D[i][i] + 1 for i in range(3)] if err > 150 else [abs(D[2][1] - D[1][2]), abs(D[0][2] - D[2][0]), abs(D[1][0] - D[0][1])]
+                errors.append((err, max(range(3), key=lambda i: w[i])))
             r = abs(roll_deg(R))
             bins["|roll| < 30" if r < 30 else "|roll| > 60" if r > 60 else "30 <= |roll| <= 60"].append(err)
             axis = normal_axis(g["obj_id"])
@@ -81,3 +90,9 @@ if tilt_bins:
         est = [t for _, t in tilt_bins[b] if t == t]
         print(f"  tilt {15 * b:2d}-{15 * b + 15:2d} deg {len(errs):4d} images, rotation median {median(errs):6.1f} deg,"
               f" estimated tilt median {median(est):5.1f} deg")
+edges = [0, 15, 30, 60, 90, 120, 150, 180.1]
+print("rotation error, images per bin: " + ", ".join(
+    f"{edges[i]:.0f}-{min(180, edges[i + 1]):.0f} {sum(edges[i] <= e < edges[i + 1] for e, _ in errors)}" for i in range(len(edges) - 1)))
+flips = [a for e, a in errors if e > 150]
+if flips:
+    print("errors over 150 deg by the model axis they turn about: " + ", ".join(f"{'xyz'[i]} {flips.count(i)}" for i in range(3)))

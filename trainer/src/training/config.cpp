@@ -202,7 +202,8 @@ Result<bool> check(const TrainConfig& c) {
   for (const auto& s : c.data) streams += s.kind == "stream";
   if (streams > 1) return bad("data lists the stream more than once");
   if (c.train_images > 0 && streams == 0) return bad("train_images applies to the stream, which data does not list");
-  if (c.stream_reuse < 1 || c.stream_reuse > 64) return bad("stream_reuse must be in 1..64 (got " + std::to_string(c.stream_reuse) + ")");
+  if (c.stream_reuse < 1 || c.stream_reuse > kMaxStreamReuse)
+    return bad("stream_reuse must be in 1.." + std::to_string(kMaxStreamReuse) + " (got " + std::to_string(c.stream_reuse) + ")");
   if (c.stream_reuse > 1 && streams == 0) return bad("stream_reuse applies to the stream, which data does not list");
   if (c.stream_reuse > 1 && c.train_images > 0) return bad("stream_reuse and train_images exclude each other (a fixed set is reused already)");
   if (!(c.lr0 > 0)) return bad("lr0 must be > 0");

@@ -273,7 +273,7 @@ std::shared_ptr<const generator::Sample> SampleMix::pooledRender(std::int64_t or
   }
   int render = slot;
   if (*use > 0) {
-    const std::int64_t key = block * 64 + *use;
+    const std::int64_t key = block * kMaxStreamReuse + *use;  // unique per pass while use < kMaxStreamReuse
     if (key != pass_key_) {
       pass_order_.resize(kReusePool);
       std::iota(pass_order_.begin(), pass_order_.end(), 0);

@@ -31,6 +31,8 @@ struct DataSourceSpec {
 // Parses "bop:/d/lm/train_pbr@0.5,bop:/d/lm/test@0.3,stream@0.2" (the command-line form).
 Result<std::vector<DataSourceSpec>> parseDataSources(const std::string& text);
 
+constexpr int kMaxStreamReuse = 64;  // stream_reuse's bound: a reuse pass's shuffle is keyed by block x 64 + pass
+
 struct TrainConfig {
   // --- data and model
   std::string model = "yk6d11n";
@@ -48,7 +50,7 @@ struct TrainConfig {
   double f_ref = 0;                     // pixels; 0 = the first source's focal at imgsz
   bool planar_twin = false;             // flat objects: the rotation loss takes the nearer planar twin (PoseCoding)
   int train_images = 0;
-  int stream_reuse = 1;                 // stream: uses per render, each freshly augmented (SampleMix)
+  int stream_reuse = 1;                 // stream: uses per render, each freshly augmented (SampleMix), 1..kMaxStreamReuse
   int val_images = 64;
   std::string val_set = "heldout";
   std::string val_data;                 // "" = stream images; bop:DIR = a BOP split
