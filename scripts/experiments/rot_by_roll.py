@@ -82,7 +82,8 @@ for scene in sorted(os.listdir(split)):
 for name, errs in bins.items():
     print(f"{name:20s} {len(errs):4d} images, rotation median {median(errs):6.1f} deg")
 low, high = median(bins["|roll| < 30"]), median(bins["|roll| > 60"])
-print(f"ratio median(|roll| > 60) / median(|roll| < 30): {high / low:.2f} (issue 40: <= 1.5)" if low > 0 else "ratio: n/a")
+print(f"ratio median(|roll| > 60) / median(|roll| < 30): {high / low:.2f} (issue 40: <= 1.5)" if low > 0 and high == high
+      else "ratio: n/a (a roll bin is empty)")
 if tilt_bins:
     print("flat object, by tilt (0 = face on, 90 = edge on):")
     for b in sorted(tilt_bins):
