@@ -1310,6 +1310,40 @@ TEST(SymmetryFinder, WoodToyHasNoExactSymmetryAndTetrapaksLabelKeepsOnlyAHint) {
   EXPECT_TRUE(hasAxis(t.near, 'Y', false, 2)) << t.models_json;
 }
 
+// A catalogue entry marked "textured": false (a package whose MTL names texture files it lacks, docs/assets.md)
+// loads in its material colours with one warning, as any use of it would; unmarked, the same mesh is an error
+// naming the file.
+TEST(BundledAssets, AnEntryMarkedUntexturedLoadsWithoutTheFilesItsMtlNames) {
+  TempDir dir;
+  const fs::path root = dir.path();
+  fs::create_directories(root / "models");
+  std::ofstream(root / "models" / "pen.mtl") << "newmtl body\nKd 0.6 0.8 0.0\nmap_Kd back.png\n";
+  std::ofstream(root / "models" / "pen.obj") << objCube("pen.mtl", "body");
+  auto write_json = [&](const char* textured) {
+    std::ofstream(root / "models" / "models.json")
+        << "[{\"name\": \"pen\", \"path\": \"models/pen.obj\", \"native_unit\": \"cm\"" << textured << "}]";
+  };
+  write_json(", \"textured\": false");
+  auto reg = m::AssetRegistry::open(root.string());
+  ASSERT_TRUE(reg.ok()) << reg.error();
+  const auto pen = m::loadEntry(*reg->find("pen"), m::LoadOptions{});
+  ASSERT_TRUE(pen.ok()) << pen.error();
+  EXPECT_FALSE(pen->textured);
+  ASSERT_EQ(pen->warnings.size(), 1u);
+  EXPECT_NE(pen->warnings[0].find("back.png"), std::string::npos) << pen->warnings[0];
+  const auto body = std::find_if(pen->mesh.materials.begin(), pen->mesh.materials.end(), [](const auto& mat) { return mat.name == "body"; });
+  ASSERT_NE(body, pen->mesh.materials.end());
+  EXPECT_EQ(body->texture, -1);
+  EXPECT_NEAR(body->diffuse.y(), 0.8f, 1e-6f);  // the MTL's Kd
+  write_json("");
+  auto reg_plain = m::AssetRegistry::open(root.string());
+  ASSERT_TRUE(reg_plain.ok()) << reg_plain.error();
+  const auto strict = m::loadEntry(*reg_plain->find("pen"), m::LoadOptions{});
+  ASSERT_FALSE(strict.ok());
+  EXPECT_NE(strict.error().find("back.png"), std::string::npos) << strict.error();
+  EXPECT_NE(strict.error().find("texture file not found"), std::string::npos) << strict.error();
+}
+
 // models.json may give one order per axis (a square prism: half turns about x and y, quarter turns about z):
 // the group they generate has 8 members (7 besides the identity); a list of the wrong length is an error
 // naming the model.

@@ -225,6 +225,7 @@ Result<Generator> Generator::create(const GeneratorConfig& cfg, std::uint64_t se
   for (const auto& name : cfg.objects) {
     auto m = resolveModel(name, registry ? &*registry : nullptr, cfg.target_size);
     if (!m) return makeError("objects", m.error());
+    warnOnce(m->warnings);
     impl->targets.push_back(std::move(m).value());
   }
   for (const auto& name : cfg.distractors) {

@@ -51,6 +51,7 @@ Result<std::vector<AssetEntry>> parseModelsJson(const fs::path& json_path) {
         return makeError(json_path.string(), "model '" + a.name + "' has unknown unit '" +
                                                  e["native_unit"].get<std::string>() + "' (use mm, cm or m)");
     }
+    if (e.contains("textured") && e["textured"].is_boolean()) a.textured = e["textured"].get<bool>();
     if (e.contains("symmetry_type") && e["symmetry_type"].is_string()) a.symmetry_type = e["symmetry_type"];
     if (e.contains("symmetry_axis") && e["symmetry_axis"].is_string()) a.symmetry_axis = e["symmetry_axis"];
     if (a.symmetry_type == "discrete") {
@@ -265,7 +266,9 @@ Result<Model> loadModelByNameOrPath(const std::string& name_or_path, const LoadO
 }
 
 Result<Model> loadEntry(const AssetEntry& entry, const LoadOptions& opts) {
-  return detail::loadWith(entry.path, opts, detail::metadataOf(entry));
+  LoadOptions o = opts;
+  if (!entry.textured) o.missing_textures_ok = true;  // the catalogue says they are not there
+  return detail::loadWith(entry.path, o, detail::metadataOf(entry));
 }
 
 }  // namespace yk6d::model

@@ -16,6 +16,9 @@ struct AssetEntry {
   std::string name;
   std::string path;  // absolute path of the mesh
   std::optional<Unit> unit;
+  // models.json "textured": false says the package lacks the texture files its MTL names (docs/assets.md): the
+  // mesh loads in its materials' colours, as a target too, not with a "texture file not found" error.
+  bool textured = true;
   std::string symmetry_type;  // "none" | "continuous" | "discrete"
   std::string symmetry_axis;  // "X" | "Y" | "Z" (model frame) when continuous; discrete: one or more of them ("Z", "XYZ")
   std::vector<int> symmetry_orders;  // discrete, one per letter of symmetry_axis: turns of 360 / order degrees about
