@@ -11,6 +11,7 @@
 #include "yk6d/generator/bop.hpp"
 #include "yk6d/generator/bop_source.hpp"
 #include "yk6d/eval/evaluate.hpp"
+#include "yk6d/geometry/box_depth.hpp"
 #include "yk6d/trainer/inference/infer.hpp"
 #include "yk6d/trainer/inference/threads.hpp"
 #include "yk6d/trainer/training/train.hpp"
@@ -31,14 +32,23 @@ void writeJson(const std::string& path, const std::string& text) {
 // *obj_ids = the objects the network knows.
 std::string predictToCsv(const std::string& weights, const std::string& data, const std::string& split, const std::string& model_cfg,
                          double conf, int imgsz, const std::string& out_dir, int overlays, const std::vector<std::pair<int, int>>& images,
-                         std::vector<int>* obj_ids, const std::string& pose, std::optional<bool> rect) {
+                         std::vector<int>* obj_ids, const std::string& pose, const std::string& depth, std::optional<bool> rect) {
   trainer::setTorchThreads(0);
   trainer::LoadedNet ln = trainer::loadNet(weights, model_cfg).take();
+  // Checkpoints from before the box depth carry no support points: the dataset's models give them.
+  const std::string models_dir = (fs::path(data) / "models").string();
+  const auto infos = generator::bop::readModelsInfo((fs::path(models_dir) / "models_info.json").string()).take();
+  for (auto& o : ln.meta.objects.objects) {
+    const auto it = infos.find(o.obj_id);
+    if (!o.support.empty() || it == infos.end()) continue;
+    if (auto sm = eval::loadScoringModel(models_dir, o.obj_id, it->second)) o.support = geometry::supportPoints(sm->points());
+  }
   if (obj_ids)
     for (const auto& o : ln.meta.objects.objects) obj_ids->push_back(o.obj_id);
   trainer::InferOptions io;
   io.decode.conf = conf;
   io.decode.pose = trainer::parsePoseSource(pose).take();
+  io.decode.depth = trainer::parseDepthSource(depth).take();
   io.imgsz = imgsz;
   io.rect = rect;
   io.overlay_dir = overlays > 0 ? (fs::path(out_dir) / "overlays").string() : "";
@@ -79,7 +89,7 @@ std::vector<double> negativeMaxScores(const std::string& weights, const std::vec
 void registerEval(CLI::App& app) {
   auto* cmd = app.add_subcommand("eval", "Score pose estimates (BOP results CSV) on a BOP split: ADD(-S) 0.1d, 2D 5 px, 5 cm 5 deg");
   struct Opts {
-    std::string results, weights, model, data, split, json, targets, negatives, project = "runs/eval", name = "exp", pose = "head";
+    std::string results, weights, model, data, split, json, targets, negatives, project = "runs/eval", name = "exp", pose = "head", depth = "sigma";
     double visib_min = 0.0;
     std::vector<int> objects;
     double conf = 0.0;  // the best detection per object is scored, however unsure (LINEMOD protocol)
@@ -100,6 +110,10 @@ void registerEval(CLI::App& app) {
   auto* pose_opt = cmd->add_option("--pose", o->pose, "With --weights: pose from the head (the paper), pnp (solvePnP on the keypoints) or fused (PnP from the head's pose)")
       ->capture_default_str()
       ->check(CLI::IsMember({"head", "pnp", "fused"}));
+  auto* depth_opt = cmd->add_option("--depth", o->depth, "With --weights: the head pose's depth from sigma (the paper), box (the detection box's size given the "
+                                  "rotation) or nearer (the nearer of the two: a visible box bounds the depth from above)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"sigma", "box", "nearer"}));
   auto* overlays_opt = cmd->add_option("--overlays", o->overlays, "With --weights: images drawn with predicted (magenta) and GT (green) boxes")->capture_default_str();
   cmd->add_option("--project", o->project, "With --weights: output project folder")->capture_default_str();
   cmd->add_option("--name", o->name, "With --weights: run name")->capture_default_str();
@@ -114,7 +128,7 @@ void registerEval(CLI::App& app) {
   auto* visib_opt = cmd->add_option("--visib-min", o->visib_min, "Skip GT instances with a smaller visib_fract")->capture_default_str();
   cmd->add_option("--json", o->json, "Also write the figures as JSON to this file");
   auto* targets_opt = cmd->add_option("--targets", o->targets, "Score only these images: BOP test_targets_bop19.json or 'scene_id im_id' lines");
-  cmd->callback([o, fp_opt, split_opt, visib_opt, targets_opt, conf_opt, pose_opt, overlays_opt]() {
+  cmd->callback([o, fp_opt, split_opt, visib_opt, targets_opt, conf_opt, pose_opt, depth_opt, overlays_opt]() {
     if (o->results.empty() == o->weights.empty()) throw Failure("eval: give --results R.csv or --weights W");
     if (!o->negatives.empty() && o->weights.empty()) throw Failure("eval: --negatives needs --weights (the network is run on the photos)");
     if (o->data.empty() && o->negatives.empty()) throw Failure("eval: --data DIR is required (a BOP dataset)");
@@ -122,8 +136,8 @@ void registerEval(CLI::App& app) {
     if (o->data.empty() && (split_opt->count() || visib_opt->count() || targets_opt->count()))
       throw Failure("eval: --split, --visib-min and --targets apply to --data, which is not given");
     // Photos alone are scored by their highest score against --fp-conf; nothing is posed or drawn.
-    if (o->data.empty() && (conf_opt->count() || pose_opt->count() || overlays_opt->count()))
-      throw Failure("eval: --conf, --pose and --overlays apply to --data, which is not given (photos alone: --fp-conf sets the threshold)");
+    if (o->data.empty() && (conf_opt->count() || pose_opt->count() || depth_opt->count() || overlays_opt->count()))
+      throw Failure("eval: --conf, --pose, --depth and --overlays apply to --data, which is not given (photos alone: --fp-conf sets the threshold)");
     const double fp_conf = o->weights.empty() ? (o->fp_conf >= 0 ? o->fp_conf : 0.25) : checkpointConf(o->weights, o->fp_conf);
     // The photos first: a bad folder fails before the dataset is run.
     std::optional<eval::NegativeStats> negatives;
@@ -146,7 +160,7 @@ void registerEval(CLI::App& app) {
       eval::findSplit(o->data, o->split).take();
       generator::bop::readModelsInfo((std::filesystem::path(o->data) / "models" / "models_info.json").string()).take();
       const std::string dir = trainer::newRunDir(o->project, o->name);
-      o->results = predictToCsv(o->weights, o->data, o->split, o->model, o->conf, o->imgsz, dir, o->overlays, images, &o->objects, o->pose, letterboxChoice(o->square, o->rect));
+      o->results = predictToCsv(o->weights, o->data, o->split, o->model, o->conf, o->imgsz, dir, o->overlays, images, &o->objects, o->pose, o->depth, letterboxChoice(o->square, o->rect));
       std::fprintf(stderr, "eval: estimates in %s\n", o->results.c_str());
     }
     const auto estimates = eval::readBopResultsCsv(o->results).take();

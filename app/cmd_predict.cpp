@@ -49,7 +49,7 @@ void splitSources(const std::vector<std::string>& sources, std::vector<std::stri
 void registerPredict(CLI::App& app) {
   auto* cmd = app.add_subcommand("predict", "Estimate 6D poses on images, videos or a camera and draw their 3D boxes (runs/predict/<name>/)");
   struct Opts {
-    std::string weights, camera, model, project = "runs/predict", name = "exp", pose = "head";
+    std::string weights, camera, model, project = "runs/predict", name = "exp", pose = "head", depth = "sigma";
     std::vector<std::string> sources;
     double conf = -1;  // the checkpoint's calibrated threshold, else 0.25
     int imgsz = 0;
@@ -68,6 +68,10 @@ void registerPredict(CLI::App& app) {
   cmd->add_option("--pose", o->pose, "Pose from the head (the paper), pnp (solvePnP on the keypoints) or fused (PnP from the head's pose)")
       ->capture_default_str()
       ->check(CLI::IsMember({"head", "pnp", "fused"}));
+  cmd->add_option("--depth", o->depth, "The head pose's depth from sigma (the paper), box (the detection box's size given the rotation) or nearer "
+                                       "(the nearer of the two)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"sigma", "box", "nearer"}));
   cmd->add_option("--max-frames", o->max_frames, "Videos and cameras: stop after this many frames (0 = the whole video; a camera until Ctrl-C)")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
@@ -93,6 +97,7 @@ void registerPredict(CLI::App& app) {
                                                                   : " (the checkpoint's, from its " + ln.meta.score_calibration + ")";
     std::fprintf(stderr, "predict: detections from score %.4g%s\n", io.decode.conf, from.c_str());
     io.decode.pose = trainer::parsePoseSource(o->pose).take();
+    io.decode.depth = trainer::parseDepthSource(o->depth).take();
     io.overlay_dir = trainer::newRunDir(o->project, o->name);
     std::vector<eval::PoseEstimate> rows;  // --save-csv
     auto addRows = [&](int scene_id, std::int64_t im_id, const std::vector<trainer::Detection>& dets, double secs) {

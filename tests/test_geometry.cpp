@@ -1318,3 +1318,86 @@ TEST(Symmetry, MssdAndMspdOnTwoPointsByHand) {
   EXPECT_NEAR(g::mspdRecall(17.0, 640), 0.7, 1e-12);
   EXPECT_NEAR(g::mspdRecall(17.0, 1280), 0.9, 1e-12);
 }
+
+// ---------------------------------------------------------------------------------------------------------------
+// Depth from a detection box given the rotation, against cv::projectPoints' box of the posed model
+
+namespace {
+
+// The xyxy extent of pts_model posed by (R, t), by OpenCV's projection (a second path).
+Eigen::Vector4d cvBox(const std::vector<Eigen::Vector3d>& pts_model, const Eigen::Matrix3d& R, const Eigen::Vector3d& t, const g::PinholeCamera& cam) {
+  std::vector<cv::Point3d> obj;
+  for (const auto& p : pts_model) {
+    const Eigen::Vector3d q = R * p + t;
+    obj.emplace_back(q.x(), q.y(), q.z());
+  }
+  cv::Mat K(3, 3, CV_64F);
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) K.at<double>(r, c) = cam.K(r, c);
+  std::vector<cv::Point2d> img;
+  cv::projectPoints(obj, cv::Vec3d(0, 0, 0), cv::Vec3d(0, 0, 0), K, cv::noArray(), img);
+  Eigen::Vector4d b(1e18, 1e18, -1e18, -1e18);
+  for (const auto& q : img) b << std::min(b[0], q.x), std::min(b[1], q.y), std::max(b[2], q.x), std::max(b[3], q.y);
+  return b;
+}
+
+}  // namespace
+
+TEST(BoxDepth, SupportPointsAreTheHullsExtremesAndKeepTheProjectedBox) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-1, 1);
+  // A box's 8 corners among points inside it: exactly the corners are kept.
+  std::vector<Eigen::Vector3d> pts;
+  for (int i = 0; i < 8; ++i) pts.emplace_back(i & 1 ? 0.05 : -0.05, i & 2 ? 0.02 : -0.02, i & 4 ? 0.1 : -0.1);
+  for (int i = 0; i < 500; ++i) pts.emplace_back(0.04 * u(rng), 0.015 * u(rng), 0.09 * u(rng));
+  const auto corners = g::supportPoints(pts);
+  ASSERT_EQ(corners.size(), 8u);
+  for (const auto& c : corners) EXPECT_NEAR(c.cwiseAbs().sum(), 0.17, 1e-12);
+  // A blob of 5000 points (a noisy ellipsoid): the support's projected box is the whole cloud's to 0.5%.
+  std::vector<Eigen::Vector3d> blob;
+  for (int i = 0; i < 5000; ++i) {
+    Eigen::Vector3d d(u(rng), u(rng), u(rng));
+    if (d.norm() > 1 || d.norm() < 1e-3) continue;
+    blob.push_back(Eigen::Vector3d(0.12, 0.05, 0.03).cwiseProduct(d.normalized()) * (0.9 + 0.1 * std::abs(u(rng))));
+  }
+  const auto support = g::supportPoints(blob);
+  EXPECT_LT(support.size(), 1025u);
+  const auto cam = g::PinholeCamera::fromIntrinsics(300, 300, 160, 120, 320, 240);
+  for (int k = 0; k < 20; ++k) {
+    const Eigen::Matrix3d R = Eigen::Quaterniond(u(rng), u(rng), u(rng), u(rng)).normalized().toRotationMatrix();
+    const Eigen::Vector3d t(0.1 * u(rng), 0.1 * u(rng), 0.6);
+    const Eigen::Vector4d all = cvBox(blob, R, t, cam), sub = cvBox(support, R, t, cam);
+    EXPECT_NEAR(sub[2] - sub[0], all[2] - all[0], 0.005 * (all[2] - all[0])) << k;
+    EXPECT_NEAR(sub[3] - sub[1], all[3] - all[1], 0.005 * (all[3] - all[1])) << k;
+  }
+}
+
+TEST(BoxDepth, TheBoxOfAPosedModelGivesItsDepthBackAndOcclusionOnlyBoundsIt) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-1, 1);
+  std::vector<Eigen::Vector3d> pts;  // an elongated, asymmetric cloud
+  for (int i = 0; i < 800; ++i) pts.emplace_back(0.15 * u(rng), 0.04 * u(rng) + 0.02 * std::abs(u(rng)), 0.06 * u(rng));
+  const auto support = g::supportPoints(pts);
+  const auto cam = g::PinholeCamera::fromIntrinsics(286, 287, 162.6, 121.0, 320, 240);
+  for (int k = 0; k < 30; ++k) {
+    const Eigen::Matrix3d R = Eigen::Quaterniond(u(rng), u(rng), u(rng), u(rng)).normalized().toRotationMatrix();
+    const double z = 0.45 + 0.4 * (u(rng) + 1);  // 0.45-1.25 m
+    const Eigen::Vector3d t(0.2 * z * u(rng), 0.15 * z * u(rng), z);
+    const Eigen::Vector4d b = cvBox(pts, R, t, cam);
+    const Eigen::Vector2d centre = cam.project(t);
+    // Started 40% too far or too near, the fixed point finds the depth.
+    for (double z0 : {0.6 * z, 1.4 * z}) {
+      const g::BoxDepth bd = g::depthFromBoxSize(R, support, centre, b[2] - b[0], b[3] - b[1], cam, z0);
+      EXPECT_NEAR(bd.from_width, z, 0.01 * z) << k;
+      EXPECT_NEAR(bd.from_height, z, 0.01 * z) << k;
+      EXPECT_NEAR(bd.bound(), z, 0.01 * z) << k;
+    }
+    // A third of the width hidden (an occluder, the border): that side reads farther, the bound keeps the height's.
+    const g::BoxDepth cut = g::depthFromBoxSize(R, support, centre, (b[2] - b[0]) * 2.0 / 3.0, b[3] - b[1], cam, z);
+    EXPECT_GT(cut.from_width, 1.2 * z) << k;
+    EXPECT_NEAR(cut.bound(), z, 0.01 * z) << k;
+  }
+  // Nothing to solve: an empty box, no points.
+  EXPECT_EQ(g::depthFromBoxSize(Eigen::Matrix3d::Identity(), support, {160, 120}, 0, 0, cam, 1.0).bound(), 0.0);
+  EXPECT_EQ(g::depthFromBoxSize(Eigen::Matrix3d::Identity(), {}, {160, 120}, 50, 50, cam, 1.0).bound(), 0.0);
+}

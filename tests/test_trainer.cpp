@@ -26,6 +26,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "yk6d/geometry/box_depth.hpp"
 #include "yk6d/geometry/camera.hpp"
 #include "yk6d/geometry/keypoints.hpp"
 #include "yk6d/geometry/so3.hpp"
@@ -750,6 +751,58 @@ TEST(Decode, PoseIsInvariantUnderLetterboxAndResize) {
     EXPECT_LT((c - cam.project(pose.t_m2c)).norm(), 1e-3) << side;  // keypoints come back in original pixels
   }
   }
+}
+
+// The box depth (decode's DepthSource): the head pose moved along its ray to the depth at which the model,
+// turned by the head's rotation, fills the detection box; a box cut by an occluder only bounds it (nearer).
+TEST(Decode, TheBoxDepthMovesTheHeadPoseAlongItsRayToTheBoxsDepth) {
+  std::mt19937 rng(5);
+  const auto cam = geometry::PinholeCamera::fromIntrinsics(286.2, 286.8, 162.6, 121.0, 320, 240);
+  ObjectInfo obj;
+  obj.box = {{-0.06, -0.03, -0.02}, {0.06, 0.03, 0.02}};
+  std::vector<Eigen::Vector3d> pts_model;  // a box's corners and points inside it
+  for (const auto& k : geometry::modelKeypoints(obj.box)) pts_model.push_back(k);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (int i = 0; i < 200; ++i) pts_model.emplace_back(0.05 * u(rng), 0.025 * u(rng), 0.015 * u(rng));
+  obj.support = geometry::supportPoints(pts_model);
+  for (int k = 0; k < 10; ++k) {
+    geometry::Pose gt{randomRotation(rng), Eigen::Vector3d(0.05 * u(rng), 0.04 * u(rng), 0.5 + 0.2 * u(rng))};
+    Eigen::Vector4d box(1e9, 1e9, -1e9, -1e9);  // the posed model's projected box, by cam.project
+    for (const auto& p : pts_model) {
+      const Eigen::Vector2d q = cam.project(gt.R_m2c * p + gt.t_m2c);
+      box << std::min(box[0], q.x()), std::min(box[1], q.y()), std::max(box[2], q.x()), std::max(box[3], q.y());
+    }
+    const geometry::Pose head{gt.R_m2c, gt.t_m2c * 1.25};  // the head 25% too far on the right ray
+    const geometry::Pose by_box = withBoxDepth(head, box, obj, cam, DepthSource::Box);
+    EXPECT_LT((by_box.t_m2c - gt.t_m2c).norm(), 0.005 * gt.t_m2c.norm()) << k;
+    EXPECT_LT((by_box.R_m2c - gt.R_m2c).norm(), 1e-12);
+    EXPECT_LT((withBoxDepth(head, box, obj, cam, DepthSource::Nearer).t_m2c - gt.t_m2c).norm(), 0.005 * gt.t_m2c.norm()) << k;
+    EXPECT_EQ(withBoxDepth(head, box, obj, cam, DepthSource::Sigma).t_m2c, head.t_m2c);
+    // The head 20% too near: nearer keeps it, box does not.
+    const geometry::Pose near_head{gt.R_m2c, gt.t_m2c * 0.8};
+    EXPECT_EQ(withBoxDepth(near_head, box, obj, cam, DepthSource::Nearer).t_m2c, near_head.t_m2c);
+    EXPECT_LT((withBoxDepth(near_head, box, obj, cam, DepthSource::Box).t_m2c - gt.t_m2c).norm(), 0.005 * gt.t_m2c.norm()) << k;
+    // Without support points (a checkpoint from before them) the 3D box's corners stand in: exact here, where
+    // the corners are model points.
+    ObjectInfo old = obj;
+    old.support.clear();
+    EXPECT_LT((withBoxDepth(head, box, old, cam, DepthSource::Box).t_m2c - gt.t_m2c).norm(), 0.005 * gt.t_m2c.norm()) << k;
+  }
+  EXPECT_TRUE(parseDepthSource("nearer").ok());
+  EXPECT_FALSE(parseDepthSource("mean").ok());
+  // Checkpoints carry the support points; an old one without the key reads none.
+  CheckpointMeta meta;
+  meta.objects.objects.push_back(obj);
+  meta.objects.objects[0].sym_rotations = {Eigen::Matrix3d::Identity()};
+  meta.nc = 1;
+  std::string text = checkpointMetaYaml(meta);
+  const CheckpointMeta back = parseCheckpointMeta(text, "x.pt").take();
+  ASSERT_EQ(back.objects.objects[0].support.size(), obj.support.size());
+  for (size_t i = 0; i < obj.support.size(); ++i) EXPECT_LT((back.objects.objects[0].support[i] - obj.support[i]).norm(), 1e-12);
+  const auto at = text.find("support:");
+  ASSERT_NE(at, std::string::npos);
+  text.erase(at, text.find('\n', at) - at + 1);
+  EXPECT_TRUE(parseCheckpointMeta(text, "old.pt").take().objects.objects[0].support.empty());
 }
 
 TEST(Decode, FocalDepthNormDependsOnTheLookNotTheCamera) {

@@ -14,6 +14,7 @@
 #include "yk6d/core/result.hpp"
 #include "yk6d/core/stats.hpp"
 #include "yk6d/trainer/inference/infer.hpp"
+#include "yk6d/trainer/inference/threads.hpp"
 #include "yk6d/trainer/weights/export.hpp"
 
 namespace fs = std::filesystem;
@@ -159,7 +160,7 @@ double gemmPeakGflops(double seconds) {
   // One independent matmul loop per LibTorch thread, each on its own thread and core: the machine's peak,
   // whatever the BLAS's own threading (OpenBLAS runs on its caller, keepBlasOnCallingThread). Plain threads:
   // at::parallel_for ran the two loops one after the other here.
-  const int threads = std::max(1, at::get_num_threads());
+  const int threads = std::max(1, torchThreads());
   std::vector<double> flops(static_cast<size_t>(threads));
   std::vector<std::thread> pool;
   for (int k = 0; k < threads; ++k)

@@ -9,6 +9,7 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "yk6d/geometry/box_depth.hpp"
 #include "yk6d/geometry/keypoints.hpp"
 #include "yk6d/geometry/pose.hpp"
 #include "yk6d/geometry/so3.hpp"
@@ -186,6 +187,30 @@ Result<PoseSource> parsePoseSource(const std::string& name) {
   return makeError("pose '" + name + "': must be head, pnp or fused");
 }
 
+Result<DepthSource> parseDepthSource(const std::string& name) {
+  if (name == "sigma") return DepthSource::Sigma;
+  if (name == "box") return DepthSource::Box;
+  if (name == "nearer") return DepthSource::Nearer;
+  return makeError("depth '" + name + "': must be sigma, box or nearer");
+}
+
+geometry::Pose withBoxDepth(const geometry::Pose& pose, const Eigen::Vector4d& box_xyxy, const ObjectInfo& object,
+                            const geometry::PinholeCamera& cam, DepthSource source) {
+  const double z_head = pose.t_m2c.z();
+  if (source == DepthSource::Sigma || !(z_head > 0)) return pose;
+  std::vector<Eigen::Vector3d> corners;
+  if (object.support.empty()) {
+    const auto kps = geometry::modelKeypoints(object.box);
+    corners.assign(kps.begin(), kps.begin() + geometry::kNumCorners);
+  }
+  const geometry::BoxDepth bd = geometry::depthFromBoxSize(pose.R_m2c, object.support.empty() ? corners : object.support, cam.project(pose.t_m2c),
+                                                           box_xyxy[2] - box_xyxy[0], box_xyxy[3] - box_xyxy[1], cam, z_head);
+  const double z_box = bd.bound();
+  if (!(z_box > 0)) return pose;
+  const double z = source == DepthSource::Box ? z_box : std::min(z_head, z_box);
+  return {pose.R_m2c, pose.t_m2c * (z / z_head)};  // along the same ray
+}
+
 int thinBoxAxis(const geometry::Box3& box) {
   const Eigen::Vector3d extent = box.max - box.min;
   int axis = 0;
@@ -338,6 +363,8 @@ std::vector<std::vector<Detection>> decode(const HeadOutput& out, const std::vec
       d.pose = decodePose(M, d.sigma, centre_lb, cam_lb, opts.coding);
       if (const int axis = opts.coding.planar_twin && kpp ? thinBoxAxis(objects.objects[static_cast<size_t>(c)].box) : -1; axis >= 0)
         d.pose = nearerPlanarTwin(d, objects.objects[static_cast<size_t>(c)].box, axis, cameras[static_cast<size_t>(b)]);
+      if (opts.depth != DepthSource::Sigma && c < static_cast<int>(objects.objects.size()))
+        d.pose = withBoxDepth(d.pose, d.box, objects.objects[static_cast<size_t>(c)], cameras[static_cast<size_t>(b)], opts.depth);
       if (opts.pose != PoseSource::Head && kpp) {
         // PnP on the keypoints that fall in the original image (the head predicts all of them, hidden or not).
         const geometry::PinholeCamera& cam = cameras[static_cast<size_t>(b)];

@@ -6,9 +6,11 @@
 #include <random>
 
 #include "yk6d/core/thread_nice.hpp"
+#include "yk6d/eval/evaluate.hpp"
 #include "yk6d/generator/augment.hpp"
 #include "yk6d/generator/backgrounds.hpp"
 #include "yk6d/generator/scene.hpp"
+#include "yk6d/geometry/box_depth.hpp"
 
 namespace yk6d::trainer {
 
@@ -62,6 +64,9 @@ ObjectTable objectsOf(const std::vector<MixPart>& parts, const TrainConfig& cfg)
         o.box = mdl.box;
         o.diameter = mdl.diameter;
         o.symmetries = cfg.sym_hints ? mdl.symmetries.merged(mdl.symmetry_hint) : mdl.symmetries;
+        std::vector<Eigen::Vector3d> pts_model(mdl.mesh.positions.size());
+        std::transform(mdl.mesh.positions.begin(), mdl.mesh.positions.end(), pts_model.begin(), [](const Eigen::Vector3f& p) { return p.cast<double>(); });
+        o.support = geometry::supportPoints(pts_model);
       } else {
         const auto& bids = p.bop->objIds();
         if (std::find(bids.begin(), bids.end(), id) == bids.end()) continue;
@@ -72,6 +77,9 @@ ObjectTable objectsOf(const std::vector<MixPart>& parts, const TrainConfig& cfg)
         o.box = m.box;
         o.diameter = m.diameter;
         o.symmetries = m.symmetries;
+        auto scoring = eval::loadScoringModel(p.bop->modelsDir(), id, m);
+        if (!scoring) throw Failure(scoring.error());
+        o.support = geometry::supportPoints(scoring->points());
       }
       if (!info) {
         info = o;

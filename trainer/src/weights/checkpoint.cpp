@@ -74,6 +74,9 @@ std::string checkpointMetaYaml(const CheckpointMeta& m) {
       for (int r = 0; r < 3; ++r)
         for (int c = 0; c < 3; ++c) rots.push_back(R(r, c));
     e << YAML::Key << "sym_rotations" << YAML::Value << YAML::Flow << rots;
+    std::vector<double> support;
+    for (const auto& p : o.support) support.insert(support.end(), {p.x(), p.y(), p.z()});
+    e << YAML::Key << "support" << YAML::Value << YAML::Flow << support;
     e << YAML::EndMap;
   }
   e << YAML::EndSeq << YAML::EndMap;
@@ -137,6 +140,10 @@ Result<CheckpointMeta> parseCheckpointMeta(const std::string& text, const std::s
         for (int i = 0; i < 9; ++i) R(i / 3, i % 3) = r[k + static_cast<size_t>(i)];
         info.sym_rotations.push_back(R);
       }
+      // Checkpoints before the box depth have no support points: decoding then uses the 3D box's corners.
+      const auto sp = o["support"] ? o["support"].as<std::vector<double>>() : std::vector<double>{};
+      if (sp.size() % 3) return makeError(path, "checkpoint object support points must be x y z triples");
+      for (size_t k = 0; k < sp.size(); k += 3) info.support.emplace_back(sp[k], sp[k + 1], sp[k + 2]);
       m.objects.objects.push_back(info);
     }
   } catch (const YAML::Exception& e) {

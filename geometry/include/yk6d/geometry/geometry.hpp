@@ -2,6 +2,7 @@
 #pragma once
 
 #include "yk6d/geometry/box.hpp"
+#include "yk6d/geometry/box_depth.hpp"
 #include "yk6d/geometry/camera.hpp"
 #include "yk6d/geometry/conventions.hpp"
 #include "yk6d/geometry/depth.hpp"

@@ -28,6 +28,7 @@ struct ObjectInfo {
   double diameter = 0;                   // metres
   geometry::Symmetries symmetries;       // for training targets: declared ones, plus hints with sym_hints
   std::vector<Eigen::Matrix3d> sym_rotations;  // identity first, then the rotations of the symmetry transforms
+  std::vector<Eigen::Vector3d> support;  // model frame, metres: the mesh's extreme points (geometry::supportPoints), for the box depth
 };
 
 struct ObjectTable {

@@ -39,13 +39,27 @@ enum class PoseSource {
 };
 Result<PoseSource> parsePoseSource(const std::string& name);  // head | pnp | fused
 
+// Where a head pose's depth comes from (the ray through the centre keypoint stays the head's).
+enum class DepthSource {
+  Sigma,   // the depth head (the paper's)
+  Box,     // the detection box's size, given the head's rotation (geometry::depthFromBoxSize's bound)
+  Nearer,  // the nearer of the two: the box bounds the depth from above (a visible box is never the larger)
+};
+Result<DepthSource> parseDepthSource(const std::string& name);  // sigma | box | nearer
+
 struct DecodeOptions {
   double conf = 0.25;      // minimum class score
   double iou = 0.7;        // NMS IoU (per class)
   int max_det = 100;       // per image
   PoseCoding coding;       // from the checkpoint
   PoseSource pose = PoseSource::Head;
+  DepthSource depth = DepthSource::Sigma;
 };
+
+// The head pose `pose` moved along its ray to the depth that `source` gives for the detection box `box_xyxy`
+// (pixels of `cam`); the 3D box's corners stand in for an object without support points.
+geometry::Pose withBoxDepth(const geometry::Pose& pose, const Eigen::Vector4d& box_xyxy, const ObjectInfo& object,
+                            const geometry::PinholeCamera& cam, DepthSource source);
 
 // Pose from the 9 keypoints (the 3D box's corners and its centre, `box` in the model frame) seen at `uv` (pixels
 // of an image with intrinsics `cam`); only those with use[k] count, at least 6. Pnp: EPnP, then Levenberg-
