@@ -1,8 +1,8 @@
 # Demo training (scripts/demo.sh): yk6d11n on the stream of configs/demo/generate.yaml, sized to finish in about
 # 16 minutes on 2 CPU cores (time: 16 stops it after the epoch that passes 16 minutes on a slower machine).
-# Five changes from the paper's recipe, each measured in docs/experiments.md (issues 10 and 41): five target
+# Six changes from the paper's recipe, each measured in docs/experiments.md (issues 10, 40 and 41): five target
 # instances per image, the rotation head in the ray frame, a 4x wider rotation branch, each stream render used
-# twice, and batch 8. Keys as configs/train.yaml.
+# twice, batch 8, and sigma normalised by the focal length (depth_norm: focal). Keys as configs/train.yaml.
 model: yk6d11n
 generate: configs/demo/generate.yaml
 imgsz: 256
@@ -17,6 +17,7 @@ rot: 2.0
 depth: 20.0
 time: 16
 rot_frame: ray                 # rotation relative to the ray through the object (allocentric); camera = the paper's
+depth_norm: focal              # sigma reads the look, t_z x f_ref / f_eff: the same numbers on the training camera, right on another (docs/experiments.md)
 rot_ch: 64                     # rotation branch 4x the automatic width: 12.4 deg median against 15.6 (docs/experiments.md)
 gen: [targets_per_image=0]     # automatic (configs/generate.yaml): five woodToys per stream image, 5x the pose supervision per forward pass
 name: demo

@@ -16,6 +16,7 @@ depth: 20.0
 depth_loss: bce                # BCE on sigma's logit: ADD(-S) 0.695 against 0.670 with the paper's SmoothL1 (docs/experiments.md)
 time: 118
 rot_frame: ray                 # rotation relative to the ray through the object (allocentric)
+depth_norm: focal              # as the demo: depth that holds on another camera
 rot_ch: 64                     # rotation branch 4x the automatic width: 12.4 deg median against 15.6 (docs/experiments.md)
 depth_ch: 64                   # depth branch 4x the automatic width: ADD(-S) 0.760 against 0.695 (docs/experiments.md)
 gen: [targets_per_image=3]     # three woodToys per stream image

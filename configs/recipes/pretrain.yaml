@@ -17,6 +17,7 @@ lr0: 0.003
 rot: 2.0
 depth: 20.0
 rot_frame: ray                 # as the demo: the rotation branch transfers only in the same frame
+depth_norm: focal              # as the demo: fine-tuning takes the checkpoint's coding
 rot_ch: 64                     # as the demo: the same shapes
 gen: [targets_per_image=3]     # three objects per image, drawn from all of them
 name: pretrain
