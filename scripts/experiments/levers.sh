@@ -98,9 +98,11 @@ declare -A overrides=(
   [s51_b8_e30]="batch=8 epochs=30"
   [s51_b8_e30_seed1]="batch=8 epochs=30 seed=1"
   [s51_b8_e30_seed2]="batch=8 epochs=30 seed=2"
+  # 2026-12-25, second session: the recipe with depth_norm focal (now in configs/demo/train.yaml)
+  [s53_focal]=""
   [s31_pretrained_neg10]="weights=runs/pretrain/yk6d11n-stream.pt weights_classes=false weights_strict=false gen.negatives=0.1"
 )
-order=(s22_base s22_lr6 s22_ema300 s22_rotch64 s22_rot4 s22_topk20 s22_img320 s26_warmup2 s26_topk20 s26_rot4 s26_img192 s26_symhints s26_demo_bce64 s27_neg10 s27_proc30 s27_neg10_cls15 s27_neg20 s28_prim3 s28_prim3_neg10 s28_recipe s29_recipe_seed1 s29_neg10_seed1 s29_recipe_seed2 s29_neg10_seed2 s30_recipe s30_neg10 s30_recipe_e40 s30_neg10_e40 s31_pretrained s31_pretrained_neg10 s32_distractor_pack s32_distractor_pack_neg10 s32_distractor_pack_seed1 s33_e26 s33_e22 s34_one s34_one_neg10 s34_rect s34_rect_e26 s34_rect_e25 s34_square s35_decoy1 s35_decoy2 s35_e60 s36_t5 s36_t4 s36_t5_seed1 s36_t5_e23 s36_t5_e23_seed1 s36_recipe_seed1 s36_t7_e21 s36_qfl s37_neg10 s37_neg10_seed1 s37_t6_e22 s37_t6_e22_seed1 s37_b8 s37_b8_seed1 s37_b8_e18 s37_b8_e18_seed1 s37_recipe_seed2 s50_reuse2_e26 s50_reuse4_e27 s50_reuse2_e33 s50_reuse2_e33_seed1 s50_reuse2_e33_seed2 s51_b8_e30 s51_b8_e30_seed1 s51_b8_e30_seed2)
+order=(s22_base s22_lr6 s22_ema300 s22_rotch64 s22_rot4 s22_topk20 s22_img320 s26_warmup2 s26_topk20 s26_rot4 s26_img192 s26_symhints s26_demo_bce64 s27_neg10 s27_proc30 s27_neg10_cls15 s27_neg20 s28_prim3 s28_prim3_neg10 s28_recipe s29_recipe_seed1 s29_neg10_seed1 s29_recipe_seed2 s29_neg10_seed2 s30_recipe s30_neg10 s30_recipe_e40 s30_neg10_e40 s31_pretrained s31_pretrained_neg10 s32_distractor_pack s32_distractor_pack_neg10 s32_distractor_pack_seed1 s33_e26 s33_e22 s34_one s34_one_neg10 s34_rect s34_rect_e26 s34_rect_e25 s34_square s35_decoy1 s35_decoy2 s35_e60 s36_t5 s36_t4 s36_t5_seed1 s36_t5_e23 s36_t5_e23_seed1 s36_recipe_seed1 s36_t7_e21 s36_qfl s37_neg10 s37_neg10_seed1 s37_t6_e22 s37_t6_e22_seed1 s37_b8 s37_b8_seed1 s37_b8_e18 s37_b8_e18_seed1 s37_recipe_seed2 s50_reuse2_e26 s50_reuse4_e27 s50_reuse2_e33 s50_reuse2_e33_seed1 s50_reuse2_e33_seed2 s51_b8_e30 s51_b8_e30_seed1 s51_b8_e30_seed2 s53_focal)
 (($#)) && order=("$@")
 for name in "${order[@]}"; do
   [[ -v overrides[$name] ]] || { echo "levers.sh: unknown run '$name' (one of: ${!overrides[*]})" >&2; exit 2; }
