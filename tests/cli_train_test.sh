@@ -76,6 +76,18 @@ done
 # The CSV it wrote scores the same through --results.
 "$YK6D" eval --results runs/eval/e/results.csv --data data >out2 2>err || fail "eval --results on its CSV: $(cat err)"
 diff <(grep '^mean' out) <(grep '^mean' out2) >/dev/null && pass || fail "eval --weights and --results of its CSV differ"
+# --depth box moves each head pose along its own ray: the same detections and rotations, each translation a
+# positive multiple of sigma's.
+"$YK6D" eval --weights runs/train/tiny/weights/best.pt --data data --depth box --project runs/eval --name e_box --overlays 0 >out2 2>err ||
+  fail "eval --depth box: $(tail -3 err)"
+bad=$(paste -d, <(tail -n +2 runs/eval/e/results.csv) <(tail -n +2 runs/eval/e_box/results.csv) | awk -F, '
+  { split($6, a, " "); split($13, b, " "); k = b[3] / a[3]
+    if ($1 != $8 || $2 != $9 || $4 != $11 || $5 != $12 || !(k > 0)) { n++; next }
+    for (i = 1; i <= 3; ++i) if ((b[i] - k * a[i]) ^ 2 > 1e-6 * (b[1] ^ 2 + b[2] ^ 2 + b[3] ^ 2)) { n++; next } }
+  END { print n + 0 }')
+rows=$(tail -n +2 runs/eval/e_box/results.csv | wc -l)
+[[ $rows -gt 0 && $rows -eq $(tail -n +2 runs/eval/e/results.csv | wc -l) && $bad -eq 0 ]] && pass ||
+  fail "eval --depth box: $bad of $rows rows are not the sigma row moved along its ray"
 "$YK6D" predict --weights runs/train/tiny/weights/best.pt --camera data/camera.json --source data/train_synt/000000/rgb \
   --project runs/predict --name p >out 2>err
 rc=$?
@@ -237,8 +249,9 @@ expect_error "negatives" generate --out never --count 1 negatives=-0.1
 expect_error "--weights" eval --results obj.csv --negatives "$TMP/nophotos"
 expect_error "--fp-conf" eval --weights runs/train/tiny/weights/best.pt --negatives $photos --fp-conf -0.5
 expect_error "--data" eval --weights runs/train/tiny/weights/best.pt --negatives $photos --split test
-expect_error "--conf, --pose and --overlays apply to --data" eval --weights runs/train/tiny/weights/best.pt --negatives $photos --conf 0.5
-expect_error "--conf, --pose and --overlays apply to --data" eval --weights runs/train/tiny/weights/best.pt --negatives $photos --pose pnp
+expect_error "--conf, --pose, --depth and --overlays apply to --data" eval --weights runs/train/tiny/weights/best.pt --negatives $photos --conf 0.5
+expect_error "--conf, --pose, --depth and --overlays apply to --data" eval --weights runs/train/tiny/weights/best.pt --negatives $photos --pose pnp
+expect_error "--conf, --pose, --depth and --overlays apply to --data" eval --weights runs/train/tiny/weights/best.pt --negatives $photos --depth box
 
 # ---- real data: a BOP folder as the training source; validation and eval --weights give the same figures --------
 "$YK6D" train imgsz=64 batch=2 epochs=1 epoch_images=2 data=bop:data/train_synt val_data=bop:data/train_synt bg_replace=0.5 \
