@@ -35,20 +35,24 @@ std::string predictToCsv(const std::string& weights, const std::string& data, co
                          std::vector<int>* obj_ids, const std::string& pose, const std::string& depth, std::optional<bool> rect) {
   trainer::setTorchThreads(0);
   trainer::LoadedNet ln = trainer::loadNet(weights, model_cfg).take();
-  // Checkpoints from before the box depth carry no support points: the dataset's models give them.
-  const std::string models_dir = (fs::path(data) / "models").string();
-  const auto infos = generator::bop::readModelsInfo((fs::path(models_dir) / "models_info.json").string()).take();
-  for (auto& o : ln.meta.objects.objects) {
-    const auto it = infos.find(o.obj_id);
-    if (!o.support.empty() || it == infos.end()) continue;
-    if (auto sm = eval::loadScoringModel(models_dir, o.obj_id, it->second)) o.support = geometry::supportPoints(sm->points());
+  const trainer::DepthSource depth_source = trainer::parseDepthSource(depth).take();
+  // Checkpoints from before the box depth carry no support points: the dataset's models give them (only the
+  // box depth reads them, and sigma needs no models folder).
+  if (depth_source != trainer::DepthSource::Sigma) {
+    const std::string models_dir = (fs::path(data) / "models").string();
+    const auto infos = generator::bop::readModelsInfo((fs::path(models_dir) / "models_info.json").string()).take();
+    for (auto& o : ln.meta.objects.objects) {
+      const auto it = infos.find(o.obj_id);
+      if (!o.support.empty() || it == infos.end()) continue;
+      if (auto sm = eval::loadScoringModel(models_dir, o.obj_id, it->second)) o.support = geometry::supportPoints(sm->points());
+    }
   }
   if (obj_ids)
     for (const auto& o : ln.meta.objects.objects) obj_ids->push_back(o.obj_id);
   trainer::InferOptions io;
   io.decode.conf = conf;
   io.decode.pose = trainer::parsePoseSource(pose).take();
-  io.decode.depth = trainer::parseDepthSource(depth).take();
+  io.decode.depth = depth_source;
   io.imgsz = imgsz;
   io.rect = rect;
   io.overlay_dir = overlays > 0 ? (fs::path(out_dir) / "overlays").string() : "";
