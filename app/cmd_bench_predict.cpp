@@ -118,9 +118,10 @@ enum class Mode { Sequential, PosesOnly, Annotated, Live };
 
 // One pass of the predict path over the clip in `mode`, its outputs in tmp.
 ModeResult runPredictMode(Mode mode, trainer::LoadedNet& ln, const std::string& source, const geometry::PinholeCamera& cam,
-                          const trainer::InferOptions& io, const fs::path& tmp, int frames, double live_fps, bool idle_io) {
+                          const trainer::InferOptions& io, const fs::path& tmp, int frames, double live_fps, bool idle_io, bool fresh) {
   trainer::StreamOptions so;
   so.idle_io = idle_io;
+  so.fresh = fresh;
   so.jsonl_out = (tmp / (mode == Mode::Annotated ? "annotated.jsonl" : "poses.jsonl")).string();
   if (mode == Mode::Annotated || mode == Mode::Sequential) so.video_out = (tmp / "annotated.avi").string();
   so.pipeline = mode != Mode::Sequential;  // one thread: every stage on it, so they add up to the frame time
@@ -180,7 +181,7 @@ void registerBenchPredict(CLI::App& bench) {
     std::string source, weights, model = "yk6d11n", camera_json;
     int imgsz = 256, frames = 60, threads = 0, iters = 30, cv_threads = -1;
     double live_fps = 30;
-    bool json = false, idle_io = false;
+    bool json = false, idle_io = false, no_fresh = false;
     std::string clip_size = "320x240";
   };
   auto o = std::make_shared<Opts>();
@@ -198,6 +199,7 @@ void registerBenchPredict(CLI::App& bench) {
       ->capture_default_str();
   cmd->add_option("--iters", o->iters, "Timed passes of the network alone (after 3 warm-up passes)")->capture_default_str()->check(CLI::Range(1, 100000));
   cmd->add_flag("--idle-io", o->idle_io, "The reader and writer threads under SCHED_IDLE (StreamOptions::idle_io; predict's default is normal)");
+  cmd->add_flag("--no-fresh", o->no_fresh, "The live mode runs the newest frame at once, however old (StreamOptions::fresh off)");
   cmd->add_flag("--json", o->json, "Print JSON only");
   cmd->callback([o]() {
     if (o->imgsz < 64 || o->imgsz % trainer::kMaxStride) throw Failure("--imgsz " + std::to_string(o->imgsz) + ": must be a multiple of 32, at least 64");
@@ -238,7 +240,7 @@ void registerBenchPredict(CLI::App& bench) {
     std::string input;
     const double network_before_ms = networkAloneMs(ln, source, o->imgsz, o->iters, input);
 
-    auto runMode = [&](Mode mode) { return runPredictMode(mode, ln, source, cam, io, tmp, o->frames, o->live_fps, o->idle_io); };
+    auto runMode = [&](Mode mode) { return runPredictMode(mode, ln, source, cam, io, tmp, o->frames, o->live_fps, o->idle_io, !o->no_fresh); };
     runMode(Mode::PosesOnly);  // warm-up: the first frames pay for allocations and the decoder's start
     const ModeResult sequential = runMode(Mode::Sequential), poses = runMode(Mode::PosesOnly), annotated = runMode(Mode::Annotated),
                      live = runMode(Mode::Live);
@@ -260,6 +262,7 @@ void registerBenchPredict(CLI::App& bench) {
     const char* spin = std::getenv("GOMP_SPINCOUNT");
     j["gomp_spincount"] = spin ? spin : "default";
     j["idle_io"] = o->idle_io;
+    j["fresh"] = !o->no_fresh;  // the live mode's policy (StreamOptions::fresh)
     j["network_ms"] = network_ms;  // the network alone (bench infer's figure): the mean of before and after the modes
     j["network_before_ms"] = network_before_ms;
     j["network_after_ms"] = network_after_ms;

@@ -54,7 +54,7 @@ void registerPredict(CLI::App& app) {
     double conf = -1;  // the checkpoint's calibrated threshold, else 0.25
     int imgsz = 0;
     std::int64_t max_frames = 0;
-    bool save_csv = false, square = false, rect = false, no_save = false, no_draw = false;
+    bool save_csv = false, square = false, rect = false, no_save = false, no_draw = false, no_fresh = false;
   };
   auto o = std::make_shared<Opts>();
   cmd->add_option("--weights", o->weights, "Checkpoint (weights/best.pt)")->required();
@@ -77,6 +77,7 @@ void registerPredict(CLI::App& app) {
       ->check(CLI::NonNegativeNumber);
   cmd->add_flag("--no-save", o->no_save, "Videos and cameras: no annotated video, only the poses (the .jsonl lines)");
   cmd->add_flag("--no-draw", o->no_draw, "Videos and cameras: the video without 3D boxes");
+  cmd->add_flag("--no-fresh", o->no_fresh, "Cameras: run the newest frame at once, however old (default: wait for the next one when it is over half a period old)");
   cmd->add_flag("--save-csv", o->save_csv, "Also write results.csv (BOP results: images are scene 0 with im_id their index, the k-th video scene k, im_id its frame)");
   cmd->add_option("--project", o->project, "Output project folder")->capture_default_str();
   cmd->add_option("--name", o->name, "Run name")->capture_default_str();
@@ -138,6 +139,7 @@ void registerPredict(CLI::App& app) {
       trainer::StreamOptions so;
       if (!o->no_save) so.video_out = (fs::path(io.overlay_dir) / (stem + ".mp4")).string();
       so.draw = !o->no_draw;
+      so.fresh = !o->no_fresh;
       so.jsonl_out = (fs::path(io.overlay_dir) / (stem + ".jsonl")).string();
       so.max_frames = o->max_frames;
       so.stop = [] { return g_interrupted != 0; };

@@ -2644,6 +2644,61 @@ TEST(Stream, PipelinedEqualsSequentialAndALiveSourceDropsFrames) {
   EXPECT_LT(latency[latency.size() * 9 / 10], 4.0 * net_p90 + 0.05) << "latency stays about one frame: no queue builds up";
 }
 
+// A camera a little faster than the network: each time the network frees up, the newest frame is some part of a
+// period old. With StreamOptions::fresh (the default) one over half a period old waits for its successor, so the
+// frames run are at most about half a period old; the newest-at-once policy runs them at up to a whole period.
+TEST(Stream, ACameraFrameOverHalfAPeriodOldWaitsForTheNext) {
+  const fs::path dir = tempDir("fresh");
+  const auto r = train(smallConfig(dir, {"epochs=1", "epoch_images=4", "val_images=0", "calib_images=0", "name=fresh"})).take();
+  LoadedNet net = loadNet((fs::path(r.run_dir) / "weights" / "last.pt").string()).take();
+  const auto cam = geometry::PinholeCamera::fromIntrinsics(143.1, 143.4, 80.1, 60.0, 160, 120);
+  cv::Mat bgr(120, 160, CV_8UC3);
+  cv::theRNG().state = 7;
+  cv::randu(bgr, cv::Scalar::all(0), cv::Scalar::all(256));
+  InferOptions io;
+  io.imgsz = 640;  // a pass long enough that scheduling is small beside the camera's period, set from it
+  // The pass as this machine runs it now: the median of a few frames from a file.
+  std::vector<double> pass;
+  {
+    auto k = std::make_shared<int>(0);
+    FrameSource file;
+    file.read = [&bgr, k](cv::Mat& f) {
+      if ((*k)++ >= 7) return false;
+      f = bgr.clone();
+      return true;
+    };
+    predictFrames(net, file, "warm-up", cam, io, StreamOptions{}, [&](const StreamFrame& f) { pass.push_back(f.seconds); }).take();
+  }
+  std::sort(pass.begin(), pass.end());
+  const double period = 0.7 * pass[pass.size() / 2];  // s; frames come faster than passes
+  auto ages = [&](bool fresh) {  // s from each frame's arrival to the start of its pass, sorted
+    auto produced = std::make_shared<int>(0);
+    const auto t0 = std::chrono::steady_clock::now();
+    FrameSource camera;
+    camera.live = true;
+    camera.read = [&bgr, produced, t0, period](cv::Mat& f) {
+      if (*produced >= 40) return false;
+      ++*produced;
+      std::this_thread::sleep_until(t0 + std::chrono::duration_cast<std::chrono::steady_clock::duration>(std::chrono::duration<double>(*produced * period)));
+      f = bgr.clone();
+      return true;
+    };
+    StreamOptions so;
+    so.fresh = fresh;
+    std::vector<double> out;
+    predictFrames(net, camera, "camera", cam, io, so, [&](const StreamFrame& f) { out.push_back(f.latency - f.seconds); }).take();
+    std::sort(out.begin(), out.end());
+    return out;
+  };
+  const auto fresh = ages(true);
+  ASSERT_GE(fresh.size(), 10u);
+  const double p90 = fresh[fresh.size() * 9 / 10];
+  EXPECT_LT(p90, 0.75 * period + 0.002) << "period " << period << " s: frames run at most about half a period old";
+  const auto stale = ages(false);  // for the message: the newest-at-once policy on the same camera
+  RecordProperty("age_p90_fresh_ms", static_cast<int>(1e3 * p90));
+  RecordProperty("age_p90_newest_ms", static_cast<int>(1e3 * stale[stale.size() * 9 / 10]));
+}
+
 // OpenBLAS's own pool spins after each GEMM and takes a core from LibTorch's OpenMP team: yk6d puts OpenBLAS on
 // its caller's thread, unless the user set OPENBLAS_NUM_THREADS, whose value then stands.
 TEST(Threads, OpenBlasRunsOnItsCallersThread) {

@@ -291,8 +291,9 @@ double secondsSince(Clock::time_point t) { return std::chrono::duration<double>(
 // the network has not taken by the time the next arrives is dropped, so a pose is never more than a frame old.
 class FrameReader {
  public:
-  // idle: the thread under SCHED_IDLE (a file only: a camera's frame is read the moment it arrives).
-  FrameReader(FrameSource src, bool threaded, bool idle) : src_(std::move(src)), threaded_(threaded) {
+  // idle: the thread under SCHED_IDLE (a file only: a camera's frame is read the moment it arrives). fresh: a
+  // live source's stale frame waits for its successor (StreamOptions::fresh).
+  FrameReader(FrameSource src, bool threaded, bool idle, bool fresh) : src_(std::move(src)), threaded_(threaded), fresh_(fresh) {
     if (threaded_)
       thread_ = std::thread([this, idle] {
         if (idle && !src_.live) setThisThreadIdle();
@@ -319,6 +320,15 @@ class FrameReader {
     }
     std::unique_lock<std::mutex> lock(mu_);
     cv_.wait(lock, [&] { return !queue_.empty() || ended_; });
+    if (src_.live && fresh_ && !queue_.empty() && period_ > 0) {
+      // The network is free and the newest frame is over half a period old: its successor is due in less than
+      // half a period, and a pose of it comes out sooner after its frame. A camera that stalls costs a period.
+      const double age = std::chrono::duration<double>(Clock::now() - queue_.front().read_at).count();
+      if (age > 0.5 * period_) {
+        const std::int64_t seen = arrivals_;
+        cv_.wait_for(lock, std::chrono::duration<double>(period_), [&] { return arrivals_ != seen || ended_ || stop_; });
+      }
+    }
     if (queue_.empty()) return false;
     Item it = std::move(queue_.front());
     queue_.pop_front();
@@ -360,6 +370,12 @@ class FrameReader {
       if (src_.live) {
         dropped_ += static_cast<std::int64_t>(queue_.size());  // not taken in time: only the newest counts
         queue_.clear();
+        if (arrivals_ > 0) {  // the camera's period: a running mean of the gaps between its frames
+          const double gap = std::chrono::duration<double>(it.read_at - last_arrival_).count();
+          period_ = period_ > 0 ? 0.8 * period_ + 0.2 * gap : gap;
+        }
+        last_arrival_ = it.read_at;
+        ++arrivals_;
       } else {
         cv_.wait(lock, [&] { return queue_.size() < kDepth || stop_; });
         if (stop_) return;
@@ -371,12 +387,15 @@ class FrameReader {
   }
   static constexpr size_t kDepth = 4;  // frames decoded ahead of the network
   FrameSource src_;
-  bool threaded_;
+  bool threaded_, fresh_;
   std::mutex mu_;
   std::condition_variable cv_;
   std::deque<Item> queue_;
   bool ended_ = false, stop_ = false;
   std::int64_t dropped_ = 0, reported_ = 0;
+  std::int64_t arrivals_ = 0;       // a live source's frames so far
+  Clock::time_point last_arrival_;  // when its last one came
+  double period_ = 0;               // s between its frames (0 until two came)
   std::thread thread_;
 };
 
@@ -518,7 +537,7 @@ Result<std::int64_t> predictFrames(LoadedNet& net, const FrameSource& source, co
   std::int64_t n = 0;
   std::optional<Error> error;
   {
-    FrameReader reader(source, stream.pipeline, stream.idle_io);
+    FrameReader reader(source, stream.pipeline, stream.idle_io, stream.fresh);
     cv::Mat frame;
     while ((stream.max_frames <= 0 || n < stream.max_frames) && !(stream.stop && stream.stop())) {
       Clock::time_point read_at;

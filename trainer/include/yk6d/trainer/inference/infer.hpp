@@ -62,6 +62,9 @@ struct StreamOptions {
   bool pipeline = true;          // reading and writing on their own threads beside the network (false: one thread)
   bool idle_io = false;          // pipelined: a file's reader and the writer under SCHED_IDLE, on the cores the network leaves.
                                  // A few % on a quiet machine; under other load they starve (docs/deploy.md)
+  bool fresh = true;             // a live source: when the network is free and the newest frame is older than half the
+                                 // camera's period, wait for the next one rather than run it (a fresher pose, a few %
+                                 // fewer poses a second); false: always run the newest at once
   std::string jsonl_out;         // one JSON line per frame: frame, time_s, poses ("" = none)
   std::int64_t max_frames = 0;   // 0 = until the source ends
   std::function<bool()> stop;    // polled before each frame (Ctrl-C); may be empty
