@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # CLI of the network: `info --model` figures, a tiny train -> eval --weights -> predict round trip, and bad
 # input (exit 2 and one stderr line naming the file or value): unknown keys, bad values, missing or foreign
-# weights, weights that do not match the model config, a bad camera, an object id with no model, a NaN loss.
+# weights, weights that do not match the model config, a bad camera, an object id with no model, a NaN loss, a
+# full disk.
 # Usage: cli_train_test.sh /path/to/yk6d      (bash, grep, awk only)
 set -u
 YK6D=${1:?usage: cli_train_test.sh /path/to/yk6d}
@@ -336,6 +337,22 @@ last=$(tail -n1 err)
 [[ $rc -eq 2 ]] && pass || fail "NaN loss: exit $rc, expected 2"
 grep -q "non-finite loss at iteration 0" <<<"$last" && grep -qF "runs/train/nan/weights/last.pt" <<<"$last" && pass || fail "NaN loss error: $last"
 [[ -s runs/train/nan/weights/last.pt ]] && pass || fail "NaN loss: no checkpoint"
+
+# A full disk while a checkpoint is written (a 20 MB file-size limit, SIGXFSZ ignored so write() fails with
+# EFBIG; init.pt, 12 MB, fits, last.pt does not): exit 2, the last line names last.pt and the failed write, and
+# no temporary or lock is left behind. LibTorch's own file writer aborted the process here.
+(
+  trap "" XFSZ
+  ulimit -f 20000
+  "$YK6D" train imgsz=64 batch=2 epochs=1 epoch_images=2 val_images=1 project=runs/train name=full "${gen[@]}" >out 2>err
+  echo $? >rc
+)
+rc=$(cat rc)
+last=$(tail -n1 err)
+[[ $rc -eq 2 ]] && pass || fail "full disk: exit $rc, expected 2: $(grep -v '^frame' err | tail -3)"
+grep -qF "runs/train/full/weights/last.pt: write failed" <<<"$last" && pass || fail "full disk error: $last"
+leftover=$(find runs/train/full -name '*.tmp.*' -o -name '.yk6d_train.lock')
+[[ -z $leftover && -s runs/train/full/weights/init.pt ]] && pass || fail "full disk left: ${leftover:-no init.pt}"
 
 if [[ $failures -ne 0 ]]; then echo "cli_train_test: $failures failed, $checks passed" >&2; exit 1; fi
 echo "cli_train_test: all $checks checks passed"

@@ -349,7 +349,7 @@ Built& dataset() {
 // A copy of the dataset, next to it.
 fs::path copyOf(const std::string& name) {
   const Built& b = dataset();
-  const fs::path dst = b.root.string() + "_" + name;
+  const fs::path dst = yk6d::test::removeAtExit(b.root.string() + "_" + name);
   fs::remove_all(dst);
   fs::copy(b.root, dst, fs::copy_options::recursive);
   return dst;
@@ -857,7 +857,7 @@ TEST(BopReader, CameraSpecStringsAndFiles) {
     EXPECT_NE(r.error().find("'" + bad + "'"), std::string::npos) << r.error();
     EXPECT_EQ(r.error().find('\n'), std::string::npos);
   }
-  const fs::path dir = fs::temp_directory_path() / ("yk6d_camera_spec_" + std::to_string(::getpid()));
+  const fs::path dir = yk6d::test::removeAtExit(fs::temp_directory_path() / ("yk6d_camera_spec_" + std::to_string(::getpid())));
   fs::create_directories(dir);
   std::ofstream(dir / "camera.json") << R"({"fx": 600, "fy": 601, "cx": 300, "cy": 200, "width": 640, "height": 400, "depth_scale": 0.1})";
   const auto from_file = generator::bop::parseCameraSpec((dir / "camera.json").string()).take();

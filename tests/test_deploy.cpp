@@ -20,6 +20,7 @@
 #include <yk6d/yk6d.hpp>
 
 #include "yk6d/core/csv.hpp"
+#include "temp_dir.hpp"
 
 namespace fs = std::filesystem;
 
@@ -85,7 +86,7 @@ void expectSame(const std::vector<yk6d::ObjectPose>& api, const std::vector<Row>
 class Deploy : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    dir_ = fs::temp_directory_path() / ("yk6d_test_deploy_" + std::to_string(::getpid()));
+    dir_ = yk6d::test::removeAtExit(fs::temp_directory_path() / ("yk6d_test_deploy_" + std::to_string(::getpid())));
     fs::remove_all(dir_);
     fs::create_directories(dir_);
     const std::string gen = " width=160 height=120 fx=143.1 fy=143.4 cx=80 cy=60 d_min=0.3 d_max=0.5 renderers=1";

@@ -19,6 +19,7 @@
 #include "yk6d/trainer/weights/load_net.hpp"
 #include "yk6d/trainer/training/distributed.hpp"
 #include "yk6d/trainer/training/sources.hpp"
+#include "temp_dir.hpp"
 
 namespace fs = std::filesystem;
 using namespace yk6d;
@@ -35,7 +36,7 @@ generator::EnvLookup fakeEnv(std::map<std::string, std::string> vars) {
 }
 
 fs::path tempDir(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("yk6d_test_distributed_" + name + "_" + std::to_string(::getpid()));
+  const fs::path p = yk6d::test::removeAtExit(fs::temp_directory_path() / ("yk6d_test_distributed_" + name + "_" + std::to_string(::getpid())));
   fs::remove_all(p);
   fs::create_directories(p);
   return p;

@@ -8,6 +8,7 @@
 #include <fstream>
 
 #include "yk6d/eval/evaluate.hpp"
+#include "temp_dir.hpp"
 
 using namespace yk6d;
 namespace fs = std::filesystem;
@@ -16,7 +17,7 @@ using nlohmann::json;
 namespace {
 
 fs::path tempDir(const std::string& name) {
-  fs::path p = fs::temp_directory_path() / ("yk6d_test_eval_" + std::to_string(::getpid()) + "_" + name);
+  fs::path p = yk6d::test::removeAtExit(fs::temp_directory_path() / ("yk6d_test_eval_" + std::to_string(::getpid()) + "_" + name));
   fs::remove_all(p);
   fs::create_directories(p);
   return p;
@@ -162,7 +163,7 @@ TEST(Eval, DeclaredDiscreteSymmetryForgivesItsTurns) {
   const fs::path dir = tempDir("cube_data");
   const std::string base = std::string(YK6D_BINARY) + " generate --count 6 width=160 height=120 fx=143 fy=143 cx=80 cy=60 distractors_per_image=0 assets=" +
                            assets.string() + " backgrounds=" + std::string(YK6D_ASSETS_DIR) + "/backgrounds";
-  const fs::path log = dir.string() + ".log";
+  const fs::path log = yk6d::test::removeAtExit(dir.string() + ".log");
   ASSERT_EQ(std::system((base + " --out " + dir.string() + " objects=[cube] > /dev/null 2> " + log.string()).c_str()), 0) << readFile(log);
   EXPECT_EQ(readFile(log).find("declared symmetry"), std::string::npos) << "an exact symmetry is not warned about: " << readFile(log);
   const json info = json::parse(readFile(dir / "models" / "models_info.json"));
@@ -170,7 +171,7 @@ TEST(Eval, DeclaredDiscreteSymmetryForgivesItsTurns) {
   EXPECT_EQ(info["1"]["symmetries_discrete"].size(), 3u);
   const json gt = json::parse(readFile(dir / "train_synt" / "000000" / "scene_gt.json"));
   auto results = [&](double turn_deg) {
-    const fs::path p = dir.string() + "_turned.csv";
+    const fs::path p = yk6d::test::removeAtExit(dir.string() + "_turned.csv");
     std::ofstream out(p);
     out << "scene_id,im_id,obj_id,score,R,t,time\n";
     out.precision(17);
@@ -202,7 +203,7 @@ TEST(Eval, DeclaredDiscreteSymmetryForgivesItsTurns) {
   // A discrete declaration without its order is an error naming the model.
   std::ofstream(assets / "models" / "models.json")
       << R"([{"name": "cube", "path": "models/cube/cube.obj", "native_unit": "cm", "symmetry_type": "discrete", "symmetry_axis": "Z"}])";
-  EXPECT_NE(std::system((base + " --out " + (dir.string() + "_bad") + " objects=[cube] > /dev/null 2> " + log.string()).c_str()), 0);
+  EXPECT_NE(std::system((base + " --out " + yk6d::test::removeAtExit(dir.string() + "_bad").string() + " objects=[cube] > /dev/null 2> " + log.string()).c_str()), 0);
   EXPECT_NE(readFile(log).find("model 'cube': discrete symmetry needs symmetry_order"), std::string::npos) << readFile(log);
   for (const fs::path& p : {assets, dir, slab}) fs::remove_all(p);
 }

@@ -35,6 +35,7 @@
 #include "yk6d/model/model.hpp"
 #include "yk6d/model/simplify.hpp"
 #include "yk6d/renderer/renderer.hpp"
+#include "temp_dir.hpp"
 
 using namespace yk6d;
 namespace fs = std::filesystem;
@@ -48,7 +49,7 @@ const std::vector<std::string> kArgs = {"width=320", "height=240", "fx=286.2", "
 constexpr int kCount = 13;
 
 fs::path tempDir(const std::string& name) {
-  fs::path p = fs::temp_directory_path() / ("yk6d_test_gen_" + std::to_string(::getpid()) + "_" + name);
+  fs::path p = yk6d::test::removeAtExit(fs::temp_directory_path() / ("yk6d_test_gen_" + std::to_string(::getpid()) + "_" + name));
   fs::remove_all(p);
   return p;
 }

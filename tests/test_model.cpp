@@ -1275,8 +1275,11 @@ TEST(SymmetryFinder, PlainBoxHasItsThreeHalfTurnsAndACubeItsQuarterTurns) {
   for (char a : {'X', 'Y', 'Z'}) EXPECT_TRUE(hasAxis(rep.exact, a, false, 2)) << a << ": " << rep.models_json;
   EXPECT_EQ(rep.models_json, "\"symmetry_type\": \"discrete\", \"symmetry_axis\": \"XYZ\", \"symmetry_order\": 2");
   // A quarter turn of a 10 x 6 cm face is no symmetry at all: far from both thresholds.
-  for (const auto& t : rep.turns)
-    if (std::abs(t.angle_deg - 90) < 1e-9) EXPECT_EQ(t.verdict, m::SymmetryVerdict::None) << t.axis;
+  for (const auto& t : rep.turns) {
+    if (std::abs(t.angle_deg - 90) < 1e-9) {
+      EXPECT_EQ(t.verdict, m::SymmetryVerdict::None) << t.axis;
+    }
+  }
   const m::SymmetryReport cube = m::findSymmetries(m::makePrimitive(m::Primitive::Box, Eigen::Vector3d(0.05, 0.05, 0.05)));
   for (char a : {'X', 'Y', 'Z'}) EXPECT_TRUE(hasAxis(cube.exact, a, false, 4)) << a << ": " << cube.models_json;
   // A square prism: 4-fold about its long axis, half turns about the others, one order per axis.

@@ -48,6 +48,7 @@
 #include "yk6d/generator/generator.hpp"
 #include "yk6d/trainer/network/data.hpp"
 #include "yk6d/trainer/training/sources.hpp"
+#include "temp_dir.hpp"
 
 namespace fs = std::filesystem;
 using namespace yk6d;
@@ -79,7 +80,7 @@ Eigen::Matrix3d randomRotation(std::mt19937& rng) {
 }
 
 fs::path tempDir(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("yk6d_test_trainer_" + name + "_" + std::to_string(::getpid()));
+  const fs::path p = yk6d::test::removeAtExit(fs::temp_directory_path() / ("yk6d_test_trainer_" + name + "_" + std::to_string(::getpid())));
   fs::remove_all(p);
   fs::create_directories(p);
   return p;

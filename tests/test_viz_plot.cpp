@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "yk6d/viz/plot.hpp"
+#include "temp_dir.hpp"
 
 namespace fs = std::filesystem;
 namespace viz = yk6d::viz;
@@ -49,7 +50,7 @@ viz::Series makeSeries(const std::string& name, const std::vector<double>& y) {
 }
 
 fs::path tempFile(const std::string& name, const std::string& content) {
-  const fs::path p = fs::temp_directory_path() / ("yk6d_test_viz_plot_" + std::to_string(::getpid()) + "_" + name);
+  const fs::path p = yk6d::test::removeAtExit(fs::temp_directory_path() / ("yk6d_test_viz_plot_" + std::to_string(::getpid()) + "_" + name));
   std::ofstream(p, std::ios::binary) << content;
   return p;
 }

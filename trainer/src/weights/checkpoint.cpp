@@ -172,23 +172,28 @@ void writeState(torch::serialize::OutputArchive& ar, const std::string& prefix, 
 
 Result<bool> saveCheckpoint(const std::string& path, const CheckpointMeta& meta, Yk6dNet& model, Yk6dNet* ema,
                             torch::optim::Optimizer* optimizer) {
-  return writeAtomicWith(path, [&](const std::string& tmp) -> Result<bool> {
-    try {
-      torch::serialize::OutputArchive ar;
-      ar.write("yk6d_meta", c10::IValue(checkpointMetaYaml(meta)));
-      writeState(ar, "model/", model);
-      if (ema) writeState(ar, "ema/", *ema);
-      if (optimizer) {
-        torch::serialize::OutputArchive oa;
-        optimizer->save(oa);
-        ar.write("optimizer", oa);
-      }
-      ar.save_to(tmp);
-    } catch (const c10::Error& e) {
-      return makeError(path, std::string("cannot write checkpoint: ") + e.what_without_backtrace());
+  // Serialised in memory, then written by writeFileAtomic, which checks every write. LibTorch's own file writer
+  // throws from its destructor when the disk fills (a failed write of the zip's end record), which ends the
+  // process with std::terminate instead of this error.
+  std::string bytes;
+  try {
+    torch::serialize::OutputArchive ar;
+    ar.write("yk6d_meta", c10::IValue(checkpointMetaYaml(meta)));
+    writeState(ar, "model/", model);
+    if (ema) writeState(ar, "ema/", *ema);
+    if (optimizer) {
+      torch::serialize::OutputArchive oa;
+      optimizer->save(oa);
+      ar.write("optimizer", oa);
     }
-    return true;
-  });
+    ar.save_to([&bytes](const void* data, size_t size) -> size_t {
+      bytes.append(static_cast<const char*>(data), size);
+      return size;
+    });
+  } catch (const c10::Error& e) {
+    return makeError(path, std::string("cannot write checkpoint: ") + e.what_without_backtrace());
+  }
+  return writeFileAtomic(path, bytes.data(), bytes.size());  // its error names the file and errno's text
 }
 
 namespace {
