@@ -11,7 +11,6 @@
 #include "yk6d/generator/bop.hpp"
 #include "yk6d/generator/bop_source.hpp"
 #include "yk6d/eval/evaluate.hpp"
-#include "yk6d/geometry/box_depth.hpp"
 #include "yk6d/trainer/inference/infer.hpp"
 #include "yk6d/trainer/inference/threads.hpp"
 #include "yk6d/trainer/training/train.hpp"
@@ -37,14 +36,15 @@ std::string predictToCsv(const std::string& weights, const std::string& data, co
   trainer::LoadedNet ln = trainer::loadNet(weights, model_cfg).take();
   const trainer::DepthSource depth_source = trainer::parseDepthSource(depth).take();
   // Checkpoints from before the box depth carry no support points: the dataset's models give them (only the
-  // box depth reads them, and sigma needs no models folder).
+  // box depth reads them, and sigma needs no models folder). An object the dataset lacks keeps none: scoring
+  // then names it.
   if (depth_source != trainer::DepthSource::Sigma) {
     const std::string models_dir = (fs::path(data) / "models").string();
     const auto infos = generator::bop::readModelsInfo((fs::path(models_dir) / "models_info.json").string()).take();
     for (auto& o : ln.meta.objects.objects) {
       const auto it = infos.find(o.obj_id);
       if (!o.support.empty() || it == infos.end()) continue;
-      if (auto sm = eval::loadScoringModel(models_dir, o.obj_id, it->second)) o.support = geometry::supportPoints(sm->points());
+      o.support = eval::loadSupportPoints(models_dir, o.obj_id, it->second).take();
     }
   }
   if (obj_ids)

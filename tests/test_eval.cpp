@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 
@@ -206,6 +207,28 @@ TEST(Eval, DeclaredDiscreteSymmetryForgivesItsTurns) {
   EXPECT_NE(std::system((base + " --out " + yk6d::test::removeAtExit(dir.string() + "_bad").string() + " objects=[cube] > /dev/null 2> " + log.string()).c_str()), 0);
   EXPECT_NE(readFile(log).find("model 'cube': discrete symmetry needs symmetry_order"), std::string::npos) << readFile(log);
   for (const fs::path& p : {assets, dir, slab}) fs::remove_all(p);
+}
+
+// The box depth's support points from a BOP models folder: vertices of the model, the extreme ones among them
+// (the largest x of the set is the model's largest x); a missing model is an error naming its file.
+TEST(Eval, SupportPointsAreTheModelsExtremeVertices) {
+  const std::string models_dir = (data().dir / "models").string();
+  const auto infos = generator::bop::readModelsInfo(models_dir + "/models_info.json").take();
+  const auto sm = eval::loadScoringModel(models_dir, 1, infos.at(1)).take();
+  const auto support = eval::loadSupportPoints(models_dir, 1, infos.at(1)).take();
+  ASSERT_FALSE(support.empty());
+  EXPECT_LT(support.size(), sm.points().size());
+  double max_x_all = -1e9, max_x_support = -1e9;
+  for (const auto& p : sm.points()) max_x_all = std::max(max_x_all, p.x());
+  for (const auto& s : support) {
+    max_x_support = std::max(max_x_support, s.x());
+    const bool is_vertex = std::any_of(sm.points().begin(), sm.points().end(), [&](const Eigen::Vector3d& p) { return (p - s).norm() < 1e-12; });
+    EXPECT_TRUE(is_vertex) << s.transpose();
+  }
+  EXPECT_DOUBLE_EQ(max_x_support, max_x_all);
+  const auto missing = eval::loadSupportPoints(models_dir, 99, infos.at(1));
+  ASSERT_FALSE(missing.ok());
+  EXPECT_NE(missing.error().find("obj_000099.ply"), std::string::npos) << missing.error();
 }
 
 TEST(Eval, MissingEstimatesCountAsWrongAndJsonHasTheKeys) {

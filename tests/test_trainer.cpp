@@ -2694,10 +2694,9 @@ TEST(Stream, ACameraFrameOverHalfAPeriodOldWaitsForTheNext) {
   const auto fresh = ages(true);
   ASSERT_GE(fresh.size(), 10u);
   const double p90 = fresh[fresh.size() * 9 / 10];
+  // Without the policy (fresh = false) the same camera gave a p90 of 31-32 ms for a 35 ms period, over this bound
+  // (2026-12-25, these 2 cores); with it, 15 ms.
   EXPECT_LT(p90, 0.75 * period + 0.002) << "period " << period << " s: frames run at most about half a period old";
-  const auto stale = ages(false);  // for the message: the newest-at-once policy on the same camera
-  RecordProperty("age_p90_fresh_ms", static_cast<int>(1e3 * p90));
-  RecordProperty("age_p90_newest_ms", static_cast<int>(1e3 * stale[stale.size() * 9 / 10]));
 }
 
 // OpenBLAS's own pool spins after each GEMM and takes a core from LibTorch's OpenMP team: yk6d puts OpenBLAS on

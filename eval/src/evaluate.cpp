@@ -19,6 +19,7 @@
 #include "yk6d/core/csv.hpp"
 #include "yk6d/core/stats.hpp"
 #include "yk6d/generator/bop.hpp"
+#include "yk6d/geometry/box_depth.hpp"
 #include "yk6d/geometry/metrics.hpp"
 #include "yk6d/geometry/so3.hpp"
 #include "yk6d/model/model.hpp"
@@ -122,6 +123,12 @@ Eigen::Vector4d ScoringModel::projectedBox(const geometry::Pose& pose, const geo
 
 double ScoringModel::addError(const geometry::Pose& est, const geometry::Pose& gt) const {
   return adds_ ? adds_->error(est, gt) : geometry::addError(pts_, est, gt);
+}
+
+Result<std::vector<Eigen::Vector3d>> loadSupportPoints(const std::string& models_dir, int obj_id, const bop::ModelInfo& info) {
+  auto sm = loadScoringModel(models_dir, obj_id, info);
+  if (!sm) return Error{sm.error()};
+  return geometry::supportPoints(sm->points());
 }
 
 Result<ScoringModel> loadScoringModel(const std::string& models_dir, int obj_id, const bop::ModelInfo& info) {

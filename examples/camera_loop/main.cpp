@@ -2,7 +2,8 @@
 // poses on it and prints one JSON line per frame with its latency (frame grabbed -> poses out).
 //   camera_loop CHECKPOINT SOURCE FX,FY,CX,CY [MAX_FRAMES]
 // SOURCE: a camera index (0 = /dev/video0) or a video file. A camera delivers at its own pace: frames the
-// network had no time for are dropped (and counted), so a pose is never more than a frame old. A file is read
+// network had no time for are dropped (and counted), and one over half a period old waits for the next, so a
+// pose starts from a frame under half a period old. A file is read
 // frame by frame, nothing dropped. Start it with OMP_WAIT_POLICY=PASSIVE GOMP_SPINCOUNT=3000 (docs/deploy.md:
 // LibTorch's spinning threads otherwise fight the decoder's for the cores, and one frame in ten takes 10-15
 // times as long).
@@ -31,7 +32,13 @@ class LatestFrame {
     std::lock_guard<std::mutex> lock(mu_);
     if (fresh_) ++dropped_;
     frame_ = std::move(frame);
-    at_ = Clock::now();
+    const Clock::time_point now = Clock::now();
+    if (arrivals_ > 0) {  // the camera's period: a running mean of the gaps between its frames
+      const double gap = std::chrono::duration<double>(now - at_).count();
+      period_ = period_ > 0 ? 0.8 * period_ + 0.2 * gap : gap;
+    }
+    at_ = now;
+    ++arrivals_;
     fresh_ = true;
     cv_.notify_one();
   }
@@ -40,11 +47,18 @@ class LatestFrame {
     ended_ = true;
     cv_.notify_one();
   }
-  // Waits for a frame not taken yet; false once the source has ended and nothing is left.
-  bool take(cv::Mat& frame, Clock::time_point& at, long& dropped) {
+  // Waits for a frame not taken yet; false once the source has ended and nothing is left. With `wait_stale`
+  // (a camera), a frame over half a period old waits, at most one period, for its successor, which is due within
+  // half a period: the pose then starts from a frame under half a period old (docs/deploy.md, the fresh policy;
+  // yk6d predict does the same).
+  bool take(cv::Mat& frame, Clock::time_point& at, long& dropped, bool wait_stale) {
     std::unique_lock<std::mutex> lock(mu_);
     cv_.wait(lock, [&] { return fresh_ || ended_; });
     if (!fresh_) return false;
+    if (wait_stale && period_ > 0 && std::chrono::duration<double>(Clock::now() - at_).count() > 0.5 * period_) {
+      const long seen = arrivals_;
+      cv_.wait_for(lock, std::chrono::duration<double>(period_), [&] { return arrivals_ != seen || ended_; });
+    }
     frame = std::move(frame_);
     at = at_;
     dropped = dropped_;
@@ -59,6 +73,8 @@ class LatestFrame {
   Clock::time_point at_;
   bool fresh_ = false, ended_ = false;
   long dropped_ = 0;
+  long arrivals_ = 0;  // frames put so far
+  double period_ = 0;  // s between them (0 until two came)
 };
 
 bool isIndex(const std::string& s) { return !s.empty() && s.find_first_not_of("0123456789") == std::string::npos; }
@@ -114,7 +130,7 @@ int main(int argc, char** argv) {
     double latency_sum = 0;
     cv::Mat frame;
     Clock::time_point grabbed;
-    while ((max_frames <= 0 || n < max_frames) && latest.take(frame, grabbed, dropped)) {
+    while ((max_frames <= 0 || n < max_frames) && latest.take(frame, grabbed, dropped, /*wait_stale=*/live)) {
       const auto poses = est.estimate(frame, K);
       const double latency_ms = std::chrono::duration<double, std::milli>(Clock::now() - grabbed).count();
       latency_sum += latency_ms;

@@ -65,7 +65,7 @@ ObjectTable objectsOf(const std::vector<MixPart>& parts, const TrainConfig& cfg)
         o.diameter = mdl.diameter;
         o.symmetries = cfg.sym_hints ? mdl.symmetries.merged(mdl.symmetry_hint) : mdl.symmetries;
         std::vector<Eigen::Vector3d> pts_model(mdl.mesh.positions.size());
-        std::transform(mdl.mesh.positions.begin(), mdl.mesh.positions.end(), pts_model.begin(), [](const Eigen::Vector3f& p) { return p.cast<double>(); });
+        std::transform(mdl.mesh.positions.begin(), mdl.mesh.positions.end(), pts_model.begin(), [](const Eigen::Vector3f& v) { return v.cast<double>(); });
         o.support = geometry::supportPoints(pts_model);
       } else {
         const auto& bids = p.bop->objIds();
@@ -77,9 +77,7 @@ ObjectTable objectsOf(const std::vector<MixPart>& parts, const TrainConfig& cfg)
         o.box = m.box;
         o.diameter = m.diameter;
         o.symmetries = m.symmetries;
-        auto scoring = eval::loadScoringModel(p.bop->modelsDir(), id, m);
-        if (!scoring) throw Failure(scoring.error());
-        o.support = geometry::supportPoints(scoring->points());
+        o.support = eval::loadSupportPoints(p.bop->modelsDir(), id, m).take();
       }
       if (!info) {
         info = o;

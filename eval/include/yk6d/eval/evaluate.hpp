@@ -178,6 +178,9 @@ Result<EvalReport> evaluate(const std::string& dataset_dir, const std::vector<Po
 // The model of one object as scoring uses it: DIR/obj_XXXXXX.ply in its own frame, with `info`'s diameter and
 // symmetries (its entry of DIR/models_info.json).
 Result<ScoringModel> loadScoringModel(const std::string& models_dir, int obj_id, const generator::bop::ModelInfo& info);
+// The box depth's support points of that model (geometry::supportPoints of its vertices, model frame, metres):
+// training on a BOP folder and `eval --depth box` on one both take them from here.
+Result<std::vector<Eigen::Vector3d>> loadSupportPoints(const std::string& models_dir, int obj_id, const generator::bop::ModelInfo& info);
 
 // The split folder: DATASET/split, or (split empty) the only folder of the dataset holding scene folders.
 Result<std::string> findSplit(const std::string& dataset_dir, const std::string& split);
