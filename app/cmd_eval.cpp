@@ -3,6 +3,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <optional>
 
 #include "commands.hpp"
@@ -11,6 +12,7 @@
 #include "yk6d/generator/bop.hpp"
 #include "yk6d/generator/bop_source.hpp"
 #include "yk6d/eval/evaluate.hpp"
+#include "yk6d/eval/verify.hpp"
 #include "yk6d/trainer/inference/infer.hpp"
 #include "yk6d/trainer/inference/threads.hpp"
 #include "yk6d/trainer/training/train.hpp"
@@ -100,7 +102,7 @@ void registerEval(CLI::App& app) {
     double fp_conf = -1;  // false positives from: the checkpoint's calibrated threshold, else 0.25
     double calib_visib = 0.5;
     int imgsz = 0, overlays = 16;
-    bool square = false, rect = false;
+    bool square = false, rect = false, verify = false;
   };
   auto o = std::make_shared<Opts>();
   auto* res = cmd->add_option("--results", o->results, "BOP results CSV: scene_id,im_id,obj_id,score,R,t,time (R row-major, t in mm)");
@@ -132,6 +134,8 @@ void registerEval(CLI::App& app) {
   auto* visib_opt = cmd->add_option("--visib-min", o->visib_min, "Skip GT instances with a smaller visib_fract")->capture_default_str();
   cmd->add_option("--json", o->json, "Also write the figures as JSON to this file");
   auto* targets_opt = cmd->add_option("--targets", o->targets, "Score only these images: BOP test_targets_bop19.json or 'scene_id im_id' lines");
+  cmd->add_flag("--verify", o->verify, "Flat objects: keep each pose or its planar twin, whichever a render of the model matches better in the photo "
+                "(render-and-compare; the models: the dataset's yk6d_generate.yaml assets, else its PLYs)");
   cmd->callback([o, fp_opt, split_opt, visib_opt, targets_opt, conf_opt, pose_opt, depth_opt, overlays_opt]() {
     if (o->results.empty() == o->weights.empty()) throw Failure("eval: give --results R.csv or --weights W");
     if (!o->negatives.empty() && o->weights.empty()) throw Failure("eval: --negatives needs --weights (the network is run on the photos)");
@@ -167,7 +171,12 @@ void registerEval(CLI::App& app) {
       o->results = predictToCsv(o->weights, o->data, o->split, o->model, o->conf, o->imgsz, dir, o->overlays, images, &o->objects, o->pose, o->depth, letterboxChoice(o->square, o->rect));
       std::fprintf(stderr, "eval: estimates in %s\n", o->results.c_str());
     }
-    const auto estimates = eval::readBopResultsCsv(o->results).take();
+    auto estimates = eval::readBopResultsCsv(o->results).take();
+    if (o->verify) {
+      const int replaced = eval::verifyPlanarTwins(eval::findSplit(o->data, o->split).take(), eval::datasetModels(o->data).take(), estimates).take();
+      std::fprintf(stderr, "eval: --verify replaced %d of %zu estimates by their planar twin\n", replaced, estimates.size());
+      if (!o->weights.empty()) eval::writeBopResultsCsv(o->results, estimates).take();  // the CSV says what was scored
+    }
     eval::EvalOptions eo;
     eo.split = o->split;
     eo.visib_min = o->visib_min;

@@ -49,7 +49,7 @@ add_test(NAME slurm_generate_test
 set_tests_properties(slurm_generate_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900 ENVIRONMENT "YK6D=$<TARGET_FILE:yk6d>")
 
 yk6d_add_test(test_eval test_eval.cpp)
-target_link_libraries(test_eval PRIVATE yk6d_eval nlohmann_json::nlohmann_json)
+target_link_libraries(test_eval PRIVATE yk6d_eval yk6d_model nlohmann_json::nlohmann_json)
 target_compile_definitions(test_eval PRIVATE YK6D_BINARY="$<TARGET_FILE:yk6d>")
 add_dependencies(test_eval yk6d)
 

@@ -17,7 +17,7 @@ declare -A allowed=(
   [generator]="core geometry model renderer shaders generator"
   [viz]="core geometry viz"
   [calib]="core geometry model renderer shaders generator viz calib"
-  [eval]="core geometry model generator eval"
+  [eval]="core geometry model renderer generator eval"  # renderer: render-and-compare (verify.hpp)
   [trainer]="core geometry model renderer generator viz eval trainer"
 )
 for folder in "${!allowed[@]}"; do

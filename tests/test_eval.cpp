@@ -9,6 +9,12 @@
 #include <fstream>
 
 #include "yk6d/eval/evaluate.hpp"
+#include "yk6d/eval/verify.hpp"
+#include "yk6d/generator/bop.hpp"
+#include "yk6d/geometry/box.hpp"
+#include "yk6d/geometry/metrics.hpp"
+#include "yk6d/geometry/pose.hpp"
+#include "yk6d/model/primitives.hpp"
 #include "temp_dir.hpp"
 
 using namespace yk6d;
@@ -229,6 +235,45 @@ TEST(Eval, SupportPointsAreTheModelsExtremeVertices) {
   const auto missing = eval::loadSupportPoints(models_dir, 99, infos.at(1));
   ASSERT_FALSE(missing.ok());
   EXPECT_NE(missing.error().find("obj_000099.ply"), std::string::npos) << missing.error();
+}
+
+// Render-and-compare tells a flat object's pose from its planar twin, which the picture alone tells apart only by
+// perspective: on 16 renders of the bundled phone seen by hand, the true poses are kept and their twins replaced,
+// all but a few (near face-on, where the two nearly coincide). The models are the assets the set was made from.
+TEST(Verify, RenderAndCompareTellsAFlatObjectFromItsPlanarTwin) {
+  const fs::path dir = tempDir("twins");
+  const std::string cmd = std::string(YK6D_BINARY) + " generate --out " + dir.string() +
+                          " --count 16 --seed 3 width=320 height=240 fx=286 fy=286 cx=160 cy=120 objects=[iphone] views=handheld"
+                          " distractors_per_image=0 targets_per_image=1 > /dev/null 2>&1";
+  ASSERT_EQ(std::system(cmd.c_str()), 0);
+  const auto models = eval::datasetModels(dir.string()).take();
+  ASSERT_EQ(models.size(), 1u);
+  const int axis = geometry::thinBoxAxis(models.at(1).box);
+  ASSERT_GE(axis, 0) << "the phone is flat";
+  std::vector<eval::PoseEstimate> truth, twins;
+  const auto reader = generator::bop::Reader::open((dir / "train_synt").string()).take();
+  for (const auto& img : reader.scene(0).take())
+    for (const auto& g : img.instances) {
+      eval::PoseEstimate e;
+      e.scene_id = img.scene_id, e.im_id = img.im_id, e.obj_id = g.obj_id, e.pose = g.pose;
+      truth.push_back(e);
+      e.pose.R_m2c = geometry::planarTwin(g.pose.R_m2c, g.pose.t_m2c, axis);
+      twins.push_back(e);
+    }
+  ASSERT_EQ(truth.size(), 16u);
+  const std::vector<eval::PoseEstimate> gt = truth;
+  const int truth_replaced = eval::verifyPlanarTwins((dir / "train_synt").string(), models, truth).take();
+  const int twins_replaced = eval::verifyPlanarTwins((dir / "train_synt").string(), models, twins).take();
+  EXPECT_LE(truth_replaced, 3) << "true poses replaced by their twin";
+  EXPECT_GE(twins_replaced, 13) << "twins kept";
+  // The replaced twins are the true poses again (the twin of the twin).
+  int back = 0;
+  for (size_t i = 0; i < twins.size(); ++i) back += geometry::rotationErrorRad(twins[i].pose, gt[i].pose) < 1e-6;
+  EXPECT_EQ(back, twins_replaced);
+  // A non-flat object's estimates are left alone.
+  std::map<int, model::Model> chunky;
+  chunky.emplace(1, model::makePrimitive(model::Primitive::Box, Eigen::Vector3d(0.05, 0.05, 0.05)));
+  EXPECT_EQ(eval::verifyPlanarTwins((dir / "train_synt").string(), chunky, twins).take(), 0);
 }
 
 TEST(Eval, MissingEstimatesCountAsWrongAndJsonHasTheKeys) {

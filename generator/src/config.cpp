@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <functional>
 #include <map>
@@ -215,6 +216,29 @@ Result<GeneratorConfig> loadConfig(const std::string& file, const std::vector<st
   auto v = c.applyViews();
   if (v) v = c.validate();
   if (!v) return file.empty() ? Error{v.error()} : makeError(file, v.error());
+  return c;
+}
+
+Result<GeneratorConfig> loadDatasetConfig(const std::string& dataset_dir) {
+  const std::string file = (std::filesystem::path(dataset_dir) / "yk6d_generate.yaml").string();
+  std::ifstream in(file);
+  if (!in) return makeError(file, "cannot open (not a folder yk6d generate wrote)");
+  YAML::Node doc;
+  try {
+    doc = YAML::Load(in);
+  } catch (const YAML::Exception& e) {
+    return makeError(file, std::string("not YAML (") + e.what() + ")");
+  }
+  if (!doc.IsMap()) return makeError(file, "not a map of settings");
+  doc.remove("count");  // the run's own, written above the generator's keys
+  doc.remove("seed");
+  GeneratorConfig c;
+  auto table = fields(c);
+  if (auto r = config::mergeYaml(table, defaultConfigYaml(), "configs/generate.yaml (built in)", "configs/generate.yaml"); !r) return Error{r.error()};
+  if (auto r = config::mergeYaml(table, YAML::Dump(doc), file, "configs/generate.yaml"); !r) return Error{r.error()};
+  auto v = c.applyViews();
+  if (v) v = c.validate();
+  if (!v) return makeError(file, v.error());
   return c;
 }
 

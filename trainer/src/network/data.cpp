@@ -211,13 +211,6 @@ geometry::Pose withBoxDepth(const geometry::Pose& pose, const Eigen::Vector4d& b
   return {pose.R_m2c, pose.t_m2c * (z / z_head)};  // along the same ray
 }
 
-int thinBoxAxis(const geometry::Box3& box) {
-  const Eigen::Vector3d extent = box.max - box.min;
-  int axis = 0;
-  const double smallest = extent.minCoeff(&axis);
-  return smallest < kThinBoxRatio * extent.maxCoeff() ? axis : -1;
-}
-
 geometry::Pose nearerPlanarTwin(const Detection& d, const geometry::Box3& box, int normal_axis, const geometry::PinholeCamera& cam) {
   const geometry::Pose twin{geometry::planarTwin(d.pose.R_m2c, d.pose.t_m2c, normal_axis), d.pose.t_m2c};
   const geometry::Keypoints3 kps_model = geometry::modelKeypoints(box);

@@ -111,6 +111,9 @@ const char* defaultConfigYaml();
 Result<GeneratorConfig> loadConfig(const std::string& file, const std::vector<std::string>& overrides = {},
                                    const std::vector<std::string>& origins = {});
 
+// The settings a dataset folder was generated with: its yk6d_generate.yaml, less the run's count and seed.
+Result<GeneratorConfig> loadDatasetConfig(const std::string& dataset_dir);
+
 // The effective configuration as YAML (written next to datasets and runs).
 std::string toYaml(const GeneratorConfig& c);
 

@@ -21,4 +21,14 @@ struct Box3 {
   std::array<Eigen::Vector3d, kNumCorners> corners() const;
 };
 
+// A flat object's box: its side under this share of the largest makes it thin (planarTwin applies).
+inline constexpr double kThinBoxRatio = 0.1;
+// The box's thin axis (0 x, 1 y, 2 z), or -1 when no side is under kThinBoxRatio of the largest.
+inline int thinBoxAxis(const Box3& box) {
+  const Eigen::Vector3d extent = box.max - box.min;
+  int axis = 0;
+  const double smallest = extent.minCoeff(&axis);
+  return smallest < kThinBoxRatio * extent.maxCoeff() ? axis : -1;
+}
+
 }  // namespace yk6d::geometry

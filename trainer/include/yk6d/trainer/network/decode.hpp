@@ -21,6 +21,9 @@
 
 namespace yk6d::trainer {
 
+using geometry::kThinBoxRatio;
+using geometry::thinBoxAxis;  // the box's thin axis, -1 when none (geometry/box.hpp)
+
 struct Detection {
   int cls = 0;
   int obj_id = 0;
@@ -68,9 +71,6 @@ geometry::Pose withBoxDepth(const geometry::Pose& pose, const Eigen::Vector4d& b
 // on 8 near-coplanar points is degenerate (a 2 mm board came out a metre away): it is solved as the plane
 // through its middle, each corner pair one point (the mean of its usable image points) and the centre moved onto
 // it, by IPPE (OpenCV's planar solver), then Levenberg-Marquardt; at least 4 points.
-// The box's thin axis (0 x, 1 y, 2 z): its side is under kThinBoxRatio of the largest; -1 when none is.
-inline constexpr double kThinBoxRatio = 0.1;
-int thinBoxAxis(const geometry::Box3& box);
 bool poseFromKeypoints(const std::array<Eigen::Vector2d, 9>& uv, const std::array<bool, 9>& use, const geometry::Box3& box,
                        const geometry::PinholeCamera& cam, const geometry::Pose* init, geometry::Pose& out);
 
