@@ -131,14 +131,19 @@ Result<std::vector<Eigen::Vector3d>> loadSupportPoints(const std::string& models
   return geometry::supportPoints(sm->points());
 }
 
-Result<ScoringModel> loadScoringModel(const std::string& models_dir, int obj_id, const bop::ModelInfo& info) {
+Result<model::Model> loadBopModel(const std::string& models_dir, int obj_id) {
   char name[32];
   std::snprintf(name, sizeof name, "obj_%06d.ply", obj_id);
   model::LoadOptions lo;
   lo.recentre = false;  // GT poses refer to the PLY's own frame
   lo.load_textures = false;
-  auto m = model::loadModel((fs::path(models_dir) / name).string(), lo);
+  return model::loadModel((fs::path(models_dir) / name).string(), lo);
+}
+
+Result<ScoringModel> loadScoringModel(const std::string& models_dir, int obj_id, const bop::ModelInfo& info) {
+  auto m = loadBopModel(models_dir, obj_id);
   if (!m) return Error{m.error()};
+  char name[32];
   std::snprintf(name, sizeof name, "obj_%06d", obj_id);
   return ScoringModel(name, m->points(), info.diameter, info.symmetries);
 }

@@ -1,7 +1,6 @@
 #include "yk6d/eval/verify.hpp"
 
 #include <cmath>
-#include <cstdio>
 #include <filesystem>
 #include <string>
 
@@ -106,15 +105,10 @@ Result<std::map<int, model::Model>> datasetModels(const std::string& dataset_dir
   const std::string models_dir = (fs::path(dataset_dir) / "models").string();
   auto infos = generator::bop::readModelsInfo(models_dir + "/models_info.json");
   if (!infos) return Error{infos.error()};
-  for (const auto& [obj_id, info] : infos.value()) {
-    char name[32];
-    std::snprintf(name, sizeof name, "obj_%06d.ply", obj_id);
-    model::LoadOptions lo;
-    lo.recentre = false;  // BOP poses refer to the PLY's own frame
-    lo.load_textures = false;
-    auto m = model::loadModel((fs::path(models_dir) / name).string(), lo);
+  for (const auto& entry : infos.value()) {
+    auto m = loadBopModel(models_dir, entry.first);
     if (!m) return Error{m.error()};
-    models.emplace(obj_id, std::move(m).value());
+    models.emplace(entry.first, std::move(m).value());
   }
   return models;
 }

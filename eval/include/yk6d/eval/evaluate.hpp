@@ -17,6 +17,7 @@
 #include "yk6d/geometry/camera.hpp"
 #include "yk6d/geometry/metrics.hpp"
 #include "yk6d/geometry/pose.hpp"
+#include "yk6d/model/model.hpp"
 
 namespace yk6d::eval {
 
@@ -175,6 +176,8 @@ NegativeStats negativeStats(std::string folder, const std::vector<std::string>& 
 Result<EvalReport> evaluate(const std::string& dataset_dir, const std::vector<PoseEstimate>& estimates,
                             const EvalOptions& opts = {});
 
+// DIR/obj_XXXXXX.ply in its file's own frame (BOP's poses refer to it), metres.
+Result<model::Model> loadBopModel(const std::string& models_dir, int obj_id);
 // The model of one object as scoring uses it: DIR/obj_XXXXXX.ply in its own frame, with `info`'s diameter and
 // symmetries (its entry of DIR/models_info.json).
 Result<ScoringModel> loadScoringModel(const std::string& models_dir, int obj_id, const generator::bop::ModelInfo& info);
