@@ -13,6 +13,16 @@ def rot_err_deg(Ra, Rb):
     c = max(-1.0, min(1.0, (Rr[0][0] + Rr[1][1] + Rr[2][2] - 1) / 2))
     return math.degrees(math.acos(c))
 
+def planar_twin(R, t, axis):
+    """geometry::planarTwin: (I - 2 r r^T) R with its column `axis` (the thin one) negated; r the unit ray through t."""
+    n = math.sqrt(sum(x * x for x in t))
+    r = [x / n for x in t]
+    X = matmul([[(1 if i == j else 0) - 2 * r[i] * r[j] for j in range(3)] for i in range(3)], R)
+    for i in range(3):
+        X[i][axis] = -X[i][axis]
+    return X
+
+
 def best_estimates(res_csv):
     """{(scene_id, im_id, obj_id): (score, R as rows)}, the highest score of each."""
     best = {}
